@@ -1,0 +1,178 @@
+//! `pid`: one or more PID loops, each from a measured signal (and its reference or a fixed
+//! setpoint) to an actuated joint; loops on the same joint add up (e.g. an inner angle loop and
+//! an outer position loop on one cart force).
+//!
+//! Per loop: `e = r - y`; `u = kp e + ki I + D`, where the derivative acts on the measurement
+//! (no kick on reference steps) through a first-order filter of time constant `tf`:
+//! `D_k = (tf D_{k-1} - kd (y_k - y_{k-1})) / (tf + T)` (backward Euler). Anti-windup by
+//! conditional integration: the integral does not grow while the joint's total effort is
+//! saturated in the direction the error pushes. Output limits per loop and per joint.
+
+use crate::{Command, ControlError, Controller, Diagnostics, Observation, Preview, Signals};
+use nalgebra::DVector;
+
+/// Settings of one loop.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PidLoop {
+    /// Measured signal name, e.g. `pole.q`.
+    pub measured: String,
+    /// Setpoint: a reference channel name (tracks it) or `None` to use `setpoint`.
+    pub reference: Option<String>,
+    /// Fixed setpoint when no reference channel is named.
+    pub setpoint: f64,
+    /// Actuated joint the loop drives.
+    pub joint: String,
+    /// Proportional gain.
+    pub kp: f64,
+    /// Integral gain.
+    pub ki: f64,
+    /// Derivative gain.
+    pub kd: f64,
+    /// Derivative filter time constant (s); 0 = unfiltered.
+    pub tf: f64,
+    /// Bound on this loop's contribution (symmetric); infinite = none.
+    pub limit: f64,
+}
+
+struct LoopState {
+    cfg: PidLoop,
+    y: usize,
+    r: Option<usize>,
+    u: usize,
+    integral: f64,
+    deriv: f64,
+    y_prev: Option<f64>,
+}
+
+/// A set of PID loops.
+pub struct Pid {
+    loops: Vec<LoopState>,
+    period: f64,
+    limit: Vec<f64>,
+}
+
+impl Pid {
+    /// Builds the loops against the signal layout; the joint limits are the signals' effort limits.
+    pub fn new(signals: &Signals, loops: &[PidLoop]) -> Result<Self, ControlError> {
+        if loops.is_empty() {
+            return Err(ControlError::Config("pid needs at least one loop".into()));
+        }
+        let mut out = Vec::new();
+        for (i, l) in loops.iter().enumerate() {
+            for (k, v) in [("kp", l.kp), ("ki", l.ki), ("kd", l.kd), ("tf", l.tf), ("setpoint", l.setpoint)] {
+                if !v.is_finite() {
+                    return Err(ControlError::Config(format!("pid loop {i}: {k} must be finite")));
+                }
+            }
+            if l.tf < 0.0 || l.limit.is_nan() || l.limit <= 0.0 {
+                return Err(ControlError::Config(format!("pid loop {i}: tf must be >= 0 and limit > 0")));
+            }
+            out.push(LoopState {
+                y: signals.measured_index(&l.measured)?,
+                r: l.reference.as_deref().map(|r| signals.reference_index(r)).transpose()?,
+                u: signals.actuated_index(&l.joint)?,
+                cfg: l.clone(),
+                integral: 0.0,
+                deriv: 0.0,
+                y_prev: None,
+            });
+        }
+        Ok(Pid { loops: out, period: signals.period, limit: signals.effort_limit.clone() })
+    }
+}
+
+impl Controller for Pid {
+    fn name(&self) -> &str {
+        "pid"
+    }
+
+    fn reset(&mut self, _obs: &Observation) {
+        for l in &mut self.loops {
+            l.integral = 0.0;
+            l.deriv = 0.0;
+            l.y_prev = None;
+        }
+    }
+
+    fn step(&mut self, _t: f64, obs: &Observation, reference: &Preview) -> Result<Command, ControlError> {
+        let dt = self.period;
+        let mut u: DVector<f64> = DVector::zeros(self.limit.len());
+        let mut errors = Vec::with_capacity(self.loops.len());
+        // Proportional + derivative + current integral, then saturate, then integrate conditionally.
+        for l in &mut self.loops {
+            let y = obs.y[l.y];
+            if !y.is_finite() {
+                return Err(ControlError::Failed(format!("pid: measured {} is not finite", l.cfg.measured)));
+            }
+            let r = l.r.map(|i| reference.at(0)[i]).unwrap_or(l.cfg.setpoint);
+            let e = r - y;
+            let dy = l.y_prev.map(|p| y - p).unwrap_or(0.0);
+            l.y_prev = Some(y);
+            l.deriv = (l.cfg.tf * l.deriv - l.cfg.kd * dy) / (l.cfg.tf + dt);
+            let v = (l.cfg.kp * e + l.cfg.ki * l.integral + l.deriv).clamp(-l.cfg.limit, l.cfg.limit);
+            u[l.u] += v;
+            errors.push(e);
+        }
+        for (j, lim) in self.limit.iter().enumerate() {
+            u[j] = u[j].clamp(-lim, *lim);
+        }
+        for (l, e) in self.loops.iter_mut().zip(errors) {
+            let lim = self.limit[l.u];
+            let pushes_out = (u[l.u] >= lim && l.cfg.ki * e > 0.0) || (u[l.u] <= -lim && l.cfg.ki * e < 0.0);
+            if !pushes_out {
+                l.integral += e * dt;
+            }
+        }
+        Ok(Command { u, diag: Diagnostics::default() })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn signals() -> Signals {
+        Signals {
+            measured: vec!["x.q".into()],
+            reference: vec!["x.q".into()],
+            actuated: vec!["x".into()],
+            effort_limit: vec![1.0],
+            period: 0.1,
+        }
+    }
+
+    fn lp(kp: f64, ki: f64, kd: f64) -> PidLoop {
+        PidLoop { measured: "x.q".into(), reference: Some("x.q".into()), setpoint: 0.0, joint: "x".into(), kp, ki, kd, tf: 0.0, limit: f64::INFINITY }
+    }
+
+    fn obs(y: f64) -> Observation {
+        Observation { y: DVector::from_element(1, y), x: DVector::zeros(0) }
+    }
+
+    fn refr(r: f64) -> Preview {
+        Preview { dt: 0.1, values: vec![DVector::from_element(1, r)] }
+    }
+
+    #[test]
+    fn proportional_integral_derivative_terms() {
+        let mut c = Pid::new(&signals(), &[lp(0.5, 1.0, 0.2)]).unwrap();
+        // e = 0.4: u = 0.2 (integral still 0); derivative 0 on the first sample.
+        let u0 = c.step(0.0, &obs(0.6), &refr(1.0)).unwrap().u[0];
+        assert!((u0 - 0.2).abs() < 1e-15);
+        // e = 0.5, integral 0.04, dy = -0.1 -> D = -0.2 * -0.1 / 0.1 = 0.2.
+        let u1 = c.step(0.1, &obs(0.5), &refr(1.0)).unwrap().u[0];
+        assert!((u1 - (0.25 + 0.04 + 0.2)).abs() < 1e-12, "{u1}");
+    }
+
+    #[test]
+    fn saturation_stops_integration() {
+        let mut c = Pid::new(&signals(), &[lp(0.0, 10.0, 0.0)]).unwrap();
+        for k in 0..100 {
+            let u = c.step(k as f64 * 0.1, &obs(0.0), &refr(1.0)).unwrap().u[0];
+            assert!(u <= 1.0);
+        }
+        // Integral stopped once saturated: it must come off the bound as soon as the error flips.
+        let u = c.step(10.0, &obs(2.0), &refr(1.0)).unwrap().u[0];
+        assert!(u < 1.0, "integral wound up: {u}");
+    }
+}

@@ -1,0 +1,101 @@
+//! Deliberate mismatch: a transformation of a [`RobotDescription`] stated in the world file
+//! (`[model.mismatch]` for the controller's model, `[plant.mismatch]` for the plant).
+
+use super::description::RobotDescription;
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+
+/// Scales for one link (or, at the top level, for all links). Every field defaults to "no change".
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct LinkMismatch {
+    /// Mass scale factor.
+    pub mass: f64,
+    /// Inertia tensor scale factor.
+    pub inertia: f64,
+    /// Length scale: the link's centre-of-mass offset and the origins of the joints it carries.
+    pub length: f64,
+    /// Also scale the inertia by length^2 (a link stretched uniformly). Default false.
+    pub inertia_follows_length: bool,
+    /// Centre-of-mass shift in the link frame (m), added after scaling.
+    pub com_shift: [f64; 3],
+    /// Scale of the damping of the joint whose child this link is.
+    pub damping: f64,
+}
+
+impl Default for LinkMismatch {
+    fn default() -> Self {
+        LinkMismatch { mass: 1.0, inertia: 1.0, length: 1.0, inertia_follows_length: false, com_shift: [0.0; 3], damping: 1.0 }
+    }
+}
+
+/// A whole mismatch table: global scales, then per-link tables multiplied on top.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Mismatch {
+    /// Applied to every link.
+    #[serde(flatten)]
+    pub all: LinkMismatch,
+    /// Per-link tables, by link name.
+    pub link: BTreeMap<String, LinkMismatch>,
+}
+
+impl Mismatch {
+    /// True if applying it changes nothing.
+    pub fn is_identity(&self) -> bool {
+        self.all == LinkMismatch::default() && self.link.values().all(|l| *l == LinkMismatch::default())
+    }
+
+    /// Checks factors are positive and finite and link names exist.
+    pub fn validate(&self, robot: &RobotDescription) -> Result<(), String> {
+        let check = |name: &str, m: &LinkMismatch| -> Result<(), String> {
+            for (k, v) in [("mass", m.mass), ("inertia", m.inertia), ("length", m.length)] {
+                if !(v.is_finite() && v > 0.0) {
+                    return Err(format!("{name}{k} must be a positive finite factor, got {v}"));
+                }
+            }
+            if !(m.damping.is_finite() && m.damping >= 0.0) {
+                return Err(format!("{name}damping must be a non-negative finite factor, got {}", m.damping));
+            }
+            if m.com_shift.iter().any(|v| !v.is_finite()) {
+                return Err(format!("{name}com_shift must be finite"));
+            }
+            Ok(())
+        };
+        check("", &self.all)?;
+        for (name, m) in &self.link {
+            if robot.link_index(name).is_none() {
+                return Err(format!("link.{name}: no link named '{name}' in {}", robot.source.display()));
+            }
+            check(&format!("link.{name}."), m)?;
+        }
+        Ok(())
+    }
+
+    /// The description with the mismatch applied. Call [`Mismatch::validate`] first.
+    pub fn apply(&self, robot: &RobotDescription) -> RobotDescription {
+        let mut out = robot.clone();
+        let one = LinkMismatch::default();
+        for li in 0..out.links.len() {
+            let own = self.link.get(&out.links[li].name).unwrap_or(&one);
+            let mass = self.all.mass * own.mass;
+            let inertia = self.all.inertia * own.inertia;
+            let length = self.all.length * own.length;
+            let follows = self.all.inertia_follows_length || own.inertia_follows_length;
+            let shift = nalgebra::Vector3::from(self.all.com_shift) + nalgebra::Vector3::from(own.com_shift);
+            let damping = self.all.damping * own.damping;
+            if let Some(i) = out.links[li].inertial.as_mut() {
+                i.mass *= mass;
+                i.inertia *= inertia * if follows { length * length } else { 1.0 };
+                i.origin.translation.vector = i.origin.translation.vector * length + shift;
+            }
+            for &j in &robot.links[li].child_joints {
+                out.joints[j].origin.translation.vector *= length;
+            }
+            if let Some(j) = robot.links[li].parent_joint {
+                out.joints[j].damping *= damping;
+            }
+        }
+        out
+    }
+}
