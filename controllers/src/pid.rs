@@ -11,27 +11,38 @@
 use crate::{Command, ControlError, Controller, Diagnostics, Observation, Preview, Signals};
 use nalgebra::DVector;
 
-/// Settings of one loop.
-#[derive(Debug, Clone, PartialEq)]
+/// Settings of one loop (a `[[controller.pid.loop]]` table of a world file).
+#[derive(Debug, Clone, PartialEq, serde::Deserialize, serde::Serialize)]
+#[serde(deny_unknown_fields)]
 pub struct PidLoop {
     /// Measured signal name, e.g. `pole.q`.
     pub measured: String,
     /// Setpoint: a reference channel name (tracks it) or `None` to use `setpoint`.
+    #[serde(default)]
     pub reference: Option<String>,
     /// Fixed setpoint when no reference channel is named.
+    #[serde(default)]
     pub setpoint: f64,
     /// Actuated joint the loop drives.
     pub joint: String,
     /// Proportional gain.
     pub kp: f64,
     /// Integral gain.
+    #[serde(default)]
     pub ki: f64,
     /// Derivative gain.
+    #[serde(default)]
     pub kd: f64,
     /// Derivative filter time constant (s); 0 = unfiltered.
+    #[serde(default)]
     pub tf: f64,
     /// Bound on this loop's contribution (symmetric); infinite = none.
+    #[serde(default = "infinite")]
     pub limit: f64,
+}
+
+fn infinite() -> f64 {
+    f64::INFINITY
 }
 
 struct LoopState {
