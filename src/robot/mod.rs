@@ -9,4 +9,4 @@ pub mod mismatch;
 mod urdf;
 
 pub use description::*;
-pub use urdf::{load_urdf, parse_urdf_str, RobotError};
+pub use urdf::{check_inertia, load_urdf, parse_urdf_str, LoadOptions, RobotError};

@@ -1,0 +1,87 @@
+//! The rapier plant against conservation laws and closed-form behaviour.
+
+use mpc_testbed::plant::{InitialState, Plant, PlantConfig, RootMode};
+use mpc_testbed::robot::{load_urdf, LoadOptions, RobotDescription};
+use nalgebra::{Isometry3, Vector3};
+use std::f64::consts::PI;
+use std::path::Path;
+
+fn robot(name: &str) -> RobotDescription {
+    load_urdf(&Path::new(env!("CARGO_MANIFEST_DIR")).join("assets").join(name), &LoadOptions::default()).unwrap()
+}
+
+fn cfg(root: RootMode, gravity: f64, dt: f64) -> PlantConfig {
+    PlantConfig { root, gravity: Vector3::new(0.0, 0.0, gravity), dt, solver_iterations: 4, ground: None }
+}
+
+/// satellite_open_loop: tau1 = 2 sin(pi t), tau2 = cos(2 pi t) held over 10 ms for 4 s.
+/// Returns the maximum drift of linear momentum, angular momentum and of the centre of mass.
+fn satellite_drift(dt: f64) -> (f64, f64, f64) {
+    let desc = robot("planar_satellite.urdf");
+    let mut plant = Plant::new(&desc, &cfg(RootMode::Floating, 0.0, dt), &InitialState::zero(2)).unwrap();
+    let (p0, l0) = plant.momentum();
+    let c0 = plant.center_of_mass();
+    let substeps = (0.01 / dt).round() as usize;
+    let (mut dp, mut dl, mut dc) = (0.0f64, 0.0f64, 0.0f64);
+    for k in 0..400 {
+        let t = k as f64 * 0.01;
+        let u = [2.0 * (PI * t).sin(), (2.0 * PI * t).cos()];
+        for _ in 0..substeps {
+            plant.step(&u, &[]);
+        }
+        let (p, l) = plant.momentum();
+        dp = dp.max((p - p0).norm());
+        dl = dl.max((l - l0).norm());
+        dc = dc.max((plant.center_of_mass() - c0).norm());
+    }
+    (dp, dl, dc)
+}
+
+#[test]
+fn free_floating_momentum_is_the_engines() {
+    let (dp, dl, dc) = satellite_drift(1e-3);
+    println!("dt 1e-3: linear momentum drift {dp:.3e} kg m/s, angular {dl:.3e} kg m^2/s, CoM {dc:.3e} m");
+    assert!(dp < 1e-9, "linear momentum drift {dp:e}");
+    assert!(dl < 2e-3, "angular momentum drift {dl:e}");
+    assert!(dc < 1e-6, "centre of mass moved {dc:e}");
+}
+
+#[test]
+fn initial_state_reads_back() {
+    let desc = robot("planar_satellite.urdf");
+    let init = InitialState {
+        base_pose: Isometry3::new(Vector3::new(0.3, -0.2, 0.1), Vector3::new(0.0, 0.0, 0.7)),
+        base_linear_velocity: Vector3::new(0.1, 0.2, 0.0),
+        base_angular_velocity: Vector3::new(0.0, 0.0, 0.3),
+        q: vec![0.4, -1.1],
+        v: vec![0.5, -0.25],
+    };
+    let plant = Plant::new(&desc, &cfg(RootMode::Floating, 0.0, 1e-3), &init).unwrap();
+    let q = plant.q();
+    let v = plant.v();
+    assert!((q[0] - 0.4).abs() < 1e-12 && (q[1] + 1.1).abs() < 1e-12, "{q:?}");
+    assert!((v[0] - 0.5).abs() < 1e-12 && (v[1] + 0.25).abs() < 1e-12, "{v:?}");
+    let base = plant.link_pose(desc.root);
+    assert!((base.translation.vector - init.base_pose.translation.vector).norm() < 1e-12);
+    let (vb, wb) = plant.link_twist(desc.root);
+    assert!((vb - init.base_linear_velocity).norm() < 1e-12 && (wb - init.base_angular_velocity).norm() < 1e-12);
+    // The tip frame sits at the end of the arm: base + 0.327 + 0.62 along the rotated chain.
+    let tip = plant.link_pose(desc.link_index("tip").unwrap()).translation.vector;
+    let (a0, a1, a2) = (0.7, 0.7 + 0.4, 0.7 + 0.4 - 1.1);
+    let expect = Vector3::new(
+        0.3 + 0.327 * f64::cos(a0) + 0.62 * f64::cos(a1) + 0.6 * f64::cos(a2),
+        -0.2 + 0.327 * f64::sin(a0) + 0.62 * f64::sin(a1) + 0.6 * f64::sin(a2),
+        0.1,
+    );
+    assert!((tip - expect).norm() < 1e-12, "{tip} vs {expect}");
+}
+
+#[test]
+fn cart_pendulum_initial_state_and_prismatic_reading() {
+    let desc = robot("cart_pendulum.urdf");
+    let init = InitialState { q: vec![0.25, 0.1], v: vec![-0.3, 0.2], ..InitialState::zero(2) };
+    let plant = Plant::new(&desc, &cfg(RootMode::Fixed, -9.81, 1e-3), &init).unwrap();
+    let (q, v) = (plant.q(), plant.v());
+    assert!((q[0] - 0.25).abs() < 1e-12 && (q[1] - 0.1).abs() < 1e-12, "{q:?}");
+    assert!((v[0] + 0.3).abs() < 1e-12 && (v[1] - 0.2).abs() < 1e-12, "{v:?}");
+}
