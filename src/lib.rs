@@ -2,3 +2,6 @@
 //! controllers that predict with their own, deliberately mismatched, rigid-body model.
 pub mod robot;
 pub mod plant;
+pub mod world;
+pub mod sim;
+pub mod report;

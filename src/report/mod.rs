@@ -1,0 +1,338 @@
+//! Results: metrics from a [`RunLog`], `summary.json`, `trajectory.csv`, a printed table.
+//! Files are written atomically (temporary file + rename).
+
+use crate::sim::RunLog;
+use crate::world::Scenario;
+use serde::Serialize;
+use std::collections::BTreeMap;
+use std::io::Write;
+use std::path::Path;
+
+/// Mean, median, 95th percentile and maximum.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct Stats {
+    pub mean: f64,
+    pub p50: f64,
+    pub p95: f64,
+    pub max: f64,
+}
+
+impl Stats {
+    pub fn of(values: &[f64]) -> Stats {
+        if values.is_empty() {
+            return Stats { mean: 0.0, p50: 0.0, p95: 0.0, max: 0.0 };
+        }
+        let mut v = values.to_vec();
+        v.sort_by(f64::total_cmp);
+        let pct = |p: f64| v[((p * (v.len() - 1) as f64).round() as usize).min(v.len() - 1)];
+        Stats { mean: v.iter().sum::<f64>() / v.len() as f64, p50: pct(0.5), p95: pct(0.95), max: v[v.len() - 1] }
+    }
+}
+
+/// Tracking error of one output: true plant value against the reference.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct Tracking {
+    pub mean_abs: f64,
+    pub rms: f64,
+    pub max_abs: f64,
+}
+
+/// Step-response figures of one output (for step references).
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct StepResponse {
+    /// Time after the step from which the output stays within 2 % of the step size of the final
+    /// value (null if it never settles in the run).
+    pub settling_time_s: Option<f64>,
+    /// Largest excursion beyond the final value, as a fraction of the step size.
+    pub overshoot: f64,
+    /// Largest excursion opposite to the step direction (non-minimum-phase dip), as a fraction.
+    pub undershoot: f64,
+    /// |final reference - output| at the end of the run.
+    pub steady_state_error: f64,
+}
+
+/// Effort statistics of one joint.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct Effort {
+    pub rms: f64,
+    pub max_abs: f64,
+}
+
+/// `summary.json`.
+#[derive(Debug, Clone, Serialize)]
+pub struct Summary {
+    pub world: String,
+    pub controller: String,
+    pub status: String,
+    /// Simulated time covered by the log (s).
+    pub duration_s: f64,
+    pub steps: usize,
+    pub run_time_s: f64,
+    pub real_time_factor: f64,
+    pub solve_time_s: Stats,
+    pub tracking_error: BTreeMap<String, Tracking>,
+    pub effort: EffortSummary,
+    #[serde(skip_serializing_if = "BTreeMap::is_empty")]
+    pub step_response: BTreeMap<String, StepResponse>,
+    /// Settling time, overshoot and steady-state error of the first step reference (null otherwise).
+    pub settling_time_s: Option<f64>,
+    pub overshoot: Option<f64>,
+    pub steady_state_error: Option<f64>,
+    pub fallback_steps: usize,
+    /// Plant momentum change over the run (free-floating robots conserve it).
+    pub momentum_drift: MomentumDrift,
+    pub mismatch: MismatchSummary,
+    pub controller_report: BTreeMap<String, f64>,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct EffortSummary {
+    pub per_joint: BTreeMap<String, Effort>,
+    pub rms: f64,
+    pub max_abs: f64,
+    /// Control steps in which the plant clipped an effort at its limit.
+    pub saturated_steps: usize,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct MomentumDrift {
+    pub linear: f64,
+    pub angular: f64,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct MismatchSummary {
+    pub plant: crate::robot::mismatch::Mismatch,
+    pub model: crate::robot::mismatch::Mismatch,
+}
+
+/// Computes the summary of a run.
+pub fn summarize(scenario: &Scenario, log: &RunLog) -> Summary {
+    let n = log.records.len();
+    let duration = n as f64 * log.period;
+    let mut tracking = BTreeMap::new();
+    let mut steps = BTreeMap::new();
+    for (ri, name) in log.reference.iter().enumerate() {
+        let Some(si) = log.signals.iter().position(|s| s == name) else { continue };
+        let err: Vec<f64> = log.records.iter().map(|r| r.truth[si] - r.reference[ri]).collect();
+        if !err.is_empty() {
+            tracking.insert(
+                name.clone(),
+                Tracking {
+                    mean_abs: err.iter().map(|e| e.abs()).sum::<f64>() / err.len() as f64,
+                    rms: (err.iter().map(|e| e * e).sum::<f64>() / err.len() as f64).sqrt(),
+                    max_abs: err.iter().fold(0.0, |m: f64, e| m.max(e.abs())),
+                },
+            );
+        }
+        if let Some((t_step, before, after)) = scenario.reference[ri].1.as_step() {
+            let ys: Vec<(f64, f64)> = log.records.iter().map(|r| (r.t, r.truth[si])).collect();
+            steps.insert(name.clone(), step_response(&ys, t_step, before, after));
+        }
+    }
+    let mut per_joint = BTreeMap::new();
+    let mut all = Vec::new();
+    for (j, name) in log.joints.iter().enumerate() {
+        let u: Vec<f64> = log.records.iter().map(|r| r.u[j]).collect();
+        all.extend(&u);
+        per_joint.insert(name.clone(), effort(&u));
+    }
+    let total = effort(&all);
+    let first_step = steps.values().next().cloned();
+    let [(p0, l0), (p1, l1)] = log.momentum;
+    Summary {
+        world: log.world.clone(),
+        controller: log.controller.clone(),
+        status: log.status.text(),
+        duration_s: duration,
+        steps: n,
+        run_time_s: log.wall_time,
+        real_time_factor: if log.wall_time > 0.0 { duration / log.wall_time } else { f64::INFINITY },
+        solve_time_s: Stats::of(&log.records.iter().map(|r| r.solve_time).collect::<Vec<_>>()),
+        tracking_error: tracking,
+        effort: EffortSummary {
+            per_joint,
+            rms: total.rms,
+            max_abs: total.max_abs,
+            saturated_steps: log.records.iter().filter(|r| r.saturated).count(),
+        },
+        settling_time_s: first_step.as_ref().and_then(|s| s.settling_time_s),
+        overshoot: first_step.as_ref().map(|s| s.overshoot),
+        steady_state_error: first_step.as_ref().map(|s| s.steady_state_error),
+        step_response: steps,
+        fallback_steps: log.fallback_steps,
+        momentum_drift: MomentumDrift { linear: (p1 - p0).norm(), angular: (l1 - l0).norm() },
+        mismatch: MismatchSummary {
+            plant: scenario.world.plant.mismatch.clone(),
+            model: scenario.world.model.mismatch.clone(),
+        },
+        controller_report: log.controller_report.iter().cloned().collect(),
+    }
+}
+
+fn effort(u: &[f64]) -> Effort {
+    if u.is_empty() {
+        return Effort { rms: 0.0, max_abs: 0.0 };
+    }
+    Effort {
+        rms: (u.iter().map(|v| v * v).sum::<f64>() / u.len() as f64).sqrt(),
+        max_abs: u.iter().fold(0.0, |m: f64, v| m.max(v.abs())),
+    }
+}
+
+/// Step-response figures from samples `(t, y)` of a step from `before` to `after` at `t_step`.
+pub fn step_response(ys: &[(f64, f64)], t_step: f64, before: f64, after: f64) -> StepResponse {
+    let size = after - before;
+    let scale = if size.abs() > 0.0 { size.abs() } else { 1.0 };
+    let dir = if size >= 0.0 { 1.0 } else { -1.0 };
+    let band = 0.02 * scale;
+    let post: Vec<&(f64, f64)> = ys.iter().filter(|(t, _)| *t >= t_step).collect();
+    let mut settled_from = None;
+    for (t, y) in post.iter().rev() {
+        if (y - after).abs() > band {
+            break;
+        }
+        settled_from = Some(*t);
+    }
+    // Settled only if the band holds up to the end of the run and the run did not end inside it.
+    let settling = settled_from.and_then(|t| if post.last().is_some_and(|l| l.0 > t) { Some(t - t_step) } else { None });
+    let overshoot = post.iter().map(|(_, y)| dir * (y - after) / scale).fold(0.0, f64::max);
+    let undershoot = post.iter().map(|(_, y)| -dir * (y - before) / scale).fold(0.0, f64::max);
+    let sse = post.last().map(|(_, y)| (after - y).abs()).unwrap_or(f64::NAN);
+    StepResponse { settling_time_s: settling, overshoot, undershoot, steady_state_error: sse }
+}
+
+/// Column names of `trajectory.csv`.
+pub fn trajectory_columns(log: &RunLog) -> Vec<String> {
+    let mut cols = vec!["t".to_string()];
+    cols.extend(log.signals.iter().map(|s| format!("plant.{s}")));
+    cols.extend(log.joints.iter().map(|j| format!("u.{j}")));
+    cols.extend(log.reference.iter().map(|r| format!("ref.{r}")));
+    cols.extend(log.signals.iter().map(|s| format!("y.{s}")));
+    cols.extend(["ctrl.status", "ctrl.iterations", "ctrl.saturated"].map(String::from));
+    cols.extend(log.extra_names.iter().map(|e| format!("ctrl.{e}")));
+    cols
+}
+
+/// Writes `bytes` to `path` atomically.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
+    let dir = path.parent().unwrap_or(Path::new("."));
+    std::fs::create_dir_all(dir)?;
+    let tmp = dir.join(format!(".{}.tmp", path.file_name().and_then(|n| n.to_str()).unwrap_or("out")));
+    {
+        let mut f = std::fs::File::create(&tmp)?;
+        f.write_all(bytes)?;
+        f.sync_all()?;
+    }
+    std::fs::rename(&tmp, path)
+}
+
+fn num(v: f64) -> String {
+    // Shortest round-trip representation: deterministic and lossless.
+    format!("{v}")
+}
+
+/// `trajectory.csv`: one row per control step, deterministic (no wall-clock values).
+pub fn trajectory_csv(log: &RunLog) -> Vec<u8> {
+    let mut w = csv::Writer::from_writer(Vec::new());
+    // Writing to a Vec cannot fail.
+    let _ = w.write_record(trajectory_columns(log));
+    for r in &log.records {
+        let mut row = vec![num(r.t)];
+        row.extend(r.truth.iter().map(|v| num(*v)));
+        row.extend(r.u.iter().map(|v| num(*v)));
+        row.extend(r.reference.iter().map(|v| num(*v)));
+        row.extend(r.measured.iter().map(|v| num(*v)));
+        row.push(r.status.to_string());
+        row.push(r.iterations.to_string());
+        row.push(u8::from(r.saturated).to_string());
+        row.extend(log.extra_names.iter().enumerate().map(|(i, _)| r.extra.get(i).map(|v| num(*v)).unwrap_or_default()));
+        let _ = w.write_record(row);
+    }
+    w.into_inner().unwrap_or_default()
+}
+
+/// `solve_times.csv`: wall time of each controller step (varies run to run).
+pub fn solve_times_csv(log: &RunLog) -> Vec<u8> {
+    let mut s = String::from("t,solve_time_s\n");
+    for r in &log.records {
+        s.push_str(&format!("{},{}\n", num(r.t), num(r.solve_time)));
+    }
+    s.into_bytes()
+}
+
+/// Writes trajectory.csv, solve_times.csv and summary.json into `dir`.
+pub fn write_run(dir: &Path, log: &RunLog, summary: &Summary) -> std::io::Result<()> {
+    write_atomic(&dir.join("trajectory.csv"), &trajectory_csv(log))?;
+    write_atomic(&dir.join("solve_times.csv"), &solve_times_csv(log))?;
+    let json = serde_json::to_vec_pretty(summary).map_err(std::io::Error::other)?;
+    write_atomic(&dir.join("summary.json"), &json)
+}
+
+/// A short human-readable table of a summary.
+pub fn table(s: &Summary) -> String {
+    let mut out = String::new();
+    let mut row = |k: &str, v: String| out.push_str(&format!("  {k:<24} {v}\n"));
+    row("world", s.world.clone());
+    row("controller", s.controller.clone());
+    row("status", s.status.clone());
+    row("simulated", format!("{:.3} s in {} steps", s.duration_s, s.steps));
+    row("run time", format!("{:.3} s (x{:.1} real time)", s.run_time_s, s.real_time_factor));
+    row(
+        "solve time",
+        format!("mean {:.1} us, p95 {:.1} us, max {:.1} us", s.solve_time_s.mean * 1e6, s.solve_time_s.p95 * 1e6, s.solve_time_s.max * 1e6),
+    );
+    for (k, t) in &s.tracking_error {
+        row(&format!("error {k}"), format!("mean {:.4e}, rms {:.4e}, max {:.4e}", t.mean_abs, t.rms, t.max_abs));
+    }
+    for (k, st) in &s.step_response {
+        row(
+            &format!("step {k}"),
+            format!(
+                "settling {}, overshoot {:.1} %, undershoot {:.1} %, steady-state error {:.2e}",
+                st.settling_time_s.map(|t| format!("{t:.3} s")).unwrap_or_else(|| "not settled".into()),
+                st.overshoot * 100.0,
+                st.undershoot * 100.0,
+                st.steady_state_error
+            ),
+        );
+    }
+    row("effort", format!("rms {:.4}, max {:.4}, saturated steps {}", s.effort.rms, s.effort.max_abs, s.effort.saturated_steps));
+    if s.fallback_steps > 0 {
+        row("solver fallbacks", s.fallback_steps.to_string());
+    }
+    for (k, v) in &s.controller_report {
+        row(k, format!("{v:.6}"));
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn step_response_figures() {
+        // y: dips to -0.1, overshoots to 1.2, settles at 1.0 from t = 3.
+        let ys: Vec<(f64, f64)> = (0..60)
+            .map(|k| {
+                let t = k as f64 * 0.1;
+                let y = if t < 0.5 { -0.2 * t } else if t < 2.0 { 1.2 } else if t < 3.0 { 1.05 } else { 1.0 };
+                (t, y)
+            })
+            .collect();
+        let s = step_response(&ys, 0.0, 0.0, 1.0);
+        assert!((s.overshoot - 0.2).abs() < 1e-12);
+        assert!((s.undershoot - 0.08).abs() < 1e-12);
+        assert!((s.settling_time_s.unwrap() - 3.0).abs() < 1e-9);
+        assert!(s.steady_state_error < 1e-12);
+    }
+
+    #[test]
+    fn percentiles() {
+        let s = Stats::of(&(1..=100).map(|v| v as f64).collect::<Vec<_>>());
+        assert_eq!(s.max, 100.0);
+        assert!((s.mean - 50.5).abs() < 1e-12);
+        assert!(s.p50 == 50.0 || s.p50 == 51.0);
+    }
+}

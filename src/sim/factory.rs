@@ -1,0 +1,74 @@
+//! Builds the controller a world names, from its `[controller.<kind>]` table.
+
+use super::signals::SignalLayout;
+use crate::plant::Plant;
+use crate::world::{Scenario, WorldError};
+use mpc_controllers::{open_loop::OpenLoop, pid::Pid, Controller, Signals};
+use nalgebra::DVector;
+
+/// Maps measured signals to the model's state vector `x` (by name).
+pub struct StateMap {
+    index: Vec<usize>,
+}
+
+impl StateMap {
+    /// `names` are the model's state names; each must be a measured signal.
+    pub fn new(names: &[String], layout: &SignalLayout) -> Result<StateMap, String> {
+        let index = names
+            .iter()
+            .map(|n| layout.index(n).ok_or_else(|| format!("the model's state '{n}' is not a measured signal")))
+            .collect::<Result<_, _>>()?;
+        Ok(StateMap { index })
+    }
+
+    /// The state from measured signals.
+    pub fn state(&self, y: &DVector<f64>) -> DVector<f64> {
+        DVector::from_iterator(self.index.len(), self.index.iter().map(|&i| y[i]))
+    }
+}
+
+/// A controller ready to run, and how to fill its `Observation::x`.
+pub struct Built {
+    pub controller: Box<dyn Controller>,
+    pub state_map: Option<StateMap>,
+}
+
+/// Controller kinds this build knows.
+pub const KINDS: &[&str] = &["open_loop", "pid"];
+
+/// Builds controller `kind` for the scenario.
+pub fn build(scenario: &Scenario, kind: &str, layout: &SignalLayout, plant: &Plant) -> Result<Built, WorldError> {
+    let signals = Signals {
+        measured: layout.names().to_vec(),
+        reference: scenario.reference.iter().map(|(n, _)| n.clone()).collect(),
+        actuated: plant.joint_names(),
+        effort_limit: scenario.effort_limits.clone(),
+        period: scenario.period,
+    };
+    let key = format!("controller.{kind}");
+    let missing = || scenario.error(&key, format!("the world has no [{key}] table"));
+    let cfg_err = |e: mpc_controllers::ControlError| scenario.error(&key, e.to_string());
+    let c = &scenario.world.controller;
+    let controller: Box<dyn Controller> = match kind {
+        "open_loop" => {
+            let table = c.open_loop.as_ref().ok_or_else(missing)?;
+            let mut schedule = Vec::new();
+            for (joint, spec) in table {
+                let p = spec.to_profile(&scenario.dir()).map_err(|e| scenario.error(&format!("{key}.{joint}"), e))?;
+                schedule.push((joint.clone(), p));
+            }
+            Box::new(OpenLoop::new(&signals, &schedule).map_err(cfg_err)?)
+        }
+        "pid" => {
+            let table = c.pid.as_ref().ok_or_else(missing)?;
+            Box::new(Pid::new(&signals, &table.loops).map_err(cfg_err)?)
+        }
+        other => {
+            return Err(scenario.error(
+                "controller.kind",
+                format!("unknown controller '{other}' (known: {})", KINDS.join(", ")),
+            ))
+        }
+    };
+    Ok(Built { controller, state_map: None })
+}

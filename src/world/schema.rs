@@ -1,0 +1,288 @@
+//! The world-file schema: plain serde structs, unknown keys rejected. See docs/worlds.md.
+
+use crate::plant::RootMode;
+use crate::robot::mismatch::Mismatch;
+use mpc_controllers::pid::PidLoop;
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+
+/// A map keyed by signal name written as two-level TOML keys: `pole.q = 0.1` or
+/// `[reference.cart.q]` give the signal `pole.q` / `cart.q`.
+pub type SignalMap<T> = BTreeMap<String, BTreeMap<String, T>>;
+
+/// Flattens a [`SignalMap`] to `("a.b", value)` pairs in name order.
+pub fn flatten<T: Clone>(m: &SignalMap<T>) -> Vec<(String, T)> {
+    m.iter().flat_map(|(a, inner)| inner.iter().map(move |(b, v)| (format!("{a}.{b}"), v.clone()))).collect()
+}
+
+/// The whole world file.
+#[derive(Debug, Clone, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct WorldFile {
+    /// Name used for output folders; default: the file stem.
+    #[serde(default)]
+    pub name: Option<String>,
+    /// Free text.
+    #[serde(default)]
+    pub description: Option<String>,
+    pub robot: RobotTable,
+    #[serde(default)]
+    pub physics: PhysicsTable,
+    pub sim: SimTable,
+    #[serde(default)]
+    pub plant: PlantTable,
+    #[serde(default)]
+    pub model: ModelTable,
+    #[serde(default)]
+    pub sensors: SensorsTable,
+    pub controller: ControllerTable,
+    /// Reference per tracked signal.
+    #[serde(default)]
+    pub reference: SignalMap<ProfileSpec>,
+    #[serde(default, rename = "disturbance")]
+    pub disturbances: Vec<DisturbanceSpec>,
+    #[serde(default)]
+    pub failure: FailureTable,
+}
+
+#[derive(Debug, Clone, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct RobotTable {
+    /// URDF path, relative to the world file.
+    pub urdf: String,
+    /// How the root link is attached: fixed, floating or planar.
+    pub root: RootMode,
+    #[serde(default)]
+    pub initial: InitialTable,
+    /// Inertial for moving links that have none in the URDF.
+    #[serde(default)]
+    pub default_inertial: Option<DefaultInertial>,
+}
+
+#[derive(Debug, Clone, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct DefaultInertial {
+    pub mass: f64,
+    /// Principal moments about the link origin's axes (kg m^2).
+    pub inertia: [f64; 3],
+}
+
+#[derive(Debug, Clone, Default, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct InitialTable {
+    /// Joint positions by joint name (rad or m); joints not named start at 0.
+    #[serde(default)]
+    pub q: BTreeMap<String, f64>,
+    /// Joint velocities by joint name.
+    #[serde(default)]
+    pub v: BTreeMap<String, f64>,
+    #[serde(default)]
+    pub base_position: [f64; 3],
+    /// Base orientation as roll, pitch, yaw (rad), fixed axes x-y-z.
+    #[serde(default)]
+    pub base_rpy: [f64; 3],
+    /// World-frame linear velocity of the base frame origin.
+    #[serde(default)]
+    pub base_linear_velocity: [f64; 3],
+    /// World-frame angular velocity of the base.
+    #[serde(default)]
+    pub base_angular_velocity: [f64; 3],
+}
+
+#[derive(Debug, Clone, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct PhysicsTable {
+    #[serde(default = "default_gravity")]
+    pub gravity: [f64; 3],
+    /// Physics step (s).
+    #[serde(default = "default_dt")]
+    pub dt: f64,
+    #[serde(default = "default_iterations")]
+    pub solver_iterations: usize,
+    #[serde(default)]
+    pub ground: Option<GroundTable>,
+}
+
+impl Default for PhysicsTable {
+    fn default() -> Self {
+        PhysicsTable { gravity: default_gravity(), dt: default_dt(), solver_iterations: default_iterations(), ground: None }
+    }
+}
+
+fn default_gravity() -> [f64; 3] {
+    [0.0, 0.0, -9.81]
+}
+
+/// Default physics step: 1e-4 s keeps the satellite_open_loop joint angles within about 1e-3 rad
+/// of an RK4 reference (see tests/plant_fidelity.rs).
+pub const DEFAULT_DT: f64 = 1e-4;
+
+fn default_dt() -> f64 {
+    DEFAULT_DT
+}
+
+fn default_iterations() -> usize {
+    4
+}
+
+#[derive(Debug, Clone, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct GroundTable {
+    #[serde(default)]
+    pub height: f64,
+    #[serde(default = "default_friction")]
+    pub friction: f64,
+}
+
+fn default_friction() -> f64 {
+    0.8
+}
+
+#[derive(Debug, Clone, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct SimTable {
+    /// Simulated time (s).
+    pub duration: f64,
+    /// Control period (s): a whole number of physics steps.
+    pub control_period: f64,
+    /// Seed of sensor noise (and of anything random in a run).
+    #[serde(default)]
+    pub seed: u64,
+}
+
+#[derive(Debug, Clone, Default, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct PlantTable {
+    #[serde(default)]
+    pub mismatch: Mismatch,
+    /// Effort bound per joint (N or N m), overriding the URDF's `<limit effort>`.
+    #[serde(default)]
+    pub effort_limit: BTreeMap<String, f64>,
+}
+
+#[derive(Debug, Clone, Default, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct ModelTable {
+    #[serde(default)]
+    pub mismatch: Mismatch,
+}
+
+#[derive(Debug, Clone, Default, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct SensorsTable {
+    /// Standard deviation of additive Gaussian noise per signal.
+    #[serde(default)]
+    pub noise: SignalMap<f64>,
+    /// Delay in control samples per signal.
+    #[serde(default)]
+    pub delay: SignalMap<u32>,
+    /// Links whose full pose is measured as `<link>.x|y|z|qw|qx|qy|qz` (frames' positions always are).
+    #[serde(default)]
+    pub links: Vec<String>,
+}
+
+#[derive(Debug, Clone, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct ControllerTable {
+    /// Which controller runs: one of the tables below.
+    pub kind: String,
+    #[serde(default)]
+    pub open_loop: Option<BTreeMap<String, ProfileSpec>>,
+    #[serde(default)]
+    pub pid: Option<PidTable>,
+}
+
+#[derive(Debug, Clone, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct PidTable {
+    #[serde(rename = "loop")]
+    pub loops: Vec<PidLoop>,
+}
+
+/// A scalar signal of time (effort schedules and references).
+#[derive(Debug, Clone, Deserialize, Serialize)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum ProfileSpec {
+    Constant {
+        value: f64,
+    },
+    Step {
+        time: f64,
+        #[serde(default)]
+        before: f64,
+        after: f64,
+    },
+    Sinusoid {
+        amplitude: f64,
+        /// Hz.
+        frequency: f64,
+        #[serde(default)]
+        phase: f64,
+        #[serde(default)]
+        offset: f64,
+    },
+    Piecewise {
+        times: Vec<f64>,
+        values: Vec<f64>,
+        #[serde(default)]
+        interpolation: InterpolationSpec,
+    },
+    /// A column of a CSV file (relative to the world file) with a `t` column.
+    Csv {
+        file: String,
+        column: String,
+        #[serde(default)]
+        interpolation: InterpolationSpec,
+    },
+}
+
+#[derive(Debug, Clone, Copy, Default, Deserialize, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum InterpolationSpec {
+    #[default]
+    Linear,
+    Hold,
+}
+
+/// A disturbance on a named link.
+#[derive(Debug, Clone, Deserialize, Serialize)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum DisturbanceSpec {
+    /// An impulse (N s) and angular impulse (N m s), world frame, at a point of the link (link frame).
+    Impulse {
+        link: String,
+        time: f64,
+        #[serde(default)]
+        impulse: [f64; 3],
+        #[serde(default)]
+        angular_impulse: [f64; 3],
+        #[serde(default)]
+        point: [f64; 3],
+    },
+    /// A constant force (N) and torque (N m), world frame, on `[start, start + duration)`.
+    Force {
+        link: String,
+        #[serde(default)]
+        start: f64,
+        #[serde(default = "forever")]
+        duration: f64,
+        #[serde(default)]
+        force: [f64; 3],
+        #[serde(default)]
+        torque: [f64; 3],
+        #[serde(default)]
+        point: [f64; 3],
+    },
+}
+
+fn forever() -> f64 {
+    f64::INFINITY
+}
+
+#[derive(Debug, Clone, Default, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct FailureTable {
+    /// A run fails when |signal| exceeds its bound (true plant state).
+    #[serde(default)]
+    pub max_abs: SignalMap<f64>,
+}
