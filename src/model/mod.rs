@@ -38,7 +38,7 @@ mod state;
 
 pub use algorithms::*;
 pub use build::*;
-pub use report::dynamics_report;
+pub use report::{dynamics_report, report_for_model};
 pub use state::*;
 
 use num_dual::{Dual64, DualSVec64};

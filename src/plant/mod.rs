@@ -122,6 +122,8 @@ pub struct Plant {
     /// For every link: (body index, link frame in the body frame).
     links: Vec<(usize, Isometry3<f64>)>,
     joints: Vec<PlantJoint>,
+    /// Indices into `joints` of the actuated joints, in effort order.
+    actuated: Vec<usize>,
     time: f64,
 }
 
@@ -262,7 +264,9 @@ impl Plant {
                 q: 0.0,
             });
         }
-        let mut plant = Plant { world, desc: desc.clone(), root: cfg.root, bodies, links, joints, time: 0.0 };
+        let actuated_ids = desc.actuated_joints();
+        let actuated = desc.moving_joints().iter().enumerate().filter(|(_, j)| actuated_ids.contains(j)).map(|(k, _)| k).collect();
+        let mut plant = Plant { world, desc: desc.clone(), root: cfg.root, bodies, links, joints, actuated, time: 0.0 };
         plant.set_state(init)?;
         Ok(plant)
     }
@@ -331,23 +335,27 @@ impl Plant {
         Ok(())
     }
 
-    /// Advances one physics step with the given efforts (moving-joint order) held, plus the
-    /// external wrenches (link index, world force at the link-frame point, world torque).
-    /// Returns, per joint, whether its effort was saturated.
+    /// Advances one physics step with the given efforts (actuated-joint order) held, plus the
+    /// external wrenches. Returns, per actuated joint, whether its effort was saturated.
     pub fn step(&mut self, efforts: &[f64], wrenches: &[ExternalWrench]) -> Vec<bool> {
         for b in &self.bodies {
             let rb = &mut self.world.bodies[b.handle];
             rb.reset_forces(false);
             rb.reset_torques(false);
         }
-        let mut saturated = vec![false; self.joints.len()];
-        for k in 0..self.joints.len() {
-            let demand = efforts.get(k).copied().unwrap_or(0.0);
+        let mut saturated = vec![false; self.actuated.len()];
+        let mut applied = vec![0.0; self.joints.len()];
+        for (a, &k) in self.actuated.iter().enumerate() {
+            let demand = efforts.get(a).copied().unwrap_or(0.0);
             let lim = self.joints[k].effort_limit;
-            let applied = demand.clamp(-lim, lim);
-            saturated[k] = applied != demand;
-            let total = applied - self.joints[k].damping * self.joint_velocity(k);
-            self.apply_joint_effort(k, total);
+            applied[k] = demand.clamp(-lim, lim);
+            saturated[a] = applied[k] != demand;
+        }
+        for (k, effort) in applied.into_iter().enumerate() {
+            let total = effort - self.joints[k].damping * self.joint_velocity(k);
+            if total != 0.0 {
+                self.apply_joint_effort(k, total);
+            }
         }
         for w in wrenches {
             let (bi, in_body) = self.links[w.link];
@@ -426,14 +434,19 @@ impl Plant {
         self.joints.iter().map(|j| j.name.clone()).collect()
     }
 
-    /// Effort limits of the moving joints (infinite where the URDF gives none).
-    pub fn effort_limits(&self) -> Vec<f64> {
-        self.joints.iter().map(|j| j.effort_limit).collect()
+    /// Names of the actuated joints, in effort order.
+    pub fn actuated_names(&self) -> Vec<String> {
+        self.actuated.iter().map(|&k| self.joints[k].name.clone()).collect()
     }
 
-    /// Overrides the effort limit of a joint (e.g. a world's bound on the input).
-    pub fn set_effort_limit(&mut self, k: usize, limit: f64) {
-        self.joints[k].effort_limit = limit;
+    /// Effort limits of the actuated joints.
+    pub fn effort_limits(&self) -> Vec<f64> {
+        self.actuated.iter().map(|&k| self.joints[k].effort_limit).collect()
+    }
+
+    /// Overrides the effort limit of actuated joint `a` (e.g. a world's bound on the input).
+    pub fn set_effort_limit(&mut self, a: usize, limit: f64) {
+        self.joints[self.actuated[a]].effort_limit = limit;
     }
 
     /// Joint positions (unwrapped), in state order.

@@ -108,7 +108,8 @@ impl JointKind {
 pub struct JointLimits {
     pub lower: Option<f64>,
     pub upper: Option<f64>,
-    /// Maximum effort (N or N m); efforts beyond it are saturated and counted.
+    /// Maximum effort (N or N m); efforts beyond it are saturated and counted. A moving joint
+    /// without one (or with 0) is passive: no effort is applied to it.
     pub effort: Option<f64>,
     pub velocity: Option<f64>,
 }
@@ -161,6 +162,15 @@ impl RobotDescription {
         self.joints_topological()
             .into_iter()
             .filter(|&j| self.joints[j].kind.is_actuable())
+            .collect()
+    }
+
+    /// Actuated joints: moving joints with a positive `<limit effort>`, in topological order.
+    /// A moving joint without an effort limit is passive (e.g. the cart-pendulum's pole).
+    pub fn actuated_joints(&self) -> Vec<usize> {
+        self.moving_joints()
+            .into_iter()
+            .filter(|&j| self.joints[j].limits.effort.is_some_and(|e| e > 0.0))
             .collect()
     }
 

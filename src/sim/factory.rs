@@ -41,7 +41,7 @@ pub fn build(scenario: &Scenario, kind: &str, layout: &SignalLayout, plant: &Pla
     let signals = Signals {
         measured: layout.names().to_vec(),
         reference: scenario.reference.iter().map(|(n, _)| n.clone()).collect(),
-        actuated: plant.joint_names(),
+        actuated: plant.actuated_names(),
         effort_limit: scenario.effort_limits.clone(),
         period: scenario.period,
     };

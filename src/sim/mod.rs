@@ -221,7 +221,7 @@ pub fn run(scenario: &Scenario, kind: &str) -> Result<RunLog, crate::world::Worl
         controller: kind.to_string(),
         signals: layout.names().to_vec(),
         reference: reference_names,
-        joints: plant.joint_names(),
+        joints: plant.actuated_names(),
         extra_names,
         records,
         status,

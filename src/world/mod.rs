@@ -38,7 +38,7 @@ pub struct Scenario {
     pub model_robot: RobotDescription,
     pub plant: PlantConfig,
     pub initial: InitialState,
-    /// Effort bound of each moving joint (URDF, or `[plant.effort_limit]`).
+    /// Effort bound of each actuated joint (URDF, or `[plant.effort_limit]`).
     pub effort_limits: Vec<f64>,
     /// Control period (s) and physics steps per period.
     pub period: f64,
@@ -284,11 +284,15 @@ impl Checker<'_> {
             v,
         };
         // Effort limits.
+        let actuated = plant_robot.actuated_joints();
+        let actuated_names: Vec<&str> = actuated.iter().map(|&j| robot.joints[j].name.as_str()).collect();
         let mut effort_limits: Vec<f64> =
-            moving.iter().map(|&j| plant_robot.joints[j].limits.effort.unwrap_or(f64::INFINITY)).collect();
+            actuated.iter().map(|&j| plant_robot.joints[j].limits.effort.unwrap_or(f64::INFINITY)).collect();
         for (j, lim) in &w.plant.effort_limit {
             let key = format!("plant.effort_limit.{j}");
-            let k = names.iter().position(|n| n == j).ok_or_else(|| self.err(&key, format!("no moving joint '{j}'")))?;
+            let k = actuated_names.iter().position(|n| n == j).ok_or_else(|| {
+                self.err(&key, format!("no actuated joint '{j}' (actuated: {}; a joint is actuated when its URDF <limit effort> is positive)", actuated_names.join(", ")))
+            })?;
             if !(lim.is_finite() && *lim > 0.0) {
                 return Err(self.err(&key, format!("must be a positive finite effort, got {lim}")));
             }
