@@ -2,7 +2,7 @@
 //! a discrete step, their linearization, and for rigid bodies `M(q)`, the bias `h(q, v)` and
 //! frame Jacobians. The testbed's URDF-built model implements these; so can any analytic model.
 
-use nalgebra::{DMatrix, DVector};
+use nalgebra::{DMatrix, DVector, Vector3};
 
 /// A linearization `dx = A dx + B du` (continuous) or `x+ = A x + B u` (discrete), with outputs
 /// `y = C x + D u`, around the point `(x0, u0)` where `f0 = f(x0, u0)` (or the next state).
@@ -40,10 +40,19 @@ pub trait Dynamics {
     fn linearize(&self, x: &DVector<f64>, u: &DVector<f64>, dt: Option<f64>) -> Linearization;
     /// Names of the state entries (e.g. `pole.q`, `pole.v`), used to match measured signals.
     fn state_names(&self) -> Vec<String>;
+    /// Names of the outputs `y = g(x)` (default: the state names, `y = x`).
+    fn output_names(&self) -> Vec<String> {
+        self.state_names()
+    }
+    /// Outputs `y = g(x)` (default: `y = x`); `Linearization::c` is their Jacobian.
+    fn output(&self, x: &DVector<f64>) -> DVector<f64> {
+        x.clone()
+    }
 }
 
 /// Rigid-body queries for controllers such as computed torque. `q` has `nq` entries and `v`
-/// has `nv`; both follow the model's coordinate order.
+/// has `nv`; both follow the model's coordinate order. Frame twists and Jacobians are
+/// `[angular; linear]` in world axes, the linear part being the velocity of the frame origin.
 pub trait RigidBody: Dynamics {
     /// Number of configuration coordinates.
     fn nq(&self) -> usize;
@@ -51,12 +60,95 @@ pub trait RigidBody: Dynamics {
     fn nv(&self) -> usize;
     /// Joint-space mass matrix `M(q)` (nv x nv).
     fn mass_matrix(&self, q: &DVector<f64>) -> DMatrix<f64>;
-    /// Bias `h(q, v) = C(q, v) v + g(q)` (nv).
+    /// Bias `h(q, v) = C(q, v) v + g(q)` (nv), without passive joint forces.
     fn bias(&self, q: &DVector<f64>, v: &DVector<f64>) -> DVector<f64>;
     /// Selection matrix mapping actuated efforts to generalized forces (nv x nu).
     fn actuation(&self) -> DMatrix<f64>;
     /// World position of a named frame.
-    fn frame_position(&self, frame: &str, q: &DVector<f64>) -> Option<nalgebra::Vector3<f64>>;
-    /// Jacobian of a frame's spatial velocity (6 x nv: angular rows first, world frame) .
+    fn frame_position(&self, frame: &str, q: &DVector<f64>) -> Option<Vector3<f64>>;
+    /// Jacobian of a frame's twist (6 x nv: angular rows first, world axes, linear rows = velocity
+    /// of the frame origin).
     fn frame_jacobian(&self, frame: &str, q: &DVector<f64>) -> Option<DMatrix<f64>>;
+    /// Viscous damping coefficient per velocity coordinate (nv; default zeros). The passive force
+    /// is `-damping .* v`.
+    fn damping(&self) -> DVector<f64> {
+        DVector::zeros(self.nv())
+    }
+    /// Names of the frames the queries accept (default none).
+    fn frame_names(&self) -> Vec<String> {
+        Vec::new()
+    }
+    /// Twist of a frame `(angular, velocity of its origin)`, world axes (default `J(q) v`).
+    fn frame_velocity(
+        &self,
+        frame: &str,
+        q: &DVector<f64>,
+        v: &DVector<f64>,
+    ) -> Option<(Vector3<f64>, Vector3<f64>)> {
+        let t = self.frame_jacobian(frame, q)? * v;
+        Some((
+            Vector3::new(t[0], t[1], t[2]),
+            Vector3::new(t[3], t[4], t[5]),
+        ))
+    }
+    /// `J'(q, v) v`: the frame's `(angular, linear)` acceleration at zero joint acceleration and
+    /// without gravity, world axes (default none).
+    fn frame_acceleration_bias(
+        &self,
+        _frame: &str,
+        _q: &DVector<f64>,
+        _v: &DVector<f64>,
+    ) -> Option<(Vector3<f64>, Vector3<f64>)> {
+        None
+    }
+    /// Generalized Jacobian of a free-floating robot (6 x nu): the frame twist produced by joint
+    /// rates at zero momentum, `J* = J_m - J_0 H_0^-1 H_0m`; equals the joint columns of
+    /// [`RigidBody::frame_jacobian`] for a fixed base (default none).
+    fn generalized_jacobian(&self, _frame: &str, _q: &DVector<f64>) -> Option<DMatrix<f64>> {
+        None
+    }
+    /// Time derivative of the generalized Jacobian along the motion `(q, v)` (6 x nu; default none).
+    fn generalized_jacobian_rate(
+        &self,
+        _frame: &str,
+        _q: &DVector<f64>,
+        _v: &DVector<f64>,
+    ) -> Option<DMatrix<f64>> {
+        None
+    }
+    /// Inverse dynamics `tau = M(q) a + h(q, v)` (nv), without passive joint forces.
+    fn inverse_dynamics(
+        &self,
+        q: &DVector<f64>,
+        v: &DVector<f64>,
+        a: &DVector<f64>,
+    ) -> DVector<f64> {
+        self.mass_matrix(q) * a + self.bias(q, v)
+    }
+    /// Forward dynamics `qdd = M(q)^-1 (tau - h(q, v))` (nv), without passive joint forces;
+    /// NaN if `M` is singular.
+    fn forward_dynamics(
+        &self,
+        q: &DVector<f64>,
+        v: &DVector<f64>,
+        tau: &DVector<f64>,
+    ) -> DVector<f64> {
+        let rhs = tau - self.bias(q, v);
+        match self.mass_matrix(q).cholesky() {
+            Some(c) => c.solve(&rhs),
+            None => DVector::from_element(rhs.len(), f64::NAN),
+        }
+    }
+    /// Total momentum `(linear, angular about the world origin)`, world axes (default none).
+    fn momentum(
+        &self,
+        _q: &DVector<f64>,
+        _v: &DVector<f64>,
+    ) -> Option<(Vector3<f64>, Vector3<f64>)> {
+        None
+    }
+    /// Centre of mass in the world (default none).
+    fn center_of_mass(&self, _q: &DVector<f64>) -> Option<Vector3<f64>> {
+        None
+    }
 }

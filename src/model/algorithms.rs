@@ -60,14 +60,21 @@ impl<T: Scalar> Data<T> {
         let inertia: Vec<Inertia<T>> = model
             .bodies
             .iter()
-            .map(|b| Inertia { mass: T::cst(b.inertia.mass), com: v3(&b.inertia.com), i_com: m3(&b.inertia.i_com) })
+            .map(|b| Inertia {
+                mass: T::cst(b.inertia.mass),
+                com: v3(&b.inertia.com),
+                i_com: m3(&b.inertia.i_com),
+            })
             .collect();
         Data {
             model_id: model.id,
             placement: model
                 .bodies
                 .iter()
-                .map(|b| Se3 { rot: m3(&b.placement.rot), trans: v3(&b.placement.trans) })
+                .map(|b| Se3 {
+                    rot: m3(&b.placement.rot),
+                    trans: v3(&b.placement.trans),
+                })
                 .collect(),
             axis,
             inertia6: inertia.iter().map(|i| i.matrix()).collect(),
@@ -130,15 +137,24 @@ pub(crate) fn quat_matrix<T: Scalar>(w: T, x: T, y: T, z: T) -> Matrix3<T> {
 #[inline]
 fn joint_s<T: Scalar>(model: &Model, data: &Data<T>, i: usize) -> Motion<T> {
     match model.bodies[i].joint {
-        BodyJoint::Prismatic { .. } => Motion { w: Vector3::zeros(), v: data.axis[i] },
-        _ => Motion { w: data.axis[i], v: Vector3::zeros() },
+        BodyJoint::Prismatic { .. } => Motion {
+            w: Vector3::zeros(),
+            v: data.axis[i],
+        },
+        _ => Motion {
+            w: data.axis[i],
+            v: Vector3::zeros(),
+        },
     }
 }
 
 #[inline]
 fn root_col<T: Scalar>(data: &Data<T>, k: usize) -> Motion<T> {
     let c = data.root_s.column(k);
-    Motion { w: Vector3::new(c[0], c[1], c[2]), v: Vector3::new(c[3], c[4], c[5]) }
+    Motion {
+        w: Vector3::new(c[0], c[1], c[2]),
+        v: Vector3::new(c[3], c[4], c[5]),
+    }
 }
 
 /// Joint placements, world poses and the root's motion subspace from `q`.
@@ -150,11 +166,17 @@ fn kinematics_pos<T: Scalar>(model: &Model, data: &mut Data<T>, q: &[T]) {
         RootJoint::Fixed => Se3::identity(),
         RootJoint::Floating => {
             let r = quat_matrix(q[3], q[4], q[5], q[6]);
-            Se3 { rot: r, trans: Vector3::new(q[0], q[1], q[2]) }
+            Se3 {
+                rot: r,
+                trans: Vector3::new(q[0], q[1], q[2]),
+            }
         }
         RootJoint::Planar => {
             let (s, c) = (q[2].sin(), q[2].cos());
-            Se3 { rot: Matrix3::new(c, -s, z, s, c, z, z, z, one), trans: Vector3::new(q[0], q[1], z) }
+            Se3 {
+                rot: Matrix3::new(c, -s, z, s, c, z, z, z, one),
+                trans: Vector3::new(q[0], q[1], z),
+            }
         }
     };
     match model.root {
@@ -170,7 +192,8 @@ fn kinematics_pos<T: Scalar>(model: &Model, data: &mut Data<T>, q: &[T]) {
         RootJoint::Planar => {
             let rt = root.rot.transpose();
             let mut s = Matrix6::zeros();
-            s.fixed_view_mut::<3, 2>(3, 0).copy_from(&rt.fixed_view::<3, 2>(0, 0));
+            s.fixed_view_mut::<3, 2>(3, 0)
+                .copy_from(&rt.fixed_view::<3, 2>(0, 0));
             s[(2, 2)] = one;
             data.root_s = s;
         }
@@ -182,8 +205,14 @@ fn kinematics_pos<T: Scalar>(model: &Model, data: &mut Data<T>, q: &[T]) {
         let qi = q[b.iq];
         let p = &data.placement[i];
         let m = match b.joint {
-            BodyJoint::Revolute { .. } => Se3 { rot: p.rot * axis_angle(&data.axis[i], qi), trans: p.trans },
-            BodyJoint::Prismatic { .. } => Se3 { rot: p.rot, trans: p.trans + p.rot * (data.axis[i] * qi) },
+            BodyJoint::Revolute { .. } => Se3 {
+                rot: p.rot * axis_angle(&data.axis[i], qi),
+                trans: p.trans,
+            },
+            BodyJoint::Prismatic { .. } => Se3 {
+                rot: p.rot,
+                trans: p.trans + p.rot * (data.axis[i] * qi),
+            },
             BodyJoint::Root(_) => unreachable!("only body 0 has the root joint"),
         };
         data.li_m_i[i] = m;
@@ -201,7 +230,10 @@ fn kinematics_vel<T: Scalar>(model: &Model, data: &mut Data<T>, v: &[T]) {
     }
     data.v[0] = v0;
     // d/dt (R^T) applied to the world-frame base velocity: c = (0, -w_b x v_b)
-    data.c[0] = Motion { w: Vector3::zeros(), v: -v0.w.cross(&v0.v) };
+    data.c[0] = Motion {
+        w: Vector3::zeros(),
+        v: -v0.w.cross(&v0.v),
+    };
     for i in 1..model.bodies.len() {
         let b = &model.bodies[i];
         let parent = b.parent.unwrap_or(0);
@@ -231,7 +263,10 @@ pub fn forward_kinematics<T: Scalar>(
 }
 
 fn gravity_accel<T: Scalar>(data: &Data<T>) -> Motion<T> {
-    Motion { w: Vector3::zeros(), v: -data.gravity }
+    Motion {
+        w: Vector3::zeros(),
+        v: -data.gravity,
+    }
 }
 
 /// Recursive Newton-Euler: `tau = M(q) a + C(q, v) v + g(q) - sum J_i^T fext_i` (nv).
@@ -277,12 +312,15 @@ fn rnea_inner<T: Scalar>(
     for i in 1..model.bodies.len() {
         let b = &model.bodies[i];
         let parent = b.parent.unwrap_or(0);
-        let ai = data.li_m_i[i].act_inv_motion(&data.a[parent]) + joint_s(model, data, i).scale(a[b.iv]) + data.c[i];
+        let ai = data.li_m_i[i].act_inv_motion(&data.a[parent])
+            + joint_s(model, data, i).scale(a[b.iv])
+            + data.c[i];
         data.a[i] = ai;
     }
     for i in 0..model.bodies.len() {
         let inertia = &data.inertia[i];
-        let mut f = inertia.mul_motion(&data.a[i]) + data.v[i].cross_force(&inertia.mul_motion(&data.v[i]));
+        let mut f =
+            inertia.mul_motion(&data.a[i]) + data.v[i].cross_force(&inertia.mul_motion(&data.v[i]));
         if let Some(fe) = fext {
             f = f - fe[i];
         }
@@ -301,14 +339,25 @@ fn rnea_inner<T: Scalar>(
 }
 
 /// Bias `h(q, v) = C(q, v) v + g(q)` (nv): RNEA at zero acceleration, without damping.
-pub fn bias<T: Scalar>(model: &Model, data: &mut Data<T>, q: &[T], v: &[T], h: &mut [T]) -> Result<(), ModelError> {
+pub fn bias<T: Scalar>(
+    model: &Model,
+    data: &mut Data<T>,
+    q: &[T],
+    v: &[T],
+    h: &mut [T],
+) -> Result<(), ModelError> {
     let zeros = vec![T::zero(); model.nv];
     rnea(model, data, q, v, &zeros, None, h)
 }
 
 /// Composite rigid-body algorithm: the joint-space mass matrix `M(q)` (nv x nv, symmetric), written
 /// to `m`. Leaves the body poses in `data`.
-pub fn crba<T: Scalar>(model: &Model, data: &mut Data<T>, q: &[T], m: &mut DMatrix<T>) -> Result<(), ModelError> {
+pub fn crba<T: Scalar>(
+    model: &Model,
+    data: &mut Data<T>,
+    q: &[T],
+    m: &mut DMatrix<T>,
+) -> Result<(), ModelError> {
     data.check(model)?;
     check_len("q", model.nq, q.len())?;
     if m.nrows() != model.nv || m.ncols() != model.nv {
@@ -340,12 +389,20 @@ fn crba_inner<T: Scalar>(model: &Model, data: &mut Data<T>, m: &mut DMatrix<T>) 
         let b = &model.bodies[i];
         let ncol = if i == 0 { k } else { 1 };
         for col in 0..ncol {
-            let s = if i == 0 { root_col(data, col) } else { joint_s(model, data, i) };
+            let s = if i == 0 {
+                root_col(data, col)
+            } else {
+                joint_s(model, data, i)
+            };
             let ci = b.iv + col;
             let mut f = mat6_mul_motion(&data.ia[i], &s);
             // own block
             for row in 0..ncol {
-                let sr = if i == 0 { root_col(data, row) } else { joint_s(model, data, i) };
+                let sr = if i == 0 {
+                    root_col(data, row)
+                } else {
+                    joint_s(model, data, i)
+                };
                 m[(b.iv + row, ci)] = sr.dot(&f);
             }
             let mut j = i;
@@ -355,7 +412,11 @@ fn crba_inner<T: Scalar>(model: &Model, data: &mut Data<T>, m: &mut DMatrix<T>) 
                 let bj = &model.bodies[j];
                 let nr = if j == 0 { k } else { 1 };
                 for row in 0..nr {
-                    let sr = if j == 0 { root_col(data, row) } else { joint_s(model, data, j) };
+                    let sr = if j == 0 {
+                        root_col(data, row)
+                    } else {
+                        joint_s(model, data, j)
+                    };
                     let val = sr.dot(&f);
                     m[(bj.iv + row, ci)] = val;
                     m[(ci, bj.iv + row)] = val;
@@ -471,7 +532,8 @@ fn aba_inner<T: Scalar>(
         }
         let uv = u.to_vector();
         let ia = data.ia[i] - uv * uv.transpose() * dinv;
-        let pa = data.pa[i] + mat6_mul_motion(&ia, &data.c[i]) + Force::from_vector(&(uv * (uu * dinv)));
+        let pa =
+            data.pa[i] + mat6_mul_motion(&ia, &data.c[i]) + Force::from_vector(&(uv * (uu * dinv)));
         let ia_p = data.li_m_i[i].act_inertia6(&ia);
         data.ia[parent] += ia_p;
         let pa_p = data.li_m_i[i].act_force(&pa);
@@ -485,7 +547,9 @@ fn aba_inner<T: Scalar>(
         let u = data.ia[0] * data.root_s;
         let mut d = data.root_s.transpose() * u;
         if !cholesky(&mut d, k) {
-            return Err(ModelError::Singular("the root body's articulated inertia is not positive definite".into()));
+            return Err(ModelError::Singular(
+                "the root body's articulated inertia is not positive definite".into(),
+            ));
         }
         let mut rhs = Vector6::zeros();
         let a0v = a0.to_vector();
@@ -563,7 +627,10 @@ pub(crate) fn forward_dynamics_scratch<T: Scalar>(
 /// World pose of a frame (after [`forward_kinematics`]).
 pub fn frame_pose<T: Scalar>(model: &Model, data: &Data<T>, frame: usize) -> Se3<T> {
     let fr = &model.frames[frame];
-    data.o_m_i[fr.body].compose(&Se3 { rot: m3(&fr.placement.rot), trans: v3(&fr.placement.trans) })
+    data.o_m_i[fr.body].compose(&Se3 {
+        rot: m3(&fr.placement.rot),
+        trans: v3(&fr.placement.trans),
+    })
 }
 
 /// Velocity of a frame (after [`forward_kinematics`] with `v`): `(angular, linear)` in world axes,
@@ -572,7 +639,10 @@ pub fn frame_velocity<T: Scalar>(model: &Model, data: &Data<T>, frame: usize) ->
     let fr = &model.frames[frame];
     let p = frame_pose(model, data, frame).trans;
     let mw = data.o_m_i[fr.body].act_motion(&data.v[fr.body]);
-    Motion { w: mw.w, v: mw.v + mw.w.cross(&p) }
+    Motion {
+        w: mw.w,
+        v: mw.v + mw.w.cross(&p),
+    }
 }
 
 /// Frame Jacobian (6 x nv, angular rows first, world axes, at the frame origin): `[w; v_origin] =
@@ -587,7 +657,11 @@ pub fn frame_jacobian<T: Scalar>(
     forward_kinematics(model, data, q, None)?;
     frame_check(model, frame)?;
     if jac.nrows() != 6 || jac.ncols() != model.nv {
-        return Err(ModelError::Dimension { what: "frame Jacobian (6 x nv)".into(), expected: 6 * model.nv, got: jac.len() });
+        return Err(ModelError::Dimension {
+            what: "frame Jacobian (6 x nv)".into(),
+            expected: 6 * model.nv,
+            got: jac.len(),
+        });
     }
     let p = frame_pose(model, data, frame).trans;
     jacobian_at(model, data, model.frames[frame].body, &p, jac);
@@ -607,7 +681,11 @@ pub fn point_jacobian<T: Scalar>(
     forward_kinematics(model, data, q, None)?;
     frame_check(model, frame)?;
     if jac.nrows() != 3 || jac.ncols() != model.nv {
-        return Err(ModelError::Dimension { what: "point Jacobian (3 x nv)".into(), expected: 3 * model.nv, got: jac.len() });
+        return Err(ModelError::Dimension {
+            what: "point Jacobian (3 x nv)".into(),
+            expected: 3 * model.nv,
+            got: jac.len(),
+        });
     }
     let p = frame_pose(model, data, frame).act_point(point);
     let mut full = DMatrix::zeros(6, model.nv);
@@ -622,13 +700,24 @@ fn frame_check(model: &Model, frame: usize) -> Result<(), ModelError> {
     } else {
         Err(ModelError::UnknownFrame {
             name: format!("#{frame}"),
-            available: model.frames.iter().map(|f| f.name.as_str()).collect::<Vec<_>>().join(", "),
+            available: model
+                .frames
+                .iter()
+                .map(|f| f.name.as_str())
+                .collect::<Vec<_>>()
+                .join(", "),
         })
     }
 }
 
 /// Jacobian of the world-aligned twist at world point `p` of a point moving with `body`.
-fn jacobian_at<T: Scalar>(model: &Model, data: &Data<T>, body: usize, p: &Vector3<T>, jac: &mut DMatrix<T>) {
+fn jacobian_at<T: Scalar>(
+    model: &Model,
+    data: &Data<T>,
+    body: usize,
+    p: &Vector3<T>,
+    jac: &mut DMatrix<T>,
+) {
     jac.fill(T::zero());
     let k = model.root.nv();
     let mut j = body;
@@ -636,7 +725,11 @@ fn jacobian_at<T: Scalar>(model: &Model, data: &Data<T>, body: usize, p: &Vector
         let b = &model.bodies[j];
         let n = if j == 0 { k } else { 1 };
         for col in 0..n {
-            let s = if j == 0 { root_col(data, col) } else { joint_s(model, data, j) };
+            let s = if j == 0 {
+                root_col(data, col)
+            } else {
+                joint_s(model, data, j)
+            };
             let mw = data.o_m_i[j].act_motion(&s);
             let lin = mw.v + mw.w.cross(p);
             for r in 0..3 {
@@ -686,7 +779,9 @@ pub fn generalized_jacobian<T: Scalar>(
     }
     if !cholesky(&mut h0, k) {
         data.mass = m;
-        return Err(ModelError::Singular("the base block of the mass matrix is not positive definite".into()));
+        return Err(ModelError::Singular(
+            "the base block of the mass matrix is not positive definite".into(),
+        ));
     }
     for col in 0..model.nu {
         let mut x = Vector6::zeros();
@@ -757,5 +852,8 @@ pub fn frame_acceleration<T: Scalar>(
     let vel_p = vb.v + vb.w.cross(&r);
     let acc_local = ab.v + ab.w.cross(&r) + vb.w.cross(&vel_p);
     let rot = data.o_m_i[b].rot;
-    Ok(Motion { w: rot * ab.w, v: rot * acc_local })
+    Ok(Motion {
+        w: rot * ab.w,
+        v: rot * acc_local,
+    })
 }

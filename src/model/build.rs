@@ -40,7 +40,9 @@ impl RootJoint {
     pub fn q_names(self) -> &'static [&'static str] {
         match self {
             RootJoint::Fixed => &[],
-            RootJoint::Floating => &["base.x", "base.y", "base.z", "base.qw", "base.qx", "base.qy", "base.qz"],
+            RootJoint::Floating => &[
+                "base.x", "base.y", "base.z", "base.qw", "base.qx", "base.qy", "base.qz",
+            ],
             RootJoint::Planar => &["base.x", "base.y", "base.yaw"],
         }
     }
@@ -48,7 +50,9 @@ impl RootJoint {
     pub fn v_names(self) -> &'static [&'static str] {
         match self {
             RootJoint::Fixed => &[],
-            RootJoint::Floating => &["base.vx", "base.vy", "base.vz", "base.wx", "base.wy", "base.wz"],
+            RootJoint::Floating => &[
+                "base.vx", "base.vy", "base.vz", "base.wx", "base.wy", "base.wz",
+            ],
             RootJoint::Planar => &["base.vx", "base.vy", "base.wz"],
         }
     }
@@ -160,7 +164,10 @@ impl Model {
     /// is fixed to; a massless child becomes a frame). Floating and planar joints inside the tree
     /// are not supported (an error).
     pub fn new(robot: &RobotDescription, root: RootJoint) -> Result<Model, ModelError> {
-        let unsupported = |message: String| ModelError::Unsupported { robot: robot.name.clone(), message };
+        let unsupported = |message: String| ModelError::Unsupported {
+            robot: robot.name.clone(),
+            message,
+        };
         // body index and placement of every link
         let mut link_body = vec![usize::MAX; robot.links.len()];
         let mut link_pose = vec![Se3::<f64>::identity(); robot.links.len()];
@@ -186,7 +193,10 @@ impl Model {
             let j = &robot.joints[ji];
             let pb = link_body[j.parent];
             if pb == usize::MAX {
-                return Err(unsupported(format!("joint '{}': parent link not reached from the root", j.name)));
+                return Err(unsupported(format!(
+                    "joint '{}': parent link not reached from the root",
+                    j.name
+                )));
             }
             let origin = link_pose[j.parent].compose(&Se3::from_isometry(&j.origin));
             match j.kind {
@@ -234,7 +244,10 @@ impl Model {
         for (li, link) in robot.links.iter().enumerate() {
             let b = link_body[li];
             if b == usize::MAX {
-                return Err(unsupported(format!("link '{}' is not reached from the root", link.name)));
+                return Err(unsupported(format!(
+                    "link '{}' is not reached from the root",
+                    link.name
+                )));
             }
             if let Some(inertial) = &link.inertial {
                 let local = Inertia {
@@ -279,10 +292,18 @@ impl Model {
 
     /// Index of a frame (any URDF link) by name.
     pub fn frame_index(&self, name: &str) -> Result<usize, ModelError> {
-        self.frames.iter().position(|f| f.name == name).ok_or_else(|| ModelError::UnknownFrame {
-            name: name.to_string(),
-            available: self.frames.iter().map(|f| f.name.as_str()).collect::<Vec<_>>().join(", "),
-        })
+        self.frames
+            .iter()
+            .position(|f| f.name == name)
+            .ok_or_else(|| ModelError::UnknownFrame {
+                name: name.to_string(),
+                available: self
+                    .frames
+                    .iter()
+                    .map(|f| f.name.as_str())
+                    .collect::<Vec<_>>()
+                    .join(", "),
+            })
     }
 
     /// The neutral configuration: zeros, with the identity quaternion for a floating root.
@@ -301,6 +322,8 @@ impl Model {
 
     /// Extra frames (massless links fixed to a parent), by index into [`Model::frames`].
     pub fn extra_frames(&self) -> Vec<usize> {
-        (0..self.frames.len()).filter(|&i| self.frames[i].extra).collect()
+        (0..self.frames.len())
+            .filter(|&i| self.frames[i].extra)
+            .collect()
     }
 }

@@ -143,6 +143,10 @@ pub(crate) fn check_len(what: &str, expected: usize, got: usize) -> Result<(), M
     if expected == got {
         Ok(())
     } else {
-        Err(ModelError::Dimension { what: what.to_string(), expected, got })
+        Err(ModelError::Dimension {
+            what: what.to_string(),
+            expected,
+            got,
+        })
     }
 }

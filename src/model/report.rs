@@ -9,7 +9,11 @@ use nalgebra::{DMatrix, UnitQuaternion};
 use serde_json::{json, Value};
 
 fn rows(m: &DMatrix<f64>) -> Value {
-    Value::Array((0..m.nrows()).map(|r| json!(m.row(r).iter().copied().collect::<Vec<f64>>())).collect())
+    Value::Array(
+        (0..m.nrows())
+            .map(|r| json!(m.row(r).iter().copied().collect::<Vec<f64>>()))
+            .collect(),
+    )
 }
 
 /// The model's quantities at `(q, v, tau)` as JSON (gravity `(0, 0, -9.81)`; build a [`Model`] and
@@ -36,10 +40,27 @@ pub fn dynamics_report(
 }
 
 /// [`dynamics_report`] for an already-built model (its gravity is used).
-pub fn report_for_model(model: &Model, q: &[f64], v: &[f64], tau: &[f64]) -> Result<Value, ModelError> {
-    check_len(&format!("q ({})", model.q_names.join(", ")), model.nq, q.len())?;
-    check_len(&format!("v ({})", model.v_names.join(", ")), model.nv, v.len())?;
-    check_len(&format!("tau ({})", model.v_names.join(", ")), model.nv, tau.len())?;
+pub fn report_for_model(
+    model: &Model,
+    q: &[f64],
+    v: &[f64],
+    tau: &[f64],
+) -> Result<Value, ModelError> {
+    check_len(
+        &format!("q ({})", model.q_names.join(", ")),
+        model.nq,
+        q.len(),
+    )?;
+    check_len(
+        &format!("v ({})", model.v_names.join(", ")),
+        model.nv,
+        v.len(),
+    )?;
+    check_len(
+        &format!("tau ({})", model.v_names.join(", ")),
+        model.nv,
+        tau.len(),
+    )?;
     let mut data = Data::<f64>::new(model);
     let nv = model.nv;
     let mut m = DMatrix::zeros(nv, nv);

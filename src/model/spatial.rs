@@ -67,7 +67,10 @@ pub fn skew<T: Scalar>(a: &Vector3<T>) -> Matrix3<T> {
 impl<T: Scalar> Motion<T> {
     /// The zero motion.
     pub fn zero() -> Self {
-        Motion { w: Vector3::zeros(), v: Vector3::zeros() }
+        Motion {
+            w: Vector3::zeros(),
+            v: Vector3::zeros(),
+        }
     }
     /// From angular and linear parts.
     pub fn new(w: Vector3<T>, v: Vector3<T>) -> Self {
@@ -79,17 +82,26 @@ impl<T: Scalar> Motion<T> {
     }
     /// From a 6-vector `[w; v]`.
     pub fn from_vector(x: &Vector6<T>) -> Self {
-        Motion { w: Vector3::new(x[0], x[1], x[2]), v: Vector3::new(x[3], x[4], x[5]) }
+        Motion {
+            w: Vector3::new(x[0], x[1], x[2]),
+            v: Vector3::new(x[3], x[4], x[5]),
+        }
     }
     /// Motion cross product `self x m`.
     #[inline]
     pub fn cross(&self, m: &Motion<T>) -> Motion<T> {
-        Motion { w: self.w.cross(&m.w), v: self.w.cross(&m.v) + self.v.cross(&m.w) }
+        Motion {
+            w: self.w.cross(&m.w),
+            v: self.w.cross(&m.v) + self.v.cross(&m.w),
+        }
     }
     /// Force cross product `self x* f`.
     #[inline]
     pub fn cross_force(&self, f: &Force<T>) -> Force<T> {
-        Force { n: self.w.cross(&f.n) + self.v.cross(&f.f), f: self.w.cross(&f.f) }
+        Force {
+            n: self.w.cross(&f.n) + self.v.cross(&f.f),
+            f: self.w.cross(&f.f),
+        }
     }
     /// Power pairing `self . f`.
     #[inline]
@@ -99,7 +111,10 @@ impl<T: Scalar> Motion<T> {
     /// Scaled by `s`.
     #[inline]
     pub fn scale(&self, s: T) -> Motion<T> {
-        Motion { w: self.w * s, v: self.v * s }
+        Motion {
+            w: self.w * s,
+            v: self.v * s,
+        }
     }
 }
 
@@ -107,7 +122,10 @@ impl<T: Scalar> std::ops::Add for Motion<T> {
     type Output = Motion<T>;
     #[inline]
     fn add(self, o: Motion<T>) -> Motion<T> {
-        Motion { w: self.w + o.w, v: self.v + o.v }
+        Motion {
+            w: self.w + o.w,
+            v: self.v + o.v,
+        }
     }
 }
 
@@ -115,14 +133,20 @@ impl<T: Scalar> std::ops::Sub for Motion<T> {
     type Output = Motion<T>;
     #[inline]
     fn sub(self, o: Motion<T>) -> Motion<T> {
-        Motion { w: self.w - o.w, v: self.v - o.v }
+        Motion {
+            w: self.w - o.w,
+            v: self.v - o.v,
+        }
     }
 }
 
 impl<T: Scalar> Force<T> {
     /// The zero force.
     pub fn zero() -> Self {
-        Force { n: Vector3::zeros(), f: Vector3::zeros() }
+        Force {
+            n: Vector3::zeros(),
+            f: Vector3::zeros(),
+        }
     }
     /// From moment and force parts.
     pub fn new(n: Vector3<T>, f: Vector3<T>) -> Self {
@@ -134,7 +158,10 @@ impl<T: Scalar> Force<T> {
     }
     /// From a 6-vector `[n; f]`.
     pub fn from_vector(x: &Vector6<T>) -> Self {
-        Force { n: Vector3::new(x[0], x[1], x[2]), f: Vector3::new(x[3], x[4], x[5]) }
+        Force {
+            n: Vector3::new(x[0], x[1], x[2]),
+            f: Vector3::new(x[3], x[4], x[5]),
+        }
     }
 }
 
@@ -142,7 +169,10 @@ impl<T: Scalar> std::ops::Add for Force<T> {
     type Output = Force<T>;
     #[inline]
     fn add(self, o: Force<T>) -> Force<T> {
-        Force { n: self.n + o.n, f: self.f + o.f }
+        Force {
+            n: self.n + o.n,
+            f: self.f + o.f,
+        }
     }
 }
 
@@ -150,14 +180,20 @@ impl<T: Scalar> std::ops::Sub for Force<T> {
     type Output = Force<T>;
     #[inline]
     fn sub(self, o: Force<T>) -> Force<T> {
-        Force { n: self.n - o.n, f: self.f - o.f }
+        Force {
+            n: self.n - o.n,
+            f: self.f - o.f,
+        }
     }
 }
 
 impl<T: Scalar> Se3<T> {
     /// The identity transform.
     pub fn identity() -> Self {
-        Se3 { rot: Matrix3::identity(), trans: Vector3::zeros() }
+        Se3 {
+            rot: Matrix3::identity(),
+            trans: Vector3::zeros(),
+        }
     }
     /// From rotation and translation.
     pub fn new(rot: Matrix3<T>, trans: Vector3<T>) -> Self {
@@ -165,17 +201,26 @@ impl<T: Scalar> Se3<T> {
     }
     /// Converts an f64 isometry.
     pub fn from_isometry(iso: &nalgebra::Isometry3<f64>) -> Self {
-        Se3 { rot: m3(iso.rotation.to_rotation_matrix().matrix()), trans: v3(&iso.translation.vector) }
+        Se3 {
+            rot: m3(iso.rotation.to_rotation_matrix().matrix()),
+            trans: v3(&iso.translation.vector),
+        }
     }
     /// Composition `self * other`: the pose of C in A from B in A (self) and C in B (other).
     #[inline]
     pub fn compose(&self, other: &Se3<T>) -> Se3<T> {
-        Se3 { rot: self.rot * other.rot, trans: self.rot * other.trans + self.trans }
+        Se3 {
+            rot: self.rot * other.rot,
+            trans: self.rot * other.trans + self.trans,
+        }
     }
     /// The inverse transform (pose of A in B).
     pub fn inverse(&self) -> Se3<T> {
         let rt = self.rot.transpose();
-        Se3 { rot: rt, trans: -(rt * self.trans) }
+        Se3 {
+            rot: rt,
+            trans: -(rt * self.trans),
+        }
     }
     /// A point given in B, in A.
     #[inline]
@@ -186,25 +231,37 @@ impl<T: Scalar> Se3<T> {
     #[inline]
     pub fn act_motion(&self, m: &Motion<T>) -> Motion<T> {
         let w = self.rot * m.w;
-        Motion { w, v: self.rot * m.v + self.trans.cross(&w) }
+        Motion {
+            w,
+            v: self.rot * m.v + self.trans.cross(&w),
+        }
     }
     /// A motion vector in A coordinates, in B coordinates.
     #[inline]
     pub fn act_inv_motion(&self, m: &Motion<T>) -> Motion<T> {
         let rt = self.rot.transpose();
-        Motion { w: rt * m.w, v: rt * (m.v - self.trans.cross(&m.w)) }
+        Motion {
+            w: rt * m.w,
+            v: rt * (m.v - self.trans.cross(&m.w)),
+        }
     }
     /// A force vector in B coordinates, in A coordinates.
     #[inline]
     pub fn act_force(&self, f: &Force<T>) -> Force<T> {
         let ff = self.rot * f.f;
-        Force { n: self.rot * f.n + self.trans.cross(&ff), f: ff }
+        Force {
+            n: self.rot * f.n + self.trans.cross(&ff),
+            f: ff,
+        }
     }
     /// A force vector in A coordinates, in B coordinates.
     #[inline]
     pub fn act_inv_force(&self, f: &Force<T>) -> Force<T> {
         let rt = self.rot.transpose();
-        Force { n: rt * (f.n - self.trans.cross(&f.f)), f: rt * f.f }
+        Force {
+            n: rt * (f.n - self.trans.cross(&f.f)),
+            f: rt * f.f,
+        }
     }
     /// A spatial inertia (6x6, `[n; f] = I [w; v]`) in B coordinates, in A coordinates:
     /// `Xf I Xf^T`.
@@ -230,23 +287,32 @@ impl<T: Scalar> Se3<T> {
 impl<T: Scalar> Inertia<T> {
     /// Zero mass.
     pub fn zero() -> Self {
-        Inertia { mass: T::zero(), com: Vector3::zeros(), i_com: Matrix3::zeros() }
+        Inertia {
+            mass: T::zero(),
+            com: Vector3::zeros(),
+            i_com: Matrix3::zeros(),
+        }
     }
     /// Momentum `I m` of the body moving with twist `m` (body frame).
     #[inline]
     pub fn mul_motion(&self, m: &Motion<T>) -> Force<T> {
         let lin = (m.v - self.com.cross(&m.w)) * self.mass;
-        Force { n: self.i_com * m.w + self.com.cross(&lin), f: lin }
+        Force {
+            n: self.i_com * m.w + self.com.cross(&lin),
+            f: lin,
+        }
     }
     /// The 6x6 matrix `[[I_c - m [c]x^2, m [c]x], [-m [c]x, m 1]]`.
     pub fn matrix(&self) -> Matrix6<T> {
         let c = skew(&self.com);
         let mc = c * self.mass;
         let mut out = Matrix6::zeros();
-        out.fixed_view_mut::<3, 3>(0, 0).copy_from(&(self.i_com - mc * c));
+        out.fixed_view_mut::<3, 3>(0, 0)
+            .copy_from(&(self.i_com - mc * c));
         out.fixed_view_mut::<3, 3>(0, 3).copy_from(&mc);
         out.fixed_view_mut::<3, 3>(3, 0).copy_from(&(-mc));
-        out.fixed_view_mut::<3, 3>(3, 3).copy_from(&(Matrix3::identity() * self.mass));
+        out.fixed_view_mut::<3, 3>(3, 3)
+            .copy_from(&(Matrix3::identity() * self.mass));
         out
     }
 }
@@ -263,7 +329,11 @@ impl Inertia<f64> {
             let d = i.com - c;
             i.i_com + (Matrix3::identity() * d.dot(&d) - d * d.transpose()) * i.mass
         };
-        Inertia { mass: m, com: c, i_com: shift(self) + shift(other) }
+        Inertia {
+            mass: m,
+            com: c,
+            i_com: shift(self) + shift(other),
+        }
     }
 
     /// This inertia (given in frame B) expressed in frame A, where `pose` is B in A.

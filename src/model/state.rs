@@ -68,7 +68,13 @@ impl<T: Scalar> StateWork<T> {
     pub fn new(model: &Model) -> Self {
         let nx = model.nq + model.nv;
         let z = || vec![T::zero(); nx];
-        StateWork { data: Data::new(model), k: [z(), z(), z(), z()], tmp: z(), tau: vec![T::zero(); model.nv], x: z() }
+        StateWork {
+            data: Data::new(model),
+            k: [z(), z(), z(), z()],
+            tmp: z(),
+            tau: vec![T::zero(); model.nv],
+            x: z(),
+        }
     }
 }
 
@@ -115,7 +121,10 @@ pub struct StepSettings {
 
 impl Default for StepSettings {
     fn default() -> Self {
-        StepSettings { integrator: Integrator::Rk4, substeps: 1 }
+        StepSettings {
+            integrator: Integrator::Rk4,
+            substeps: 1,
+        }
     }
 }
 
@@ -136,7 +145,10 @@ pub fn discrete_step<T: Scalar>(
     check_len("x_next", nx, x_next.len())?;
     work.data.check(model)?;
     if settings.substeps == 0 || !dt.is_finite() {
-        return Err(ModelError::Invalid(format!("step: need substeps >= 1 and a finite dt (got {}, {dt})", settings.substeps)));
+        return Err(ModelError::Invalid(format!(
+            "step: need substeps >= 1 and a finite dt (got {}, {dt})",
+            settings.substeps
+        )));
     }
     let h = dt / settings.substeps as f64;
     work.x.copy_from_slice(x);
@@ -151,7 +163,12 @@ pub fn discrete_step<T: Scalar>(
     Ok(())
 }
 
-fn rk4_substep<T: Scalar>(model: &Model, w: &mut StateWork<T>, u: &[T], h: f64) -> Result<(), ModelError> {
+fn rk4_substep<T: Scalar>(
+    model: &Model,
+    w: &mut StateWork<T>,
+    u: &[T],
+    h: f64,
+) -> Result<(), ModelError> {
     let nx = w.x.len();
     let [k1, k2, k3, k4] = &mut w.k;
     f_inner(model, &mut w.data, &mut w.tau, &w.x, u, k1)?;
@@ -173,7 +190,12 @@ fn rk4_substep<T: Scalar>(model: &Model, w: &mut StateWork<T>, u: &[T], h: f64) 
     Ok(())
 }
 
-fn euler_substep<T: Scalar>(model: &Model, w: &mut StateWork<T>, u: &[T], h: f64) -> Result<(), ModelError> {
+fn euler_substep<T: Scalar>(
+    model: &Model,
+    w: &mut StateWork<T>,
+    u: &[T],
+    h: f64,
+) -> Result<(), ModelError> {
     let nq = model.nq;
     let k1 = &mut w.k[0];
     f_inner(model, &mut w.data, &mut w.tau, &w.x, u, k1)?;
@@ -210,7 +232,13 @@ pub enum Output {
 }
 
 /// Evaluates outputs at state `x` (`y.len() == outputs.len()`); `x`: nq + nv.
-pub fn outputs<T: Scalar>(model: &Model, data: &mut Data<T>, x: &[T], outputs: &[Output], y: &mut [T]) -> Result<(), ModelError> {
+pub fn outputs<T: Scalar>(
+    model: &Model,
+    data: &mut Data<T>,
+    x: &[T],
+    outputs: &[Output],
+    y: &mut [T],
+) -> Result<(), ModelError> {
     check_len("x", model.nq + model.nv, x.len())?;
     check_len("y", outputs.len(), y.len())?;
     let (q, v) = x.split_at(model.nq);
@@ -230,7 +258,13 @@ pub fn outputs<T: Scalar>(model: &Model, data: &mut Data<T>, x: &[T], outputs: &
 
 /// Something differentiable by dual numbers: `out = e(z)`.
 trait DualEval {
-    fn eval<T: Scalar>(&self, model: &Model, work: &mut StateWork<T>, z: &[T], out: &mut [T]) -> Result<(), ModelError>;
+    fn eval<T: Scalar>(
+        &self,
+        model: &Model,
+        work: &mut StateWork<T>,
+        z: &[T],
+        out: &mut [T],
+    ) -> Result<(), ModelError>;
 }
 
 /// `out = f(x, u)` with `z = [x; u]`.
@@ -244,21 +278,39 @@ struct StepEval {
 struct OutputEval<'a>(&'a [Output]);
 
 impl DualEval for ContinuousEval {
-    fn eval<T: Scalar>(&self, model: &Model, work: &mut StateWork<T>, z: &[T], out: &mut [T]) -> Result<(), ModelError> {
+    fn eval<T: Scalar>(
+        &self,
+        model: &Model,
+        work: &mut StateWork<T>,
+        z: &[T],
+        out: &mut [T],
+    ) -> Result<(), ModelError> {
         let nx = model.nq + model.nv;
         state_derivative(model, work, &z[..nx], &z[nx..], out)
     }
 }
 
 impl DualEval for StepEval {
-    fn eval<T: Scalar>(&self, model: &Model, work: &mut StateWork<T>, z: &[T], out: &mut [T]) -> Result<(), ModelError> {
+    fn eval<T: Scalar>(
+        &self,
+        model: &Model,
+        work: &mut StateWork<T>,
+        z: &[T],
+        out: &mut [T],
+    ) -> Result<(), ModelError> {
         let nx = model.nq + model.nv;
         discrete_step(model, work, &z[..nx], &z[nx..], self.dt, self.settings, out)
     }
 }
 
 impl DualEval for OutputEval<'_> {
-    fn eval<T: Scalar>(&self, model: &Model, work: &mut StateWork<T>, z: &[T], out: &mut [T]) -> Result<(), ModelError> {
+    fn eval<T: Scalar>(
+        &self,
+        model: &Model,
+        work: &mut StateWork<T>,
+        z: &[T],
+        out: &mut [T],
+    ) -> Result<(), ModelError> {
         outputs(model, &mut work.data, z, self.0, out)
     }
 }
@@ -304,7 +356,13 @@ fn dual_jacobian_n<const N: usize, E: DualEval>(
     Ok(())
 }
 
-fn dual_jacobian<E: DualEval>(model: &Model, e: &E, z: &[f64], value: &mut [f64], jac: &mut DMatrix<f64>) -> Result<(), ModelError> {
+fn dual_jacobian<E: DualEval>(
+    model: &Model,
+    e: &E,
+    z: &[f64],
+    value: &mut [f64],
+    jac: &mut DMatrix<f64>,
+) -> Result<(), ModelError> {
     match z.len() {
         0..=2 => dual_jacobian_n::<2, E>(model, e, z, value, jac),
         3..=4 => dual_jacobian_n::<4, E>(model, e, z, value, jac),
@@ -319,7 +377,11 @@ fn dual_jacobian<E: DualEval>(model: &Model, e: &E, z: &[f64], value: &mut [f64]
 
 /// Exact Jacobians of the continuous dynamics: `A = df/dx` (nx x nx), `B = df/du` (nx x nu), and
 /// `f(x, u)`, by forward-mode dual numbers.
-pub fn continuous_jacobians(model: &Model, x: &[f64], u: &[f64]) -> Result<(DVector<f64>, DMatrix<f64>, DMatrix<f64>), ModelError> {
+pub fn continuous_jacobians(
+    model: &Model,
+    x: &[f64],
+    u: &[f64],
+) -> Result<(DVector<f64>, DMatrix<f64>, DMatrix<f64>), ModelError> {
     jacobians_of(model, &ContinuousEval, x, u)
 }
 
@@ -336,7 +398,12 @@ pub fn step_jacobians(
     jacobians_of(model, &StepEval { dt, settings }, x, u)
 }
 
-fn jacobians_of<E: DualEval>(model: &Model, e: &E, x: &[f64], u: &[f64]) -> Result<(DVector<f64>, DMatrix<f64>, DMatrix<f64>), ModelError> {
+fn jacobians_of<E: DualEval>(
+    model: &Model,
+    e: &E,
+    x: &[f64],
+    u: &[f64],
+) -> Result<(DVector<f64>, DMatrix<f64>, DMatrix<f64>), ModelError> {
     let nx = model.nq + model.nv;
     check_len("x", nx, x.len())?;
     check_len("u", model.nu, u.len())?;
@@ -344,11 +411,19 @@ fn jacobians_of<E: DualEval>(model: &Model, e: &E, x: &[f64], u: &[f64]) -> Resu
     let mut value = vec![0.0; nx];
     let mut jac = DMatrix::zeros(nx, nx + model.nu);
     dual_jacobian(model, e, &z, &mut value, &mut jac)?;
-    Ok((DVector::from_vec(value), jac.columns(0, nx).into_owned(), jac.columns(nx, model.nu).into_owned()))
+    Ok((
+        DVector::from_vec(value),
+        jac.columns(0, nx).into_owned(),
+        jac.columns(nx, model.nu).into_owned(),
+    ))
 }
 
 /// Exact output Jacobian `C = dg/dx` (ny x nx) and `g(x)`.
-pub fn output_jacobian(model: &Model, x: &[f64], outs: &[Output]) -> Result<(DVector<f64>, DMatrix<f64>), ModelError> {
+pub fn output_jacobian(
+    model: &Model,
+    x: &[f64],
+    outs: &[Output],
+) -> Result<(DVector<f64>, DMatrix<f64>), ModelError> {
     check_len("x", model.nq + model.nv, x.len())?;
     let mut value = vec![0.0; outs.len()];
     let mut jac = DMatrix::zeros(outs.len(), x.len());
@@ -427,10 +502,21 @@ impl std::fmt::Debug for RigidBodyModel {
 impl RigidBodyModel {
     /// Wraps a model; the outputs default to the whole state, the step to one RK4 substep.
     pub fn new(model: Model) -> Self {
-        let output_names = model.q_names.iter().chain(&model.v_names).cloned().collect();
+        let output_names = model
+            .q_names
+            .iter()
+            .chain(&model.v_names)
+            .cloned()
+            .collect();
         let outputs = (0..model.nq + model.nv).map(Output::State).collect();
         let cache = Mutex::new(StateWork::new(&model));
-        RigidBodyModel { model, settings: StepSettings::default(), outputs, output_names, cache }
+        RigidBodyModel {
+            model,
+            settings: StepSettings::default(),
+            outputs,
+            output_names,
+            cache,
+        }
     }
 
     /// Sets the discrete step's integrator and substeps (`substeps >= 1`).
@@ -449,7 +535,10 @@ impl RigidBodyModel {
         let mut outs = Vec::with_capacity(names.len());
         for n in names {
             let n = n.as_ref();
-            let unknown = || ModelError::UnknownOutput { name: n.to_string(), states: states.join(", ") };
+            let unknown = || ModelError::UnknownOutput {
+                name: n.to_string(),
+                states: states.join(", "),
+            };
             if let Some(i) = states.iter().position(|s| s == n) {
                 outs.push(Output::State(i));
                 continue;
@@ -506,7 +595,9 @@ impl RigidBodyModel {
     /// The discrete step from `x` with `u` held over `dt` (nx).
     pub fn try_step(&self, x: &[f64], u: &[f64], dt: f64) -> Result<DVector<f64>, ModelError> {
         let mut xn = DVector::zeros(self.model.nq + self.model.nv);
-        self.with_work(|w| discrete_step(&self.model, w, x, u, dt, self.settings, xn.as_mut_slice()))?;
+        self.with_work(|w| {
+            discrete_step(&self.model, w, x, u, dt, self.settings, xn.as_mut_slice())
+        })?;
         Ok(xn)
     }
 
@@ -518,14 +609,28 @@ impl RigidBodyModel {
     }
 
     /// Linearization around `(x, u)`: continuous (`dt = None`) or of the discrete step over `dt`.
-    pub fn try_linearize(&self, x: &[f64], u: &[f64], dt: Option<f64>) -> Result<Linearization, ModelError> {
+    pub fn try_linearize(
+        &self,
+        x: &[f64],
+        u: &[f64],
+        dt: Option<f64>,
+    ) -> Result<Linearization, ModelError> {
         let (f0, a, b) = match dt {
             None => continuous_jacobians(&self.model, x, u)?,
             Some(dt) => step_jacobians(&self.model, x, u, dt, self.settings)?,
         };
         let (y0, c) = output_jacobian(&self.model, x, &self.outputs)?;
         let d = DMatrix::zeros(self.outputs.len(), self.model.nu);
-        Ok(Linearization { a, b, c, d, x0: DVector::from_column_slice(x), u0: DVector::from_column_slice(u), f0, y0 })
+        Ok(Linearization {
+            a,
+            b,
+            c,
+            d,
+            x0: DVector::from_column_slice(x),
+            u0: DVector::from_column_slice(u),
+            f0,
+            y0,
+        })
     }
 
     /// `M(q)` (nv x nv).
@@ -543,16 +648,36 @@ impl RigidBodyModel {
     }
 
     /// Inverse dynamics `tau = M a + h` (nv, no damping).
-    pub fn try_inverse_dynamics(&self, q: &[f64], v: &[f64], a: &[f64]) -> Result<DVector<f64>, ModelError> {
+    pub fn try_inverse_dynamics(
+        &self,
+        q: &[f64],
+        v: &[f64],
+        a: &[f64],
+    ) -> Result<DVector<f64>, ModelError> {
         let mut tau = DVector::zeros(self.model.nv);
         self.with_work(|w| rnea(&self.model, &mut w.data, q, v, a, None, tau.as_mut_slice()))?;
         Ok(tau)
     }
 
     /// Forward dynamics for generalized forces `tau` (nv): `qdd = M^-1 (tau - h)`, no damping.
-    pub fn try_forward_dynamics(&self, q: &[f64], v: &[f64], tau: &[f64]) -> Result<DVector<f64>, ModelError> {
+    pub fn try_forward_dynamics(
+        &self,
+        q: &[f64],
+        v: &[f64],
+        tau: &[f64],
+    ) -> Result<DVector<f64>, ModelError> {
         let mut qdd = DVector::zeros(self.model.nv);
-        self.with_work(|w| aba(&self.model, &mut w.data, q, v, tau, None, qdd.as_mut_slice()))?;
+        self.with_work(|w| {
+            aba(
+                &self.model,
+                &mut w.data,
+                q,
+                v,
+                tau,
+                None,
+                qdd.as_mut_slice(),
+            )
+        })?;
         Ok(qdd)
     }
 
@@ -566,7 +691,12 @@ impl RigidBodyModel {
     }
 
     /// Twist of a frame: `(angular, velocity of its origin)`, world axes.
-    pub fn try_frame_velocity(&self, frame: &str, q: &[f64], v: &[f64]) -> Result<(Vector3<f64>, Vector3<f64>), ModelError> {
+    pub fn try_frame_velocity(
+        &self,
+        frame: &str,
+        q: &[f64],
+        v: &[f64],
+    ) -> Result<(Vector3<f64>, Vector3<f64>), ModelError> {
         let fi = self.model.frame_index(frame)?;
         self.with_work(|w| {
             forward_kinematics(&self.model, &mut w.data, q, Some(v))?;
@@ -584,7 +714,11 @@ impl RigidBodyModel {
     }
 
     /// Generalized Jacobian (6 x nu), see [`generalized_jacobian`].
-    pub fn try_generalized_jacobian(&self, frame: &str, q: &[f64]) -> Result<DMatrix<f64>, ModelError> {
+    pub fn try_generalized_jacobian(
+        &self,
+        frame: &str,
+        q: &[f64],
+    ) -> Result<DMatrix<f64>, ModelError> {
         let fi = self.model.frame_index(frame)?;
         let mut j = DMatrix::zeros(6, self.model.nu);
         self.with_work(|w| generalized_jacobian(&self.model, &mut w.data, q, fi, &mut j))?;
@@ -593,13 +727,22 @@ impl RigidBodyModel {
 
     /// Time derivative of the generalized Jacobian along `v`: `dJ*/dt = sum_k dJ*/dq_k qdot_k`
     /// (6 x nu), exact, by one dual-number direction.
-    pub fn try_generalized_jacobian_rate(&self, frame: &str, q: &[f64], v: &[f64]) -> Result<DMatrix<f64>, ModelError> {
+    pub fn try_generalized_jacobian_rate(
+        &self,
+        frame: &str,
+        q: &[f64],
+        v: &[f64],
+    ) -> Result<DMatrix<f64>, ModelError> {
         let fi = self.model.frame_index(frame)?;
         check_len("q", self.model.nq, q.len())?;
         check_len("v", self.model.nv, v.len())?;
         let mut qd = vec![0.0; self.model.nq];
         config_rate(&self.model, q, v, &mut qd);
-        let qq: Vec<Dual64> = q.iter().zip(&qd).map(|(&a, &b)| Dual64::new(a, b)).collect();
+        let qq: Vec<Dual64> = q
+            .iter()
+            .zip(&qd)
+            .map(|(&a, &b)| Dual64::new(a, b))
+            .collect();
         let mut data = Data::<Dual64>::new(&self.model);
         let mut j = DMatrix::<Dual64>::zeros(6, self.model.nu);
         generalized_jacobian(&self.model, &mut data, &qq, fi, &mut j)?;
@@ -607,7 +750,11 @@ impl RigidBodyModel {
     }
 
     /// Total momentum `(linear, angular about the world origin)`, world axes.
-    pub fn try_momentum(&self, q: &[f64], v: &[f64]) -> Result<(Vector3<f64>, Vector3<f64>), ModelError> {
+    pub fn try_momentum(
+        &self,
+        q: &[f64],
+        v: &[f64],
+    ) -> Result<(Vector3<f64>, Vector3<f64>), ModelError> {
         self.with_work(|w| {
             forward_kinematics(&self.model, &mut w.data, q, Some(v))?;
             let h = momentum(&self.model, &w.data);
@@ -625,7 +772,12 @@ impl RigidBodyModel {
 
     /// Frame acceleration bias `J'(q, v) v` = `(angular, linear)` acceleration of the frame at
     /// zero joint acceleration, world axes, no gravity.
-    pub fn try_frame_acceleration_bias(&self, frame: &str, q: &[f64], v: &[f64]) -> Result<(Vector3<f64>, Vector3<f64>), ModelError> {
+    pub fn try_frame_acceleration_bias(
+        &self,
+        frame: &str,
+        q: &[f64],
+        v: &[f64],
+    ) -> Result<(Vector3<f64>, Vector3<f64>), ModelError> {
         let fi = self.model.frame_index(frame)?;
         let zeros = vec![0.0; self.model.nv];
         self.with_work(|w| {
@@ -656,10 +808,18 @@ impl Dynamics for RigidBodyModel {
         expect(self.try_step(x.as_slice(), u.as_slice(), dt), "step")
     }
     fn linearize(&self, x: &DVector<f64>, u: &DVector<f64>, dt: Option<f64>) -> Linearization {
-        expect(self.try_linearize(x.as_slice(), u.as_slice(), dt), "linearize")
+        expect(
+            self.try_linearize(x.as_slice(), u.as_slice(), dt),
+            "linearize",
+        )
     }
     fn state_names(&self) -> Vec<String> {
-        self.model.q_names.iter().chain(&self.model.v_names).cloned().collect()
+        self.model
+            .q_names
+            .iter()
+            .chain(&self.model.v_names)
+            .cloned()
+            .collect()
     }
     fn output_names(&self) -> Vec<String> {
         self.output_names.clone()
@@ -699,32 +859,72 @@ impl RigidBody for RigidBodyModel {
     fn frame_position(&self, frame: &str, q: &DVector<f64>) -> Option<Vector3<f64>> {
         self.try_frame_position(frame, q.as_slice()).ok()
     }
-    fn frame_velocity(&self, frame: &str, q: &DVector<f64>, v: &DVector<f64>) -> Option<(Vector3<f64>, Vector3<f64>)> {
-        self.try_frame_velocity(frame, q.as_slice(), v.as_slice()).ok()
+    fn frame_velocity(
+        &self,
+        frame: &str,
+        q: &DVector<f64>,
+        v: &DVector<f64>,
+    ) -> Option<(Vector3<f64>, Vector3<f64>)> {
+        self.try_frame_velocity(frame, q.as_slice(), v.as_slice())
+            .ok()
     }
     fn frame_jacobian(&self, frame: &str, q: &DVector<f64>) -> Option<DMatrix<f64>> {
         self.try_frame_jacobian(frame, q.as_slice()).ok()
     }
-    fn frame_acceleration_bias(&self, frame: &str, q: &DVector<f64>, v: &DVector<f64>) -> Option<(Vector3<f64>, Vector3<f64>)> {
-        self.try_frame_acceleration_bias(frame, q.as_slice(), v.as_slice()).ok()
+    fn frame_acceleration_bias(
+        &self,
+        frame: &str,
+        q: &DVector<f64>,
+        v: &DVector<f64>,
+    ) -> Option<(Vector3<f64>, Vector3<f64>)> {
+        self.try_frame_acceleration_bias(frame, q.as_slice(), v.as_slice())
+            .ok()
     }
     fn generalized_jacobian(&self, frame: &str, q: &DVector<f64>) -> Option<DMatrix<f64>> {
         self.try_generalized_jacobian(frame, q.as_slice()).ok()
     }
-    fn generalized_jacobian_rate(&self, frame: &str, q: &DVector<f64>, v: &DVector<f64>) -> Option<DMatrix<f64>> {
-        self.try_generalized_jacobian_rate(frame, q.as_slice(), v.as_slice()).ok()
+    fn generalized_jacobian_rate(
+        &self,
+        frame: &str,
+        q: &DVector<f64>,
+        v: &DVector<f64>,
+    ) -> Option<DMatrix<f64>> {
+        self.try_generalized_jacobian_rate(frame, q.as_slice(), v.as_slice())
+            .ok()
     }
-    fn inverse_dynamics(&self, q: &DVector<f64>, v: &DVector<f64>, a: &DVector<f64>) -> DVector<f64> {
-        expect(self.try_inverse_dynamics(q.as_slice(), v.as_slice(), a.as_slice()), "inverse_dynamics")
+    fn inverse_dynamics(
+        &self,
+        q: &DVector<f64>,
+        v: &DVector<f64>,
+        a: &DVector<f64>,
+    ) -> DVector<f64> {
+        expect(
+            self.try_inverse_dynamics(q.as_slice(), v.as_slice(), a.as_slice()),
+            "inverse_dynamics",
+        )
     }
-    fn forward_dynamics(&self, q: &DVector<f64>, v: &DVector<f64>, tau: &DVector<f64>) -> DVector<f64> {
-        expect(self.try_forward_dynamics(q.as_slice(), v.as_slice(), tau.as_slice()), "forward_dynamics")
+    fn forward_dynamics(
+        &self,
+        q: &DVector<f64>,
+        v: &DVector<f64>,
+        tau: &DVector<f64>,
+    ) -> DVector<f64> {
+        expect(
+            self.try_forward_dynamics(q.as_slice(), v.as_slice(), tau.as_slice()),
+            "forward_dynamics",
+        )
     }
     fn momentum(&self, q: &DVector<f64>, v: &DVector<f64>) -> Option<(Vector3<f64>, Vector3<f64>)> {
-        Some(expect(self.try_momentum(q.as_slice(), v.as_slice()), "momentum"))
+        Some(expect(
+            self.try_momentum(q.as_slice(), v.as_slice()),
+            "momentum",
+        ))
     }
     fn center_of_mass(&self, q: &DVector<f64>) -> Option<Vector3<f64>> {
-        Some(expect(self.try_center_of_mass(q.as_slice()), "center_of_mass"))
+        Some(expect(
+            self.try_center_of_mass(q.as_slice()),
+            "center_of_mass",
+        ))
     }
 }
 
