@@ -8,9 +8,16 @@
 //! testbed's URDF-built rigid-body model and by analytic models alike.
 #![warn(missing_docs)]
 
+pub mod adapt;
+pub mod analytic;
+pub mod kalman;
 pub mod model;
+pub mod mpc;
 pub mod open_loop;
 pub mod pid;
+pub mod predictive;
+pub mod qp;
+pub mod riccati;
 mod signal;
 mod seam;
 

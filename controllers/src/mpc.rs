@@ -1,0 +1,917 @@
+//! Linear MPC on a discrete affine model, posed as a QP and solved by [`crate::qp`].
+//!
+//! Model `x+ = A x + B u + e`, tracked variables `z = Cz x + z_off` (outputs `y = C x` or the
+//! state itself). With `Np` prediction steps and `Nc` free moves (move blocking: `u_k = U_min(k, Nc-1)`),
+//! the cost is
+//!
+//! `J = sum_{k=1}^{Np-1} |z_k - r_k|^2_Q + T + sum_{k=0}^{Np-1} |u_k - u_T|^2_R
+//!      + sum_{j=0}^{Nc-1} |U_j - U_{j-1}|^2_Rdu + rho1 sum eps + rho2 sum eps^2`,
+//!
+//! with `U_{-1}` the previous input, the terminal term `T = |x_Np - x_T|^2_P` when a terminal
+//! weight `P` is set and `|z_Np - r_Np|^2_Q` otherwise, `(x_T, u_T)` a steady-state target (see
+//! [`LinearMpc::target`]). Hard constraints: `u_min <= U_j <= u_max`,
+//! `du_min <= U_j - U_{j-1} <= du_max` (per control period). Soft constraints on
+//! `s_k = Cs x_k + s_off`, `k = 1..Np`: `lo - eps <= s_k <= hi + eps`, `eps >= 0`, with an exact
+//! (L1) penalty `rho1` (exact when `rho1` exceeds the largest multiplier of the hard-constrained
+//! problem) plus an optional quadratic `rho2`.
+//!
+//! Two formulations ([`Formulation`]): condensed (states eliminated: decision variables `U`, `eps`,
+//! dense Hessian) and sparse multiple shooting (decision variables `U`, `x_1..x_Np`, `eps`, the model as
+//! equality rows, block-diagonal Hessian). The model-dependent matrices are cached; a new model
+//! ([`LinearMpc::set_model`]) rebuilds them.
+
+use crate::qp::{Qp, QpBuilder, QpSettings, QpSolver, QpStatus};
+use crate::ControlError;
+use nalgebra::{DMatrix, DVector};
+
+/// How the QP is posed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Deserialize, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Formulation {
+    /// States eliminated (dense Hessian in the Nc moves). Ill-conditioned for open-loop
+    /// unstable models over long horizons (the Hessian grows like `|A^Np|^2`): on the
+    /// cart-pendulum at 0.05 s it is off by 1e-7 at Np = 20 and wrong at Np = 30.
+    Condensed,
+    /// Multiple shooting: states kept as variables, model as equality rows (default: well
+    /// conditioned, and as fast on the cart-pendulum; see the benchmark `mpc`).
+    #[default]
+    Sparse,
+}
+
+/// Discrete affine model `x+ = A x + B u + e`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DiscreteModel {
+    /// State matrix (nx x nx).
+    pub a: DMatrix<f64>,
+    /// Input matrix (nx x nu).
+    pub b: DMatrix<f64>,
+    /// Affine term (nx); `f0 - A x0 - B u0` for a linearization at `(x0, u0)`.
+    pub e: DVector<f64>,
+}
+
+impl DiscreteModel {
+    /// A linear model (no affine term).
+    pub fn linear(a: DMatrix<f64>, b: DMatrix<f64>) -> Self {
+        let n = a.nrows();
+        DiscreteModel {
+            a,
+            b,
+            e: DVector::zeros(n),
+        }
+    }
+
+    /// From a discrete linearization at `(x0, u0)` with `f0` the step from there:
+    /// `e = f0 - A x0 - B u0`.
+    pub fn from_linearization(lin: &crate::model::Linearization) -> Self {
+        let e = &lin.f0 - &lin.a * &lin.x0 - &lin.b * &lin.u0;
+        DiscreteModel {
+            a: lin.a.clone(),
+            b: lin.b.clone(),
+            e,
+        }
+    }
+
+    fn check(&self, nx: usize, nu: usize) -> Result<(), ControlError> {
+        if self.a.shape() != (nx, nx) || self.b.shape() != (nx, nu) || self.e.len() != nx {
+            return Err(ControlError::Dimension(format!(
+                "model A {:?}, B {:?}, e {} for nx = {nx}, nu = {nu}",
+                self.a.shape(),
+                self.b.shape(),
+                self.e.len()
+            )));
+        }
+        if self
+            .a
+            .iter()
+            .chain(self.b.iter())
+            .chain(self.e.iter())
+            .any(|v| !v.is_finite())
+        {
+            return Err(ControlError::Failed("model has non-finite entries".into()));
+        }
+        Ok(())
+    }
+}
+
+/// The fixed structure of an MPC problem (weights as matrices, bounds as vectors; infinite
+/// bounds are absent rows).
+#[derive(Debug, Clone)]
+pub struct MpcProblem {
+    /// Prediction horizon (>= 1).
+    pub np: usize,
+    /// Control horizon, 1..=np.
+    pub nc: usize,
+    /// Tracked-variable map `Cz` (nz x nx).
+    pub cz: DMatrix<f64>,
+    /// Weight on `z - r` (nz x nz, PSD).
+    pub q: DMatrix<f64>,
+    /// Weight on `u - u_T` (nu x nu, PSD).
+    pub r: DMatrix<f64>,
+    /// Weight on input increments (nu x nu, PSD).
+    pub r_du: DMatrix<f64>,
+    /// Terminal weight on `x_Np - x_T` (nx x nx), or `None` for the stage weight at `Np`.
+    pub terminal: Option<DMatrix<f64>>,
+    /// Lower input bounds (nu, may be -inf).
+    pub u_min: DVector<f64>,
+    /// Upper input bounds.
+    pub u_max: DVector<f64>,
+    /// Lower bounds on `u_k - u_{k-1}` per control period.
+    pub du_min: DVector<f64>,
+    /// Upper bounds on increments.
+    pub du_max: DVector<f64>,
+    /// Soft-constrained map `Cs` (ns x nx).
+    pub soft_c: DMatrix<f64>,
+    /// Soft lower bounds (ns).
+    pub soft_lo: DVector<f64>,
+    /// Soft upper bounds (ns).
+    pub soft_hi: DVector<f64>,
+    /// L1 (exact) slack penalty.
+    pub slack_l1: f64,
+    /// Quadratic slack penalty.
+    pub slack_l2: f64,
+    /// QP formulation.
+    pub formulation: Formulation,
+}
+
+impl MpcProblem {
+    /// The unconstrained problem with the given weights (no bounds, no soft rows, sparse).
+    pub fn unconstrained(np: usize, cz: DMatrix<f64>, q: DMatrix<f64>, r: DMatrix<f64>) -> Self {
+        let nx = cz.ncols();
+        let nu = r.nrows();
+        let inf = |s: f64| DVector::from_element(nu, s * f64::INFINITY);
+        MpcProblem {
+            np,
+            nc: np,
+            cz,
+            q,
+            r_du: DMatrix::zeros(nu, nu),
+            r,
+            terminal: None,
+            u_min: inf(-1.0),
+            u_max: inf(1.0),
+            du_min: inf(-1.0),
+            du_max: inf(1.0),
+            soft_c: DMatrix::zeros(0, nx),
+            soft_lo: DVector::zeros(0),
+            soft_hi: DVector::zeros(0),
+            slack_l1: 1e5,
+            slack_l2: 0.0,
+            formulation: Formulation::Sparse,
+        }
+    }
+
+    fn nx(&self) -> usize {
+        self.cz.ncols()
+    }
+    fn nu(&self) -> usize {
+        self.r.nrows()
+    }
+    fn nz(&self) -> usize {
+        self.cz.nrows()
+    }
+    fn ns(&self) -> usize {
+        self.soft_c.nrows()
+    }
+
+    /// Checks dimensions and ranges.
+    pub fn validate(&self) -> Result<(), ControlError> {
+        let (nx, nu, nz, ns) = (self.nx(), self.nu(), self.nz(), self.ns());
+        if self.np == 0 || self.nc == 0 || self.nc > self.np {
+            return Err(ControlError::Config(format!(
+                "need np >= 1 and 1 <= nc <= np (np = {}, nc = {})",
+                self.np, self.nc
+            )));
+        }
+        let dim = |what: &str, ok: bool| {
+            if ok {
+                Ok(())
+            } else {
+                Err(ControlError::Dimension(format!("mpc: {what}")))
+            }
+        };
+        dim("Q must be nz x nz", self.q.shape() == (nz, nz))?;
+        dim("R must be nu x nu", self.r.shape() == (nu, nu))?;
+        dim("R_du must be nu x nu", self.r_du.shape() == (nu, nu))?;
+        dim(
+            "terminal P must be nx x nx",
+            self.terminal.as_ref().is_none_or(|p| p.shape() == (nx, nx)),
+        )?;
+        dim(
+            "input bounds must have nu entries",
+            [&self.u_min, &self.u_max, &self.du_min, &self.du_max]
+                .iter()
+                .all(|v| v.len() == nu),
+        )?;
+        dim(
+            "soft rows",
+            self.soft_c.ncols() == nx && self.soft_lo.len() == ns && self.soft_hi.len() == ns,
+        )?;
+        let mats = [&self.cz, &self.q, &self.r, &self.r_du, &self.soft_c];
+        if mats.iter().any(|m| m.iter().any(|v| !v.is_finite()))
+            || self
+                .terminal
+                .as_ref()
+                .is_some_and(|p| p.iter().any(|v| !v.is_finite()))
+        {
+            return Err(ControlError::Config("mpc weights must be finite".into()));
+        }
+        for i in 0..nu {
+            if self.u_min[i].is_nan() || self.u_max[i].is_nan() || self.u_min[i] > self.u_max[i] {
+                return Err(ControlError::Config(format!(
+                    "input {i}: u_min {} > u_max {}",
+                    self.u_min[i], self.u_max[i]
+                )));
+            }
+            if self.du_min[i].is_nan() || self.du_max[i].is_nan() || self.du_min[i] > self.du_max[i]
+            {
+                return Err(ControlError::Config(format!(
+                    "input {i}: du_min {} > du_max {}",
+                    self.du_min[i], self.du_max[i]
+                )));
+            }
+        }
+        if self
+            .soft_lo
+            .iter()
+            .chain(self.soft_hi.iter())
+            .any(|v| v.is_nan())
+        {
+            return Err(ControlError::Config("soft bounds must not be NaN".into()));
+        }
+        if ns > 0
+            && !(self.slack_l1 >= 0.0
+                && self.slack_l2 >= 0.0
+                && self.slack_l1 + self.slack_l2 > 0.0
+                && (self.slack_l1 + self.slack_l2).is_finite())
+        {
+            return Err(ControlError::Config(
+                "slack weights must be >= 0, finite, not both zero".into(),
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// Per-solve data.
+#[derive(Debug, Clone)]
+pub struct MpcInput {
+    /// Current state estimate.
+    pub x0: DVector<f64>,
+    /// Previous applied input (for the rate bounds and `R_du`).
+    pub u_prev: DVector<f64>,
+    /// Reference of `z` at `k = 1..Np` (`np` entries).
+    pub z_ref: Vec<DVector<f64>>,
+    /// Offset of the tracked variables (nz), e.g. an output disturbance estimate.
+    pub z_off: DVector<f64>,
+    /// Offset of the soft-constrained variables (ns).
+    pub soft_off: DVector<f64>,
+    /// Terminal state target `x_T`.
+    pub x_target: DVector<f64>,
+    /// Input target `u_T`.
+    pub u_target: DVector<f64>,
+}
+
+/// The optimal plan of one solve.
+#[derive(Debug, Clone)]
+pub struct MpcPlan {
+    /// Solver outcome; `u` and `x` are meaningful only when `status.is_ok()`.
+    pub status: QpStatus,
+    /// Inputs `u_0..u_{Np-1}` (clamped to the hard input bounds).
+    pub u: Vec<DVector<f64>>,
+    /// Predicted states `x_0..x_Np`.
+    pub x: Vec<DVector<f64>>,
+    /// Largest slack (0 when no soft row is active or none is set).
+    pub slack_max: f64,
+    /// QP iterations.
+    pub iterations: u32,
+    /// QP objective (of the scaled QP: `2 J` less the constant part).
+    pub objective: f64,
+}
+
+#[derive(Debug, Clone)]
+struct Cache {
+    /// Condensed: `Su_k` (nx x nU), k = 1..Np.
+    su: Vec<DMatrix<f64>>,
+    /// Condensed: Hessian in U (nU x nU), without the factor 2.
+    hu: DMatrix<f64>,
+    /// Steady-target pseudo-inverse and its dynamics-row weight.
+    target_pinv: DMatrix<f64>,
+}
+
+/// A linear MPC: problem structure, current model, QP solver and caches.
+pub struct LinearMpc {
+    prob: MpcProblem,
+    model: DiscreteModel,
+    qp: QpSolver,
+    cache: Cache,
+    weight_x: DMatrix<f64>,
+    last_qp: Option<Qp>,
+}
+
+const TARGET_DYN_WEIGHT: f64 = 1e4;
+
+impl LinearMpc {
+    /// Validates the problem and the model and prepares the caches.
+    pub fn new(
+        prob: MpcProblem,
+        model: DiscreteModel,
+        qp: QpSettings,
+    ) -> Result<Self, ControlError> {
+        prob.validate()?;
+        model.check(prob.nx(), prob.nu())?;
+        let weight_x = prob.cz.transpose() * &prob.q * &prob.cz;
+        let cache = build_cache(&prob, &model, &weight_x);
+        Ok(LinearMpc {
+            qp: QpSolver::new(qp)?,
+            prob,
+            model,
+            cache,
+            weight_x,
+            last_qp: None,
+        })
+    }
+
+    /// The problem structure.
+    pub fn problem(&self) -> &MpcProblem {
+        &self.prob
+    }
+
+    /// The current model.
+    pub fn model(&self) -> &DiscreteModel {
+        &self.model
+    }
+
+    /// The QP solver (settings, rebuild count).
+    pub fn qp_solver(&self) -> &QpSolver {
+        &self.qp
+    }
+
+    /// The last QP posed (for inspection and benchmarks).
+    pub fn last_qp(&self) -> Option<&Qp> {
+        self.last_qp.as_ref()
+    }
+
+    /// Replaces the model (adaptive MPC, disturbance estimates in `e`); the caches are rebuilt
+    /// when `A` or `B` change.
+    pub fn set_model(&mut self, model: DiscreteModel) -> Result<(), ControlError> {
+        model.check(self.prob.nx(), self.prob.nu())?;
+        if model.a != self.model.a || model.b != self.model.b {
+            self.cache = build_cache(&self.prob, &model, &self.weight_x);
+        }
+        self.model = model;
+        Ok(())
+    }
+
+    /// Replaces the terminal weight (e.g. a DARE solution for a new model); caches rebuilt.
+    pub fn set_terminal(&mut self, p: Option<DMatrix<f64>>) -> Result<(), ControlError> {
+        let nx = self.prob.nx();
+        if p.as_ref()
+            .is_some_and(|p| p.shape() != (nx, nx) || p.iter().any(|v| !v.is_finite()))
+        {
+            return Err(ControlError::Dimension(
+                "terminal weight must be finite nx x nx".into(),
+            ));
+        }
+        if p != self.prob.terminal {
+            self.prob.terminal = p;
+            self.cache = build_cache(&self.prob, &self.model, &self.weight_x);
+        }
+        Ok(())
+    }
+
+    /// Steady-state target `(x_T, u_T)` for the reference `r` of `z`, the offset `z_off` and an
+    /// extra constant state disturbance `w` (e.g. `B d`): the minimum-norm least-squares solution of
+    /// `(A - I) x + B u = -(e + w)` (weighted 1e4, so met whenever it can be) and `Cz x + z_off = r`.
+    pub fn target(
+        &self,
+        r: &DVector<f64>,
+        z_off: &DVector<f64>,
+        w: &DVector<f64>,
+    ) -> (DVector<f64>, DVector<f64>) {
+        let (nx, nu) = (self.prob.nx(), self.prob.nu());
+        let mut rhs = DVector::zeros(nx + self.prob.nz());
+        rhs.rows_mut(0, nx)
+            .copy_from(&(-(&self.model.e + w) * TARGET_DYN_WEIGHT));
+        rhs.rows_mut(nx, self.prob.nz()).copy_from(&(r - z_off));
+        let sol = &self.cache.target_pinv * rhs;
+        (sol.rows(0, nx).into_owned(), sol.rows(nx, nu).into_owned())
+    }
+
+    /// Poses and solves the QP. `Err` only for wrong dimensions; a failed solve is a status.
+    pub fn solve(&mut self, inp: &MpcInput) -> Result<MpcPlan, ControlError> {
+        let p = &self.prob;
+        let (nx, nu, nz, ns, np) = (p.nx(), p.nu(), p.nz(), p.ns(), p.np);
+        let ok = inp.x0.len() == nx
+            && inp.u_prev.len() == nu
+            && inp.z_ref.len() == np
+            && inp.z_ref.iter().all(|r| r.len() == nz)
+            && inp.z_off.len() == nz
+            && inp.soft_off.len() == ns
+            && inp.x_target.len() == nx
+            && inp.u_target.len() == nu;
+        if !ok {
+            return Err(ControlError::Dimension(
+                "mpc input sizes do not match the problem".into(),
+            ));
+        }
+        let qp = match p.formulation {
+            Formulation::Condensed => self.assemble_condensed(inp),
+            Formulation::Sparse => self.assemble_sparse(inp),
+        };
+        let sol = self.qp.solve(&qp);
+        self.last_qp = Some(qp);
+        let mut plan = MpcPlan {
+            status: sol.status.clone(),
+            u: Vec::new(),
+            x: Vec::new(),
+            slack_max: 0.0,
+            iterations: sol.iterations,
+            objective: sol.objective,
+        };
+        if !sol.status.is_ok() || sol.x.iter().any(|v| !v.is_finite()) {
+            if sol.status.is_ok() {
+                plan.status = QpStatus::Failed("non-finite solution".into());
+            }
+            return Ok(plan);
+        }
+        let p = &self.prob;
+        let nu_tot = p.nc * nu;
+        let ublock =
+            |j: usize| DVector::from_fn(nu, |i, _| sol.x[j * nu + i].clamp(p.u_min[i], p.u_max[i]));
+        plan.u = (0..np).map(|k| ublock(k.min(p.nc - 1))).collect();
+        plan.x.push(inp.x0.clone());
+        let eps_start = match p.formulation {
+            Formulation::Condensed => {
+                let mut f = inp.x0.clone();
+                let uvec = DVector::from_row_slice(&sol.x[..nu_tot]);
+                for k in 1..=np {
+                    f = &self.model.a * f + &self.model.e;
+                    plan.x.push(&f + &self.cache.su[k - 1] * &uvec);
+                }
+                nu_tot
+            }
+            Formulation::Sparse => {
+                for k in 1..=np {
+                    let o = nu_tot + (k - 1) * nx;
+                    plan.x.push(DVector::from_row_slice(&sol.x[o..o + nx]));
+                }
+                nu_tot + np * nx
+            }
+        };
+        plan.slack_max = sol.x[eps_start..].iter().fold(0.0_f64, |m, &v| m.max(v));
+        Ok(plan)
+    }
+
+    /// Hessian/linear terms in U shared by both formulations (R on u - u_T, R_du on increments).
+    fn input_terms(&self, b: &mut QpBuilder, inp: &MpcInput, with_hessian: bool) {
+        let p = &self.prob;
+        let nu = p.nu();
+        for j in 0..p.nc {
+            let w = if j + 1 == p.nc {
+                (p.np - p.nc + 1) as f64
+            } else {
+                1.0
+            };
+            let g = -(&p.r * &inp.u_target) * w;
+            for i in 0..nu {
+                b.lin(j * nu + i, 2.0 * g[i]);
+                if with_hessian {
+                    for l in i..nu {
+                        b.hess(j * nu + i, j * nu + l, 2.0 * w * p.r[(i, l)]);
+                    }
+                }
+            }
+        }
+        if p.r_du.iter().any(|&v| v != 0.0) {
+            let g0 = -(&p.r_du * &inp.u_prev);
+            for i in 0..nu {
+                b.lin(i, 2.0 * g0[i]);
+            }
+            if with_hessian {
+                for j in 0..p.nc {
+                    for i in 0..nu {
+                        for l in 0..nu {
+                            let v = 2.0 * p.r_du[(i, l)];
+                            if l >= i {
+                                b.hess(j * nu + i, j * nu + l, v);
+                                if j > 0 {
+                                    b.hess((j - 1) * nu + i, (j - 1) * nu + l, v);
+                                }
+                            }
+                            if j > 0 {
+                                b.hess((j - 1) * nu + i, j * nu + l, -v);
+                            }
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    /// Input bound and rate rows on U.
+    fn input_rows(&self, b: &mut QpBuilder, inp: &MpcInput) {
+        let p = &self.prob;
+        let nu = p.nu();
+        for j in 0..p.nc {
+            for i in 0..nu {
+                let v = j * nu + i;
+                b.le(vec![(v, 1.0)], p.u_max[i]);
+                b.le(vec![(v, -1.0)], -p.u_min[i]);
+            }
+        }
+        for j in 0..p.nc {
+            for i in 0..nu {
+                let v = j * nu + i;
+                if j == 0 {
+                    b.le(vec![(v, 1.0)], p.du_max[i] + inp.u_prev[i]);
+                    b.le(vec![(v, -1.0)], -p.du_min[i] - inp.u_prev[i]);
+                } else {
+                    b.le(vec![(v, 1.0), (v - nu, -1.0)], p.du_max[i]);
+                    b.le(vec![(v, -1.0), (v - nu, 1.0)], -p.du_min[i]);
+                }
+            }
+        }
+    }
+
+    fn slack_terms(&self, b: &mut QpBuilder, eps0: usize) {
+        let p = &self.prob;
+        for e in eps0..eps0 + p.np * p.ns() {
+            b.lin(e, p.slack_l1);
+            b.hess(e, e, 2.0 * p.slack_l2);
+            b.le(vec![(e, -1.0)], 0.0);
+        }
+    }
+
+    fn assemble_condensed(&self, inp: &MpcInput) -> Qp {
+        let p = &self.prob;
+        let (nu, ns, np) = (p.nu(), p.ns(), p.np);
+        let n_u = p.nc * nu;
+        let n = n_u + np * ns;
+        let mut b = QpBuilder::new(n);
+        // Hessian in U (cached), upper triangle, factor 2 for Clarabel's 1/2 z'Pz.
+        for c in 0..n_u {
+            for r in 0..=c {
+                b.hess(r, c, 2.0 * self.cache.hu[(r, c)]);
+            }
+        }
+        self.input_terms(&mut b, inp, false);
+        // Linear term from the free response.
+        let mut f = inp.x0.clone();
+        let mut g = DVector::<f64>::zeros(n_u);
+        let cqt = p.cz.transpose() * &p.q;
+        let mut free = Vec::with_capacity(np);
+        for k in 1..=np {
+            f = &self.model.a * f + &self.model.e;
+            let grad_x = match (&p.terminal, k == np) {
+                (Some(pt), true) => pt * (&f - &inp.x_target),
+                _ => &cqt * (&p.cz * &f + &inp.z_off - &inp.z_ref[k - 1]),
+            };
+            g += self.cache.su[k - 1].transpose() * grad_x;
+            free.push(f.clone());
+        }
+        for i in 0..n_u {
+            b.lin(i, 2.0 * g[i]);
+        }
+        self.input_rows(&mut b, inp);
+        // Soft rows.
+        for k in 1..=np {
+            let srow = &p.soft_c * &self.cache.su[k - 1];
+            let sval = &p.soft_c * &free[k - 1] + &inp.soft_off;
+            for s in 0..ns {
+                let e = n_u + (k - 1) * ns + s;
+                let row: Vec<(usize, f64)> = (0..n_u)
+                    .map(|j| (j, srow[(s, j)]))
+                    .chain([(e, -1.0)])
+                    .collect();
+                b.le(row.clone(), p.soft_hi[s] - sval[s]);
+                let neg: Vec<(usize, f64)> = row
+                    .iter()
+                    .map(|&(j, v)| if j == e { (j, v) } else { (j, -v) })
+                    .collect();
+                b.le(neg, sval[s] - p.soft_lo[s]);
+            }
+        }
+        self.slack_terms(&mut b, n_u);
+        b.build()
+    }
+
+    fn assemble_sparse(&self, inp: &MpcInput) -> Qp {
+        let p = &self.prob;
+        let (nx, nu, ns, np) = (p.nx(), p.nu(), p.ns(), p.np);
+        let n_u = p.nc * nu;
+        let xi = |k: usize| n_u + (k - 1) * nx; // x_k, k = 1..np
+        let eps0 = n_u + np * nx;
+        let mut b = QpBuilder::new(eps0 + np * ns);
+        self.input_terms(&mut b, inp, true);
+        let cqt = p.cz.transpose() * &p.q;
+        for k in 1..=np {
+            let (w, g) = match (&p.terminal, k == np) {
+                (Some(pt), true) => (pt, -(pt * &inp.x_target)),
+                _ => (&self.weight_x, &cqt * (&inp.z_off - &inp.z_ref[k - 1])),
+            };
+            for c in 0..nx {
+                b.lin(xi(k) + c, 2.0 * g[c]);
+                for r in 0..=c {
+                    b.hess(xi(k) + r, xi(k) + c, 2.0 * w[(r, c)]);
+                }
+            }
+        }
+        // Dynamics: x_k - A x_{k-1} - B U_b(k-1) = e (+ A x0 for k = 1).
+        let (a, bm) = (&self.model.a, &self.model.b);
+        let ax0 = a * &inp.x0;
+        for k in 1..=np {
+            let j = (k - 1).min(p.nc - 1);
+            for i in 0..nx {
+                let mut row = vec![(xi(k) + i, 1.0)];
+                if k > 1 {
+                    row.extend((0..nx).map(|l| (xi(k - 1) + l, -a[(i, l)])));
+                }
+                row.extend((0..nu).map(|l| (j * nu + l, -bm[(i, l)])));
+                let rhs = self.model.e[i] + if k == 1 { ax0[i] } else { 0.0 };
+                b.eq(row, rhs);
+            }
+        }
+        self.input_rows(&mut b, inp);
+        for k in 1..=np {
+            for s in 0..ns {
+                let e = eps0 + (k - 1) * ns + s;
+                let row: Vec<(usize, f64)> = (0..nx)
+                    .map(|l| (xi(k) + l, p.soft_c[(s, l)]))
+                    .chain([(e, -1.0)])
+                    .collect();
+                b.le(row.clone(), p.soft_hi[s] - inp.soft_off[s]);
+                let neg: Vec<(usize, f64)> = row
+                    .iter()
+                    .map(|&(j, v)| if j == e { (j, v) } else { (j, -v) })
+                    .collect();
+                b.le(neg, inp.soft_off[s] - p.soft_lo[s]);
+            }
+        }
+        self.slack_terms(&mut b, eps0);
+        b.build()
+    }
+}
+
+fn build_cache(p: &MpcProblem, m: &DiscreteModel, weight_x: &DMatrix<f64>) -> Cache {
+    let (nx, nu, nz) = (p.nx(), p.nu(), p.nz());
+    let n_u = p.nc * nu;
+    let mut su = Vec::with_capacity(p.np);
+    let mut hu = DMatrix::<f64>::zeros(n_u, n_u);
+    if p.formulation == Formulation::Condensed {
+        let mut s = DMatrix::<f64>::zeros(nx, n_u);
+        for k in 1..=p.np {
+            let j = (k - 1).min(p.nc - 1);
+            let mut next = &m.a * &s;
+            let mut blk = next.view_mut((0, j * nu), (nx, nu));
+            blk += &m.b;
+            s = next;
+            let w = match (&p.terminal, k == p.np) {
+                (Some(pt), true) => pt,
+                _ => weight_x,
+            };
+            hu += s.transpose() * w * &s;
+            su.push(s.clone());
+        }
+        // R and R_du Hessian parts.
+        for j in 0..p.nc {
+            let w = if j + 1 == p.nc {
+                (p.np - p.nc + 1) as f64
+            } else {
+                1.0
+            };
+            let mut blk = hu.view_mut((j * nu, j * nu), (nu, nu));
+            blk += &p.r * w;
+            let mut blk = hu.view_mut((j * nu, j * nu), (nu, nu));
+            blk += &p.r_du;
+            if j > 0 {
+                let mut blk = hu.view_mut(((j - 1) * nu, (j - 1) * nu), (nu, nu));
+                blk += &p.r_du;
+                let mut blk = hu.view_mut(((j - 1) * nu, j * nu), (nu, nu));
+                blk -= &p.r_du;
+                let mut blk = hu.view_mut((j * nu, (j - 1) * nu), (nu, nu));
+                blk -= &p.r_du;
+            }
+        }
+    }
+    // Steady-target system [[w (A - I), w B], [Cz, 0]].
+    let mut mt = DMatrix::<f64>::zeros(nx + nz, nx + nu);
+    mt.view_mut((0, 0), (nx, nx))
+        .copy_from(&((&m.a - DMatrix::<f64>::identity(nx, nx)) * TARGET_DYN_WEIGHT));
+    mt.view_mut((0, nx), (nx, nu))
+        .copy_from(&(&m.b * TARGET_DYN_WEIGHT));
+    mt.view_mut((nx, 0), (nz, nx)).copy_from(&p.cz);
+    let target_pinv = mt
+        .clone()
+        .pseudo_inverse(1e-9)
+        .unwrap_or_else(|_| DMatrix::zeros(nx + nu, nx + nz));
+    Cache {
+        su,
+        hu,
+        target_pinv,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::analytic::paper000_discrete;
+    use crate::riccati::lqr;
+
+    fn input(x0: DVector<f64>, np: usize, nz: usize) -> MpcInput {
+        MpcInput {
+            x0,
+            u_prev: DVector::zeros(1),
+            z_ref: vec![DVector::zeros(nz); np],
+            z_off: DVector::zeros(nz),
+            soft_off: DVector::zeros(0),
+            x_target: DVector::zeros(4),
+            u_target: DVector::zeros(1),
+        }
+    }
+
+    #[test]
+    fn unconstrained_with_dare_terminal_equals_lqr() {
+        let (a, b) = paper000_discrete(0.05);
+        let q = DMatrix::from_diagonal(&DVector::from_vec(vec![10.0, 1.0, 5.0, 0.1]));
+        let r = DMatrix::from_element(1, 1, 0.1);
+        let (k, p) = lqr(&a, &b, &q, &r).unwrap();
+        let x0 = DVector::from_vec(vec![0.3, -0.1, 0.05, 0.2]);
+        let u_lqr = -(&k * &x0)[0];
+        // Condensed only over a short horizon: its Hessian is ill-conditioned for this unstable
+        // plant (see `Formulation::Condensed`).
+        let cases = [(Formulation::Sparse, 60), (Formulation::Sparse, 200), (Formulation::Condensed, 10)];
+        for (form, np) in cases {
+            let mut prob =
+                MpcProblem::unconstrained(np, DMatrix::identity(4, 4), q.clone(), r.clone());
+            prob.terminal = Some(p.clone());
+            prob.formulation = form;
+            let mut mpc = LinearMpc::new(
+                prob,
+                DiscreteModel::linear(a.clone(), b.clone()),
+                QpSettings::default(),
+            )
+            .unwrap();
+            let plan = mpc.solve(&input(x0.clone(), np, 4)).unwrap();
+            assert_eq!(plan.status, QpStatus::Solved);
+            let u = plan.u[0][0];
+            assert!((u - u_lqr).abs() < 1e-6, "{form:?} np {np}: mpc {u} vs lqr {u_lqr}");
+        }
+    }
+
+    #[test]
+    fn input_bounds_respected_exactly() {
+        let (a, b) = paper000_discrete(0.05);
+        let mut prob = MpcProblem::unconstrained(
+            30,
+            DMatrix::identity(4, 4),
+            DMatrix::identity(4, 4) * 10.0,
+            DMatrix::identity(1, 1) * 0.01,
+        );
+        prob.u_min[0] = -1.5;
+        prob.u_max[0] = 1.5;
+        prob.du_min[0] = -0.5;
+        prob.du_max[0] = 0.5;
+        for (form, np) in [(Formulation::Sparse, 30), (Formulation::Condensed, 12)] {
+            prob.formulation = form;
+            prob.np = np;
+            prob.nc = np;
+            let mut mpc = LinearMpc::new(
+                prob.clone(),
+                DiscreteModel::linear(a.clone(), b.clone()),
+                QpSettings::default(),
+            )
+            .unwrap();
+            let mut inp = input(DVector::from_vec(vec![1.0, 0.0, 0.1, 0.0]), np, 4);
+            inp.u_prev[0] = 1.2;
+            let plan = mpc.solve(&inp).unwrap();
+            assert!(plan.status.is_ok());
+            let mut prev = 1.2;
+            for u in &plan.u {
+                assert!(u[0] >= -1.5 && u[0] <= 1.5, "{}", u[0]);
+                assert!(u[0] - prev <= 0.5 + 1e-7 && u[0] - prev >= -0.5 - 1e-7);
+                prev = u[0];
+            }
+            assert!(
+                plan.u.iter().any(|u| (u[0].abs() - 1.5).abs() < 1e-6),
+                "no bound active: {:?}", plan.u
+            );
+        }
+    }
+
+    #[test]
+    fn soft_bounds_violated_only_with_slack() {
+        let (a, b) = paper000_discrete(0.05);
+        let mut prob = MpcProblem::unconstrained(
+            20,
+            DMatrix::identity(4, 4),
+            DMatrix::identity(4, 4),
+            DMatrix::identity(1, 1) * 0.1,
+        );
+        prob.u_min[0] = -1.5;
+        prob.u_max[0] = 1.5;
+        // Soft bound on the cart position |x| <= 0.05 from x0 = 0.3: must be violated at first.
+        prob.soft_c = DMatrix::from_row_slice(1, 4, &[1.0, 0.0, 0.0, 0.0]);
+        prob.soft_lo = DVector::from_element(1, -0.05);
+        prob.soft_hi = DVector::from_element(1, 0.05);
+        prob.slack_l1 = 1e3;
+        for form in [Formulation::Condensed, Formulation::Sparse] {
+            prob.formulation = form;
+            let mut mpc = LinearMpc::new(
+                prob.clone(),
+                DiscreteModel::linear(a.clone(), b.clone()),
+                QpSettings::default(),
+            )
+            .unwrap();
+            let mut inp = input(DVector::from_vec(vec![0.3, 0.0, 0.0, 0.0]), 20, 4);
+            inp.soft_off = DVector::zeros(1);
+            let plan = mpc.solve(&inp).unwrap();
+            assert!(plan.status.is_ok());
+            let viol = plan.x[1..]
+                .iter()
+                .map(|x| (x[0].abs() - 0.05).max(0.0))
+                .fold(0.0, f64::max);
+            assert!(viol > 0.1, "violated");
+            assert!(
+                plan.slack_max >= viol - 1e-6,
+                "slack {} reported for violation {viol}",
+                plan.slack_max
+            );
+            // From inside the bound, nothing is violated and the slack stays zero.
+            let inp2 = MpcInput {
+                x0: DVector::from_vec(vec![0.01, 0.0, 0.0, 0.0]),
+                ..inp.clone()
+            };
+            let plan2 = mpc.solve(&inp2).unwrap();
+            let viol2 = plan2.x[1..]
+                .iter()
+                .map(|x| (x[0].abs() - 0.05).max(0.0))
+                .fold(0.0, f64::max);
+            assert!(
+                viol2 < 1e-7 && plan2.slack_max < 1e-6,
+                "viol {viol2}, slack {}",
+                plan2.slack_max
+            );
+        }
+    }
+
+    #[test]
+    fn condensed_equals_sparse_with_blocking_and_rates() {
+        let (a, b) = paper000_discrete(0.05);
+        let mut prob = MpcProblem::unconstrained(
+            30,
+            DMatrix::from_row_slice(1, 4, &[1.0, 0.0, 0.0, 0.0]),
+            DMatrix::identity(1, 1) * 5.0,
+            DMatrix::identity(1, 1) * 0.01,
+        );
+        prob.nc = 8;
+        prob.r_du = DMatrix::identity(1, 1) * 0.1;
+        prob.u_min[0] = -1.5;
+        prob.u_max[0] = 1.5;
+        prob.du_min[0] = -0.3;
+        prob.du_max[0] = 0.3;
+        let mut plans = Vec::new();
+        for form in [Formulation::Condensed, Formulation::Sparse] {
+            prob.formulation = form;
+            let mut mpc = LinearMpc::new(
+                prob.clone(),
+                DiscreteModel::linear(a.clone(), b.clone()),
+                QpSettings::default(),
+            )
+            .unwrap();
+            let mut inp = input(DVector::from_vec(vec![0.0, 0.0, 0.0, 0.0]), 30, 1);
+            inp.z_ref = vec![DVector::from_element(1, 1.0); 30];
+            let (xs, us) = mpc.target(&inp.z_ref[29], &inp.z_off, &DVector::zeros(4));
+            assert!((xs[0] - 1.0).abs() < 1e-9 && us[0].abs() < 1e-9);
+            plans.push(mpc.solve(&inp).unwrap());
+        }
+        assert!(plans[0].status.is_ok() && plans[1].status.is_ok());
+        for k in 0..30 {
+            assert!((plans[0].u[k][0] - plans[1].u[k][0]).abs() < 1e-5, "k {k}");
+        }
+        assert!((&plans[0].x[30] - &plans[1].x[30]).norm() < 1e-5);
+        // Move blocking: inputs after Nc are held.
+        assert!(plans[0].u[8..].iter().all(|u| u[0] == plans[0].u[7][0]));
+    }
+
+    #[test]
+    fn contradictory_bounds_are_config_errors() {
+        let (a, b) = paper000_discrete(0.05);
+        let mut prob = MpcProblem::unconstrained(
+            10,
+            DMatrix::identity(4, 4),
+            DMatrix::identity(4, 4),
+            DMatrix::identity(1, 1),
+        );
+        prob.u_min[0] = 1.0;
+        prob.u_max[0] = -1.0;
+        assert!(LinearMpc::new(
+            prob.clone(),
+            DiscreteModel::linear(a.clone(), b.clone()),
+            QpSettings::default()
+        )
+        .is_err());
+        prob.u_min[0] = -1.0;
+        prob.nc = 11;
+        assert!(LinearMpc::new(prob, DiscreteModel::linear(a, b), QpSettings::default()).is_err());
+    }
+}

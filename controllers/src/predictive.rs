@@ -1,0 +1,1180 @@
+//! `mpc` and `ampc`: the linear MPC of [`crate::mpc`] as a [`Controller`], with its estimator,
+//! disturbance model, fallback and (for `ampc`) model adaptation.
+//!
+//! # Wiring
+//! `Mpc::new(&signals, &settings, dynamics)` with `settings` deserialised from
+//! `[controller.mpc]` / `[controller.ampc]` ([`MpcSettings`]) and `dynamics` the controller's own
+//! model (`Some(Box<dyn Dynamics>)`; required for `model.source = "linearize"` and for
+//! `adapt = "linearize"`). Per step:
+//! - the state measurement is `Observation::x` when it is non-empty (model coordinates), else the
+//!   measured signals named by `state` (default: the model's state names) read from
+//!   `Observation::y`;
+//! - the estimator (if any) measures either the full state (`estimator.measured` empty) or the named
+//!   outputs/states, read from `Observation::y` by name;
+//! - each tracked variable (`track`) follows the reference channel of the same name when
+//!   [`Signals::reference`] has one, else holds its value at the model's operating point;
+//!   `preview_len() = np + 1` samples are used (`Preview::at` holds the last one).
+//!
+//! # Step
+//! measure -> Kalman correction (state and disturbance) -> (ampc) new model at the estimate ->
+//! steady-state target -> QP -> check status -> `u` (clamped to the hard bounds) or the fallback
+//! (the previous plan shifted by one sample, else `safe_input`) with [`SolveStatus::Fallback`] ->
+//! Kalman prediction with the applied `u`.
+
+use crate::adapt::{EstimationSettings, ModelEstimator};
+use crate::kalman::LinearKalman;
+use crate::model::Dynamics;
+use crate::mpc::{DiscreteModel, Formulation, LinearMpc, MpcInput, MpcProblem};
+use crate::qp::QpSettings;
+use crate::riccati::{dare, discretize};
+use crate::{
+    Command, ControlError, Controller, Diagnostics, Observation, Preview, Signals, SolveStatus,
+};
+use nalgebra::{DMatrix, DVector};
+use std::time::Instant;
+
+/// Where the prediction model comes from (`[controller.mpc.model]`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Deserialize, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ModelSource {
+    /// `Dynamics::linearize(x0, u0, Some(period))` of the controller's model.
+    Linearize,
+    /// The matrices `a`, `b` (and `c`, `e`) given in the settings.
+    Matrices,
+}
+
+/// The prediction model's settings.
+#[derive(Debug, Clone, PartialEq, serde::Deserialize, serde::Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct ModelSettings {
+    /// `linearize` or `matrices`.
+    pub source: ModelSource,
+    /// Operating-point state (default zeros). For `linearize` the linearization point.
+    #[serde(default)]
+    pub x0: Vec<f64>,
+    /// Operating-point input (default zeros).
+    #[serde(default)]
+    pub u0: Vec<f64>,
+    /// `matrices`: state matrix, as rows.
+    #[serde(default)]
+    pub a: Vec<Vec<f64>>,
+    /// `matrices`: input matrix, as rows (nx rows of nu).
+    #[serde(default)]
+    pub b: Vec<Vec<f64>>,
+    /// `matrices`: affine term (default zeros): `x' = A x + B u + e`.
+    #[serde(default)]
+    pub e: Vec<f64>,
+    /// `matrices`: whether `a`, `b`, `e` are continuous (default true; discretised by a zero-order
+    /// hold at the control period) or already discrete.
+    #[serde(default = "yes")]
+    pub continuous: bool,
+    /// `matrices`: state names (default `x0`, `x1`, ...); `linearize`: the model's names are used.
+    #[serde(default)]
+    pub state_names: Vec<String>,
+    /// Output matrix rows `y = C x` (optional, either source); each row named in `outputs`.
+    #[serde(default)]
+    pub c: Vec<Vec<f64>>,
+    /// Names of the rows of `c` (measured-signal names when they are measured).
+    #[serde(default)]
+    pub outputs: Vec<String>,
+}
+
+fn yes() -> bool {
+    true
+}
+
+/// Terminal weight.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Deserialize, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Terminal {
+    /// The stage weight `Q` on the tracked variables at `Np`.
+    #[default]
+    Stage,
+    /// `P` from the DARE with `Q_x = Cz' Q Cz` and `R` (or `R_du` where `R` is zero; recomputed
+    /// for each new model in `ampc`).
+    Dare,
+}
+
+/// Disturbance model for offset-free tracking.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Deserialize, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Disturbance {
+    /// None.
+    #[default]
+    None,
+    /// Constant disturbance on each input: `x+ = A x + B (u + d)`.
+    Input,
+    /// Constant offset on each measured channel: `y_m = C_m x + d`.
+    Output,
+}
+
+/// Model adaptation (`ampc`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Deserialize, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Adapt {
+    /// Fixed model (`mpc`).
+    #[default]
+    None,
+    /// Re-linearise the dynamics at the current estimate and the previous input every step.
+    Linearize,
+    /// Estimate `[A B e]` online from the state estimates ([`crate::adapt`]).
+    Estimate,
+}
+
+/// State estimator kind.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Deserialize, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum EstimatorKind {
+    /// Use the measured state directly (no disturbance model possible).
+    None,
+    /// Steady-state Kalman filter (gain from the DARE; fixed model only).
+    Kalman,
+    /// Linear time-varying Kalman filter (paper 000, eq. 22).
+    Ltv,
+}
+
+/// Estimator settings (`[controller.mpc.estimator]`). Covariances are diagonals: one value
+/// (broadcast) or one per entry.
+#[derive(Debug, Clone, PartialEq, serde::Deserialize, serde::Serialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct EstimatorSettings {
+    /// Default: `none` for `mpc` without a disturbance model, `kalman` for `mpc` with one, `ltv`
+    /// for `ampc`.
+    pub kind: Option<EstimatorKind>,
+    /// Measured channels (names of model outputs or states, read from `Observation::y`); empty
+    /// (default) = the full state measurement.
+    pub measured: Vec<String>,
+    /// Process noise covariance of the states per step (default 1e-6).
+    pub q_x: Vec<f64>,
+    /// Process noise covariance of the disturbance states per step (default 1e-3).
+    pub q_d: Vec<f64>,
+    /// Measurement noise covariance (default 1e-6).
+    pub r: Vec<f64>,
+    /// Initial covariance of the time-varying filter (default 1).
+    pub p0: f64,
+}
+
+impl Default for EstimatorSettings {
+    fn default() -> Self {
+        EstimatorSettings {
+            kind: None,
+            measured: Vec::new(),
+            q_x: vec![1e-6],
+            q_d: vec![1e-3],
+            r: vec![1e-6],
+            p0: 1.0,
+        }
+    }
+}
+
+/// A soft bound on a state or output, by name.
+#[derive(Debug, Clone, PartialEq, serde::Deserialize, serde::Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct SoftBound {
+    /// State or output name.
+    pub signal: String,
+    /// Lower bound (default -inf).
+    #[serde(default = "neg_inf")]
+    pub min: f64,
+    /// Upper bound (default +inf).
+    #[serde(default = "pos_inf")]
+    pub max: f64,
+}
+
+fn neg_inf() -> f64 {
+    f64::NEG_INFINITY
+}
+fn pos_inf() -> f64 {
+    f64::INFINITY
+}
+
+/// Settings of `mpc` and `ampc` (`[controller.mpc]`, `[controller.ampc]`). Vectors of weights or
+/// bounds take one value (broadcast) or one per entry.
+#[derive(Debug, Clone, PartialEq, serde::Deserialize, serde::Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct MpcSettings {
+    /// Prediction model.
+    pub model: ModelSettings,
+    /// Prediction horizon (default 20).
+    #[serde(default = "d_np")]
+    pub np: usize,
+    /// Control horizon (default = np); inputs after it are held.
+    #[serde(default)]
+    pub nc: Option<usize>,
+    /// Tracked variables: names of model outputs (`model.outputs`) or states. Default: all states.
+    #[serde(default)]
+    pub track: Vec<String>,
+    /// Weights on the tracked variables (diagonal; default 1).
+    #[serde(default = "one")]
+    pub q: Vec<f64>,
+    /// Weights on `u - u_target` (diagonal; default 0).
+    #[serde(default = "zero")]
+    pub r: Vec<f64>,
+    /// Weights on input increments per period (diagonal; default 0).
+    #[serde(default = "zero")]
+    pub r_du: Vec<f64>,
+    /// `stage` (default) or `dare`.
+    #[serde(default)]
+    pub terminal: Terminal,
+    /// Hard lower input bounds (default `-effort_limit`).
+    #[serde(default)]
+    pub u_min: Option<Vec<f64>>,
+    /// Hard upper input bounds (default `effort_limit`).
+    #[serde(default)]
+    pub u_max: Option<Vec<f64>>,
+    /// Hard lower bounds on the increment per control period (default `-du_max`, or -inf).
+    #[serde(default)]
+    pub du_min: Option<Vec<f64>>,
+    /// Hard upper bounds on the increment per control period (default inf).
+    #[serde(default)]
+    pub du_max: Option<Vec<f64>>,
+    /// Soft bounds on states or outputs.
+    #[serde(default)]
+    pub soft: Vec<SoftBound>,
+    /// Exact (L1) penalty on the slacks (default 1e4).
+    #[serde(default = "d_slack")]
+    pub slack_weight: f64,
+    /// Quadratic penalty on the slacks (default 0).
+    #[serde(default)]
+    pub slack_weight_quadratic: f64,
+    /// Disturbance model (default none).
+    #[serde(default)]
+    pub disturbance: Disturbance,
+    /// State estimator.
+    #[serde(default)]
+    pub estimator: EstimatorSettings,
+    /// Measured signals forming the state when `Observation::x` is empty (default: the model's
+    /// state names).
+    #[serde(default)]
+    pub state: Vec<String>,
+    /// QP formulation (default `condensed`, chosen by measurement).
+    #[serde(default)]
+    pub formulation: Formulation,
+    /// Clarabel settings.
+    #[serde(default)]
+    pub qp: QpSettings,
+    /// Input applied when a solve fails and no previous plan exists (default: `model.u0`; always
+    /// clamped into the hard bounds).
+    #[serde(default)]
+    pub safe_input: Option<Vec<f64>>,
+    /// Model adaptation (`none` for `mpc`; `linearize` or `estimate` for `ampc`).
+    #[serde(default)]
+    pub adapt: Adapt,
+    /// Online model estimation (`adapt = "estimate"`).
+    #[serde(default)]
+    pub estimation: EstimationSettings,
+}
+
+fn d_np() -> usize {
+    20
+}
+fn one() -> Vec<f64> {
+    vec![1.0]
+}
+fn zero() -> Vec<f64> {
+    vec![0.0]
+}
+fn d_slack() -> f64 {
+    1e4
+}
+
+/// A vector from a broadcastable list.
+pub(crate) fn broadcast(v: &[f64], n: usize, what: &str) -> Result<DVector<f64>, ControlError> {
+    match v.len() {
+        1 => Ok(DVector::from_element(n, v[0])),
+        l if l == n => Ok(DVector::from_column_slice(v)),
+        l => Err(ControlError::Config(format!(
+            "{what}: {l} values given, need 1 or {n}"
+        ))),
+    }
+}
+
+fn nonneg(v: &DVector<f64>, what: &str) -> Result<(), ControlError> {
+    if v.iter().all(|x| x.is_finite() && *x >= 0.0) {
+        Ok(())
+    } else {
+        Err(ControlError::Config(format!(
+            "{what} must be finite and >= 0"
+        )))
+    }
+}
+
+fn rows_to_matrix(
+    rows: &[Vec<f64>],
+    ncols: Option<usize>,
+    what: &str,
+) -> Result<DMatrix<f64>, ControlError> {
+    let nc = ncols.or_else(|| rows.first().map(|r| r.len())).unwrap_or(0);
+    if rows.iter().any(|r| r.len() != nc) {
+        return Err(ControlError::Config(format!(
+            "{what}: every row needs {nc} entries"
+        )));
+    }
+    if rows.iter().flatten().any(|v| !v.is_finite()) {
+        return Err(ControlError::Config(format!(
+            "{what}: entries must be finite"
+        )));
+    }
+    Ok(DMatrix::from_fn(rows.len(), nc, |i, j| rows[i][j]))
+}
+
+/// A prediction model resolved from [`ModelSettings`]: discrete model at the control period,
+/// names, the output map and the operating point.
+#[derive(Debug, Clone)]
+pub struct ResolvedModel {
+    /// Discrete affine model.
+    pub model: DiscreteModel,
+    /// State names.
+    pub state_names: Vec<String>,
+    /// Output names (rows of `c`).
+    pub output_names: Vec<String>,
+    /// Output rows.
+    pub c: DMatrix<f64>,
+    /// Operating-point state.
+    pub x0: DVector<f64>,
+    /// Operating-point input.
+    pub u0: DVector<f64>,
+}
+
+impl ResolvedModel {
+    /// Resolves the settings against the controller's dynamics (if any) at sample time `dt`.
+    pub fn new(
+        ms: &ModelSettings,
+        dynamics: Option<&dyn Dynamics>,
+        nu: usize,
+        dt: f64,
+    ) -> Result<Self, ControlError> {
+        if !(dt.is_finite() && dt > 0.0) {
+            return Err(ControlError::Config(format!(
+                "control period must be > 0 (got {dt})"
+            )));
+        }
+        let vec_or_zero = |v: &[f64], n: usize, what: &str| -> Result<DVector<f64>, ControlError> {
+            if v.is_empty() {
+                Ok(DVector::zeros(n))
+            } else if v.len() == n && v.iter().all(|x| x.is_finite()) {
+                Ok(DVector::from_column_slice(v))
+            } else {
+                Err(ControlError::Config(format!(
+                    "model.{what}: need {n} finite values"
+                )))
+            }
+        };
+        let (model, state_names, x0, u0) = match ms.source {
+            ModelSource::Linearize => {
+                let d = dynamics.ok_or_else(|| {
+                    ControlError::Config(
+                        "model.source = \"linearize\" needs the controller's dynamics model".into(),
+                    )
+                })?;
+                if d.nu() != nu {
+                    return Err(ControlError::Config(format!(
+                        "model has {} inputs, the robot {nu} actuated joints",
+                        d.nu()
+                    )));
+                }
+                let x0 = vec_or_zero(&ms.x0, d.nx(), "x0")?;
+                let u0 = vec_or_zero(&ms.u0, nu, "u0")?;
+                let lin = d.linearize(&x0, &u0, Some(dt));
+                (
+                    DiscreteModel::from_linearization(&lin),
+                    d.state_names(),
+                    x0,
+                    u0,
+                )
+            }
+            ModelSource::Matrices => {
+                let a = rows_to_matrix(&ms.a, None, "model.a")?;
+                let nx = a.nrows();
+                if nx == 0 || a.ncols() != nx {
+                    return Err(ControlError::Config(
+                        "model.a must be square and non-empty".into(),
+                    ));
+                }
+                let b = rows_to_matrix(&ms.b, Some(nu), "model.b")?;
+                if b.nrows() != nx {
+                    return Err(ControlError::Config(format!(
+                        "model.b needs {nx} rows of {nu}"
+                    )));
+                }
+                let e = vec_or_zero(&ms.e, nx, "e")?;
+                let model = if ms.continuous {
+                    let (ad, bd, ed) = discretize(&a, &b, &e, dt);
+                    DiscreteModel {
+                        a: ad,
+                        b: bd,
+                        e: ed,
+                    }
+                } else {
+                    DiscreteModel { a, b, e }
+                };
+                let names = if ms.state_names.is_empty() {
+                    (0..nx).map(|i| format!("x{i}")).collect()
+                } else if ms.state_names.len() == nx {
+                    ms.state_names.clone()
+                } else {
+                    return Err(ControlError::Config(format!(
+                        "model.state_names: need {nx} names"
+                    )));
+                };
+                (
+                    model,
+                    names,
+                    vec_or_zero(&ms.x0, nx, "x0")?,
+                    vec_or_zero(&ms.u0, nu, "u0")?,
+                )
+            }
+        };
+        let nx = model.a.nrows();
+        let c = rows_to_matrix(&ms.c, Some(nx), "model.c")?;
+        if c.nrows() != ms.outputs.len() {
+            return Err(ControlError::Config(format!(
+                "model.c has {} rows but {} output names",
+                c.nrows(),
+                ms.outputs.len()
+            )));
+        }
+        if model
+            .a
+            .iter()
+            .chain(model.b.iter())
+            .chain(model.e.iter())
+            .any(|v| !v.is_finite())
+        {
+            return Err(ControlError::Config(
+                "the prediction model is not finite".into(),
+            ));
+        }
+        Ok(ResolvedModel {
+            model,
+            state_names,
+            output_names: ms.outputs.clone(),
+            c,
+            x0,
+            u0,
+        })
+    }
+
+    /// The row mapping the state to a named output or state.
+    pub fn row(&self, name: &str) -> Result<DVector<f64>, ControlError> {
+        if let Some(i) = self.output_names.iter().position(|s| s == name) {
+            return Ok(self.c.row(i).transpose());
+        }
+        if let Some(i) = self.state_names.iter().position(|s| s == name) {
+            let mut r = DVector::zeros(self.state_names.len());
+            r[i] = 1.0;
+            return Ok(r);
+        }
+        Err(ControlError::Config(format!(
+            "'{name}' is neither a model output ({}) nor a state ({})",
+            self.output_names.join(", "),
+            self.state_names.join(", ")
+        )))
+    }
+
+    /// Stacks named rows.
+    pub fn rows(&self, names: &[String]) -> Result<DMatrix<f64>, ControlError> {
+        let nx = self.state_names.len();
+        let mut m = DMatrix::zeros(names.len(), nx);
+        for (i, n) in names.iter().enumerate() {
+            m.row_mut(i).copy_from(&self.row(n)?.transpose());
+        }
+        Ok(m)
+    }
+}
+
+/// How the state vector is read from an observation.
+#[derive(Debug, Clone)]
+pub(crate) struct StateReader {
+    nx: usize,
+    from_y: Option<Vec<usize>>,
+    names: Vec<String>,
+}
+
+impl StateReader {
+    pub(crate) fn new(
+        signals: &Signals,
+        names: &[String],
+        nx: usize,
+    ) -> Result<Self, ControlError> {
+        if names.len() != nx {
+            return Err(ControlError::Config(format!(
+                "state: {} names for {nx} states",
+                names.len()
+            )));
+        }
+        let from_y = names
+            .iter()
+            .map(|n| signals.measured_index(n).ok())
+            .collect::<Option<Vec<_>>>();
+        Ok(StateReader {
+            nx,
+            from_y,
+            names: names.to_vec(),
+        })
+    }
+
+    pub(crate) fn read(&self, obs: &Observation) -> Result<DVector<f64>, ControlError> {
+        let x = if !obs.x.is_empty() {
+            if obs.x.len() != self.nx {
+                return Err(ControlError::Dimension(format!(
+                    "Observation::x has {} entries, the model {}",
+                    obs.x.len(),
+                    self.nx
+                )));
+            }
+            obs.x.clone()
+        } else if let Some(idx) = &self.from_y {
+            DVector::from_iterator(
+                self.nx,
+                idx.iter()
+                    .map(|&i| obs.y.get(i).copied().unwrap_or(f64::NAN)),
+            )
+        } else {
+            return Err(ControlError::Config(format!(
+                "no state: Observation::x is empty and not all of {} are measured",
+                self.names.join(", ")
+            )));
+        };
+        if x.iter().any(|v| !v.is_finite()) {
+            return Err(ControlError::Failed("measured state is not finite".into()));
+        }
+        Ok(x)
+    }
+}
+
+/// The `mpc` / `ampc` controller.
+pub struct Mpc {
+    name: &'static str,
+    core: LinearMpc,
+    dynamics: Option<Box<dyn Dynamics>>,
+    base: ResolvedModel,
+    dt: f64,
+    nx: usize,
+    nu: usize,
+    state: StateReader,
+    // Estimation.
+    kind: EstimatorKind,
+    meas_idx: Option<Vec<usize>>,
+    cm: DMatrix<f64>,
+    disturbance: Disturbance,
+    nd: usize,
+    bd: DMatrix<f64>,
+    cd_z: DMatrix<f64>,
+    cd_s: DMatrix<f64>,
+    kf: Option<LinearKalman>,
+    kf_cov: (DMatrix<f64>, DMatrix<f64>, f64),
+    // Tracking.
+    ref_idx: Vec<Option<usize>>,
+    z_default: DVector<f64>,
+    dare_weights: Option<(DMatrix<f64>, DMatrix<f64>)>,
+    // Adaptation.
+    adapt: Adapt,
+    estimator: Option<ModelEstimator>,
+    estimation: EstimationSettings,
+    prev_post: Option<DVector<f64>>,
+    // Plan and fallback.
+    u_prev: DVector<f64>,
+    u_min: DVector<f64>,
+    u_max: DVector<f64>,
+    safe: DVector<f64>,
+    plan: Vec<DVector<f64>>,
+    plan_age: usize,
+    started: bool,
+    fallbacks: u64,
+    steps: u64,
+}
+
+impl Mpc {
+    /// Builds `mpc` (`settings.adapt = none`) or `ampc` (`linearize` / `estimate`).
+    pub fn new(
+        signals: &Signals,
+        settings: &MpcSettings,
+        dynamics: Option<Box<dyn Dynamics>>,
+    ) -> Result<Self, ControlError> {
+        let s = settings;
+        let nu = signals.actuated.len();
+        if nu == 0 {
+            return Err(ControlError::Config(
+                "mpc needs at least one actuated joint".into(),
+            ));
+        }
+        if signals.effort_limit.len() != nu {
+            return Err(ControlError::Config(
+                "signals: one effort limit per actuated joint".into(),
+            ));
+        }
+        let dt = signals.period;
+        let base = ResolvedModel::new(&s.model, dynamics.as_deref(), nu, dt)?;
+        let nx = base.state_names.len();
+        if s.adapt == Adapt::Linearize && dynamics.is_none() {
+            return Err(ControlError::Config(
+                "adapt = \"linearize\" needs the controller's dynamics model".into(),
+            ));
+        }
+        if let Some(d) = dynamics.as_deref() {
+            if d.nx() != nx || d.nu() != nu {
+                return Err(ControlError::Config(format!(
+                    "dynamics is {}x{}, the prediction model {nx}x{nu}",
+                    d.nx(),
+                    d.nu()
+                )));
+            }
+        }
+        // Tracked variables and weights.
+        let track = if s.track.is_empty() {
+            base.state_names.clone()
+        } else {
+            s.track.clone()
+        };
+        let cz = base.rows(&track)?;
+        let nz = track.len();
+        let qd = broadcast(&s.q, nz, "q")?;
+        let rd = broadcast(&s.r, nu, "r")?;
+        let rdu = broadcast(&s.r_du, nu, "r_du")?;
+        nonneg(&qd, "q")?;
+        nonneg(&rd, "r")?;
+        nonneg(&rdu, "r_du")?;
+        let q = DMatrix::from_diagonal(&qd);
+        let r = DMatrix::from_diagonal(&rd);
+        let r_du = DMatrix::from_diagonal(&rdu);
+        let lim = DVector::from_column_slice(&signals.effort_limit);
+        let u_min = match &s.u_min {
+            Some(v) => broadcast(v, nu, "u_min")?,
+            None => -lim.clone(),
+        };
+        let u_max = match &s.u_max {
+            Some(v) => broadcast(v, nu, "u_max")?,
+            None => lim,
+        };
+        let du_max = match &s.du_max {
+            Some(v) => broadcast(v, nu, "du_max")?,
+            None => DVector::from_element(nu, f64::INFINITY),
+        };
+        let du_min = match &s.du_min {
+            Some(v) => broadcast(v, nu, "du_min")?,
+            None => -du_max.clone(),
+        };
+        let soft_names: Vec<String> = s.soft.iter().map(|b| b.signal.clone()).collect();
+        let soft_c = base.rows(&soft_names)?;
+        let dare_weights = match s.terminal {
+            Terminal::Stage => None,
+            Terminal::Dare => {
+                let qx = cz.transpose() * &q * &cz;
+                let rr =
+                    DMatrix::from_diagonal(&rd.zip_map(&rdu, |a, b| if a > 0.0 { a } else { b }));
+                Some((qx, rr))
+            }
+        };
+        let terminal = match &dare_weights {
+            None => None,
+            Some((qx, rr)) => Some(
+                dare(&base.model.a, &base.model.b, qx, rr)
+                    .map_err(|e| ControlError::Config(format!("terminal = \"dare\": {e}")))?,
+            ),
+        };
+        let prob = MpcProblem {
+            np: s.np,
+            nc: s.nc.unwrap_or(s.np),
+            cz: cz.clone(),
+            q,
+            r,
+            r_du,
+            terminal,
+            u_min: u_min.clone(),
+            u_max: u_max.clone(),
+            du_min,
+            du_max,
+            soft_c,
+            soft_lo: DVector::from_iterator(s.soft.len(), s.soft.iter().map(|b| b.min)),
+            soft_hi: DVector::from_iterator(s.soft.len(), s.soft.iter().map(|b| b.max)),
+            slack_l1: s.slack_weight,
+            slack_l2: s.slack_weight_quadratic,
+            formulation: s.formulation,
+        };
+        let core = LinearMpc::new(prob, base.model.clone(), s.qp.clone())?;
+        // State source.
+        let state_names = if s.state.is_empty() {
+            base.state_names.clone()
+        } else {
+            s.state.clone()
+        };
+        let state = StateReader::new(signals, &state_names, nx)?;
+        // Estimator.
+        let kind = match (s.estimator.kind, s.adapt, s.disturbance) {
+            (Some(k), _, _) => k,
+            (None, Adapt::None, Disturbance::None) => EstimatorKind::None,
+            (None, Adapt::None, _) => EstimatorKind::Kalman,
+            (None, _, _) => EstimatorKind::Ltv,
+        };
+        if kind == EstimatorKind::None && s.disturbance != Disturbance::None {
+            return Err(ControlError::Config(
+                "a disturbance model needs an estimator (estimator.kind = \"kalman\" or \"ltv\")"
+                    .into(),
+            ));
+        }
+        if kind == EstimatorKind::Kalman && s.adapt != Adapt::None {
+            return Err(ControlError::Config(
+                "ampc needs estimator.kind = \"ltv\" (or \"none\"): its model changes every step"
+                    .into(),
+            ));
+        }
+        let (meas_idx, meas_names, cm) = if s.estimator.measured.is_empty() {
+            (None, base.state_names.clone(), DMatrix::identity(nx, nx))
+        } else {
+            let idx = s
+                .estimator
+                .measured
+                .iter()
+                .map(|n| signals.measured_index(n))
+                .collect::<Result<Vec<_>, _>>()?;
+            (
+                Some(idx),
+                s.estimator.measured.clone(),
+                base.rows(&s.estimator.measured)?,
+            )
+        };
+        let nm = cm.nrows();
+        let (nd, bd, cd_z, cd_s) = match s.disturbance {
+            Disturbance::None => (
+                0,
+                DMatrix::zeros(nx, 0),
+                DMatrix::zeros(nz, 0),
+                DMatrix::zeros(soft_names.len(), 0),
+            ),
+            Disturbance::Input => (
+                nu,
+                base.model.b.clone(),
+                DMatrix::zeros(nz, nu),
+                DMatrix::zeros(soft_names.len(), nu),
+            ),
+            Disturbance::Output => {
+                let sel = |names: &[String]| {
+                    DMatrix::from_fn(names.len(), nm, |i, j| {
+                        if names[i] == meas_names[j] {
+                            1.0
+                        } else {
+                            0.0
+                        }
+                    })
+                };
+                (nm, DMatrix::zeros(nx, nm), sel(&track), sel(&soft_names))
+            }
+        };
+        let qx = broadcast(&s.estimator.q_x, nx, "estimator.q_x")?;
+        let qdv = broadcast(&s.estimator.q_d, nd.max(1), "estimator.q_d")?
+            .rows(0, nd)
+            .into_owned();
+        let rv = broadcast(&s.estimator.r, nm, "estimator.r")?;
+        nonneg(&qx, "estimator.q_x")?;
+        nonneg(&qdv, "estimator.q_d")?;
+        if rv.iter().any(|v| !(v.is_finite() && *v > 0.0))
+            || !(s.estimator.p0.is_finite() && s.estimator.p0 > 0.0)
+        {
+            return Err(ControlError::Config(
+                "estimator.r and estimator.p0 must be > 0".into(),
+            ));
+        }
+        let mut qaug = DVector::zeros(nx + nd);
+        qaug.rows_mut(0, nx).copy_from(&qx);
+        qaug.rows_mut(nx, nd).copy_from(&qdv);
+        let kf_cov = (
+            DMatrix::from_diagonal(&qaug),
+            DMatrix::from_diagonal(&rv),
+            s.estimator.p0,
+        );
+        let ref_idx = track
+            .iter()
+            .map(|n| signals.reference_index(n).ok())
+            .collect();
+        let z_default = &cz * &base.x0;
+        let estimator = match s.adapt {
+            Adapt::Estimate => Some(ModelEstimator::new(&base.model, s.estimation.clone())?),
+            _ => None,
+        };
+        let safe = match &s.safe_input {
+            Some(v) => broadcast(v, nu, "safe_input")?,
+            None => base.u0.clone(),
+        };
+        let safe = safe.zip_zip_map(&u_min, &u_max, |v, lo, hi| v.clamp(lo, hi));
+        let mut me = Mpc {
+            name: if s.adapt == Adapt::None {
+                "mpc"
+            } else {
+                "ampc"
+            },
+            core,
+            dynamics,
+            dt,
+            nx,
+            nu,
+            state,
+            kind,
+            meas_idx,
+            cm,
+            disturbance: s.disturbance,
+            nd,
+            bd,
+            cd_z,
+            cd_s,
+            kf: None,
+            kf_cov,
+            ref_idx,
+            z_default,
+            dare_weights,
+            adapt: s.adapt,
+            estimator,
+            estimation: s.estimation.clone(),
+            prev_post: None,
+            u_prev: safe.clone(),
+            u_min,
+            u_max,
+            safe,
+            plan: Vec::new(),
+            plan_age: 0,
+            started: false,
+            fallbacks: 0,
+            steps: 0,
+            base,
+        };
+        me.check_estimator()?;
+        Ok(me)
+    }
+
+    /// Steps whose command was a fallback so far.
+    pub fn fallback_steps(&self) -> u64 {
+        self.fallbacks
+    }
+
+    /// The MPC core (problem, model, QP solver).
+    pub fn core(&self) -> &LinearMpc {
+        &self.core
+    }
+
+    /// The current disturbance estimate (empty without a disturbance model).
+    pub fn disturbance_estimate(&self) -> DVector<f64> {
+        match &self.kf {
+            Some(kf) => kf.state().rows(self.nx, self.nd).into_owned(),
+            None => DVector::zeros(self.nd),
+        }
+    }
+
+    fn augmented(
+        &self,
+        m: &DiscreteModel,
+    ) -> (DMatrix<f64>, DMatrix<f64>, DVector<f64>, DMatrix<f64>) {
+        let (nx, nd, nu) = (self.nx, self.nd, self.nu);
+        let mut a = DMatrix::identity(nx + nd, nx + nd);
+        a.view_mut((0, 0), (nx, nx)).copy_from(&m.a);
+        let mut b = DMatrix::zeros(nx + nd, nu);
+        b.view_mut((0, 0), (nx, nu)).copy_from(&m.b);
+        let mut e = DVector::zeros(nx + nd);
+        e.rows_mut(0, nx).copy_from(&m.e);
+        let nm = self.cm.nrows();
+        let mut c = DMatrix::zeros(nm, nx + nd);
+        c.view_mut((0, 0), (nm, nx)).copy_from(&self.cm);
+        match self.disturbance {
+            Disturbance::None => {}
+            Disturbance::Input => a.view_mut((0, nx), (nx, nd)).copy_from(&m.b),
+            Disturbance::Output => c
+                .view_mut((0, nx), (nm, nd))
+                .copy_from(&DMatrix::identity(nm, nd)),
+        }
+        (a, b, e, c)
+    }
+
+    fn check_estimator(&mut self) -> Result<(), ControlError> {
+        if self.kind == EstimatorKind::Kalman {
+            let (a, _, _, c) = self.augmented(&self.base.model);
+            LinearKalman::steady_state(
+                DVector::zeros(self.nx + self.nd),
+                &a,
+                &c,
+                self.kf_cov.0.clone(),
+                self.kf_cov.1.clone(),
+            )
+            .map_err(|e| {
+                ControlError::Config(format!(
+                    "steady-state Kalman filter (is the disturbance model detectable?): {e}"
+                ))
+            })?;
+        }
+        Ok(())
+    }
+
+    fn start(&mut self, x: &DVector<f64>) -> Result<(), ControlError> {
+        let n = self.nx + self.nd;
+        let mut x0 = DVector::zeros(n);
+        x0.rows_mut(0, self.nx)
+            .copy_from(if self.meas_idx.is_none() {
+                x
+            } else {
+                &self.base.x0
+            });
+        let (qn, rn, p0) = self.kf_cov.clone();
+        self.kf = match self.kind {
+            EstimatorKind::None => None,
+            EstimatorKind::Kalman => {
+                let (a, _, _, c) = self.augmented(&self.base.model);
+                Some(
+                    LinearKalman::steady_state(x0, &a, &c, qn, rn)
+                        .map_err(|e| ControlError::Config(format!("kalman: {e}")))?,
+                )
+            }
+            EstimatorKind::Ltv => Some(LinearKalman::time_varying(
+                x0,
+                DMatrix::identity(n, n) * p0,
+                qn,
+                rn,
+            )),
+        };
+        self.u_prev = self.safe.clone();
+        self.plan.clear();
+        self.plan_age = 0;
+        self.prev_post = None;
+        self.core.set_model(self.base.model.clone())?;
+        if self.estimator.is_some() {
+            self.estimator = Some(ModelEstimator::new(
+                &self.base.model,
+                self.estimation.clone(),
+            )?);
+        }
+        self.started = true;
+        Ok(())
+    }
+
+    fn clamp(&self, u: &DVector<f64>) -> DVector<f64> {
+        u.zip_zip_map(&self.u_min, &self.u_max, |v, lo, hi| v.clamp(lo, hi))
+    }
+
+    /// The model for this step (adaptation) at the filtered estimate `xh`.
+    fn step_model(&mut self, xh: &DVector<f64>) -> Result<DiscreteModel, String> {
+        match self.adapt {
+            Adapt::None => Ok(self.base.model.clone()),
+            Adapt::Linearize => {
+                let d = self.dynamics.as_deref().ok_or("no dynamics")?;
+                let lin = d.linearize(xh, &self.u_prev, Some(self.dt));
+                let m = DiscreteModel::from_linearization(&lin);
+                if m.a
+                    .iter()
+                    .chain(m.b.iter())
+                    .chain(m.e.iter())
+                    .any(|v| !v.is_finite())
+                {
+                    return Err("linearization is not finite".into());
+                }
+                Ok(m)
+            }
+            Adapt::Estimate => {
+                let est = self.estimator.as_mut().ok_or("no estimator")?;
+                if let Some(prev) = &self.prev_post {
+                    est.update(prev, &self.u_prev, xh);
+                }
+                self.prev_post = Some(xh.clone());
+                let m = est.model();
+                if m.a
+                    .iter()
+                    .chain(m.b.iter())
+                    .chain(m.e.iter())
+                    .any(|v| !v.is_finite())
+                {
+                    return Err("estimated model is not finite".into());
+                }
+                Ok(m)
+            }
+        }
+    }
+}
+
+impl Controller for Mpc {
+    fn name(&self) -> &str {
+        self.name
+    }
+
+    fn preview_len(&self) -> usize {
+        self.core.problem().np + 1
+    }
+
+    fn reset(&mut self, obs: &Observation) {
+        self.started = false;
+        if let Ok(x) = self.state.read(obs) {
+            let _ = self.start(&x);
+        }
+    }
+
+    fn step(
+        &mut self,
+        _t: f64,
+        obs: &Observation,
+        reference: &Preview,
+    ) -> Result<Command, ControlError> {
+        let t0 = Instant::now();
+        if reference.values.is_empty() {
+            return Err(ControlError::Dimension(
+                "the reference preview is empty".into(),
+            ));
+        }
+        let x_meas = self.state.read(obs)?;
+        if !self.started {
+            self.start(&x_meas)?;
+        }
+        self.steps += 1;
+        let y_m = match &self.meas_idx {
+            None => x_meas.clone(),
+            Some(idx) => {
+                let y = DVector::from_iterator(
+                    idx.len(),
+                    idx.iter()
+                        .map(|&i| obs.y.get(i).copied().unwrap_or(f64::NAN)),
+                );
+                if y.iter().any(|v| !v.is_finite()) {
+                    return Err(ControlError::Failed(
+                        "measured outputs are not finite".into(),
+                    ));
+                }
+                y
+            }
+        };
+        // Correction with the model of the previous step (stored in the core).
+        let prev_model = self.core.model().clone();
+        let mut prev_model_nod = prev_model.clone();
+        if self.disturbance == Disturbance::Input {
+            // The core's e carries B d; the filter's augmented model adds it itself.
+            let d = self.disturbance_estimate();
+            prev_model_nod.e -= &self.bd * d;
+        }
+        let (_, _, _, c) = self.augmented(&prev_model_nod);
+        let (xh, dh) = match self.kf.as_mut() {
+            None => (x_meas.clone(), DVector::zeros(0)),
+            Some(kf) => {
+                let nm = y_m.len();
+                kf.correct(&c, &y_m, &DVector::zeros(nm));
+                let s = kf.state();
+                (
+                    s.rows(0, self.nx).into_owned(),
+                    s.rows(self.nx, self.nd).into_owned(),
+                )
+            }
+        };
+        let mut status = SolveStatus::Solved;
+        let mut fallback_reason: Option<String> = None;
+        // Model of this step.
+        let model = match self.step_model(&xh) {
+            Ok(m) => m,
+            Err(e) => {
+                fallback_reason = Some(e);
+                prev_model_nod.clone()
+            }
+        };
+        if self.disturbance == Disturbance::Input {
+            self.bd = model.b.clone();
+        }
+        let mut pred_model = model.clone();
+        if self.disturbance == Disturbance::Input {
+            pred_model.e += &self.bd * &dh;
+        }
+        if fallback_reason.is_none() {
+            if let Err(e) = self.core.set_model(pred_model.clone()) {
+                fallback_reason = Some(e.to_string());
+            } else if self.adapt != Adapt::None {
+                if let Some((qx, rr)) = &self.dare_weights {
+                    // Keep the previous terminal weight when the new model has no DARE solution.
+                    if let Ok(p) = dare(&pred_model.a, &pred_model.b, qx, rr) {
+                        let _ = self.core.set_terminal(Some(p));
+                    }
+                }
+            }
+        }
+        let np = self.core.problem().np;
+        let z_ref: Vec<DVector<f64>> = (1..=np)
+            .map(|k| {
+                let r = reference.at(k);
+                DVector::from_iterator(
+                    self.ref_idx.len(),
+                    self.ref_idx.iter().enumerate().map(|(i, j)| {
+                        j.and_then(|j| r.get(j).copied())
+                            .unwrap_or(self.z_default[i])
+                    }),
+                )
+            })
+            .collect();
+        let z_off = &self.cd_z * &dh;
+        let soft_off = &self.cd_s * &dh;
+        let mut diag = Diagnostics::default();
+        let mut slack = 0.0;
+        let u = if fallback_reason.is_none() {
+            let (x_t, u_t) = self
+                .core
+                .target(&z_ref[np - 1], &z_off, &DVector::zeros(self.nx));
+            let inp = MpcInput {
+                x0: xh.clone(),
+                u_prev: self.u_prev.clone(),
+                z_ref,
+                z_off,
+                soft_off,
+                x_target: x_t,
+                u_target: u_t,
+            };
+            let plan = self.core.solve(&inp)?;
+            diag.iterations = plan.iterations;
+            if plan.status.is_ok() {
+                slack = plan.slack_max;
+                let mut pred = DMatrix::zeros(self.nx, plan.x.len());
+                for (k, x) in plan.x.iter().enumerate() {
+                    pred.set_column(k, x);
+                }
+                diag.predicted = Some(pred);
+                self.plan = plan.u.clone();
+                self.plan_age = 0;
+                plan.u[0].clone()
+            } else {
+                fallback_reason = Some(plan.status.describe());
+                DVector::zeros(0)
+            }
+        } else {
+            DVector::zeros(0)
+        };
+        let u = if let Some(reason) = fallback_reason {
+            self.fallbacks += 1;
+            self.plan_age += 1;
+            let (u, how) = if self.plan_age < self.plan.len() {
+                (
+                    self.plan[self.plan_age].clone(),
+                    format!("previous plan shifted by {}", self.plan_age),
+                )
+            } else {
+                (self.safe.clone(), "safe input".to_string())
+            };
+            status = SolveStatus::Fallback(format!("{reason}; applied {how}"));
+            u
+        } else {
+            u
+        };
+        let u = self.clamp(&u);
+        // Time update with the model of this step (without the disturbance in e: the filter adds it).
+        let (a, b, e, _) = self.augmented(&model);
+        if let Some(kf) = self.kf.as_mut() {
+            kf.predict(&a, &b, &u, &e);
+        }
+        self.u_prev = u.clone();
+        diag.status = status;
+        diag.solve_time = t0.elapsed();
+        diag.extra = vec![
+            ("slack_max", slack),
+            ("disturbance", dh.get(0).copied().unwrap_or(0.0)),
+            ("fallbacks", self.fallbacks as f64),
+        ];
+        Ok(Command { u, diag })
+    }
+
+    fn report(&self) -> Vec<(String, f64)> {
+        let p = self.core.problem();
+        vec![
+            ("np".into(), p.np as f64),
+            ("nc".into(), p.nc as f64),
+            ("steps".into(), self.steps as f64),
+            ("fallback_steps".into(), self.fallbacks as f64),
+            ("qp_setups".into(), self.core.qp_solver().rebuilds() as f64),
+        ]
+    }
+}
