@@ -1,0 +1,183 @@
+//! A table of bad URDF and world files: each must exit with code 2 and a message that names the
+//! file and the problem, and none may panic.
+
+use std::path::Path;
+use std::process::Command;
+
+const GOOD_LINK: &str = r#"<inertial><mass value="1"/><inertia ixx="0.1" ixy="0" ixz="0" iyy="0.1" iyz="0" izz="0.1"/></inertial>"#;
+
+fn urdf(body: &str) -> String {
+    format!("<?xml version=\"1.0\"?>\n<robot name=\"bad\">\n{body}\n</robot>\n")
+}
+
+fn link(name: &str) -> String {
+    format!("<link name=\"{name}\">{GOOD_LINK}</link>")
+}
+
+fn joint(name: &str, kind: &str, parent: &str, child: &str, extra: &str) -> String {
+    format!("<joint name=\"{name}\" type=\"{kind}\"><parent link=\"{parent}\"/><child link=\"{child}\"/>{extra}</joint>")
+}
+
+/// A world around `bad.urdf` with a few extra lines.
+fn world(extra_robot: &str, rest: &str) -> String {
+    format!(
+        "[robot]\nurdf = \"bad.urdf\"\nroot = \"fixed\"\n{extra_robot}\n[physics]\ndt = 0.001\n\n[sim]\nduration = 0.05\ncontrol_period = 0.01\n\n[controller]\nkind = \"pid\"\n\n[[controller.pid.loop]]\nmeasured = \"j.q\"\njoint = \"j\"\nkp = 1.0\n{rest}"
+    )
+}
+
+fn good_urdf() -> String {
+    urdf(&format!(
+        "<link name=\"base\"/>{}{}",
+        joint(
+            "j",
+            "revolute",
+            "base",
+            "arm",
+            r#"<axis xyz="0 1 0"/><limit lower="-1" upper="1" effort="5" velocity="1"/>"#
+        ),
+        link("arm")
+    ))
+}
+
+struct Case {
+    name: &'static str,
+    urdf: String,
+    world: String,
+    args: Vec<&'static str>,
+    expect: Vec<&'static str>,
+}
+
+fn case(name: &'static str, urdf: String, world: String, expect: &[&'static str]) -> Case {
+    Case {
+        name,
+        urdf,
+        world,
+        args: vec![],
+        expect: expect.to_vec(),
+    }
+}
+
+fn urdf_case(name: &'static str, body: String, expect: &[&'static str]) -> Case {
+    let mut e = vec!["bad.urdf"];
+    e.extend(expect);
+    case(name, urdf(&body), world("", ""), &e)
+}
+
+fn world_case(name: &'static str, world: String, expect: &[&'static str]) -> Case {
+    let mut e = vec!["world.toml"];
+    e.extend(expect);
+    case(name, good_urdf(), world, &e)
+}
+
+fn cases() -> Vec<Case> {
+    let rev = r#"<axis xyz="0 1 0"/><limit lower="-1" upper="1" effort="5" velocity="1"/>"#;
+    let inertia = |m: &str, ixx: &str, iyy: &str, izz: &str| {
+        format!(
+            r#"<inertial><mass value="{m}"/><inertia ixx="{ixx}" ixy="0" ixz="0" iyy="{iyy}" iyz="0" izz="{izz}"/></inertial>"#
+        )
+    };
+    let arm_with = |inertial: String| {
+        format!(
+            "<link name=\"base\"/>{}<link name=\"arm\">{inertial}</link>",
+            joint("j", "revolute", "base", "arm", rev)
+        )
+    };
+    vec![
+        urdf_case("no root: two links parent each other", format!("{}{}{}{}", link("a"), link("b"), joint("j", "revolute", "a", "b", rev), joint("k", "revolute", "b", "a", rev)), &["no root link"]),
+        urdf_case("several roots", format!("{}{}{}", link("a"), link("b"), link("c")) + &joint("j", "revolute", "a", "b", rev), &["several root links", "c"]),
+        urdf_case("cycle below the root", format!("<link name=\"base\"/>{}{}{}{}{}", link("a"), link("b"), joint("j", "revolute", "base", "a", rev), joint("k", "revolute", "a", "b", rev), joint("l", "revolute", "b", "a", rev)), &["joint 'l'", "already the child"]),
+        urdf_case("joint names a missing link", format!("<link name=\"base\"/>{}", joint("j", "revolute", "base", "ghost", rev)), &["joint 'j'", "child link 'ghost' does not exist"]),
+        urdf_case("zero mass on a moving link", arm_with(inertia("0", "0.1", "0.1", "0.1")), &["link 'arm'", "mass must be positive"]),
+        urdf_case("negative mass", arm_with(inertia("-2", "0.1", "0.1", "0.1")), &["link 'arm'", "mass must be positive"]),
+        urdf_case("inertia not positive definite", arm_with(inertia("1", "0.1", "-0.1", "0.1")), &["link 'arm'", "not positive definite"]),
+        urdf_case("inertia breaks the triangle inequality", arm_with(inertia("1", "0.1", "0.1", "0.5")), &["link 'arm'", "triangle inequality"]),
+        urdf_case("zero joint axis", format!("<link name=\"base\"/>{}{}", joint("j", "revolute", "base", "arm", r#"<axis xyz="0 0 0"/><limit lower="-1" upper="1" effort="5" velocity="1"/>"#), link("arm")), &["joint 'j'", "axis is zero"]),
+        urdf_case("lower limit above upper", format!("<link name=\"base\"/>{}{}", joint("j", "revolute", "base", "arm", r#"<axis xyz="0 1 0"/><limit lower="1" upper="-1" effort="5" velocity="1"/>"#), link("arm")), &["joint 'j'", "greater than upper"]),
+        urdf_case("NaN in an origin", format!("<link name=\"base\"/>{}{}", joint("j", "revolute", "base", "arm", r#"<origin xyz="0 NaN 0"/><axis xyz="0 1 0"/><limit effort="5" velocity="1"/>"#), link("arm")), &["joint 'j'", "finite"]),
+        urdf_case("infinite mass", arm_with(inertia("inf", "0.1", "0.1", "0.1")), &["link 'arm'", "finite"]),
+        urdf_case("missing mesh file", format!("<link name=\"base\"/>{}<link name=\"arm\">{GOOD_LINK}<collision><geometry><mesh filename=\"package://bad/meshes/arm.stl\"/></geometry></collision></link>", joint("j", "revolute", "base", "arm", rev)), &["link 'arm'", "mesh file 'package://bad/meshes/arm.stl' not found"]),
+        urdf_case("moving link without inertial", format!("<link name=\"base\"/>{}<link name=\"arm\"/>", joint("j", "revolute", "base", "arm", rev)), &["link 'arm'", "has no <inertial>"]),
+        urdf_case("malformed XML", "<link name=\"base\">".into(), &["not a valid URDF"]),
+        urdf_case("spherical joint", format!("<link name=\"base\"/>{}{}", joint("j", "spherical", "base", "arm", ""), link("arm")), &["joint 'j'", "spherical"]),
+        urdf_case("duplicate link name", format!("<link name=\"base\"/>{}{}", link("base"), link("arm")), &["link 'base'", "used twice"]),
+        urdf_case("negative damping", format!("<link name=\"base\"/>{}{}", joint("j", "revolute", "base", "arm", r#"<axis xyz="0 1 0"/><limit effort="5" velocity="1"/><dynamics damping="-1"/>"#), link("arm")), &["joint 'j'", "must not be negative"]),
+        urdf_case("non-positive box size", format!("<link name=\"base\"/>{}<link name=\"arm\">{GOOD_LINK}<collision><geometry><box size=\"0.1 0 0.1\"/></geometry></collision></link>", joint("j", "revolute", "base", "arm", rev)), &["link 'arm'", "box size must be positive"]),
+        world_case("unknown key", world("", "").replace("duration = 0.05", "duration = 0.05\nlength = 3"), &[":10:", "sim", "unknown field `length`"]),
+        world_case("wrong type", world("", "").replace("duration = 0.05", "duration = \"ten\""), &[":9:", "sim.duration", "invalid type"]),
+        world_case("missing required key", world("", "").replace("control_period = 0.01\n", ""), &["sim", "missing field `control_period`"]),
+        world_case("period not a whole number of steps", world("", "").replace("control_period = 0.01", "control_period = 0.0105"), &[":10:", "sim.control_period", "whole number of physics steps"]),
+        world_case("negative physics dt", world("", "").replace("dt = 0.001", "dt = -0.001"), &[":6:", "physics.dt", "positive"]),
+        world_case("initial state of an unknown joint", world("[robot.initial.q]\nelbow = 0.3\n", ""), &["robot.initial.q.elbow", "no moving joint 'elbow'"]),
+        world_case("unknown controller kind", world("", "").replace("kind = \"pid\"", "kind = \"magic\""), &["controller.kind", "unknown controller 'magic'"]),
+        world_case("controller without its table", world("", "").replace("kind = \"pid\"", "kind = \"open_loop\""), &["controller.open_loop", "no [controller.open_loop] table"]),
+        world_case("URDF file missing", world("", "").replace("bad.urdf", "nowhere.urdf"), &["robot.urdf", "nowhere.urdf", "cannot read"]),
+        world_case("reference of an unknown signal", world("", "[reference.wrist.q]\nkind = \"constant\"\nvalue = 1.0\n"), &["reference.wrist.q", "no signal 'wrist.q'"]),
+        world_case("negative sensor noise", world("", "[sensors.noise]\nj.q = -0.1\n"), &["sensors.noise.j.q", "standard deviation"]),
+        world_case("disturbance on a missing link", world("", "[[disturbance]]\nkind = \"impulse\"\nlink = \"ghost\"\ntime = 0.01\nimpulse = [1.0, 0.0, 0.0]\n"), &["disturbance.0.link", "no link named 'ghost'"]),
+        world_case("negative mismatch factor", world("", "[model.mismatch]\nmass = -1.0\n"), &["model.mismatch", "positive finite factor"]),
+        world_case("mismatch of an unknown link", world("", "[plant.mismatch.link.ghost]\nmass = 1.3\n"), &["plant.mismatch", "no link named 'ghost'"]),
+        world_case("pid loop on an unknown signal", world("", "").replace("measured = \"j.q\"", "measured = \"k.q\""), &["controller.pid", "no measured signal 'k.q'"]),
+        world_case("effort limit on a passive joint", world("", "[plant.effort_limit]\nghost = 1.0\n"), &["plant.effort_limit.ghost", "no actuated joint"]),
+        world_case("negative failure bound", world("", "[failure.max_abs]\nj.q = -1.0\n"), &["failure.max_abs.j.q", "positive bound"]),
+        world_case("reference CSV file missing", world("", "[reference.j.q]\nkind = \"csv\"\nfile = \"missing.csv\"\ncolumn = \"j.q\"\n"), &["reference.j.q", "missing.csv"]),
+        world_case("unknown profile kind", world("", "[reference.j.q]\nkind = \"square\"\n"), &["reference", "unknown variant `square`"]),
+        world_case("fixed root with a base velocity", world("[robot.initial]\nbase_linear_velocity = [1.0, 0.0, 0.0]\n", ""), &["base_linear_velocity", "fixed root"]),
+        Case { name: "override without '='", urdf: good_urdf(), world: world("", ""), args: vec!["--set", "sim.duration"], expect: vec!["sim.duration", "key.path=value"] },
+        Case { name: "override with a wrong type", urdf: good_urdf(), world: world("", ""), args: vec!["--set", "sim.control_period=fast"], expect: vec!["sim.control_period", "invalid type"] },
+    ]
+}
+
+#[test]
+fn bad_files_exit_2_with_a_clear_message() {
+    let cases = cases();
+    assert!(
+        cases.len() >= 25,
+        "the table must hold at least 25 cases, has {}",
+        cases.len()
+    );
+    let mut failures = Vec::new();
+    for c in &cases {
+        let dir = tempfile::tempdir().unwrap();
+        std::fs::write(dir.path().join("bad.urdf"), &c.urdf).unwrap();
+        std::fs::write(dir.path().join("world.toml"), &c.world).unwrap();
+        let out = Command::new(env!("CARGO_BIN_EXE_mpc-testbed"))
+            .arg("run")
+            .arg(dir.path().join("world.toml"))
+            .arg("--out")
+            .arg(dir.path().join("out"))
+            .args(&c.args)
+            .output()
+            .unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        let mut problems = Vec::new();
+        if out.status.code() != Some(2) {
+            problems.push(format!("exit code {:?}", out.status.code()));
+        }
+        if stderr.contains("panicked") {
+            problems.push("panicked".into());
+        }
+        for e in &c.expect {
+            if !stderr.contains(e) {
+                problems.push(format!("message lacks '{e}'"));
+            }
+        }
+        if Path::new(&dir.path().join("out")).exists() {
+            problems.push("left output behind".into());
+        }
+        if !problems.is_empty() {
+            failures.push(format!(
+                "{}: {} -- stderr: {}",
+                c.name,
+                problems.join("; "),
+                stderr.trim()
+            ));
+        }
+    }
+    assert!(
+        failures.is_empty(),
+        "{} of {} cases wrong:\n{}",
+        failures.len(),
+        cases.len(),
+        failures.join("\n")
+    );
+}
