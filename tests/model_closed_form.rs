@@ -51,10 +51,11 @@ fn cart_pendulum_matches_closed_form() {
         );
         let h = Vector2::new(-mp * l * th.sin() * v[1] * v[1], -mp * G * l * th.sin());
         check("cart-pendulum", &rb, &q, &v, &tau, m, h);
-        // no damping in this URDF: f = (v, qdd) with u on both joints
+        // the pole is passive (no effort limit): u drives the cart only; no damping in this URDF
+        assert_eq!(rb.nu(), 1);
         let x = DVector::from_iterator(4, q.iter().chain(v.iter()).copied());
-        let xd = rb.f(&x, &tau);
-        let qdd = rb.forward_dynamics(&q, &v, &tau);
+        let xd = rb.f(&x, &tau.rows(0, 1).into_owned());
+        let qdd = rb.forward_dynamics(&q, &v, &DVector::from_vec(vec![tau[0], 0.0]));
         assert!((xd.rows(2, 2) - &qdd).abs().max() < 1e-12);
         assert!((xd.rows(0, 2) - &v).abs().max() < 1e-15);
     }

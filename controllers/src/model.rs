@@ -101,13 +101,14 @@ pub trait RigidBody: Dynamics {
     ) -> Option<(Vector3<f64>, Vector3<f64>)> {
         None
     }
-    /// Generalized Jacobian of a free-floating robot (6 x nu): the frame twist produced by joint
+    /// Generalized Jacobian of a free-floating robot (6 x joint coordinates, `nv` minus the base's):
+    /// the frame twist produced by joint
     /// rates at zero momentum, `J* = J_m - J_0 H_0^-1 H_0m`; equals the joint columns of
     /// [`RigidBody::frame_jacobian`] for a fixed base (default none).
     fn generalized_jacobian(&self, _frame: &str, _q: &DVector<f64>) -> Option<DMatrix<f64>> {
         None
     }
-    /// Time derivative of the generalized Jacobian along the motion `(q, v)` (6 x nu; default none).
+    /// Time derivative of the generalized Jacobian along the motion `(q, v)` (default none).
     fn generalized_jacobian_rate(
         &self,
         _frame: &str,

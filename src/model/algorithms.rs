@@ -580,8 +580,8 @@ fn aba_inner<T: Scalar>(
     Ok(())
 }
 
-/// Forward dynamics with the model's viscous damping and the joint efforts `u` (nu, the base is
-/// unactuated): `qdd = M^-1 (S u - D v - h(q, v))` (nv).
+/// Forward dynamics with the model's viscous damping and the efforts `u` on the actuated joints
+/// (nu; the base and passive joints get none): `qdd = M^-1 (S u - D v - h(q, v))` (nv).
 pub fn forward_dynamics<T: Scalar>(
     model: &Model,
     data: &mut Data<T>,
@@ -593,15 +593,20 @@ pub fn forward_dynamics<T: Scalar>(
     check_len("u", model.nu, u.len())?;
     check_len("v", model.nv, v.len())?;
     check_len("qdd", model.nv, qdd.len())?;
-    let k = model.root.nv();
-    // qdd holds tau first (no allocation): tau = S u - D v
-    for j in 0..model.nv {
-        let act = if j >= k { u[j - k] } else { T::zero() };
-        qdd[j] = act - v[j] * model.damping[j];
-    }
+    let mut tau = vec![T::zero(); model.nv];
     forward_kinematics(model, data, q, Some(v))?;
-    let tau: Vec<T> = qdd.to_vec();
+    generalized_effort(model, v, u, &mut tau);
     aba_inner(model, data, &tau, None, qdd)
+}
+
+/// Generalized forces of the efforts and the damping: `tau = S u - D v` (nv).
+pub fn generalized_effort<T: Scalar>(model: &Model, v: &[T], u: &[T], tau: &mut [T]) {
+    for j in 0..model.nv {
+        tau[j] = -(v[j] * model.damping[j]);
+    }
+    for (k, &j) in model.actuated_v.iter().enumerate() {
+        tau[j] += u[k];
+    }
 }
 
 /// Allocation-free forward dynamics for the hot path: `tau` is a scratch of length nv.
@@ -614,11 +619,7 @@ pub(crate) fn forward_dynamics_scratch<T: Scalar>(
     tau: &mut [T],
     qdd: &mut [T],
 ) -> Result<(), ModelError> {
-    let k = model.root.nv();
-    for j in 0..model.nv {
-        let act = if j >= k { u[j - k] } else { T::zero() };
-        tau[j] = act - v[j] * model.damping[j];
-    }
+    generalized_effort(model, v, u, tau);
     kinematics_pos(model, data, q);
     kinematics_vel(model, data, v);
     aba_inner(model, data, tau, None, qdd)
@@ -744,7 +745,8 @@ fn jacobian_at<T: Scalar>(
     }
 }
 
-/// Generalized Jacobian of a frame (6 x nu): the momentum-conserving map from joint rates to the
+/// Generalized Jacobian of a frame (6 x nj, `nj = nv - root.nv()` joint coordinates): the
+/// momentum-conserving map from joint rates to the
 /// frame's twist (`[w; v_origin]`, world axes) of a free-floating robot with zero momentum,
 /// `J* = J_m - J_0 H_0^-1 H_0m` (Umetani-Yoshida), with `H_0`, `H_0m` the base rows of `M(q)`.
 /// For a fixed root, `J* = J_m`. Computes the kinematics.
@@ -755,17 +757,18 @@ pub fn generalized_jacobian<T: Scalar>(
     frame: usize,
     jac: &mut DMatrix<T>,
 ) -> Result<(), ModelError> {
-    if jac.nrows() != 6 || jac.ncols() != model.nu {
+    let k = model.root.nv();
+    let nj = model.nv - k;
+    if jac.nrows() != 6 || jac.ncols() != nj {
         return Err(ModelError::Dimension {
-            what: "generalized Jacobian (6 x nu)".into(),
-            expected: 6 * model.nu,
+            what: "generalized Jacobian (6 x joint coordinates)".into(),
+            expected: 6 * nj,
             got: jac.len(),
         });
     }
     let mut full = DMatrix::zeros(6, model.nv);
     frame_jacobian(model, data, q, frame, &mut full)?;
-    let k = model.root.nv();
-    jac.copy_from(&full.columns(k, model.nu));
+    jac.copy_from(&full.columns(k, nj));
     if k == 0 {
         return Ok(());
     }
@@ -783,7 +786,7 @@ pub fn generalized_jacobian<T: Scalar>(
             "the base block of the mass matrix is not positive definite".into(),
         ));
     }
-    for col in 0..model.nu {
+    for col in 0..nj {
         let mut x = Vector6::zeros();
         for r in 0..k {
             x[r] = m[(r, k + col)];

@@ -141,7 +141,8 @@ pub struct Model {
     pub nq: usize,
     /// Number of velocity coordinates.
     pub nv: usize,
-    /// Number of actuated joints (`nv - root.nv()`).
+    /// Number of actuated joints: moving joints with a positive URDF effort limit
+    /// ([`RobotDescription::actuated_joints`]); the others are passive, like the base.
     pub nu: usize,
     /// Gravity in the world frame (default `(0, 0, -9.81)`).
     pub gravity: Vector3<f64>,
@@ -153,8 +154,9 @@ pub struct Model {
     pub v_names: Vec<String>,
     /// Names of the actuated joints, in `u` order.
     pub actuated: Vec<String>,
-    /// Effort limit of each actuated joint (infinite where the URDF gives none); not applied by
-    /// the model.
+    /// Index in `v` of each actuated joint (`u[k]` acts on `v[actuated_v[k]]`).
+    pub actuated_v: Vec<usize>,
+    /// Effort limit of each actuated joint; not applied by the model.
     pub effort_limits: Vec<f64>,
     pub(crate) id: u64,
 }
@@ -186,7 +188,9 @@ impl Model {
         let mut q_names: Vec<String> = root.q_names().iter().map(|s| s.to_string()).collect();
         let mut v_names: Vec<String> = root.v_names().iter().map(|s| s.to_string()).collect();
         let mut damping = vec![0.0; root.nv()];
+        let actuated_ids = robot.actuated_joints();
         let mut actuated = Vec::new();
+        let mut actuated_v = Vec::new();
         let mut effort_limits = Vec::new();
         let (mut nq, mut nv) = (root.nq(), root.nv());
         for ji in robot.joints_topological() {
@@ -228,8 +232,11 @@ impl Model {
                     q_names.push(format!("{}.q", j.name));
                     v_names.push(format!("{}.v", j.name));
                     damping.push(j.damping);
-                    actuated.push(j.name.clone());
-                    effort_limits.push(j.limits.effort.unwrap_or(f64::INFINITY));
+                    if actuated_ids.contains(&ji) {
+                        actuated.push(j.name.clone());
+                        actuated_v.push(nv - 1);
+                        effort_limits.push(j.limits.effort.unwrap_or(0.0));
+                    }
                 }
                 JointKind::Floating | JointKind::Planar => {
                     return Err(unsupported(format!(
@@ -272,12 +279,13 @@ impl Model {
             frames,
             nq,
             nv,
-            nu: nv - root.nv(),
+            nu: actuated.len(),
             gravity: Vector3::new(0.0, 0.0, -9.81),
             damping: DVector::from_vec(damping),
             q_names,
             v_names,
             actuated,
+            actuated_v,
             effort_limits,
             id: NEXT_ID.fetch_add(1, Ordering::Relaxed),
         })

@@ -713,20 +713,20 @@ impl RigidBodyModel {
         Ok(j)
     }
 
-    /// Generalized Jacobian (6 x nu), see [`generalized_jacobian`].
+    /// Generalized Jacobian (6 x joint coordinates), see [`generalized_jacobian`].
     pub fn try_generalized_jacobian(
         &self,
         frame: &str,
         q: &[f64],
     ) -> Result<DMatrix<f64>, ModelError> {
         let fi = self.model.frame_index(frame)?;
-        let mut j = DMatrix::zeros(6, self.model.nu);
+        let mut j = DMatrix::zeros(6, self.model.nv - self.model.root.nv());
         self.with_work(|w| generalized_jacobian(&self.model, &mut w.data, q, fi, &mut j))?;
         Ok(j)
     }
 
     /// Time derivative of the generalized Jacobian along `v`: `dJ*/dt = sum_k dJ*/dq_k qdot_k`
-    /// (6 x nu), exact, by one dual-number direction.
+    /// (6 x joint coordinates), exact, by one dual-number direction.
     pub fn try_generalized_jacobian_rate(
         &self,
         frame: &str,
@@ -744,7 +744,7 @@ impl RigidBodyModel {
             .map(|(&a, &b)| Dual64::new(a, b))
             .collect();
         let mut data = Data::<Dual64>::new(&self.model);
-        let mut j = DMatrix::<Dual64>::zeros(6, self.model.nu);
+        let mut j = DMatrix::<Dual64>::zeros(6, self.model.nv - self.model.root.nv());
         generalized_jacobian(&self.model, &mut data, &qq, fi, &mut j)?;
         Ok(j.map(|x| x.eps))
     }
@@ -843,10 +843,9 @@ impl RigidBody for RigidBodyModel {
         expect(self.try_bias(q.as_slice(), v.as_slice()), "bias")
     }
     fn actuation(&self) -> DMatrix<f64> {
-        let k = self.model.root.nv();
         let mut s = DMatrix::zeros(self.model.nv, self.model.nu);
-        for j in 0..self.model.nu {
-            s[(k + j, j)] = 1.0;
+        for (k, &j) in self.model.actuated_v.iter().enumerate() {
+            s[(j, k)] = 1.0;
         }
         s
     }
