@@ -11,6 +11,7 @@
 pub mod adapt;
 pub mod analytic;
 pub mod kalman;
+pub mod lqr;
 pub mod model;
 pub mod mpc;
 pub mod open_loop;
