@@ -85,3 +85,51 @@ fn cart_pendulum_initial_state_and_prismatic_reading() {
     assert!((q[0] - 0.25).abs() < 1e-12 && (q[1] - 0.1).abs() < 1e-12, "{q:?}");
     assert!((v[0] + 0.3).abs() < 1e-12 && (v[1] - 0.2).abs() < 1e-12, "{v:?}");
 }
+
+/// Free swing of the undamped cart-pendulum from a 0.5 rad tilt for 5 s: the largest energy
+/// error relative to the energy scale m g l.
+fn cart_pendulum_energy_error(dt: f64) -> f64 {
+    let desc = robot("cart_pendulum.urdf");
+    let init = InitialState { q: vec![0.0, 2.5], v: vec![0.0, 0.0], ..InitialState::zero(2) };
+    let mut plant = Plant::new(&desc, &cfg(RootMode::Fixed, -9.81, dt), &init).unwrap();
+    let e0 = plant.energy();
+    let scale = 0.4 * 9.81 * 0.4;
+    let steps = (5.0 / dt).round() as usize;
+    let mut worst = 0.0f64;
+    for _ in 0..steps {
+        plant.step(&[0.0], &[]);
+        worst = worst.max((plant.energy() - e0).abs() / scale);
+    }
+    worst
+}
+
+#[test]
+fn undamped_swing_energy_error_is_first_order() {
+    let e1 = cart_pendulum_energy_error(1e-3);
+    let e2 = cart_pendulum_energy_error(5e-4);
+    println!("relative energy error: {e1:.3e} at dt 1e-3, {e2:.3e} at dt 5e-4, ratio {:.2}", e1 / e2);
+    assert!(e1 > 0.0 && e2 > 0.0);
+    let ratio = e1 / e2;
+    assert!((1.5..=2.7).contains(&ratio), "not first order: ratio {ratio}");
+    // Measured: 1.35e-3 at dt = 1e-3, i.e. about 1.35 dt; the bound allows 2 dt.
+    assert!(e1 <= 2.0 * 1e-3, "energy error {e1} above 2 dt");
+}
+
+#[test]
+fn damped_pendulum_loses_energy_monotonically() {
+    let desc = robot("pendulum.urdf");
+    let init = InitialState { q: vec![1.2], v: vec![0.0], ..InitialState::zero(1) };
+    let mut plant = Plant::new(&desc, &cfg(RootMode::Fixed, -9.8, 1e-3), &init).unwrap();
+    let mut prev = plant.energy();
+    let e0 = prev;
+    for k in 0..5000 {
+        plant.step(&[0.0], &[]);
+        let e = plant.energy();
+        assert!(e <= prev + 1e-12, "energy rose at step {k}: {prev} -> {e}");
+        prev = e;
+    }
+    // Damping 0.3 N m s/rad on a 1 kg, 1 m pendulum: the energy decays at about b/(m l^2) = 0.3 /s.
+    let ratio = (prev - (-9.8)) / (e0 - (-9.8));
+    println!("energy above the bottom after 5 s: {ratio:.3} of the start (exp(-1.5) = {:.3})", (-1.5f64).exp());
+    assert!((0.15..0.35).contains(&ratio), "{ratio}");
+}

@@ -169,19 +169,21 @@ pub fn run(scenario: &Scenario, kind: &str) -> Result<RunLog, crate::world::Worl
         }
         let u: Vec<f64> = cmd.u.iter().copied().collect();
         let mut saturated = false;
-        for _ in 0..scenario.substeps {
-            let ts = plant.time();
+        for sub in 0..scenario.substeps {
+            // Substep time from integers (no accumulated rounding); events snap to the nearest step.
+            let ts = (k * scenario.substeps + sub) as f64 * scenario.plant.dt;
+            let half = 0.5 * scenario.plant.dt;
             let mut wrenches = Vec::new();
             for (i, (link, d)) in disturbances.iter().enumerate() {
                 match d {
                     DisturbanceSpec::Impulse { time, impulse, angular_impulse, point, .. } => {
-                        if !impulse_done[i] && ts + 1e-12 >= *time {
+                        if !impulse_done[i] && ts >= time - half {
                             plant.apply_impulse(*link, Vector3::from(*point), Vector3::from(*impulse), Vector3::from(*angular_impulse));
                             impulse_done[i] = true;
                         }
                     }
                     DisturbanceSpec::Force { start, duration, force, torque, point, .. } => {
-                        if ts + 1e-12 >= *start && ts < start + duration {
+                        if ts >= start - half && ts < start + duration - half {
                             wrenches.push(ExternalWrench {
                                 link: *link,
                                 point: Vector3::from(*point),
