@@ -1,1 +1,143 @@
-fn main() {}
+//! MPC benchmarks on the cart-pendulum of paper 000 (4 states, 1 input, period 0.05 s).
+//!
+//! - `mpc_solve/{sparse,condensed}`: one QP of the linear MPC core, Np = 30, |u| <= 1.5 N
+//!   (data updated in place in the kept Clarabel solver).
+//! - `mpc_solve/*_no_refinement`: the same with Clarabel's iterative refinement off.
+//! - `mpc_solve/sparse_new_solver`: the same with a new Clarabel solver set up every solve.
+//! - `mpc_step`: one `Controller::step` of `mpc` (no estimator), Np = 30.
+//! - `ampc_step`: one `Controller::step` of `ampc` (`adapt = "linearize"`): linearise the
+//!   analytic nonlinear cart-pendulum, LTV Kalman correction and prediction, DARE terminal weight,
+//!   QP; Np = 30.
+use criterion::{criterion_group, criterion_main, Criterion};
+use mpc_controllers::analytic::{paper000_discrete, CartPendulum};
+use mpc_controllers::mpc::{DiscreteModel, Formulation, LinearMpc, MpcInput, MpcProblem};
+use mpc_controllers::predictive::{Mpc, MpcSettings};
+use mpc_controllers::qp::{QpSettings, QpSolver};
+use mpc_controllers::{Controller, Observation, Preview, Signals};
+use nalgebra::{DMatrix, DVector};
+use std::hint::black_box;
+
+const NP: usize = 30;
+const DT: f64 = 0.05;
+
+fn problem(form: Formulation, qp: QpSettings) -> LinearMpc {
+    let (a, b) = paper000_discrete(DT);
+    let q = DMatrix::from_diagonal(&DVector::from_vec(vec![1.0, 0.1, 1.0, 0.1]));
+    let mut prob = MpcProblem::unconstrained(
+        NP,
+        DMatrix::identity(4, 4),
+        q,
+        DMatrix::identity(1, 1) * 0.1,
+    );
+    prob.u_min[0] = -1.5;
+    prob.u_max[0] = 1.5;
+    prob.formulation = form;
+    LinearMpc::new(prob, DiscreteModel::linear(a, b), qp).unwrap()
+}
+
+fn input(k: usize) -> MpcInput {
+    // A state that makes the bound active for part of the horizon; varied per call.
+    let s = 1.0 + 0.01 * (k % 7) as f64;
+    MpcInput {
+        x0: DVector::from_vec(vec![-0.5 * s, 0.0, 0.05 * s, 0.0]),
+        u_prev: DVector::zeros(1),
+        z_ref: vec![DVector::zeros(4); NP],
+        z_off: DVector::zeros(4),
+        soft_off: DVector::zeros(0),
+        x_target: DVector::zeros(4),
+        u_target: DVector::zeros(1),
+    }
+}
+
+fn signals() -> Signals {
+    Signals {
+        measured: ["cart.q", "cart.v", "pole.q", "pole.v"]
+            .iter()
+            .map(|s| s.to_string())
+            .collect(),
+        reference: vec!["cart.q".into()],
+        actuated: vec!["cart".into()],
+        effort_limit: vec![1.5],
+        period: DT,
+    }
+}
+
+fn settings(adapt: &str) -> MpcSettings {
+    let text = format!(
+        "adapt = \"{adapt}\"\nnp = {NP}\ntrack = [\"cart.q\", \"pole.q\"]\nq = [1, 1]\nr = [0.1]\nr_du = [1]\nterminal = \"dare\"\n[model]\nsource = \"linearize\"\n"
+    );
+    toml::from_str(&text).unwrap()
+}
+
+fn bench(c: &mut Criterion) {
+    let mut g = c.benchmark_group("mpc_solve");
+    let no_refine = QpSettings {
+        iterative_refinement: false,
+        ..Default::default()
+    };
+    let variants = [
+        ("sparse", Formulation::Sparse, QpSettings::default()),
+        ("condensed", Formulation::Condensed, QpSettings::default()),
+        (
+            "sparse_no_refinement",
+            Formulation::Sparse,
+            no_refine.clone(),
+        ),
+        ("condensed_no_refinement", Formulation::Condensed, no_refine),
+    ];
+    for (name, form, qp) in variants {
+        let mut mpc = problem(form, qp);
+        let mut k = 0;
+        g.bench_function(name, |b| {
+            b.iter(|| {
+                k += 1;
+                let plan = mpc.solve(black_box(&input(k))).unwrap();
+                assert!(plan.status.is_ok());
+                black_box(plan.u[0][0])
+            })
+        });
+    }
+    {
+        let mut mpc = problem(Formulation::Sparse, QpSettings::default());
+        mpc.solve(&input(0)).unwrap();
+        let qp = mpc.last_qp().unwrap().clone();
+        g.bench_function("sparse_new_solver", |b| {
+            b.iter(|| {
+                let mut s = QpSolver::new(QpSettings::default()).unwrap();
+                black_box(s.solve(black_box(&qp)).x[0])
+            })
+        });
+    }
+    g.finish();
+
+    let preview = Preview {
+        dt: DT,
+        values: vec![DVector::from_element(1, 1.0); NP + 1],
+    };
+    let obs = |k: usize| {
+        let s = (k % 11) as f64 * 0.001;
+        Observation {
+            y: DVector::from_vec(vec![0.2 + s, 0.1, 0.02 - s, -0.05]),
+            x: DVector::zeros(0),
+        }
+    };
+    for (name, adapt) in [("mpc_step", "none"), ("ampc_step", "linearize")] {
+        let mut ctrl = Mpc::new(
+            &signals(),
+            &settings(adapt),
+            Some(Box::new(CartPendulum::default())),
+        )
+        .unwrap();
+        ctrl.reset(&obs(0));
+        let mut k = 0;
+        c.bench_function(name, |b| {
+            b.iter(|| {
+                k += 1;
+                black_box(ctrl.step(0.0, black_box(&obs(k)), &preview).unwrap().u[0])
+            })
+        });
+    }
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);

@@ -19,8 +19,8 @@ pub mod pid;
 pub mod predictive;
 pub mod qp;
 pub mod riccati;
-mod signal;
 mod seam;
+mod signal;
 
 pub use seam::*;
 pub use signal::{Interpolation, Profile};

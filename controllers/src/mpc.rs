@@ -739,7 +739,11 @@ mod tests {
         let u_lqr = -(&k * &x0)[0];
         // Condensed only over a short horizon: its Hessian is ill-conditioned for this unstable
         // plant (see `Formulation::Condensed`).
-        let cases = [(Formulation::Sparse, 60), (Formulation::Sparse, 200), (Formulation::Condensed, 10)];
+        let cases = [
+            (Formulation::Sparse, 60),
+            (Formulation::Sparse, 200),
+            (Formulation::Condensed, 10),
+        ];
         for (form, np) in cases {
             let mut prob =
                 MpcProblem::unconstrained(np, DMatrix::identity(4, 4), q.clone(), r.clone());
@@ -754,7 +758,10 @@ mod tests {
             let plan = mpc.solve(&input(x0.clone(), np, 4)).unwrap();
             assert_eq!(plan.status, QpStatus::Solved);
             let u = plan.u[0][0];
-            assert!((u - u_lqr).abs() < 1e-6, "{form:?} np {np}: mpc {u} vs lqr {u_lqr}");
+            assert!(
+                (u - u_lqr).abs() < 1e-6,
+                "{form:?} np {np}: mpc {u} vs lqr {u_lqr}"
+            );
         }
     }
 
@@ -793,7 +800,8 @@ mod tests {
             }
             assert!(
                 plan.u.iter().any(|u| (u[0].abs() - 1.5).abs() < 1e-6),
-                "no bound active: {:?}", plan.u
+                "no bound active: {:?}",
+                plan.u
             );
         }
     }

@@ -1188,7 +1188,10 @@ mod tests {
 
     pub(super) fn signals() -> Signals {
         Signals {
-            measured: ["cart.q", "cart.v", "pole.q", "pole.v"].iter().map(|s| s.to_string()).collect(),
+            measured: ["cart.q", "cart.v", "pole.q", "pole.v"]
+                .iter()
+                .map(|s| s.to_string())
+                .collect(),
             reference: vec!["cart.q".into()],
             actuated: vec!["cart".into()],
             effort_limit: vec![1.5],
@@ -1212,7 +1215,10 @@ mod tests {
     }
 
     fn preview(r: f64, n: usize) -> Preview {
-        Preview { dt: PERIOD, values: vec![DVector::from_element(1, r); n] }
+        Preview {
+            dt: PERIOD,
+            values: vec![DVector::from_element(1, r); n],
+        }
     }
 
     /// Closed loop on a plant step function; returns the states and inputs.
@@ -1225,10 +1231,15 @@ mod tests {
     ) -> (Vec<DVector<f64>>, Vec<f64>, Vec<SolveStatus>) {
         let mut x = x0;
         let (mut xs, mut us, mut st) = (Vec::new(), Vec::new(), Vec::new());
-        let obs = |x: &DVector<f64>| Observation { y: x.clone(), x: DVector::zeros(0) };
+        let obs = |x: &DVector<f64>| Observation {
+            y: x.clone(),
+            x: DVector::zeros(0),
+        };
         c.reset(&obs(&x));
         for k in 0..steps {
-            let cmd = c.step(k as f64 * PERIOD, &obs(&x), &preview(r, c.preview_len())).unwrap();
+            let cmd = c
+                .step(k as f64 * PERIOD, &obs(&x), &preview(r, c.preview_len()))
+                .unwrap();
             let u = cmd.u[0];
             x = plant(&x, u);
             xs.push(x.clone());
@@ -1255,19 +1266,30 @@ mod tests {
         let mut plain = Mpc::new(&signals(), &settings(base), None).unwrap();
         let (xs, us, _) = run(&mut plain, DVector::zeros(4), 1.0, 400, plant);
         let offset = (xs.last().unwrap()[0] - 1.0).abs();
-        assert!(offset > 1e-3, "expected an offset without the disturbance model, got {offset}");
+        assert!(
+            offset > 1e-3,
+            "expected an offset without the disturbance model, got {offset}"
+        );
         assert!(us.iter().all(|u| u.abs() <= 1.5));
         // With the input disturbance model and the steady-state Kalman filter: zero offset.
-        let s = settings(&format!("{base}\ndisturbance = \"input\"\n[estimator]\nkind = \"kalman\"\nq_d = [1e-2]"));
+        let s = settings(&format!(
+            "{base}\ndisturbance = \"input\"\n[estimator]\nkind = \"kalman\"\nq_d = [1e-2]"
+        ));
         let mut mpc = Mpc::new(&signals(), &s, None).unwrap();
         let (xs, us, st) = run(&mut mpc, DVector::zeros(4), 1.0, 400, plant);
         let err = (xs.last().unwrap()[0] - 1.0).abs();
         assert!(err < 1e-6, "steady-state position error {err:e}");
-        assert!((mpc.disturbance_estimate()[0] - force).abs() < 1e-6, "d_hat {}", mpc.disturbance_estimate()[0]);
+        assert!(
+            (mpc.disturbance_estimate()[0] - force).abs() < 1e-6,
+            "d_hat {}",
+            mpc.disturbance_estimate()[0]
+        );
         assert!(us.iter().all(|u| u.abs() <= 1.5), "hard bound");
         assert!(st.iter().all(|s| *s == SolveStatus::Solved));
         // The LTV filter does the same.
-        let s = settings(&format!("{base}\ndisturbance = \"input\"\n[estimator]\nkind = \"ltv\"\nq_d = [1e-2]"));
+        let s = settings(&format!(
+            "{base}\ndisturbance = \"input\"\n[estimator]\nkind = \"ltv\"\nq_d = [1e-2]"
+        ));
         let mut mpc = Mpc::new(&signals(), &s, None).unwrap();
         let (xs, _, _) = run(&mut mpc, DVector::zeros(4), 1.0, 400, plant);
         assert!((xs.last().unwrap()[0] - 1.0).abs() < 1e-6);
@@ -1281,29 +1303,56 @@ mod tests {
         let s = settings("np = 30\ntrack = [\"cart.q\", \"pole.q\"]\nr = [0.01]\ndu_min = [0.1]\ndu_max = [0.5]\nsafe_input = [0.0]");
         let mut mpc = Mpc::new(&signals(), &s, None).unwrap();
         let plant = |x: &DVector<f64>, u: f64| &ad * x + &bd * u;
-        let (_, us, st) = run(&mut mpc, DVector::from_vec(vec![0.0, 0.0, 0.01, 0.0]), 0.0, 40, plant);
+        let (_, us, st) = run(
+            &mut mpc,
+            DVector::from_vec(vec![0.0, 0.0, 0.01, 0.0]),
+            0.0,
+            40,
+            plant,
+        );
         assert_eq!(st.len(), 40);
-        assert!(st.iter().all(|s| matches!(s, SolveStatus::Fallback(r) if r.contains("infeasible"))), "{:?}", st[0]);
+        assert!(
+            st.iter()
+                .all(|s| matches!(s, SolveStatus::Fallback(r) if r.contains("infeasible"))),
+            "{:?}",
+            st[0]
+        );
         assert!(us.iter().all(|&u| u == 0.0));
         assert_eq!(mpc.fallback_steps(), 40);
-        assert!(mpc.report().iter().any(|(k, v)| k == "fallback_steps" && *v == 40.0));
+        assert!(mpc
+            .report()
+            .iter()
+            .any(|(k, v)| k == "fallback_steps" && *v == 40.0));
     }
 
     #[test]
     fn fallback_applies_the_shifted_plan() {
-        let s = settings("np = 20\ntrack = [\"cart.q\", \"pole.q\"]\nr = [0.01]\nqp = { max_iter = 3 }");
+        let s = settings(
+            "np = 20\ntrack = [\"cart.q\", \"pole.q\"]\nr = [0.01]\nqp = { max_iter = 3 }",
+        );
         let mut mpc = Mpc::new(&signals(), &s, None).unwrap();
-        let obs = Observation { y: DVector::from_vec(vec![0.0, 0.0, 0.05, 0.0]), x: DVector::zeros(0) };
+        let obs = Observation {
+            y: DVector::from_vec(vec![0.0, 0.0, 0.05, 0.0]),
+            x: DVector::zeros(0),
+        };
         let cmd = mpc.step(0.0, &obs, &preview(0.0, 21)).unwrap();
-        assert!(matches!(&cmd.diag.status, SolveStatus::Fallback(r) if r.contains("iteration limit") && r.contains("safe input")));
+        assert!(
+            matches!(&cmd.diag.status, SolveStatus::Fallback(r) if r.contains("iteration limit") && r.contains("safe input"))
+        );
         // With a plan from an earlier good solve, failing steps walk along it.
-        mpc.plan = (0..20).map(|k| DVector::from_element(1, 0.1 * k as f64)).collect();
+        mpc.plan = (0..20)
+            .map(|k| DVector::from_element(1, 0.1 * k as f64))
+            .collect();
         mpc.plan_age = 0;
         for k in 1..=3 {
             let cmd = mpc.step(0.0, &obs, &preview(0.0, 21)).unwrap();
             assert!((cmd.u[0] - 0.1 * k as f64).abs() < 1e-12);
             let want = format!("previous plan shifted by {k}");
-            assert!(matches!(&cmd.diag.status, SolveStatus::Fallback(r) if r.contains(&want)), "{:?}", cmd.diag.status);
+            assert!(
+                matches!(&cmd.diag.status, SolveStatus::Fallback(r) if r.contains(&want)),
+                "{:?}",
+                cmd.diag.status
+            );
         }
         // A good solve reports its predicted trajectory (x_0..x_Np).
         let s2 = settings("np = 20\ntrack = [\"cart.q\", \"pole.q\"]\nr = [0.01]");
@@ -1319,7 +1368,12 @@ mod tests {
         assert!(Mpc::new(&signals(), &settings("np = 0"), None).is_err());
         assert!(Mpc::new(&signals(), &settings("track = [\"nope\"]"), None).is_err());
         assert!(Mpc::new(&signals(), &settings("q = [1, 2, 3]"), None).is_err());
-        assert!(Mpc::new(&signals(), &settings("disturbance = \"input\"\n[estimator]\nkind = \"none\""), None).is_err());
+        assert!(Mpc::new(
+            &signals(),
+            &settings("disturbance = \"input\"\n[estimator]\nkind = \"none\""),
+            None
+        )
+        .is_err());
         assert!(toml::from_str::<MpcSettings>(&format!("bogus = 1\n{PAPER_MODEL}")).is_err());
         // Linearize without dynamics.
         let s: MpcSettings = toml::from_str("[model]\nsource = \"linearize\"").unwrap();
@@ -1352,14 +1406,23 @@ mod tests {
             let plant = cp.clone();
             let mut c = Mpc::new(&signals(), &ampc_settings(adapt), Some(Box::new(cp))).unwrap();
             assert_eq!(c.name(), "ampc");
-            let (xs, us, st) = run(&mut c, DVector::zeros(4), 1.0, 300, |x, u| plant.step(x, &DVector::from_element(1, u), PERIOD));
+            let (xs, us, st) = run(&mut c, DVector::zeros(4), 1.0, 300, |x, u| {
+                plant.step(x, &DVector::from_element(1, u), PERIOD)
+            });
             assert!(us.iter().all(|u| u.abs() <= 1.5));
             assert!(xs.iter().all(|x| x[2].abs() < 0.5), "{adapt}: fell over");
-            let fails = st.iter().filter(|s| !matches!(s, SolveStatus::Solved)).count();
+            let fails = st
+                .iter()
+                .filter(|s| !matches!(s, SolveStatus::Solved))
+                .count();
             assert_eq!(fails, 0, "{adapt}");
             // Settles within 2 % by 5 s (measured: 4.0 s, undershoot -0.022 m, max angle 0.11 rad).
             let tail = &xs[100..];
-            assert!(tail.iter().all(|x| (x[0] - 1.0).abs() < 0.02), "{adapt}: not settled, x_end = {}", xs[299]);
+            assert!(
+                tail.iter().all(|x| (x[0] - 1.0).abs() < 0.02),
+                "{adapt}: not settled, x_end = {}",
+                xs[299]
+            );
             assert!((xs[299][0] - 1.0).abs() < 1e-3);
         }
     }

@@ -32,6 +32,11 @@ pub struct QpSettings {
     pub tol_gap_rel: f64,
     /// Feasibility tolerance (default 1e-8).
     pub tol_feas: f64,
+    /// Clarabel's iterative refinement of each KKT solve (default true). Off, a cart-pendulum
+    /// solve (Np = 30) takes about 60 % of the time at the same answer to 1e-11.
+    pub iterative_refinement: bool,
+    /// Clarabel's Ruiz equilibration of the data (default true).
+    pub equilibrate: bool,
 }
 
 impl Default for QpSettings {
@@ -42,6 +47,8 @@ impl Default for QpSettings {
             tol_gap_abs: 1e-8,
             tol_gap_rel: 1e-8,
             tol_feas: 1e-8,
+            iterative_refinement: true,
+            equilibrate: true,
         }
     }
 }
@@ -82,6 +89,8 @@ impl QpSettings {
         s.tol_gap_abs = self.tol_gap_abs;
         s.tol_gap_rel = self.tol_gap_rel;
         s.tol_feas = self.tol_feas;
+        s.iterative_refinement_enable = self.iterative_refinement;
+        s.equilibrate_enable = self.equilibrate;
         s
     }
 }
@@ -250,7 +259,7 @@ impl QpBuilder {
 
 /// CSC from (row, col, value) entries, duplicates summed, explicit zeros kept.
 pub fn csc_from_triplets(m: usize, n: usize, mut t: Vec<(usize, usize, f64)>) -> CscMatrix<f64> {
-    t.sort_by(|a, b| (a.1, a.0).cmp(&(b.1, b.0)));
+    t.sort_by_key(|e| (e.1, e.0));
     let mut colptr = vec![0usize; n + 1];
     let mut rowval = Vec::with_capacity(t.len());
     let mut nzval: Vec<f64> = Vec::with_capacity(t.len());
