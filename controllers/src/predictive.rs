@@ -237,6 +237,11 @@ pub struct MpcSettings {
     /// Quadratic penalty on the slacks (default 0).
     #[serde(default)]
     pub slack_weight_quadratic: f64,
+    /// Measured channels (of `estimator.measured`, or state names when the full state is
+    /// measured) that carry an output disturbance (default: all). An offset on an integrated
+    /// quantity (e.g. the cart position) is not detectable; leave such channels out.
+    #[serde(default)]
+    pub disturbance_channels: Vec<String>,
     /// Disturbance model (default none).
     #[serde(default)]
     pub disturbance: Disturbance,
@@ -562,6 +567,7 @@ pub struct Mpc {
     bd: DMatrix<f64>,
     cd_z: DMatrix<f64>,
     cd_s: DMatrix<f64>,
+    cd_m: DMatrix<f64>,
     kf: Option<LinearKalman>,
     kf_cov: (DMatrix<f64>, DMatrix<f64>, f64),
     // Tracking.
@@ -735,6 +741,33 @@ impl Mpc {
             )
         };
         let nm = cm.nrows();
+        let chans = if s.disturbance_channels.is_empty() {
+            meas_names.clone()
+        } else {
+            for c in &s.disturbance_channels {
+                if !meas_names.contains(c) {
+                    return Err(ControlError::Config(format!(
+                        "disturbance channel '{c}' is not measured by the estimator ({})",
+                        meas_names.join(", ")
+                    )));
+                }
+            }
+            s.disturbance_channels.clone()
+        };
+        let sel = |names: &[String]| {
+            DMatrix::from_fn(names.len(), chans.len(), |i, j| {
+                if names[i] == chans[j] {
+                    1.0
+                } else {
+                    0.0
+                }
+            })
+        };
+        let cd_m = if s.disturbance == Disturbance::Output {
+            sel(&meas_names)
+        } else {
+            DMatrix::zeros(nm, 0)
+        };
         let (nd, bd, cd_z, cd_s) = match s.disturbance {
             Disturbance::None => (
                 0,
@@ -748,18 +781,12 @@ impl Mpc {
                 DMatrix::zeros(nz, nu),
                 DMatrix::zeros(soft_names.len(), nu),
             ),
-            Disturbance::Output => {
-                let sel = |names: &[String]| {
-                    DMatrix::from_fn(names.len(), nm, |i, j| {
-                        if names[i] == meas_names[j] {
-                            1.0
-                        } else {
-                            0.0
-                        }
-                    })
-                };
-                (nm, DMatrix::zeros(nx, nm), sel(&track), sel(&soft_names))
-            }
+            Disturbance::Output => (
+                chans.len(),
+                DMatrix::zeros(nx, chans.len()),
+                sel(&track),
+                sel(&soft_names),
+            ),
         };
         let qx = broadcast(&s.estimator.q_x, nx, "estimator.q_x")?;
         let qdv = broadcast(&s.estimator.q_d, nd.max(1), "estimator.q_d")?
@@ -817,6 +844,7 @@ impl Mpc {
             bd,
             cd_z,
             cd_s,
+            cd_m,
             kf: None,
             kf_cov,
             ref_idx,
@@ -876,9 +904,7 @@ impl Mpc {
         match self.disturbance {
             Disturbance::None => {}
             Disturbance::Input => a.view_mut((0, nx), (nx, nd)).copy_from(&m.b),
-            Disturbance::Output => c
-                .view_mut((0, nx), (nm, nd))
-                .copy_from(&DMatrix::identity(nm, nd)),
+            Disturbance::Output => c.view_mut((0, nx), (nm, nd)).copy_from(&self.cd_m),
         }
         (a, b, e, c)
     }
@@ -1293,6 +1319,40 @@ mod tests {
         let mut mpc = Mpc::new(&signals(), &s, None).unwrap();
         let (xs, _, _) = run(&mut mpc, DVector::zeros(4), 1.0, 400, plant);
         assert!((xs.last().unwrap()[0] - 1.0).abs() < 1e-6);
+    }
+
+    #[test]
+    fn offset_free_under_a_sensor_bias_with_the_output_disturbance_model() {
+        let (ad, bd) = paper000_discrete(PERIOD);
+        let bias = 0.02; // pole angle sensor offset (rad)
+        let plant = |x: &DVector<f64>, u: f64| &ad * x + &bd * u;
+        let s = settings(
+            // Tracking the measured (biased) angle too would ask for an unreachable target.
+            "np = 30\ntrack = [\"cart.q\"]\nq = [10]\nr = [0.01]\nr_du = [0.1]\n\
+             terminal = \"dare\"\ndisturbance = \"output\"\ndisturbance_channels = [\"pole.q\"]\n\
+             [estimator]\nkind = \"kalman\"\nmeasured = [\"cart.q\", \"pole.q\"]\nq_d = [1e-2]",
+        );
+        let mut mpc = Mpc::new(&signals(), &s, None).unwrap();
+        let mut x = DVector::zeros(4);
+        let pv = preview(1.0, mpc.preview_len());
+        for k in 0..400 {
+            let mut y = x.clone();
+            y[2] += bias;
+            let obs = Observation {
+                y,
+                x: DVector::zeros(0),
+            };
+            let u = mpc.step(k as f64 * PERIOD, &obs, &pv).unwrap().u[0];
+            assert!(u.abs() <= 1.5);
+            x = plant(&x, u);
+        }
+        assert!((x[0] - 1.0).abs() < 1e-6 && x[2].abs() < 1e-6, "{x}");
+        assert!((mpc.disturbance_estimate()[0] - bias).abs() < 1e-6);
+        // An offset on the (integrated) cart position is not detectable: refused.
+        let bad = settings(
+            "disturbance = \"output\"\n[estimator]\nkind = \"kalman\"\nmeasured = [\"cart.q\", \"pole.q\"]",
+        );
+        assert!(Mpc::new(&signals(), &bad, None).is_err());
     }
 
     #[test]
