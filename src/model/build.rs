@@ -335,3 +335,13 @@ impl Model {
             .collect()
     }
 }
+
+impl From<crate::plant::RootMode> for RootJoint {
+    fn from(m: crate::plant::RootMode) -> Self {
+        match m {
+            crate::plant::RootMode::Fixed => RootJoint::Fixed,
+            crate::plant::RootMode::Floating => RootJoint::Floating,
+            crate::plant::RootMode::Planar => RootJoint::Planar,
+        }
+    }
+}
