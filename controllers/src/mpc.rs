@@ -306,6 +306,8 @@ pub struct LinearMpc {
     cache: Cache,
     weight_x: DMatrix<f64>,
     last_qp: Option<Qp>,
+    /// Whether `last_qp`'s matrices belong to the current model and terminal weight.
+    matrices_current: bool,
 }
 
 const TARGET_DYN_WEIGHT: f64 = 1e4;
@@ -328,6 +330,7 @@ impl LinearMpc {
             cache,
             weight_x,
             last_qp: None,
+            matrices_current: false,
         })
     }
 
@@ -357,6 +360,7 @@ impl LinearMpc {
         model.check(self.prob.nx(), self.prob.nu())?;
         if model.a != self.model.a || model.b != self.model.b {
             self.cache = build_cache(&self.prob, &model, &self.weight_x);
+            self.matrices_current = false;
         }
         self.model = model;
         Ok(())
@@ -375,6 +379,7 @@ impl LinearMpc {
         if p != self.prob.terminal {
             self.prob.terminal = p;
             self.cache = build_cache(&self.prob, &self.model, &self.weight_x);
+            self.matrices_current = false;
         }
         Ok(())
     }
@@ -414,12 +419,22 @@ impl LinearMpc {
                 "mpc input sizes do not match the problem".into(),
             ));
         }
-        let qp = match p.formulation {
-            Formulation::Condensed => self.assemble_condensed(inp),
-            Formulation::Sparse => self.assemble_sparse(inp),
+        // Only q and b depend on the input; the matrices are rebuilt after a model change.
+        let values_only = self.matrices_current && self.last_qp.is_some();
+        let builder = match p.formulation {
+            Formulation::Condensed => self.assemble_condensed(inp, values_only),
+            Formulation::Sparse => self.assemble_sparse(inp, values_only),
+        };
+        let qp = match (values_only, self.last_qp.take()) {
+            (true, Some(mut qp)) => {
+                (qp.q, qp.b) = builder.into_vectors();
+                qp
+            }
+            _ => builder.build(),
         };
         let sol = self.qp.solve(&qp);
         self.last_qp = Some(qp);
+        self.matrices_current = true;
         let mut plan = MpcPlan {
             status: sol.status.clone(),
             u: Vec::new(),
@@ -542,12 +557,16 @@ impl LinearMpc {
         }
     }
 
-    fn assemble_condensed(&self, inp: &MpcInput) -> Qp {
+    fn assemble_condensed(&self, inp: &MpcInput, values_only: bool) -> QpBuilder {
         let p = &self.prob;
         let (nu, ns, np) = (p.nu(), p.ns(), p.np);
         let n_u = p.nc * nu;
         let n = n_u + np * ns;
-        let mut b = QpBuilder::new(n);
+        let mut b = if values_only {
+            QpBuilder::vectors(n)
+        } else {
+            QpBuilder::new(n)
+        };
         // Hessian in U (cached), upper triangle, factor 2 for Clarabel's 1/2 z'Pz.
         for c in 0..n_u {
             for r in 0..=c {
@@ -592,16 +611,20 @@ impl LinearMpc {
             }
         }
         self.slack_terms(&mut b, n_u);
-        b.build()
+        b
     }
 
-    fn assemble_sparse(&self, inp: &MpcInput) -> Qp {
+    fn assemble_sparse(&self, inp: &MpcInput, values_only: bool) -> QpBuilder {
         let p = &self.prob;
         let (nx, nu, ns, np) = (p.nx(), p.nu(), p.ns(), p.np);
         let n_u = p.nc * nu;
         let xi = |k: usize| n_u + (k - 1) * nx; // x_k, k = 1..np
         let eps0 = n_u + np * nx;
-        let mut b = QpBuilder::new(eps0 + np * ns);
+        let mut b = if values_only {
+            QpBuilder::vectors(eps0 + np * ns)
+        } else {
+            QpBuilder::new(eps0 + np * ns)
+        };
         self.input_terms(&mut b, inp, true);
         let cqt = p.cz.transpose() * &p.q;
         for k in 1..=np {
@@ -648,7 +671,7 @@ impl LinearMpc {
             }
         }
         self.slack_terms(&mut b, eps0);
-        b.build()
+        b
     }
 }
 
@@ -899,6 +922,40 @@ mod tests {
         assert!((&plans[0].x[30] - &plans[1].x[30]).norm() < 1e-5);
         // Move blocking: inputs after Nc are held.
         assert!(plans[0].u[8..].iter().all(|u| u[0] == plans[0].u[7][0]));
+    }
+
+    #[test]
+    fn refreshed_vectors_equal_a_fresh_assembly() {
+        let (a, b) = paper000_discrete(0.05);
+        let mut prob = MpcProblem::unconstrained(
+            15,
+            DMatrix::identity(4, 4),
+            DMatrix::identity(4, 4),
+            DMatrix::identity(1, 1) * 0.1,
+        );
+        prob.u_min[0] = -1.0;
+        prob.u_max[0] = 1.0;
+        prob.r_du = DMatrix::identity(1, 1);
+        prob.du_max[0] = 0.3;
+        prob.du_min[0] = -0.3;
+        for form in [Formulation::Condensed, Formulation::Sparse] {
+            prob.formulation = form;
+            let model = DiscreteModel::linear(a.clone(), b.clone());
+            let mut warm =
+                LinearMpc::new(prob.clone(), model.clone(), QpSettings::default()).unwrap();
+            warm.solve(&input(DVector::from_vec(vec![0.5, 0.0, 0.0, 0.0]), 15, 4))
+                .unwrap();
+            let mut inp = input(DVector::from_vec(vec![-0.2, 0.1, 0.03, 0.0]), 15, 4);
+            inp.u_prev[0] = 0.4;
+            let p1 = warm.solve(&inp).unwrap();
+            let mut fresh = LinearMpc::new(prob.clone(), model, QpSettings::default()).unwrap();
+            let p2 = fresh.solve(&inp).unwrap();
+            assert_eq!(warm.qp_solver().rebuilds(), 1);
+            let diff = (0..15)
+                .map(|k| (p1.u[k][0] - p2.u[k][0]).abs())
+                .fold(0.0, f64::max);
+            assert!(diff < 1e-7, "{form:?}: {diff:e}");
+        }
     }
 
     #[test]

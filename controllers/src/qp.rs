@@ -195,6 +195,7 @@ pub struct QpBuilder {
     q: Vec<f64>,
     eq: Vec<(Vec<(usize, f64)>, f64)>,
     le: Vec<(Vec<(usize, f64)>, f64)>,
+    values_only: bool,
 }
 
 impl QpBuilder {
@@ -206,11 +207,24 @@ impl QpBuilder {
             q: vec![0.0; n],
             eq: Vec::new(),
             le: Vec::new(),
+            values_only: false,
+        }
+    }
+
+    /// A builder that records only `q` and the right-hand sides (matrix entries are dropped);
+    /// finish with [`Self::into_vectors`] to refresh a problem whose matrices are unchanged.
+    pub fn vectors(n: usize) -> Self {
+        QpBuilder {
+            values_only: true,
+            ..Self::new(n)
         }
     }
 
     /// Adds `v` to `P[i][j]` and `P[j][i]` (pass each off-diagonal pair once).
     pub fn hess(&mut self, i: usize, j: usize, v: f64) {
+        if self.values_only {
+            return;
+        }
         let (r, c) = if i <= j { (i, j) } else { (j, i) };
         self.p.push((r, c, v));
     }
@@ -222,6 +236,7 @@ impl QpBuilder {
 
     /// Equality row `sum a_j z_j = rhs`.
     pub fn eq(&mut self, row: Vec<(usize, f64)>, rhs: f64) {
+        let row = if self.values_only { Vec::new() } else { row };
         self.eq.push((row, rhs));
     }
 
@@ -230,8 +245,15 @@ impl QpBuilder {
         if rhs == f64::INFINITY {
             return false;
         }
+        let row = if self.values_only { Vec::new() } else { row };
         self.le.push((row, rhs));
         true
+    }
+
+    /// `q` and `b` (equalities first), in the row order of [`Self::build`].
+    pub fn into_vectors(self) -> (Vec<f64>, Vec<f64>) {
+        let b = self.eq.iter().chain(&self.le).map(|r| r.1).collect();
+        (self.q, b)
     }
 
     /// The assembled problem.
