@@ -196,8 +196,10 @@ impl Plant {
             bodies.push(Body { handle, local_com, mass, inertia });
         }
         // Colliders: density 0 (mass comes from the URDF inertials), robot links never collide
-        // with each other, only with the ground.
-        for (li, link) in desc.links.iter().enumerate() {
+        // with each other, only with the ground; without a ground there is nothing to collide
+        // with, so none are built (it also spares the engine's collision detection).
+        let with_colliders = cfg.ground.is_some();
+        for (li, link) in desc.links.iter().enumerate().filter(|_| with_colliders) {
             let (bi, in_body) = links[li];
             for shape in &link.collisions {
                 let Some(builder) = collider_for(&shape.geometry).map_err(|message| PlantError::Link {
