@@ -4,6 +4,9 @@
 //!   (data updated in place in the kept Clarabel solver).
 //! - `mpc_solve/*_no_refinement`: the same with Clarabel's iterative refinement off.
 //! - `mpc_solve/sparse_new_solver`: the same with a new Clarabel solver set up every solve.
+//! - `qp_floor/diagonal_n30_m60`: Clarabel on a diagonal QP with 30 variables and 60 bound rows
+//!   (the size of the condensed problem, none of its coupling): the baseline the MPC figures are
+//!   quoted against.
 //! - `mpc_step`: one `Controller::step` of `mpc` (no estimator), Np = 30.
 //! - `ampc_step`: one `Controller::step` of `ampc` (`adapt = "linearize"`): linearise the
 //!   analytic nonlinear cart-pendulum, LTV Kalman correction and prediction, DARE terminal weight,
@@ -12,7 +15,7 @@ use criterion::{criterion_group, criterion_main, Criterion};
 use mpc_controllers::analytic::{paper000_discrete, CartPendulum};
 use mpc_controllers::mpc::{DiscreteModel, Formulation, LinearMpc, MpcInput, MpcProblem};
 use mpc_controllers::predictive::{Mpc, MpcSettings};
-use mpc_controllers::qp::{QpSettings, QpSolver};
+use mpc_controllers::qp::{QpBuilder, QpSettings, QpSolver};
 use mpc_controllers::{Controller, Observation, Preview, Signals};
 use nalgebra::{DMatrix, DVector};
 use std::hint::black_box;
@@ -109,6 +112,20 @@ fn bench(c: &mut Criterion) {
         });
     }
     g.finish();
+    {
+        let mut b = QpBuilder::new(30);
+        for i in 0..30 {
+            b.hess(i, i, 1.0 + i as f64 * 0.01);
+            b.lin(i, -2.0);
+            b.le(vec![(i, 1.0)], 1.0);
+            b.le(vec![(i, -1.0)], 1.0);
+        }
+        let qp = b.build();
+        let mut s = QpSolver::new(QpSettings::default()).unwrap();
+        c.bench_function("qp_floor/diagonal_n30_m60", |b| {
+            b.iter(|| black_box(s.solve(black_box(&qp)).x[0]))
+        });
+    }
 
     let preview = Preview {
         dt: DT,
