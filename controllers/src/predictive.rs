@@ -131,6 +131,9 @@ pub enum EstimatorKind {
     Kalman,
     /// Linear time-varying Kalman filter (paper 000, eq. 22).
     Ltv,
+    /// Extended Kalman filter: the time-varying filter predicting through the controller's
+    /// nonlinear dynamics (`Dynamics::step`, its Jacobian for the covariance).
+    Ekf,
 }
 
 /// Estimator settings (`[controller.mpc.estimator]`). Covariances are diagonals: one value
@@ -138,8 +141,8 @@ pub enum EstimatorKind {
 #[derive(Debug, Clone, PartialEq, serde::Deserialize, serde::Serialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct EstimatorSettings {
-    /// Default: `none` for `mpc` without a disturbance model, `kalman` for `mpc` with one, `ltv`
-    /// for `ampc`.
+    /// `none`, `kalman`, `ltv` or `ekf`. Default: `none` for `mpc` without a disturbance model,
+    /// `kalman` for `mpc` with one, `ltv` for `ampc`.
     pub kind: Option<EstimatorKind>,
     /// Measured channels (names of model outputs or states, read from `Observation::y`); empty
     /// (default) = the full state measurement.
@@ -713,6 +716,11 @@ impl Mpc {
             (None, Adapt::None, _) => EstimatorKind::Kalman,
             (None, _, _) => EstimatorKind::Ltv,
         };
+        if kind == EstimatorKind::Ekf && dynamics.is_none() {
+            return Err(ControlError::Config(
+                "estimator.kind = \"ekf\" needs the controller's dynamics model".into(),
+            ));
+        }
         if kind == EstimatorKind::None && s.disturbance != Disturbance::None {
             return Err(ControlError::Config(
                 "a disturbance model needs an estimator (estimator.kind = \"kalman\" or \"ltv\")"
@@ -947,7 +955,7 @@ impl Mpc {
                         .map_err(|e| ControlError::Config(format!("kalman: {e}")))?,
                 )
             }
-            EstimatorKind::Ltv => Some(LinearKalman::time_varying(
+            EstimatorKind::Ltv | EstimatorKind::Ekf => Some(LinearKalman::time_varying(
                 x0,
                 DMatrix::identity(n, n) * p0,
                 qn,
@@ -1178,7 +1186,26 @@ impl Controller for Mpc {
         };
         let u = self.clamp(&u);
         // Time update with the model of this step (without the disturbance in e: the filter adds it).
-        let (a, b, e, _) = self.augmented(&model);
+        let (mut a, mut b, mut e, _) = self.augmented(&model);
+        if let (EstimatorKind::Ekf, Some(d), Some(kf)) =
+            (self.kind, self.dynamics.as_deref(), self.kf.as_ref())
+        {
+            // Through the nonlinear model, with the input disturbance (if any) added to u.
+            let xa = kf.state().clone();
+            let xp = xa.rows(0, self.nx).into_owned();
+            let mut u_eff = u.clone();
+            if self.disturbance == Disturbance::Input {
+                u_eff += xa.rows(self.nx, self.nd);
+            }
+            let lin = d.linearize(&xp, &u_eff, Some(self.dt));
+            let mut target = xa.clone();
+            target
+                .rows_mut(0, self.nx)
+                .copy_from(&d.step(&xp, &u_eff, self.dt));
+            let nominal = DiscreteModel::linear(lin.a, lin.b);
+            (a, b, _, _) = self.augmented(&nominal);
+            e = &target - &a * &xa - &b * &u;
+        }
         if let Some(kf) = self.kf.as_mut() {
             kf.predict(&a, &b, &u, &e);
         }
@@ -1484,6 +1511,51 @@ mod tests {
                 xs[299]
             );
             assert!((xs[299][0] - 1.0).abs() < 1e-3);
+        }
+    }
+
+    #[test]
+    fn nonlinear_plant_zero_offset_under_0_2_n() {
+        // mpc (LTI at upright, steady-state filter), ampc (both modes, LTV filter) and mpc with
+        // the EKF, all with the input disturbance model, on the nonlinear cart-pendulum pushed by
+        // a constant 0.2 N: zero steady-state position error, pole upright, |u| <= 1.5.
+        let cases = [
+            ("none", "kalman"),
+            ("none", "ekf"),
+            ("linearize", "ltv"),
+            ("estimate", "ltv"),
+        ];
+        for (adapt, kind) in cases {
+            let cp = CartPendulum::default();
+            let plant = cp.clone();
+            let mut s = ampc_settings(adapt);
+            s.disturbance = Disturbance::Input;
+            s.estimator.kind = Some(if kind == "kalman" {
+                EstimatorKind::Kalman
+            } else if kind == "ekf" {
+                EstimatorKind::Ekf
+            } else {
+                EstimatorKind::Ltv
+            });
+            s.estimator.q_d = vec![1e-2];
+            let mut c = Mpc::new(&signals(), &s, Some(Box::new(cp))).unwrap();
+            let (xs, us, st) = run(&mut c, DVector::zeros(4), 1.0, 400, |x, u| {
+                plant.step(x, &DVector::from_element(1, u + 0.2), PERIOD)
+            });
+            assert!(us.iter().all(|u| u.abs() <= 1.5));
+            assert!(
+                xs.iter().all(|x| x[2].abs() < 0.5),
+                "{adapt}/{kind}: fell over"
+            );
+            assert!(
+                st.iter().all(|s| *s == SolveStatus::Solved),
+                "{adapt}/{kind}"
+            );
+            let end = &xs[399];
+            assert!(
+                (end[0] - 1.0).abs() < 1e-5 && end[2].abs() < 1e-5,
+                "{adapt}/{kind}: {end}"
+            );
         }
     }
 }
