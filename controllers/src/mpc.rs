@@ -25,15 +25,22 @@ use crate::ControlError;
 use nalgebra::{DMatrix, DVector};
 
 /// How the QP is posed.
+///
+/// Chosen by measurement on the cart-pendulum of paper 000 (period 0.05 s, Np = Nc = 30,
+/// |u| <= 1.5 N; benchmark `mpc`, 2-core machine under load, medians): condensed 592 us, sparse
+/// 801 us, a diagonal QP of the condensed size 208 us (Clarabel's floor). Condensed is faster but
+/// numerically wrong here: against the LQR input (P from the DARE) it is off by 1e-10 at Np = 10,
+/// 9e-8 at Np = 20, 0.95 N at Np = 30 and 2.9 N at Np = 60, while sparse agrees to 1e-12 at every
+/// horizon. Hence sparse is the default.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Deserialize, serde::Serialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Formulation {
     /// States eliminated (dense Hessian in the Nc moves). Ill-conditioned for open-loop
-    /// unstable models over long horizons (the Hessian grows like `|A^Np|^2`): on the
-    /// cart-pendulum at 0.05 s it is off by 1e-7 at Np = 20 and wrong at Np = 30.
+    /// unstable models over long horizons (the Hessian grows like `|A^Np|^2`); use it for stable
+    /// models or short horizons.
     Condensed,
     /// Multiple shooting: states kept as variables, model as equality rows (default: well
-    /// conditioned, and as fast on the cart-pendulum; see the benchmark `mpc`).
+    /// conditioned at any horizon).
     #[default]
     Sparse,
 }
