@@ -31,6 +31,36 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Print the model's dynamics at a state as JSON: coordinates, mass matrix, bias, damping,
+    /// forward and inverse dynamics, frames, Jacobians, centroidal momentum, centre of mass.
+    Dynamics {
+        /// URDF file.
+        urdf: PathBuf,
+        /// Root joint of the model.
+        #[arg(long, value_parser = ["fixed", "floating", "planar"])]
+        root: String,
+        /// Configuration q, comma separated (default: neutral, i.e. zeros and identity orientation).
+        #[arg(long, allow_hyphen_values = true)]
+        q: Option<String>,
+        /// Velocity v, comma separated (default zeros).
+        #[arg(long, allow_hyphen_values = true)]
+        v: Option<String>,
+        /// Actuated efforts, comma separated (default zeros).
+        #[arg(long, allow_hyphen_values = true)]
+        tau: Option<String>,
+        /// World file whose [model.mismatch] and gravity are applied.
+        #[arg(long)]
+        world: Option<PathBuf>,
+    },
+}
+
+fn parse_list(flag: &str, text: &Option<String>) -> Result<Option<Vec<f64>>, Failure> {
+    let Some(t) = text else { return Ok(None) };
+    t.split(',')
+        .filter(|s| !s.trim().is_empty())
+        .map(|s| s.trim().parse::<f64>().map_err(|_| Failure::Input(format!("--{flag}: '{s}' is not a number"))))
+        .collect::<Result<Vec<_>, _>>()
+        .map(Some)
 }
 
 enum Failure {
@@ -64,6 +94,35 @@ fn main() -> ExitCode {
 
 fn execute(cmd: Command) -> Result<(), Failure> {
     match cmd {
+        Command::Dynamics { urdf, root, q, v, tau, world } => {
+            use mpc_testbed::model::{report_for_model, Model, RootJoint};
+            let root = match root.as_str() {
+                "fixed" => RootJoint::Fixed,
+                "floating" => RootJoint::Floating,
+                _ => RootJoint::Planar,
+            };
+            let robot = mpc_testbed::robot::load_urdf(&urdf, &Default::default()).map_err(|e| Failure::Input(e.to_string()))?;
+            let (robot, gravity) = match &world {
+                Some(w) => {
+                    let scenario = Scenario::load(w, &[]).map_err(|e| Failure::Input(e.to_string()))?;
+                    let m = &scenario.world.model.mismatch;
+                    m.validate(&robot).map_err(|e| Failure::Input(format!("{}: model.mismatch: {e}", w.display())))?;
+                    (m.apply(&robot), scenario.plant.gravity)
+                }
+                None => (robot, nalgebra::Vector3::new(0.0, 0.0, -9.81)),
+            };
+            let model = Model::new(&robot, root).map_err(|e| Failure::Input(format!("{}: {e}", urdf.display())))?.with_gravity(gravity);
+            let mut neutral = vec![0.0; model.nq];
+            if root == RootJoint::Floating {
+                neutral[3] = 1.0;
+            }
+            let q = parse_list("q", &q)?.unwrap_or(neutral);
+            let v = parse_list("v", &v)?.unwrap_or_else(|| vec![0.0; model.nv]);
+            let tau = parse_list("tau", &tau)?.unwrap_or_else(|| vec![0.0; model.nu]);
+            let json = report_for_model(&model, &q, &v, &tau).map_err(|e| Failure::Input(e.to_string()))?;
+            println!("{}", serde_json::to_string_pretty(&json).unwrap_or_default());
+            Ok(())
+        }
         Command::Run { world, out, controller, set, json } => {
             let scenario = Scenario::load(&world, &set).map_err(|e| Failure::Input(e.to_string()))?;
             let kind = controller.unwrap_or_else(|| scenario.world.controller.kind.clone());

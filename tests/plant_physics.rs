@@ -44,6 +44,10 @@ fn free_floating_momentum_is_the_engines() {
     assert!(dp < 1e-9, "linear momentum drift {dp:e}");
     assert!(dl < 2e-3, "angular momentum drift {dl:e}");
     assert!(dc < 1e-6, "centre of mass moved {dc:e}");
+    // First order in dt: a 10x smaller step drifts about 10x less.
+    let (dp4, dl4, dc4) = satellite_drift(1e-4);
+    println!("dt 1e-4: linear momentum drift {dp4:.3e} kg m/s, angular {dl4:.3e} kg m^2/s, CoM {dc4:.3e} m");
+    assert!(dp4 < 1e-9 && dc4 < 1e-6 && dl4 < 0.2 * dl);
 }
 
 #[test]
