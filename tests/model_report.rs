@@ -88,6 +88,17 @@ fn wrong_lengths_give_clear_errors() {
         e => panic!("unexpected {e}"),
     }
     assert!(err.to_string().contains("expected 5 entries, got 4"));
-    assert!(dynamics_report(&robot, RootJoint::Planar, &[0.0; 5], &[0.0; 5], &[0.0; 2]).is_err());
+    assert!(dynamics_report(&robot, RootJoint::Planar, &[0.0; 5], &[0.0; 5], &[0.0; 3]).is_err());
+    // nu efforts are accepted as well as nv generalized forces
+    let a = dynamics_report(&robot, RootJoint::Planar, &[0.0; 5], &[0.0; 5], &[1.0, 2.0]).unwrap();
+    let b = dynamics_report(
+        &robot,
+        RootJoint::Planar,
+        &[0.0; 5],
+        &[0.0; 5],
+        &[0.0, 0.0, 0.0, 1.0, 2.0],
+    )
+    .unwrap();
+    assert_eq!(a["forward_dynamics"], b["forward_dynamics"]);
     assert!(dynamics_report(&robot, RootJoint::Fixed, &[0.0; 2], &[0.0; 3], &[0.0; 2]).is_err());
 }

@@ -291,6 +291,21 @@ impl Model {
         })
     }
 
+    /// Number of configuration coordinates (the field `nq`).
+    pub fn nq(&self) -> usize {
+        self.nq
+    }
+
+    /// Number of velocity coordinates (the field `nv`).
+    pub fn nv(&self) -> usize {
+        self.nv
+    }
+
+    /// Number of actuated joints (the field `nu`).
+    pub fn nu(&self) -> usize {
+        self.nu
+    }
+
     /// The same model with another gravity vector (world frame, m/s^2).
     pub fn with_gravity(mut self, gravity: Vector3<f64>) -> Model {
         self.gravity = gravity;

@@ -26,8 +26,9 @@ fn rows(m: &DMatrix<f64>) -> Value {
 /// world axes, at the frame origin), `centroidal_momentum` (linear, and angular about the centre
 /// of mass), `center_of_mass`.
 ///
-/// `q`: nq, `v`: nv, `tau`: nv (generalized forces; the root entries are external base forces,
-/// zero for a free-floating robot). Wrong lengths give [`ModelError::Dimension`].
+/// `q`: nq, `v`: nv, `tau`: either nv generalized forces (the root entries are external base
+/// forces, zero for a free-floating robot) or nu efforts on the actuated joints (the base and
+/// passive joints get none). Wrong lengths give [`ModelError::Dimension`].
 pub fn dynamics_report(
     robot: &RobotDescription,
     root: RootJoint,
@@ -56,11 +57,25 @@ pub fn report_for_model(
         model.nv,
         v.len(),
     )?;
-    check_len(
-        &format!("tau ({})", model.v_names.join(", ")),
-        model.nv,
-        tau.len(),
-    )?;
+    let tau: Vec<f64> = if tau.len() == model.nv {
+        tau.to_vec()
+    } else if tau.len() == model.nu {
+        let mut g = vec![0.0; model.nv];
+        for (k, &j) in model.actuated_v.iter().enumerate() {
+            g[j] = tau[k];
+        }
+        g
+    } else {
+        return Err(ModelError::Dimension {
+            what: format!(
+                "tau (generalized forces on {} or efforts on the actuated joints {})",
+                model.v_names.join(", "),
+                model.actuated.join(", ")
+            ),
+            expected: model.nv,
+            got: tau.len(),
+        });
+    };
     let mut data = Data::<f64>::new(model);
     let nv = model.nv;
     let mut m = DMatrix::zeros(nv, nv);
