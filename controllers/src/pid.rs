@@ -182,8 +182,10 @@ mod tests {
             let u = c.step(k as f64 * 0.1, &obs(0.0), &refr(1.0)).unwrap().u[0];
             assert!(u <= 1.0);
         }
-        // Integral stopped once saturated: it must come off the bound as soon as the error flips.
-        let u = c.step(10.0, &obs(2.0), &refr(1.0)).unwrap().u[0];
-        assert!(u < 1.0, "integral wound up: {u}");
+        // The integral stopped at the bound (0.1 * ki = 1): once the error flips, the output
+        // leaves the bound within two samples (a wound-up integral, 10, would take 100).
+        c.step(10.0, &obs(2.0), &refr(1.0)).unwrap();
+        let u = c.step(10.1, &obs(2.0), &refr(1.0)).unwrap().u[0];
+        assert!(u < 0.5, "integral wound up: {u}");
     }
 }
