@@ -113,3 +113,15 @@ fn overrides_change_values_and_run_writes_its_files() {
     assert_eq!(out.status.code(), Some(1));
     assert!(dir.path().join("failed/trajectory.csv").exists());
 }
+
+#[test]
+fn lqr_on_the_urdf_model_balances_the_rapier_cart_pendulum() {
+    // The controller linearizes its own URDF-built model; the plant is rapier.
+    let s = Scenario::load(&world("cart_pendulum_pid.toml"), &[]).unwrap();
+    let log = run(&s, "lqr").unwrap();
+    assert_eq!(log.status, RunStatus::Ok);
+    let pole = col(&log, "pole.q");
+    let cart = col(&log, "cart.q");
+    assert!(pole.iter().all(|v| v.abs() < 0.2));
+    assert!(pole.last().unwrap().abs() < 1e-3 && cart.last().unwrap().abs() < 1e-2, "{} {}", pole.last().unwrap(), cart.last().unwrap());
+}

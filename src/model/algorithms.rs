@@ -5,7 +5,7 @@
 //! per function); the main result goes to the caller's output argument.
 
 use super::build::{BodyJoint, Model, RootJoint};
-use super::spatial::{m3, mat6_mul_motion, skew, v3, Force, Inertia, Motion, Se3};
+use super::spatial::{m3, mat6_mul_motion, mm3, mv3, mv6, skew, v3, Force, Inertia, Motion, Se3};
 use super::{check_len, ModelError, Scalar};
 use nalgebra::{DMatrix, Matrix3, Matrix6, Vector3, Vector6};
 
@@ -113,7 +113,7 @@ impl<T: Scalar> Data<T> {
 fn axis_angle<T: Scalar>(axis: &Vector3<T>, angle: T) -> Matrix3<T> {
     let (s, c) = (angle.sin(), angle.cos());
     let k = skew(axis);
-    Matrix3::identity() + k * s + k * k * (T::one() - c)
+    Matrix3::identity() + k * s + mm3(&k, &k) * (T::one() - c)
 }
 
 /// Rotation matrix of the quaternion `(w, x, y, z)` after normalisation.
@@ -206,12 +206,12 @@ fn kinematics_pos<T: Scalar>(model: &Model, data: &mut Data<T>, q: &[T]) {
         let p = &data.placement[i];
         let m = match b.joint {
             BodyJoint::Revolute { .. } => Se3 {
-                rot: p.rot * axis_angle(&data.axis[i], qi),
+                rot: mm3(&p.rot, &axis_angle(&data.axis[i], qi)),
                 trans: p.trans,
             },
             BodyJoint::Prismatic { .. } => Se3 {
                 rot: p.rot,
-                trans: p.trans + p.rot * (data.axis[i] * qi),
+                trans: p.trans + mv3(&p.rot, &(data.axis[i] * qi)),
             },
             BodyJoint::Root(_) => unreachable!("only body 0 has the root joint"),
         };
@@ -531,7 +531,8 @@ fn aba_inner<T: Scalar>(
             continue;
         }
         let uv = u.to_vector();
-        let ia = data.ia[i] - uv * uv.transpose() * dinv;
+        let ud: Vector6<T> = uv * dinv;
+        let ia = Matrix6::from_fn(|r, c| data.ia[i][(r, c)] - uv[r] * ud[c]);
         let pa =
             data.pa[i] + mat6_mul_motion(&ia, &data.c[i]) + Force::from_vector(&(uv * (uu * dinv)));
         let ia_p = data.li_m_i[i].act_inertia6(&ia);
@@ -544,8 +545,20 @@ fn aba_inner<T: Scalar>(
     if k > 0 {
         a0 = a0 + data.c[0];
         // U = IA S, D = S^T U, u = tau - S^T pA
-        let u = data.ia[0] * data.root_s;
-        let mut d = data.root_s.transpose() * u;
+        let (ia0, s0) = (&data.ia[0], &data.root_s);
+        let mut u = Matrix6::zeros();
+        for c in 0..k {
+            let col = mv6(ia0, &s0.column(c).into_owned());
+            u.set_column(c, &col);
+        }
+        let mut d = Matrix6::zeros();
+        for r in 0..k {
+            for c in 0..=r {
+                let v = s0.column(r).dot(&u.column(c));
+                d[(r, c)] = v;
+                d[(c, r)] = v;
+            }
+        }
         if !cholesky(&mut d, k) {
             return Err(ModelError::Singular(
                 "the root body's articulated inertia is not positive definite".into(),
@@ -856,7 +869,7 @@ pub fn frame_acceleration<T: Scalar>(
     let acc_local = ab.v + ab.w.cross(&r) + vb.w.cross(&vel_p);
     let rot = data.o_m_i[b].rot;
     Ok(Motion {
-        w: rot * ab.w,
-        v: rot * acc_local,
+        w: mv3(&rot, &ab.w),
+        v: mv3(&rot, &acc_local),
     })
 }

@@ -64,6 +64,53 @@ pub fn skew<T: Scalar>(a: &Vector3<T>) -> Matrix3<T> {
     Matrix3::new(z, -a.z, a.y, a.z, z, -a.x, -a.y, a.x, z)
 }
 
+// Small fixed-size products written out: nalgebra's generic gemm/gemv path (`y = a A x + b y`)
+// dominates the cost with dual numbers.
+
+/// `m v`.
+#[inline]
+pub fn mv3<T: Scalar>(m: &Matrix3<T>, v: &Vector3<T>) -> Vector3<T> {
+    Vector3::new(
+        m[(0, 0)] * v.x + m[(0, 1)] * v.y + m[(0, 2)] * v.z,
+        m[(1, 0)] * v.x + m[(1, 1)] * v.y + m[(1, 2)] * v.z,
+        m[(2, 0)] * v.x + m[(2, 1)] * v.y + m[(2, 2)] * v.z,
+    )
+}
+
+/// `m^T v`.
+#[inline]
+pub fn mtv3<T: Scalar>(m: &Matrix3<T>, v: &Vector3<T>) -> Vector3<T> {
+    Vector3::new(
+        m[(0, 0)] * v.x + m[(1, 0)] * v.y + m[(2, 0)] * v.z,
+        m[(0, 1)] * v.x + m[(1, 1)] * v.y + m[(2, 1)] * v.z,
+        m[(0, 2)] * v.x + m[(1, 2)] * v.y + m[(2, 2)] * v.z,
+    )
+}
+
+/// `a b`.
+#[inline]
+pub fn mm3<T: Scalar>(a: &Matrix3<T>, b: &Matrix3<T>) -> Matrix3<T> {
+    Matrix3::from_fn(|r, c| a[(r, 0)] * b[(0, c)] + a[(r, 1)] * b[(1, c)] + a[(r, 2)] * b[(2, c)])
+}
+
+/// `a b^T`.
+#[inline]
+pub fn mmt3<T: Scalar>(a: &Matrix3<T>, b: &Matrix3<T>) -> Matrix3<T> {
+    Matrix3::from_fn(|r, c| a[(r, 0)] * b[(c, 0)] + a[(r, 1)] * b[(c, 1)] + a[(r, 2)] * b[(c, 2)])
+}
+
+/// `m x` for a 6x6 matrix.
+#[inline]
+pub fn mv6<T: Scalar>(m: &Matrix6<T>, x: &Vector6<T>) -> Vector6<T> {
+    Vector6::from_fn(|r, _| {
+        let mut s = m[(r, 0)] * x[0];
+        for c in 1..6 {
+            s += m[(r, c)] * x[c];
+        }
+        s
+    })
+}
+
 impl<T: Scalar> Motion<T> {
     /// The zero motion.
     pub fn zero() -> Self {
@@ -210,8 +257,8 @@ impl<T: Scalar> Se3<T> {
     #[inline]
     pub fn compose(&self, other: &Se3<T>) -> Se3<T> {
         Se3 {
-            rot: self.rot * other.rot,
-            trans: self.rot * other.trans + self.trans,
+            rot: mm3(&self.rot, &other.rot),
+            trans: mv3(&self.rot, &other.trans) + self.trans,
         }
     }
     /// The inverse transform (pose of A in B).
@@ -219,62 +266,60 @@ impl<T: Scalar> Se3<T> {
         let rt = self.rot.transpose();
         Se3 {
             rot: rt,
-            trans: -(rt * self.trans),
+            trans: -mv3(&rt, &self.trans),
         }
     }
     /// A point given in B, in A.
     #[inline]
     pub fn act_point(&self, p: &Vector3<T>) -> Vector3<T> {
-        self.rot * p + self.trans
+        mv3(&self.rot, p) + self.trans
     }
     /// A motion vector in B coordinates, in A coordinates.
     #[inline]
     pub fn act_motion(&self, m: &Motion<T>) -> Motion<T> {
-        let w = self.rot * m.w;
+        let w = mv3(&self.rot, &m.w);
         Motion {
             w,
-            v: self.rot * m.v + self.trans.cross(&w),
+            v: mv3(&self.rot, &m.v) + self.trans.cross(&w),
         }
     }
     /// A motion vector in A coordinates, in B coordinates.
     #[inline]
     pub fn act_inv_motion(&self, m: &Motion<T>) -> Motion<T> {
-        let rt = self.rot.transpose();
         Motion {
-            w: rt * m.w,
-            v: rt * (m.v - self.trans.cross(&m.w)),
+            w: mtv3(&self.rot, &m.w),
+            v: mtv3(&self.rot, &(m.v - self.trans.cross(&m.w))),
         }
     }
     /// A force vector in B coordinates, in A coordinates.
     #[inline]
     pub fn act_force(&self, f: &Force<T>) -> Force<T> {
-        let ff = self.rot * f.f;
+        let ff = mv3(&self.rot, &f.f);
         Force {
-            n: self.rot * f.n + self.trans.cross(&ff),
+            n: mv3(&self.rot, &f.n) + self.trans.cross(&ff),
             f: ff,
         }
     }
     /// A force vector in A coordinates, in B coordinates.
     #[inline]
     pub fn act_inv_force(&self, f: &Force<T>) -> Force<T> {
-        let rt = self.rot.transpose();
         Force {
-            n: rt * (f.n - self.trans.cross(&f.f)),
-            f: rt * f.f,
+            n: mtv3(&self.rot, &(f.n - self.trans.cross(&f.f))),
+            f: mtv3(&self.rot, &f.f),
         }
     }
     /// A spatial inertia (6x6, `[n; f] = I [w; v]`) in B coordinates, in A coordinates:
     /// `Xf I Xf^T`.
     pub fn act_inertia6(&self, i: &Matrix6<T>) -> Matrix6<T> {
         let r = &self.rot;
-        let rt = r.transpose();
-        let a: Matrix3<T> = r * i.fixed_view::<3, 3>(0, 0) * rt;
-        let b: Matrix3<T> = r * i.fixed_view::<3, 3>(0, 3) * rt;
-        let c: Matrix3<T> = r * i.fixed_view::<3, 3>(3, 3) * rt;
+        let rxrt = |x: Matrix3<T>| mmt3(&mm3(r, &x), r);
+        let a = rxrt(i.fixed_view::<3, 3>(0, 0).into_owned());
+        let b = rxrt(i.fixed_view::<3, 3>(0, 3).into_owned());
+        let c = rxrt(i.fixed_view::<3, 3>(3, 3).into_owned());
         let t = skew(&self.trans);
-        let tc = t * c;
+        let tc = mm3(&t, &c);
         let ur = b + tc;
-        let ul = a + t * b.transpose() - b * t - tc * t;
+        let ul = a + mmt3(&t, &b) - mm3(&b, &t) - mm3(&tc, &t);
         let mut out = Matrix6::zeros();
         out.fixed_view_mut::<3, 3>(0, 0).copy_from(&ul);
         out.fixed_view_mut::<3, 3>(0, 3).copy_from(&ur);
@@ -298,7 +343,7 @@ impl<T: Scalar> Inertia<T> {
     pub fn mul_motion(&self, m: &Motion<T>) -> Force<T> {
         let lin = (m.v - self.com.cross(&m.w)) * self.mass;
         Force {
-            n: self.i_com * m.w + self.com.cross(&lin),
+            n: mv3(&self.i_com, &m.w) + self.com.cross(&lin),
             f: lin,
         }
     }
@@ -349,5 +394,5 @@ impl Inertia<f64> {
 /// Multiplies a 6x6 matrix with a motion given as a 6-vector in `[w; v]` order: `M [w; v]`.
 #[inline]
 pub(crate) fn mat6_mul_motion<T: Scalar>(m: &Matrix6<T>, x: &Motion<T>) -> Force<T> {
-    Force::from_vector(&(m * x.to_vector()))
+    Force::from_vector(&mv6(m, &x.to_vector()))
 }

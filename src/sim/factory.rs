@@ -34,7 +34,20 @@ pub struct Built {
 }
 
 /// Controller kinds this build knows.
-pub const KINDS: &[&str] = &["open_loop", "pid"];
+pub const KINDS: &[&str] = &["open_loop", "pid", "lqr", "mpc", "ampc"];
+
+/// The controller's own model: the scenario's model robot (after `[model.mismatch]`), with the
+/// world's root and gravity, as a state-space `Dynamics` whose state names are signal names.
+pub fn model_of(scenario: &Scenario) -> Result<crate::model::RigidBodyModel, WorldError> {
+    use crate::model::{Model, RigidBodyModel, RootJoint};
+    let root = match scenario.plant.root {
+        crate::plant::RootMode::Fixed => RootJoint::Fixed,
+        crate::plant::RootMode::Floating => RootJoint::Floating,
+        crate::plant::RootMode::Planar => RootJoint::Planar,
+    };
+    let model = Model::new(&scenario.model_robot, root).map_err(|e| scenario.error("robot.urdf", e.to_string()))?;
+    Ok(RigidBodyModel::new(model.with_gravity(scenario.plant.gravity)))
+}
 
 /// Builds controller `kind` for the scenario.
 pub fn build(scenario: &Scenario, kind: &str, layout: &SignalLayout, plant: &Plant) -> Result<Built, WorldError> {
@@ -62,6 +75,22 @@ pub fn build(scenario: &Scenario, kind: &str, layout: &SignalLayout, plant: &Pla
         "pid" => {
             let table = c.pid.as_ref().ok_or_else(missing)?;
             Box::new(Pid::new(&signals, &table.loops).map_err(cfg_err)?)
+        }
+        "lqr" | "mpc" | "ampc" => {
+            let model = model_of(scenario)?;
+            let names = mpc_controllers::model::Dynamics::state_names(&model);
+            let state_map = StateMap::new(&names, layout).map_err(|e| scenario.error(&key, e))?;
+            let controller: Box<dyn Controller> = match kind {
+                "lqr" => {
+                    let settings = c.lqr.as_ref().ok_or_else(missing)?;
+                    Box::new(mpc_controllers::lqr::Lqr::new(&signals, settings, Some(&model)).map_err(cfg_err)?)
+                }
+                _ => {
+                    let settings = if kind == "mpc" { c.mpc.as_ref() } else { c.ampc.as_ref() }.ok_or_else(missing)?;
+                    Box::new(mpc_controllers::predictive::Mpc::new(&signals, settings, Some(Box::new(model))).map_err(cfg_err)?)
+                }
+            };
+            return Ok(Built { controller, state_map: Some(state_map) });
         }
         other => {
             return Err(scenario.error(

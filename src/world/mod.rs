@@ -324,7 +324,7 @@ impl Checker<'_> {
             self.finite(&format!("disturbance.{k}"), &times)?;
         }
         for (sig, b) in flatten(&w.failure.max_abs) {
-            if !(b > 0.0) {
+            if b.is_nan() || b <= 0.0 {
                 return Err(self.err(&format!("failure.max_abs.{sig}"), format!("must be a positive bound, got {b}")));
             }
         }

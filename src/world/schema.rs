@@ -190,6 +190,15 @@ pub struct ControllerTable {
     pub open_loop: Option<BTreeMap<String, ProfileSpec>>,
     #[serde(default)]
     pub pid: Option<PidTable>,
+    /// Infinite-horizon LQR on a linearization of the model (or given matrices).
+    #[serde(default)]
+    pub lqr: Option<mpc_controllers::lqr::LqrSettings>,
+    /// Linear MPC.
+    #[serde(default)]
+    pub mpc: Option<mpc_controllers::predictive::MpcSettings>,
+    /// Adaptive MPC (`adapt = "linearize"` or `"estimate"` in the table).
+    #[serde(default)]
+    pub ampc: Option<mpc_controllers::predictive::MpcSettings>,
 }
 
 #[derive(Debug, Clone, Deserialize, Serialize)]
