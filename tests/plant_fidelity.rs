@@ -14,9 +14,9 @@ fn torques(t: f64) -> [f64; 2] {
 }
 
 /// (final joint angles, final base x, y, yaw) of the plant at physics step `dt`.
-fn plant_final(dt: f64) -> ([f64; 2], [f64; 3]) {
+fn plant_final(dt: f64, iterations: usize) -> ([f64; 2], [f64; 3]) {
     let desc = load_urdf(&Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/planar_satellite.urdf"), &LoadOptions::default()).unwrap();
-    let cfg = PlantConfig { root: RootMode::Floating, gravity: Vector3::zeros(), dt, solver_iterations: 4, ground: None };
+    let cfg = PlantConfig { root: RootMode::Floating, gravity: Vector3::zeros(), dt, solver_iterations: iterations, ground: None };
     let mut plant = Plant::new(&desc, &cfg, &InitialState::zero(2)).unwrap();
     let sub = (0.01 / dt).round() as usize;
     for k in 0..400 {
@@ -46,22 +46,34 @@ fn reference_final() -> ([f64; 2], [f64; 3]) {
 #[test]
 fn plant_agrees_with_rk4_of_the_rigid_body_equations() {
     let (qr, br) = reference_final();
-    let mut figures = Vec::new();
-    for dt in [1e-3, 2.5e-4, 1e-4] {
-        let (q, b) = plant_final(dt);
+    println!("reference: q = {qr:?}, base = {br:?}");
+    let off = |(q, b): ([f64; 2], [f64; 3])| {
         let dq = (q[0] - qr[0]).abs().max((q[1] - qr[1]).abs());
         let db = ((b[0] - br[0]).powi(2) + (b[1] - br[1]).powi(2)).sqrt();
         let d = b[2] - br[2];
         let dyaw = (d - 2.0 * PI * (d / (2.0 * PI)).round()).abs(); // the plant's yaw is wrapped
-        println!("plant dt {dt:e}: joint angles off by {dq:.3e} rad, base position {db:.3e} m, base yaw {dyaw:.3e} rad");
-        figures.push((dt, dq, db, dyaw));
-    }
-    println!("reference: q = {qr:?}, base = {br:?}");
-    // The default physics step (1e-4 s) must meet the fidelity bound.
-    let (_, dq, db, dyaw) = figures[2];
-    assert!(dyaw < 5e-3, "base yaw off by {dyaw}");
+        (dq, db, dyaw)
+    };
+    // The world's own physics settings (the defaults) must meet the fidelity bound.
+    let world = Path::new(env!("CARGO_MANIFEST_DIR")).join("worlds/satellite_open_loop.toml");
+    let s = mpc_testbed::world::Scenario::load(&world, &[]).unwrap();
+    let (dq, db, dyaw) = off(plant_final(s.plant.dt, s.plant.solver_iterations));
+    println!(
+        "world default (dt {:e}, {} iterations): joint angles off by {dq:.3e} rad, base position {db:.3e} m, yaw {dyaw:.3e} rad",
+        s.plant.dt, s.plant.solver_iterations
+    );
     assert!(dq < 5e-3, "joint angles off by {dq}");
     assert!(db < 1e-3, "base position off by {db}");
-    // First order: shrinking dt shrinks the error.
-    assert!(figures[2].1 < figures[0].1);
+    assert!(dyaw < 5e-3, "base yaw off by {dyaw}");
+    // First order in the effective step dt / iterations.
+    let mut errors = Vec::new();
+    for (dt, it) in [(1e-3, 4), (2.5e-4, 4), (1e-4, 4), (1e-4, 1)] {
+        let (dq, db, dyaw) = off(plant_final(dt, it));
+        println!("dt {dt:e}, {it} iterations: joint angles off by {dq:.3e} rad, base position {db:.3e} m, yaw {dyaw:.3e} rad");
+        errors.push(dq);
+    }
+    let ratio = errors[0] / errors[2];
+    assert!((7.0..13.0).contains(&ratio), "10x smaller dt: error ratio {ratio}");
+    // dt 1e-4 with 1 iteration is the effective step of dt 4e-4 with 4: between the 1e-3 and 2.5e-4 runs.
+    assert!(errors[3] < errors[0] && errors[3] > errors[1]);
 }

@@ -113,16 +113,21 @@ fn default_gravity() -> [f64; 3] {
     [0.0, 0.0, -9.81]
 }
 
-/// Default physics step: 1e-4 s keeps the satellite_open_loop joint angles within about 1e-3 rad
-/// of an RK4 reference (see tests/plant_fidelity.rs).
-pub const DEFAULT_DT: f64 = 1e-4;
+/// Default physics step (s). With [`DEFAULT_SOLVER_ITERATIONS`] rapier substeps it to 25 us:
+/// rapier's error is first order in dt / iterations, and substeps are cheaper than outer steps
+/// (measured in tests/plant_fidelity.rs: satellite_open_loop joint angles within 1.1e-3 rad of an
+/// RK4 reference, the same as dt = 1e-4 with 4 iterations, at about 60 % of its cost).
+pub const DEFAULT_DT: f64 = 1e-3;
+
+/// Default rapier solver iterations (its TGS substeps) per physics step.
+pub const DEFAULT_SOLVER_ITERATIONS: usize = 40;
 
 fn default_dt() -> f64 {
     DEFAULT_DT
 }
 
 fn default_iterations() -> usize {
-    4
+    DEFAULT_SOLVER_ITERATIONS
 }
 
 #[derive(Debug, Clone, Deserialize, Serialize)]
@@ -206,6 +211,9 @@ pub struct ControllerTable {
 pub struct PidTable {
     #[serde(rename = "loop")]
     pub loops: Vec<PidLoop>,
+    /// Ziegler-Nichols tuning of one loop by relay feedback on the plant (see `crate::tune`).
+    #[serde(default)]
+    pub tune: Option<crate::tune::TuneSpec>,
 }
 
 /// A scalar signal of time (effort schedules and references).
