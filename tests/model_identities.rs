@@ -170,7 +170,7 @@ fn dual_derivatives_match_central_differences() {
             let u: Vec<f64> = rng.vector(nu, 3.0).iter().copied().collect();
             let z: Vec<f64> = x.iter().chain(&u).copied().collect();
 
-            let (f0, a, b) = continuous_jacobians(&model, &x, &u).unwrap();
+            let StateJacobians { value: f0, a, b } = continuous_jacobians(&model, &x, &u).unwrap();
             let mut work = StateWork::<f64>::new(&model);
             let fd = finite_difference_jacobian(&z, nx, 1e-6, |z, out| {
                 state_derivative(&model, &mut work, &z[..nx], &z[nx..], out)
@@ -191,7 +191,8 @@ fn dual_derivatives_match_central_differences() {
             );
 
             let dt = 0.02;
-            let (_, ad, bd) = step_jacobians(&model, &x, &u, dt, settings).unwrap();
+            let StateJacobians { a: ad, b: bd, .. } =
+                step_jacobians(&model, &x, &u, dt, settings).unwrap();
             let fd = finite_difference_jacobian(&z, nx, 1e-6, |z, out| {
                 discrete_step(&model, &mut work, &z[..nx], &z[nx..], dt, settings, out)
             })
@@ -257,7 +258,7 @@ fn wrong_lengths_are_errors() {
     assert!(rb.try_step(&[0.0; 17], &[0.0; 3], 0.1).is_err());
     assert!(rb.try_linearize(&[0.0; 16], &[0.0; 2], None).is_err());
     assert!(matches!(
-        rb.try_frame_position("nope", &model.neutral().as_slice()),
+        rb.try_frame_position("nope", model.neutral().as_slice()),
         Err(ModelError::UnknownFrame { .. })
     ));
     let other = model.clone().with_gravity(nalgebra::Vector3::zeros());

@@ -434,7 +434,7 @@ fn cholesky<T: Scalar>(a: &mut Matrix6<T>, k: usize) -> bool {
         for p in 0..j {
             d -= a[(j, p)] * a[(j, p)];
         }
-        if !(d.re() > 0.0) {
+        if d.re().is_nan() || d.re() <= 0.0 {
             return false;
         }
         let d = d.sqrt();
@@ -514,7 +514,7 @@ fn aba_inner<T: Scalar>(
         let s = joint_s(model, data, i);
         let u = mat6_mul_motion(&data.ia[i], &s);
         let d = s.dot(&u);
-        if !(d.re() > 0.0) {
+        if d.re().is_nan() || d.re() <= 0.0 {
             return Err(ModelError::Singular(format!(
                 "joint '{}' moves no mass (articulated inertia {})",
                 b.joint_name,

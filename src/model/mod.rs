@@ -15,12 +15,12 @@
 //! # Coordinates
 //! `q` has `nq` entries, `v` and `tau` have `nv`. The root joint's coordinates come first, then one
 //! coordinate per 1-DOF joint in [`RobotDescription::moving_joints`](crate::robot::RobotDescription::moving_joints) order:
-//! - [`RootJoint::Fixed`]: nothing.
-//! - [`RootJoint::Floating`]: `q = [x, y, z, qw, qx, qy, qz]` (world position of the root link frame's
+//! - [`RootJoint::Fixed`] adds no coordinates.
+//! - [`RootJoint::Floating`] adds `q = [x, y, z, qw, qx, qy, qz]` (world position of the root link frame's
 //!   origin, unit quaternion root->world), `v = [vx, vy, vz, wx, wy, wz]`: the WORLD-frame linear
 //!   velocity of the root link frame's ORIGIN (not of the centre of mass) and the world-frame angular
 //!   velocity. `nq = nv + 1`. The rotation is computed from the normalised quaternion.
-//! - [`RootJoint::Planar`]: `q = [x, y, yaw]`, `v = [vx, vy, wz]`, world frame, root frame origin; the
+//! - [`RootJoint::Planar`] adds `q = [x, y, yaw]`, `v = [vx, vy, wz]`, world frame, root frame origin; the
 //!   plane is the world x-y plane at z = 0.
 //!
 //! The mass matrix, bias, Jacobians and generalized forces are all expressed in these velocity
@@ -29,6 +29,9 @@
 //!
 //! # Not modelled
 //! Coulomb friction and joint limits are not in the model's dynamics (the URDF's viscous damping is).
+
+// Index loops read like the equations in this numerical code.
+#![allow(clippy::needless_range_loop)]
 
 mod algorithms;
 mod build;

@@ -375,13 +375,24 @@ fn dual_jacobian<E: DualEval>(
     }
 }
 
+/// A function of `(x, u)` and its Jacobians.
+#[derive(Debug, Clone)]
+pub struct StateJacobians {
+    /// The value (nx): `f(x, u)` or the next state.
+    pub value: DVector<f64>,
+    /// Derivative with respect to `x` (nx x nx).
+    pub a: DMatrix<f64>,
+    /// Derivative with respect to `u` (nx x nu).
+    pub b: DMatrix<f64>,
+}
+
 /// Exact Jacobians of the continuous dynamics: `A = df/dx` (nx x nx), `B = df/du` (nx x nu), and
 /// `f(x, u)`, by forward-mode dual numbers.
 pub fn continuous_jacobians(
     model: &Model,
     x: &[f64],
     u: &[f64],
-) -> Result<(DVector<f64>, DMatrix<f64>, DMatrix<f64>), ModelError> {
+) -> Result<StateJacobians, ModelError> {
     jacobians_of(model, &ContinuousEval, x, u)
 }
 
@@ -394,7 +405,7 @@ pub fn step_jacobians(
     u: &[f64],
     dt: f64,
     settings: StepSettings,
-) -> Result<(DVector<f64>, DMatrix<f64>, DMatrix<f64>), ModelError> {
+) -> Result<StateJacobians, ModelError> {
     jacobians_of(model, &StepEval { dt, settings }, x, u)
 }
 
@@ -403,7 +414,7 @@ fn jacobians_of<E: DualEval>(
     e: &E,
     x: &[f64],
     u: &[f64],
-) -> Result<(DVector<f64>, DMatrix<f64>, DMatrix<f64>), ModelError> {
+) -> Result<StateJacobians, ModelError> {
     let nx = model.nq + model.nv;
     check_len("x", nx, x.len())?;
     check_len("u", model.nu, u.len())?;
@@ -411,11 +422,11 @@ fn jacobians_of<E: DualEval>(
     let mut value = vec![0.0; nx];
     let mut jac = DMatrix::zeros(nx, nx + model.nu);
     dual_jacobian(model, e, &z, &mut value, &mut jac)?;
-    Ok((
-        DVector::from_vec(value),
-        jac.columns(0, nx).into_owned(),
-        jac.columns(nx, model.nu).into_owned(),
-    ))
+    Ok(StateJacobians {
+        value: DVector::from_vec(value),
+        a: jac.columns(0, nx).into_owned(),
+        b: jac.columns(nx, model.nu).into_owned(),
+    })
 }
 
 /// Exact output Jacobian `C = dg/dx` (ny x nx) and `g(x)`.
@@ -615,7 +626,7 @@ impl RigidBodyModel {
         u: &[f64],
         dt: Option<f64>,
     ) -> Result<Linearization, ModelError> {
-        let (f0, a, b) = match dt {
+        let StateJacobians { value: f0, a, b } = match dt {
             None => continuous_jacobians(&self.model, x, u)?,
             Some(dt) => step_jacobians(&self.model, x, u, dt, self.settings)?,
         };
