@@ -6,3 +6,4 @@ pub mod plant;
 pub mod world;
 pub mod sim;
 pub mod report;
+pub mod tune;

@@ -6,7 +6,8 @@
 //! (no kick on reference steps) through a first-order filter of time constant `tf`:
 //! `D_k = (tf D_{k-1} - kd (y_k - y_{k-1})) / (tf + T)` (backward Euler). Anti-windup by
 //! conditional integration: the integral does not grow while the joint's total effort is
-//! saturated in the direction the error pushes. Output limits per loop and per joint.
+//! saturated in the direction the error pushes, nor while the loop's own `limit` clips it in that
+//! direction. Output limits per loop and per joint.
 
 use crate::{Command, ControlError, Controller, Diagnostics, Observation, Preview, Signals};
 use nalgebra::DVector;
@@ -109,6 +110,7 @@ impl Controller for Pid {
         let dt = self.period;
         let mut u: DVector<f64> = DVector::zeros(self.limit.len());
         let mut errors = Vec::with_capacity(self.loops.len());
+        let mut clipped = Vec::with_capacity(self.loops.len());
         // Proportional + derivative + current integral, then saturate, then integrate conditionally.
         for l in &mut self.loops {
             let y = obs.y[l.y];
@@ -120,16 +122,22 @@ impl Controller for Pid {
             let dy = l.y_prev.map(|p| y - p).unwrap_or(0.0);
             l.y_prev = Some(y);
             l.deriv = (l.cfg.tf * l.deriv - l.cfg.kd * dy) / (l.cfg.tf + dt);
-            let v = (l.cfg.kp * e + l.cfg.ki * l.integral + l.deriv).clamp(-l.cfg.limit, l.cfg.limit);
+            let raw = l.cfg.kp * e + l.cfg.ki * l.integral + l.deriv;
+            let v = raw.clamp(-l.cfg.limit, l.cfg.limit);
             u[l.u] += v;
             errors.push(e);
+            // -1 / +1 when the loop's own limit clipped it low / high.
+            clipped.push(if raw > l.cfg.limit { 1.0 } else if raw < -l.cfg.limit { -1.0 } else { 0.0 });
         }
         for (j, lim) in self.limit.iter().enumerate() {
             u[j] = u[j].clamp(-lim, *lim);
         }
-        for (l, e) in self.loops.iter_mut().zip(errors) {
+        for ((l, e), c) in self.loops.iter_mut().zip(errors).zip(clipped) {
             let lim = self.limit[l.u];
-            let pushes_out = (u[l.u] >= lim && l.cfg.ki * e > 0.0) || (u[l.u] <= -lim && l.cfg.ki * e < 0.0);
+            // Saturated in the direction the error pushes: the joint's total, or the loop's own limit.
+            let pushes_out = (u[l.u] >= lim && l.cfg.ki * e > 0.0)
+                || (u[l.u] <= -lim && l.cfg.ki * e < 0.0)
+                || (c * l.cfg.ki * e > 0.0);
             if !pushes_out {
                 l.integral += e * dt;
             }

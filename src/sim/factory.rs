@@ -16,7 +16,11 @@ impl StateMap {
     pub fn new(names: &[String], layout: &SignalLayout) -> Result<StateMap, String> {
         let index = names
             .iter()
-            .map(|n| layout.index(n).ok_or_else(|| format!("the model's state '{n}' is not a measured signal")))
+            .map(|n| {
+                layout
+                    .index(n)
+                    .ok_or_else(|| format!("the model's state '{n}' is not a measured signal"))
+            })
             .collect::<Result<_, _>>()?;
         Ok(StateMap { index })
     }
@@ -45,12 +49,20 @@ pub fn model_of(scenario: &Scenario) -> Result<crate::model::RigidBodyModel, Wor
         crate::plant::RootMode::Floating => RootJoint::Floating,
         crate::plant::RootMode::Planar => RootJoint::Planar,
     };
-    let model = Model::new(&scenario.model_robot, root).map_err(|e| scenario.error("robot.urdf", e.to_string()))?;
-    Ok(RigidBodyModel::new(model.with_gravity(scenario.plant.gravity)))
+    let model = Model::new(&scenario.model_robot, root)
+        .map_err(|e| scenario.error("robot.urdf", e.to_string()))?;
+    Ok(RigidBodyModel::new(
+        model.with_gravity(scenario.plant.gravity),
+    ))
 }
 
 /// Builds controller `kind` for the scenario.
-pub fn build(scenario: &Scenario, kind: &str, layout: &SignalLayout, plant: &Plant) -> Result<Built, WorldError> {
+pub fn build(
+    scenario: &Scenario,
+    kind: &str,
+    layout: &SignalLayout,
+    plant: &Plant,
+) -> Result<Built, WorldError> {
     let signals = Signals {
         measured: layout.names().to_vec(),
         reference: scenario.reference.iter().map(|(n, _)| n.clone()).collect(),
@@ -67,14 +79,28 @@ pub fn build(scenario: &Scenario, kind: &str, layout: &SignalLayout, plant: &Pla
             let table = c.open_loop.as_ref().ok_or_else(missing)?;
             let mut schedule = Vec::new();
             for (joint, spec) in table {
-                let p = spec.to_profile(&scenario.dir()).map_err(|e| scenario.error(&format!("{key}.{joint}"), e))?;
+                let p = spec
+                    .to_profile(&scenario.dir())
+                    .map_err(|e| scenario.error(&format!("{key}.{joint}"), e))?;
                 schedule.push((joint.clone(), p));
             }
             Box::new(OpenLoop::new(&signals, &schedule).map_err(cfg_err)?)
         }
         "pid" => {
             let table = c.pid.as_ref().ok_or_else(missing)?;
-            Box::new(Pid::new(&signals, &table.loops).map_err(cfg_err)?)
+            match &table.tune {
+                None => Box::new(Pid::new(&signals, &table.loops).map_err(cfg_err)?),
+                Some(spec) => Box::new(
+                    crate::tune::Tuned::new(scenario, &table.loops, spec, &signals).map_err(
+                        |e| {
+                            scenario.error(
+                                &format!("{key}.tune"),
+                                format!("Ziegler-Nichols tuning: {e}"),
+                            )
+                        },
+                    )?,
+                ),
+            }
         }
         "lqr" | "mpc" | "ampc" => {
             let model = model_of(scenario)?;
@@ -83,14 +109,32 @@ pub fn build(scenario: &Scenario, kind: &str, layout: &SignalLayout, plant: &Pla
             let controller: Box<dyn Controller> = match kind {
                 "lqr" => {
                     let settings = c.lqr.as_ref().ok_or_else(missing)?;
-                    Box::new(mpc_controllers::lqr::Lqr::new(&signals, settings, Some(&model)).map_err(cfg_err)?)
+                    Box::new(
+                        mpc_controllers::lqr::Lqr::new(&signals, settings, Some(&model))
+                            .map_err(cfg_err)?,
+                    )
                 }
                 _ => {
-                    let settings = if kind == "mpc" { c.mpc.as_ref() } else { c.ampc.as_ref() }.ok_or_else(missing)?;
-                    Box::new(mpc_controllers::predictive::Mpc::new(&signals, settings, Some(Box::new(model))).map_err(cfg_err)?)
+                    let settings = if kind == "mpc" {
+                        c.mpc.as_ref()
+                    } else {
+                        c.ampc.as_ref()
+                    }
+                    .ok_or_else(missing)?;
+                    Box::new(
+                        mpc_controllers::predictive::Mpc::new(
+                            &signals,
+                            settings,
+                            Some(Box::new(model)),
+                        )
+                        .map_err(cfg_err)?,
+                    )
                 }
             };
-            return Ok(Built { controller, state_map: Some(state_map) });
+            return Ok(Built {
+                controller,
+                state_map: Some(state_map),
+            });
         }
         other => {
             return Err(scenario.error(
@@ -99,5 +143,8 @@ pub fn build(scenario: &Scenario, kind: &str, layout: &SignalLayout, plant: &Pla
             ))
         }
     };
-    Ok(Built { controller, state_map: None })
+    Ok(Built {
+        controller,
+        state_map: None,
+    })
 }
