@@ -10,6 +10,7 @@
 
 pub mod adapt;
 pub mod analytic;
+pub mod dense_qp;
 pub mod kalman;
 pub mod lqr;
 pub mod model;

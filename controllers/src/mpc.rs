@@ -20,18 +20,19 @@
 //! equality rows, block-diagonal Hessian). The model-dependent matrices are cached; a new model
 //! ([`LinearMpc::set_model`]) rebuilds them.
 
-use crate::qp::{Qp, QpBuilder, QpSettings, QpSolver, QpStatus};
+use crate::dense_qp::{DenseQp, DenseQpSolver};
+use crate::qp::{DenseSolver, Qp, QpBuilder, QpSettings, QpSolution, QpSolver, QpStatus};
 use crate::ControlError;
 use nalgebra::{DMatrix, DVector};
 
 /// How the QP is posed.
 ///
-/// Chosen by measurement on the cart-pendulum of paper 000 (period 0.05 s, Np = Nc = 30,
-/// |u| <= 1.5 N; benchmark `mpc`, 2-core machine under load, medians): condensed 592 us, sparse
-/// 801 us, a diagonal QP of the condensed size 208 us (Clarabel's floor). Condensed is faster but
-/// numerically wrong here: against the LQR input (P from the DARE) it is off by 1e-10 at Np = 10,
-/// 9e-8 at Np = 20, 0.95 N at Np = 30 and 2.9 N at Np = 60, while sparse agrees to 1e-12 at every
-/// horizon. Hence sparse is the default.
+/// Measured on the cart-pendulum of paper 000 (period 0.05 s, Np = Nc = 30, |u| <= 1.5 N;
+/// benchmark `mpc`, see its doc for the medians). Condensed is numerically wrong on this
+/// open-loop-unstable plant: against the LQR input (P from the DARE) it is off by 1e-10 at
+/// Np = 10, 9e-8 at Np = 20, 0.95 N at Np = 30 and 2.9 N at Np = 60. Sparse and prestabilised
+/// agree with LQR to 1e-9 at every horizon tested (up to 200); prestabilised with the dense
+/// interior point is the fastest, hence the default.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Deserialize, serde::Serialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Formulation {
@@ -39,9 +40,16 @@ pub enum Formulation {
     /// unstable models over long horizons (the Hessian grows like `|A^Np|^2`); use it for stable
     /// models or short horizons.
     Condensed,
-    /// Multiple shooting: states kept as variables, model as equality rows (default: well
-    /// conditioned at any horizon).
+    /// States eliminated after the change of variables `U_j = u_T - K (x_j - x_T) + v_j`
+    /// (`j < Nc`, `K` a stabilising LQR gain, see [`LinearMpc`]): exactly the same QP as the
+    /// others, but its Hessian and linear term are built from the closed loop `A - B K`, so
+    /// they stay bounded over long horizons. Input bounds become dense (lower-triangular) rows.
+    /// Moves held after `Nc` still run open loop, so a long tail `Np - Nc` on an unstable
+    /// model is as ill-conditioned as [`Formulation::Condensed`].
     #[default]
+    Prestabilised,
+    /// Multiple shooting: states kept as variables, model as equality rows, always solved by
+    /// Clarabel (well conditioned at any horizon).
     Sparse,
 }
 
@@ -291,30 +299,65 @@ pub struct MpcPlan {
     pub slack_max: f64,
     /// QP iterations.
     pub iterations: u32,
-    /// QP objective (of the scaled QP: `2 J` less the constant part).
+    /// QP objective (of the scaled QP: `2 J` less a constant that depends on the formulation).
     pub objective: f64,
+    /// Which solver produced the status: `"clarabel"` or `"interior_point"` (a dense solve that
+    /// fell back to Clarabel reports `"clarabel"`).
+    pub solver: &'static str,
 }
 
+/// A row of the condensed QPs (`G` row fixed, bounds refreshed per solve).
+#[derive(Debug, Clone, Copy)]
+enum Row {
+    /// `u_min <= U_j[i] <= u_max`.
+    U(usize, usize),
+    /// `du_min <= U_j[i] - U_{j-1}[i] <= du_max`.
+    Du(usize, usize),
+    /// `Cs x_k - eps <= hi` for soft row `s` (`k` in 1..=Np).
+    SoftHi(usize, usize),
+    /// `Cs x_k + eps >= lo`.
+    SoftLo(usize, usize),
+    /// `eps >= 0` (column).
+    Slack(usize),
+}
+
+/// The condensed maps `x_k = Sx_k v + fx_k`, `U_j = Su_j v + fu_j` and the fixed parts of the
+/// dense QP, for one model and terminal weight.
 #[derive(Debug, Clone)]
-struct Cache {
-    /// Condensed: `Su_k` (nx x nU), k = 1..Np.
+struct Condensed {
+    /// Feedback of the change of variables (zero for [`Formulation::Condensed`]).
+    k: DMatrix<f64>,
+    /// `Sx_k`, k = 0..=Np (nx x nv).
+    sx: Vec<DMatrix<f64>>,
+    /// `Su_j`, j = 0..Nc (nu x nv).
     su: Vec<DMatrix<f64>>,
-    /// Condensed: Hessian in U (nU x nU), without the factor 2.
-    hu: DMatrix<f64>,
-    /// Steady-target pseudo-inverse and its dynamics-row weight.
-    target_pinv: DMatrix<f64>,
+    rows: Vec<Row>,
+    /// `H` and `G` fixed; `c`, `lo`, `hi` refreshed per solve.
+    qp: DenseQp,
 }
 
-/// A linear MPC: problem structure, current model, QP solver and caches.
+/// A linear MPC: problem structure, current model, QP solvers and caches.
+///
+/// The model-dependent matrices are built lazily at the next [`Self::solve`] after
+/// [`Self::set_model`] or [`Self::set_terminal`] changed them. For
+/// [`Formulation::Prestabilised`], `K` is the LQR gain `(R_K + B'PB)^-1 B'PA` of the terminal
+/// weight `P` (without one, of the DARE with `Cz'QCz + 1e-9 I` and `R_K`), with `R_K = R`, or
+/// `R + R_du` (plus `1e-9 I` if still singular) when `R` is singular. Should `A - B K` not be
+/// stable (a terminal weight from other weights), `K` comes from the DARE; without a DARE
+/// solution, `K = 0` (plain condensing). `K` changes the conditioning only, never the optimum.
 pub struct LinearMpc {
     prob: MpcProblem,
     model: DiscreteModel,
     qp: QpSolver,
-    cache: Cache,
+    dense_solver: DenseQpSolver,
+    target_pinv: DMatrix<f64>,
+    condensed: Option<Condensed>,
     weight_x: DMatrix<f64>,
     last_qp: Option<Qp>,
     /// Whether `last_qp`'s matrices belong to the current model and terminal weight.
     matrices_current: bool,
+    dense_fallbacks: u64,
+    matrix_builds: u64,
 }
 
 const TARGET_DYN_WEIGHT: f64 = 1e4;
@@ -329,15 +372,18 @@ impl LinearMpc {
         prob.validate()?;
         model.check(prob.nx(), prob.nu())?;
         let weight_x = prob.cz.transpose() * &prob.q * &prob.cz;
-        let cache = build_cache(&prob, &model, &weight_x);
         Ok(LinearMpc {
+            dense_solver: DenseQpSolver::new(qp.clone())?,
             qp: QpSolver::new(qp)?,
+            target_pinv: target_pinv(&prob, &model),
             prob,
             model,
-            cache,
+            condensed: None,
             weight_x,
             last_qp: None,
             matrices_current: false,
+            dense_fallbacks: 0,
+            matrix_builds: 0,
         })
     }
 
@@ -351,14 +397,30 @@ impl LinearMpc {
         &self.model
     }
 
-    /// The QP solver (settings, rebuild count).
+    /// The Clarabel solver (settings, rebuild count).
     pub fn qp_solver(&self) -> &QpSolver {
         &self.qp
     }
 
-    /// The last QP posed (for inspection and benchmarks).
+    /// How many dense interior-point solves ended unconverged and were solved again by Clarabel.
+    pub fn dense_fallbacks(&self) -> u64 {
+        self.dense_fallbacks
+    }
+
+    /// The last sparse QP handed to Clarabel (sparse formulation, or a dense QP given to it).
     pub fn last_qp(&self) -> Option<&Qp> {
         self.last_qp.as_ref()
+    }
+
+    /// The last dense QP posed (condensed formulations).
+    pub fn last_dense_qp(&self) -> Option<&DenseQp> {
+        self.condensed.as_ref().map(|c| &c.qp)
+    }
+
+    /// The feedback `K` of the change of variables for the current model (zero for plain
+    /// condensing; `None` for sparse, or until the next solve after a model change).
+    pub fn prestabilising_gain(&self) -> Option<&DMatrix<f64>> {
+        self.condensed.as_ref().map(|c| &c.k)
     }
 
     /// Replaces the model (adaptive MPC, disturbance estimates in `e`); the caches are rebuilt
@@ -366,7 +428,8 @@ impl LinearMpc {
     pub fn set_model(&mut self, model: DiscreteModel) -> Result<(), ControlError> {
         model.check(self.prob.nx(), self.prob.nu())?;
         if model.a != self.model.a || model.b != self.model.b {
-            self.cache = build_cache(&self.prob, &model, &self.weight_x);
+            self.target_pinv = target_pinv(&self.prob, &model);
+            self.condensed = None;
             self.matrices_current = false;
         }
         self.model = model;
@@ -385,7 +448,7 @@ impl LinearMpc {
         }
         if p != self.prob.terminal {
             self.prob.terminal = p;
-            self.cache = build_cache(&self.prob, &self.model, &self.weight_x);
+            self.condensed = None;
             self.matrices_current = false;
         }
         Ok(())
@@ -405,7 +468,7 @@ impl LinearMpc {
         rhs.rows_mut(0, nx)
             .copy_from(&(-(&self.model.e + w) * TARGET_DYN_WEIGHT));
         rhs.rows_mut(nx, self.prob.nz()).copy_from(&(r - z_off));
-        let sol = &self.cache.target_pinv * rhs;
+        let sol = &self.target_pinv * rhs;
         (sol.rows(0, nx).into_owned(), sol.rows(nx, nu).into_owned())
     }
 
@@ -426,12 +489,25 @@ impl LinearMpc {
                 "mpc input sizes do not match the problem".into(),
             ));
         }
+        match self.prob.formulation {
+            Formulation::Sparse => Ok(self.solve_sparse(inp)),
+            Formulation::Condensed | Formulation::Prestabilised => Ok(self.solve_condensed(inp)),
+        }
+    }
+
+    /// How many times the model-dependent QP matrices were built (a new model or terminal
+    /// weight, or the first solve).
+    pub fn matrix_builds(&self) -> u64 {
+        self.matrix_builds
+    }
+
+    fn solve_sparse(&mut self, inp: &MpcInput) -> MpcPlan {
         // Only q and b depend on the input; the matrices are rebuilt after a model change.
         let values_only = self.matrices_current && self.last_qp.is_some();
-        let builder = match p.formulation {
-            Formulation::Condensed => self.assemble_condensed(inp, values_only),
-            Formulation::Sparse => self.assemble_sparse(inp, values_only),
-        };
+        if !values_only {
+            self.matrix_builds += 1;
+        }
+        let builder = self.assemble_sparse(inp, values_only);
         let qp = match (values_only, self.last_qp.take()) {
             (true, Some(mut qp)) => {
                 (qp.q, qp.b) = builder.into_vectors();
@@ -442,46 +518,77 @@ impl LinearMpc {
         let sol = self.qp.solve(&qp);
         self.last_qp = Some(qp);
         self.matrices_current = true;
-        let mut plan = MpcPlan {
-            status: sol.status.clone(),
-            u: Vec::new(),
-            x: Vec::new(),
-            slack_max: 0.0,
-            iterations: sol.iterations,
-            objective: sol.objective,
+        let Some(mut plan) = plan_of(&sol, "clarabel") else {
+            return failed_plan(&sol, "clarabel");
         };
-        if !sol.status.is_ok() || sol.x.iter().any(|v| !v.is_finite()) {
-            if sol.status.is_ok() {
-                plan.status = QpStatus::Failed("non-finite solution".into());
-            }
-            return Ok(plan);
-        }
         let p = &self.prob;
+        let (nx, nu, np) = (p.nx(), p.nu(), p.np);
         let nu_tot = p.nc * nu;
         let ublock =
             |j: usize| DVector::from_fn(nu, |i, _| sol.x[j * nu + i].clamp(p.u_min[i], p.u_max[i]));
         plan.u = (0..np).map(|k| ublock(k.min(p.nc - 1))).collect();
         plan.x.push(inp.x0.clone());
-        let eps_start = match p.formulation {
-            Formulation::Condensed => {
-                let mut f = inp.x0.clone();
-                let uvec = DVector::from_row_slice(&sol.x[..nu_tot]);
-                for k in 1..=np {
-                    f = &self.model.a * f + &self.model.e;
-                    plan.x.push(&f + &self.cache.su[k - 1] * &uvec);
-                }
-                nu_tot
-            }
-            Formulation::Sparse => {
-                for k in 1..=np {
-                    let o = nu_tot + (k - 1) * nx;
-                    plan.x.push(DVector::from_row_slice(&sol.x[o..o + nx]));
-                }
-                nu_tot + np * nx
-            }
+        for k in 1..=np {
+            let o = nu_tot + (k - 1) * nx;
+            plan.x.push(DVector::from_row_slice(&sol.x[o..o + nx]));
+        }
+        plan.slack_max = sol.x[nu_tot + np * nx..]
+            .iter()
+            .fold(0.0_f64, |m, &v| m.max(v));
+        plan
+    }
+
+    fn solve_condensed(&mut self, inp: &MpcInput) -> MpcPlan {
+        if self.condensed.is_none() {
+            let prestab = self.prob.formulation == Formulation::Prestabilised;
+            self.condensed = Some(build_condensed(
+                &self.prob,
+                &self.model,
+                &self.weight_x,
+                prestab,
+            ));
+            self.matrix_builds += 1;
+        }
+        let Some(c) = self.condensed.as_mut() else {
+            unreachable!("built above")
         };
-        plan.slack_max = sol.x[eps_start..].iter().fold(0.0_f64, |m, &v| m.max(v));
-        Ok(plan)
+        let (fx, fu) = refresh_condensed(c, &self.prob, &self.model, inp);
+        let clarabel = |qp: &mut QpSolver, last: &mut Option<Qp>, dense: &DenseQp| {
+            let sparse = dense.to_sparse();
+            let sol = qp.solve(&sparse);
+            *last = Some(sparse);
+            sol
+        };
+        let (sol, solver) = match self.qp.settings().dense_solver {
+            DenseSolver::InteriorPoint => {
+                let sol = self.dense_solver.solve(&c.qp);
+                if matches!(sol.status, QpStatus::MaxIterations | QpStatus::Failed(_)) {
+                    self.dense_fallbacks += 1;
+                    (clarabel(&mut self.qp, &mut self.last_qp, &c.qp), "clarabel")
+                } else {
+                    (sol, "interior_point")
+                }
+            }
+            DenseSolver::Clarabel => (clarabel(&mut self.qp, &mut self.last_qp, &c.qp), "clarabel"),
+        };
+        let Some(mut plan) = plan_of(&sol, solver) else {
+            return failed_plan(&sol, solver);
+        };
+        let p = &self.prob;
+        let nv = p.nc * p.nu();
+        let v = DVector::from_row_slice(&sol.x[..nv]);
+        let ublocks: Vec<DVector<f64>> = (0..p.nc)
+            .map(|j| {
+                let u = &c.su[j] * &v + &fu[j];
+                u.zip_zip_map(&p.u_min, &p.u_max, |u, lo, hi| u.clamp(lo, hi))
+            })
+            .collect();
+        plan.u = (0..p.np)
+            .map(|k| ublocks[k.min(p.nc - 1)].clone())
+            .collect();
+        plan.x = (0..=p.np).map(|k| &c.sx[k] * &v + &fx[k]).collect();
+        plan.slack_max = sol.x[nv..].iter().fold(0.0_f64, |m, &v| m.max(v));
+        plan
     }
 
     /// Hessian/linear terms in U shared by both formulations (R on u - u_T, R_du on increments).
@@ -564,63 +671,6 @@ impl LinearMpc {
         }
     }
 
-    fn assemble_condensed(&self, inp: &MpcInput, values_only: bool) -> QpBuilder {
-        let p = &self.prob;
-        let (nu, ns, np) = (p.nu(), p.ns(), p.np);
-        let n_u = p.nc * nu;
-        let n = n_u + np * ns;
-        let mut b = if values_only {
-            QpBuilder::vectors(n)
-        } else {
-            QpBuilder::new(n)
-        };
-        // Hessian in U (cached), upper triangle, factor 2 for Clarabel's 1/2 z'Pz.
-        for c in 0..n_u {
-            for r in 0..=c {
-                b.hess(r, c, 2.0 * self.cache.hu[(r, c)]);
-            }
-        }
-        self.input_terms(&mut b, inp, false);
-        // Linear term from the free response.
-        let mut f = inp.x0.clone();
-        let mut g = DVector::<f64>::zeros(n_u);
-        let cqt = p.cz.transpose() * &p.q;
-        let mut free = Vec::with_capacity(np);
-        for k in 1..=np {
-            f = &self.model.a * f + &self.model.e;
-            let grad_x = match (&p.terminal, k == np) {
-                (Some(pt), true) => pt * (&f - &inp.x_target),
-                _ => &cqt * (&p.cz * &f + &inp.z_off - &inp.z_ref[k - 1]),
-            };
-            g += self.cache.su[k - 1].transpose() * grad_x;
-            free.push(f.clone());
-        }
-        for i in 0..n_u {
-            b.lin(i, 2.0 * g[i]);
-        }
-        self.input_rows(&mut b, inp);
-        // Soft rows.
-        for k in 1..=np {
-            let srow = &p.soft_c * &self.cache.su[k - 1];
-            let sval = &p.soft_c * &free[k - 1] + &inp.soft_off;
-            for s in 0..ns {
-                let e = n_u + (k - 1) * ns + s;
-                let row: Vec<(usize, f64)> = (0..n_u)
-                    .map(|j| (j, srow[(s, j)]))
-                    .chain([(e, -1.0)])
-                    .collect();
-                b.le(row.clone(), p.soft_hi[s] - sval[s]);
-                let neg: Vec<(usize, f64)> = row
-                    .iter()
-                    .map(|&(j, v)| if j == e { (j, v) } else { (j, -v) })
-                    .collect();
-                b.le(neg, sval[s] - p.soft_lo[s]);
-            }
-        }
-        self.slack_terms(&mut b, n_u);
-        b
-    }
-
     fn assemble_sparse(&self, inp: &MpcInput, values_only: bool) -> QpBuilder {
         let p = &self.prob;
         let (nx, nu, ns, np) = (p.nx(), p.nu(), p.ns(), p.np);
@@ -682,63 +732,310 @@ impl LinearMpc {
     }
 }
 
-fn build_cache(p: &MpcProblem, m: &DiscreteModel, weight_x: &DMatrix<f64>) -> Cache {
-    let (nx, nu, nz) = (p.nx(), p.nu(), p.nz());
-    let n_u = p.nc * nu;
-    let mut su = Vec::with_capacity(p.np);
-    let mut hu = DMatrix::<f64>::zeros(n_u, n_u);
-    if p.formulation == Formulation::Condensed {
-        let mut s = DMatrix::<f64>::zeros(nx, n_u);
-        for k in 1..=p.np {
-            let j = (k - 1).min(p.nc - 1);
-            let mut next = &m.a * &s;
-            let mut blk = next.view_mut((0, j * nu), (nx, nu));
-            blk += &m.b;
-            s = next;
-            let w = match (&p.terminal, k == p.np) {
-                (Some(pt), true) => pt,
-                _ => weight_x,
-            };
-            hu += s.transpose() * w * &s;
-            su.push(s.clone());
-        }
-        // R and R_du Hessian parts.
-        for j in 0..p.nc {
-            let w = if j + 1 == p.nc {
-                (p.np - p.nc + 1) as f64
-            } else {
-                1.0
-            };
-            let mut blk = hu.view_mut((j * nu, j * nu), (nu, nu));
-            blk += &p.r * w;
-            let mut blk = hu.view_mut((j * nu, j * nu), (nu, nu));
-            blk += &p.r_du;
-            if j > 0 {
-                let mut blk = hu.view_mut(((j - 1) * nu, (j - 1) * nu), (nu, nu));
-                blk += &p.r_du;
-                let mut blk = hu.view_mut(((j - 1) * nu, j * nu), (nu, nu));
-                blk -= &p.r_du;
-                let mut blk = hu.view_mut((j * nu, (j - 1) * nu), (nu, nu));
-                blk -= &p.r_du;
-            }
-        }
+/// The plan of a usable solution (`u`, `x` still empty), or `None`.
+fn plan_of(sol: &QpSolution, solver: &'static str) -> Option<MpcPlan> {
+    if !sol.status.is_ok() || sol.x.iter().any(|v| !v.is_finite()) {
+        return None;
     }
-    // Steady-target system [[w (A - I), w B], [Cz, 0]].
+    Some(MpcPlan {
+        status: sol.status.clone(),
+        u: Vec::new(),
+        x: Vec::new(),
+        slack_max: 0.0,
+        iterations: sol.iterations,
+        objective: sol.objective,
+        solver,
+    })
+}
+
+fn failed_plan(sol: &QpSolution, solver: &'static str) -> MpcPlan {
+    let status = if sol.status.is_ok() {
+        QpStatus::Failed("non-finite solution".into())
+    } else {
+        sol.status.clone()
+    };
+    MpcPlan {
+        status,
+        u: Vec::new(),
+        x: Vec::new(),
+        slack_max: 0.0,
+        iterations: sol.iterations,
+        objective: sol.objective,
+        solver,
+    }
+}
+
+/// Pseudo-inverse of the steady-target system `[[w (A - I), w B], [Cz, 0]]`.
+fn target_pinv(p: &MpcProblem, m: &DiscreteModel) -> DMatrix<f64> {
+    let (nx, nu, nz) = (p.nx(), p.nu(), p.nz());
     let mut mt = DMatrix::<f64>::zeros(nx + nz, nx + nu);
     mt.view_mut((0, 0), (nx, nx))
         .copy_from(&((&m.a - DMatrix::<f64>::identity(nx, nx)) * TARGET_DYN_WEIGHT));
     mt.view_mut((0, nx), (nx, nu))
         .copy_from(&(&m.b * TARGET_DYN_WEIGHT));
     mt.view_mut((nx, 0), (nz, nx)).copy_from(&p.cz);
-    let target_pinv = mt
-        .clone()
-        .pseudo_inverse(1e-9)
-        .unwrap_or_else(|_| DMatrix::zeros(nx + nu, nx + nz));
-    Cache {
-        su,
-        hu,
-        target_pinv,
+    mt.pseudo_inverse(1e-9)
+        .unwrap_or_else(|_| DMatrix::zeros(nx + nu, nx + nz))
+}
+
+/// The gain `K` of [`Formulation::Prestabilised`] (rules in [`LinearMpc`]'s doc).
+fn prestabilising_gain(p: &MpcProblem, m: &DiscreteModel, weight_x: &DMatrix<f64>) -> DMatrix<f64> {
+    let (nx, nu) = (p.nx(), p.nu());
+    let spd = |r: &DMatrix<f64>| r.clone().cholesky().is_some();
+    let rk = if spd(&p.r) {
+        p.r.clone()
+    } else if spd(&(&p.r + &p.r_du)) {
+        &p.r + &p.r_du
+    } else {
+        &p.r + &p.r_du + DMatrix::identity(nu, nu) * 1e-9
+    };
+    let gain = |pm: &DMatrix<f64>| {
+        let btp = m.b.transpose() * pm;
+        (&rk + &btp * &m.b)
+            .cholesky()
+            .map(|c| c.solve(&(btp * &m.a)))
+    };
+    // Contractive enough: |(A - B K)^64| small (a cheap stand-in for the spectral radius).
+    let stable = |k: &DMatrix<f64>| {
+        let mut pw = &m.a - &m.b * k;
+        for _ in 0..6 {
+            pw = &pw * &pw;
+        }
+        let n = pw.norm();
+        n.is_finite() && n < 1e2
+    };
+    if let Some(k) = p.terminal.as_ref().and_then(gain) {
+        if stable(&k) {
+            return k;
+        }
     }
+    let q = weight_x + DMatrix::identity(nx, nx) * 1e-9;
+    match crate::riccati::dare(&m.a, &m.b, &q, &rk)
+        .ok()
+        .and_then(|pm| gain(&pm))
+    {
+        Some(k) if stable(&k) => k,
+        _ => DMatrix::zeros(nu, nx),
+    }
+}
+
+/// The maps and fixed matrices of the condensed QP (see [`Condensed`]): decision variables
+/// `v` (`Nc nu`), then the slacks (`Np ns`).
+fn build_condensed(
+    p: &MpcProblem,
+    m: &DiscreteModel,
+    weight_x: &DMatrix<f64>,
+    prestabilised: bool,
+) -> Condensed {
+    let (nx, nu, ns, np, nc) = (p.nx(), p.nu(), p.ns(), p.np, p.nc);
+    let nv = nc * nu;
+    let n = nv + np * ns;
+    let k = if prestabilised {
+        prestabilising_gain(p, m, weight_x)
+    } else {
+        DMatrix::zeros(nu, nx)
+    };
+    let acl = &m.a - &m.b * &k;
+    let mut sx = Vec::with_capacity(np + 1);
+    sx.push(DMatrix::<f64>::zeros(nx, nv));
+    let mut su: Vec<DMatrix<f64>> = Vec::with_capacity(nc);
+    for t in 0..np {
+        let next = if t < nc {
+            // U_t = -K x_t + v_t: x_{t+1} = (A - B K) x_t + B v_t.
+            let mut s = -(&k * &sx[t]);
+            for i in 0..nu {
+                s[(i, t * nu + i)] += 1.0;
+            }
+            su.push(s);
+            let mut next = &acl * &sx[t];
+            let mut blk = next.view_mut((0, t * nu), (nx, nu));
+            blk += &m.b;
+            next
+        } else {
+            &m.a * &sx[t] + &m.b * &su[nc - 1]
+        };
+        sx.push(next);
+    }
+    // Hessian (factor 2 for 1/2 z'Hz): only the leading columns of Sx_t, Su_j are nonzero.
+    let mut h = DMatrix::<f64>::zeros(n, n);
+    let mut add = |s: &DMatrix<f64>, w: &DMatrix<f64>, cols: usize, scale: f64| {
+        let s = s.columns(0, cols);
+        let ws = w * s;
+        h.view_mut((0, 0), (cols, cols))
+            .gemm_tr(2.0 * scale, &s, &ws, 1.0);
+    };
+    for t in 1..=np {
+        let w = match (&p.terminal, t == np) {
+            (Some(pt), true) => pt,
+            _ => weight_x,
+        };
+        add(&sx[t], w, t.min(nc) * nu, 1.0);
+    }
+    let has_rdu = p.r_du.iter().any(|&v| v != 0.0);
+    for j in 0..nc {
+        let mult = if j + 1 == nc {
+            (np - nc + 1) as f64
+        } else {
+            1.0
+        };
+        add(&su[j], &p.r, (j + 1) * nu, mult);
+        if has_rdu {
+            let d = if j == 0 {
+                su[0].clone()
+            } else {
+                &su[j] - &su[j - 1]
+            };
+            add(&d, &p.r_du, (j + 1) * nu, 1.0);
+        }
+    }
+    for e in nv..n {
+        h[(e, e)] = 2.0 * p.slack_l2;
+    }
+    for c in 0..n {
+        for r in 0..c {
+            let v = 0.5 * (h[(r, c)] + h[(c, r)]);
+            h[(r, c)] = v;
+            h[(c, r)] = v;
+        }
+    }
+    // Rows.
+    let mut rows = Vec::new();
+    let finite = |a: f64, b: f64| a.is_finite() || b.is_finite();
+    for j in 0..nc {
+        for i in 0..nu {
+            if finite(p.u_min[i], p.u_max[i]) {
+                rows.push(Row::U(j, i));
+            }
+        }
+        for i in 0..nu {
+            if finite(p.du_min[i], p.du_max[i]) {
+                rows.push(Row::Du(j, i));
+            }
+        }
+    }
+    for t in 1..=np {
+        for s in 0..ns {
+            if p.soft_hi[s].is_finite() {
+                rows.push(Row::SoftHi(t, s));
+            }
+            if p.soft_lo[s].is_finite() {
+                rows.push(Row::SoftLo(t, s));
+            }
+        }
+    }
+    rows.extend((0..np * ns).map(Row::Slack));
+    let mut qp = DenseQp::zeros(n, rows.len());
+    qp.h = h;
+    let csx: Vec<DMatrix<f64>> = if ns > 0 {
+        sx.iter().map(|s| &p.soft_c * s).collect()
+    } else {
+        Vec::new()
+    };
+    for (r, row) in rows.iter().enumerate() {
+        match *row {
+            Row::U(j, i) => qp.g.view_mut((r, 0), (1, nv)).copy_from(&su[j].row(i)),
+            Row::Du(j, i) => {
+                let mut g = qp.g.view_mut((r, 0), (1, nv));
+                g.copy_from(&su[j].row(i));
+                if j > 0 {
+                    g -= su[j - 1].row(i);
+                }
+            }
+            Row::SoftHi(t, s) | Row::SoftLo(t, s) => {
+                qp.g.view_mut((r, 0), (1, nv)).copy_from(&csx[t].row(s));
+                let sign = if matches!(row, Row::SoftHi(..)) {
+                    -1.0
+                } else {
+                    1.0
+                };
+                qp.g[(r, nv + (t - 1) * ns + s)] = sign;
+            }
+            Row::Slack(e) => {
+                qp.g[(r, nv + e)] = 1.0;
+                qp.lo[r] = 0.0;
+            }
+        }
+    }
+    Condensed {
+        k,
+        sx,
+        su,
+        rows,
+        qp,
+    }
+}
+
+/// Free response `fx_k` (k = 0..=Np), `fu_j` (j < Nc) of the input, and the linear term and
+/// row bounds of the condensed QP from them.
+fn refresh_condensed(
+    c: &mut Condensed,
+    p: &MpcProblem,
+    m: &DiscreteModel,
+    inp: &MpcInput,
+) -> (Vec<DVector<f64>>, Vec<DVector<f64>>) {
+    let (nu, ns, np, nc) = (p.nu(), p.ns(), p.np, p.nc);
+    let nv = nc * nu;
+    let mut fx = Vec::with_capacity(np + 1);
+    let mut fu: Vec<DVector<f64>> = Vec::with_capacity(nc);
+    fx.push(inp.x0.clone());
+    for t in 0..np {
+        if t < nc {
+            fu.push(&inp.u_target - &c.k * (&fx[t] - &inp.x_target));
+        }
+        let next = &m.a * &fx[t] + &m.b * &fu[t.min(nc - 1)] + &m.e;
+        fx.push(next);
+    }
+    // Linear term (factor 2).
+    let cqt = p.cz.transpose() * &p.q;
+    let mut g = DVector::<f64>::zeros(nv);
+    for t in 1..=np {
+        let grad = match (&p.terminal, t == np) {
+            (Some(pt), true) => pt * (&fx[t] - &inp.x_target),
+            _ => &cqt * (&p.cz * &fx[t] + &inp.z_off - &inp.z_ref[t - 1]),
+        };
+        g.gemv_tr(1.0, &c.sx[t], &grad, 1.0);
+    }
+    let has_rdu = p.r_du.iter().any(|&v| v != 0.0);
+    for j in 0..nc {
+        let mult = if j + 1 == nc {
+            (np - nc + 1) as f64
+        } else {
+            1.0
+        };
+        g.gemv_tr(mult, &c.su[j], &(&p.r * (&fu[j] - &inp.u_target)), 1.0);
+        if has_rdu {
+            let prev = if j == 0 { &inp.u_prev } else { &fu[j - 1] };
+            let w = &p.r_du * (&fu[j] - prev);
+            g.gemv_tr(1.0, &c.su[j], &w, 1.0);
+            if j > 0 {
+                g.gemv_tr(-1.0, &c.su[j - 1], &w, 1.0);
+            }
+        }
+    }
+    c.qp.c.rows_mut(0, nv).copy_from(&(g * 2.0));
+    for e in nv..nv + np * ns {
+        c.qp.c[e] = p.slack_l1;
+    }
+    let sval: Vec<DVector<f64>> = if ns > 0 {
+        fx.iter().map(|x| &p.soft_c * x + &inp.soft_off).collect()
+    } else {
+        Vec::new()
+    };
+    for (r, row) in c.rows.iter().enumerate() {
+        let (lo, hi) = match *row {
+            Row::U(j, i) => (p.u_min[i] - fu[j][i], p.u_max[i] - fu[j][i]),
+            Row::Du(j, i) => {
+                let d = fu[j][i] - if j == 0 { inp.u_prev[i] } else { fu[j - 1][i] };
+                (p.du_min[i] - d, p.du_max[i] - d)
+            }
+            Row::SoftHi(t, s) => (f64::NEG_INFINITY, p.soft_hi[s] - sval[t][s]),
+            Row::SoftLo(t, s) => (p.soft_lo[s] - sval[t][s], f64::INFINITY),
+            Row::Slack(_) => (0.0, f64::INFINITY),
+        };
+        c.qp.lo[r] = lo;
+        c.qp.hi[r] = hi;
+    }
+    (fx, fu)
 }
 
 #[cfg(test)]
@@ -770,11 +1067,17 @@ mod tests {
         // Condensed only over a short horizon: its Hessian is ill-conditioned for this unstable
         // plant (see `Formulation::Condensed`).
         let cases = [
-            (Formulation::Sparse, 60),
-            (Formulation::Sparse, 200),
-            (Formulation::Condensed, 10),
+            (Formulation::Sparse, 60, DenseSolver::InteriorPoint),
+            (Formulation::Sparse, 200, DenseSolver::InteriorPoint),
+            (Formulation::Condensed, 10, DenseSolver::InteriorPoint),
+            (Formulation::Condensed, 10, DenseSolver::Clarabel),
+            (Formulation::Prestabilised, 30, DenseSolver::InteriorPoint),
+            (Formulation::Prestabilised, 60, DenseSolver::InteriorPoint),
+            (Formulation::Prestabilised, 200, DenseSolver::InteriorPoint),
+            (Formulation::Prestabilised, 30, DenseSolver::Clarabel),
+            (Formulation::Prestabilised, 200, DenseSolver::Clarabel),
         ];
-        for (form, np) in cases {
+        for (form, np, dense_solver) in cases {
             let mut prob =
                 MpcProblem::unconstrained(np, DMatrix::identity(4, 4), q.clone(), r.clone());
             prob.terminal = Some(p.clone());
@@ -782,7 +1085,10 @@ mod tests {
             let mut mpc = LinearMpc::new(
                 prob,
                 DiscreteModel::linear(a.clone(), b.clone()),
-                QpSettings::default(),
+                QpSettings {
+                    dense_solver,
+                    ..Default::default()
+                },
             )
             .unwrap();
             let plan = mpc.solve(&input(x0.clone(), np, 4)).unwrap();
@@ -790,8 +1096,12 @@ mod tests {
             let u = plan.u[0][0];
             assert!(
                 (u - u_lqr).abs() < 1e-6,
-                "{form:?} np {np}: mpc {u} vs lqr {u_lqr}"
+                "{form:?} np {np} {dense_solver:?}: mpc {u} vs lqr {u_lqr}"
             );
+            if form == Formulation::Prestabilised {
+                // With the DARE terminal weight, K is the LQR gain itself.
+                assert!((mpc.prestabilising_gain().unwrap() - &k).norm() < 1e-9);
+            }
         }
     }
 
@@ -808,7 +1118,12 @@ mod tests {
         prob.u_max[0] = 1.5;
         prob.du_min[0] = -0.5;
         prob.du_max[0] = 0.5;
-        for (form, np) in [(Formulation::Sparse, 30), (Formulation::Condensed, 12)] {
+        let cases = [
+            (Formulation::Sparse, 30),
+            (Formulation::Condensed, 12),
+            (Formulation::Prestabilised, 30),
+        ];
+        for (form, np) in cases {
             prob.formulation = form;
             prob.np = np;
             prob.nc = np;
@@ -852,7 +1167,11 @@ mod tests {
         prob.soft_lo = DVector::from_element(1, -0.05);
         prob.soft_hi = DVector::from_element(1, 0.05);
         prob.slack_l1 = 1e3;
-        for form in [Formulation::Condensed, Formulation::Sparse] {
+        for form in [
+            Formulation::Condensed,
+            Formulation::Sparse,
+            Formulation::Prestabilised,
+        ] {
             prob.formulation = form;
             let mut mpc = LinearMpc::new(
                 prob.clone(),
@@ -908,7 +1227,11 @@ mod tests {
         prob.du_min[0] = -0.3;
         prob.du_max[0] = 0.3;
         let mut plans = Vec::new();
-        for form in [Formulation::Condensed, Formulation::Sparse] {
+        for form in [
+            Formulation::Condensed,
+            Formulation::Sparse,
+            Formulation::Prestabilised,
+        ] {
             prob.formulation = form;
             let mut mpc = LinearMpc::new(
                 prob.clone(),
@@ -922,13 +1245,15 @@ mod tests {
             assert!((xs[0] - 1.0).abs() < 1e-9 && us[0].abs() < 1e-9);
             plans.push(mpc.solve(&inp).unwrap());
         }
-        assert!(plans[0].status.is_ok() && plans[1].status.is_ok());
-        for k in 0..30 {
-            assert!((plans[0].u[k][0] - plans[1].u[k][0]).abs() < 1e-5, "k {k}");
+        assert!(plans.iter().all(|p| p.status.is_ok()));
+        for other in [&plans[0], &plans[2]] {
+            for k in 0..30 {
+                assert!((other.u[k][0] - plans[1].u[k][0]).abs() < 1e-5, "k {k}");
+            }
+            assert!((&other.x[30] - &plans[1].x[30]).norm() < 1e-5);
+            // Move blocking: inputs after Nc are held.
+            assert!(other.u[8..].iter().all(|u| u[0] == other.u[7][0]));
         }
-        assert!((&plans[0].x[30] - &plans[1].x[30]).norm() < 1e-5);
-        // Move blocking: inputs after Nc are held.
-        assert!(plans[0].u[8..].iter().all(|u| u[0] == plans[0].u[7][0]));
     }
 
     #[test]
@@ -945,7 +1270,11 @@ mod tests {
         prob.r_du = DMatrix::identity(1, 1);
         prob.du_max[0] = 0.3;
         prob.du_min[0] = -0.3;
-        for form in [Formulation::Condensed, Formulation::Sparse] {
+        for form in [
+            Formulation::Condensed,
+            Formulation::Sparse,
+            Formulation::Prestabilised,
+        ] {
             prob.formulation = form;
             let model = DiscreteModel::linear(a.clone(), b.clone());
             let mut warm =
@@ -957,7 +1286,10 @@ mod tests {
             let p1 = warm.solve(&inp).unwrap();
             let mut fresh = LinearMpc::new(prob.clone(), model, QpSettings::default()).unwrap();
             let p2 = fresh.solve(&inp).unwrap();
-            assert_eq!(warm.qp_solver().rebuilds(), 1);
+            assert_eq!(warm.matrix_builds(), 1);
+            if form == Formulation::Sparse {
+                assert_eq!(warm.qp_solver().rebuilds(), 1);
+            }
             let diff = (0..15)
                 .map(|k| (p1.u[k][0] - p2.u[k][0]).abs())
                 .fold(0.0, f64::max);
@@ -985,5 +1317,155 @@ mod tests {
         prob.u_min[0] = -1.0;
         prob.nc = 11;
         assert!(LinearMpc::new(prob, DiscreteModel::linear(a, b), QpSettings::default()).is_err());
+    }
+
+    /// The full problem (references, targets, offsets, rates, soft rows, blocking) from many
+    /// states: prestabilised with the dense interior point, prestabilised with Clarabel and
+    /// sparse give the same plan to 1e-6 (tolerances 1e-10: at the default 1e-8 gap the late
+    /// moves of the plan agree only to a few 1e-6); bounds hold.
+    #[test]
+    fn prestabilised_dense_equals_clarabel_and_sparse() {
+        let (a, b) = paper000_discrete(0.05);
+        let mut prob = MpcProblem::unconstrained(
+            30,
+            DMatrix::from_row_slice(2, 4, &[1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0]),
+            DMatrix::from_diagonal(&DVector::from_vec(vec![5.0, 1.0])),
+            DMatrix::identity(1, 1) * 0.05,
+        );
+        prob.r_du = DMatrix::identity(1, 1) * 0.2;
+        prob.u_min[0] = -1.5;
+        prob.u_max[0] = 1.5;
+        prob.du_min[0] = -0.4;
+        prob.du_max[0] = 0.4;
+        prob.soft_c = DMatrix::from_row_slice(1, 4, &[0.0, 0.0, 1.0, 0.0]);
+        prob.soft_lo = DVector::from_element(1, -0.08);
+        prob.soft_hi = DVector::from_element(1, 0.08);
+        prob.slack_l1 = 1e3;
+        prob.slack_l2 = 1.0;
+        let (kq, pq) = lqr(&a, &b, &(prob.cz.transpose() * &prob.q * &prob.cz), &prob.r).unwrap();
+        let _ = kq;
+        for (nc, terminal) in [(30, None), (30, Some(pq.clone())), (12, Some(pq))] {
+            prob.nc = nc;
+            prob.terminal = terminal;
+            let model = DiscreteModel {
+                e: DVector::from_vec(vec![0.0, 0.001, 0.0, -0.002]),
+                ..DiscreteModel::linear(a.clone(), b.clone())
+            };
+            let make = |form, dense_solver| {
+                let mut p = prob.clone();
+                p.formulation = form;
+                LinearMpc::new(
+                    p,
+                    model.clone(),
+                    QpSettings {
+                        dense_solver,
+                        tol_gap_abs: 1e-10,
+                        tol_gap_rel: 1e-10,
+                        tol_feas: 1e-10,
+                        ..Default::default()
+                    },
+                )
+                .unwrap()
+            };
+            let mut ipm = make(Formulation::Prestabilised, DenseSolver::InteriorPoint);
+            let mut cla = make(Formulation::Prestabilised, DenseSolver::Clarabel);
+            let mut sparse = make(Formulation::Sparse, DenseSolver::InteriorPoint);
+            let mut solved = 0;
+            // With Nc = 12, 18 held moves run open loop on this unstable plant: the objective is
+            // flat along some plans (they differ by up to 4e-4 between all three solvers at the
+            // same objective to 1e-8); only the objective and the first move are compared.
+            let tol_u = if nc < 30 { 1e-4 } else { 1e-6 };
+            for i in 0..12 {
+                let s = i as f64;
+                let x0 = DVector::from_vec(vec![
+                    0.8 * (s * 0.7).sin(),
+                    0.3 * (s * 1.3).cos(),
+                    0.12 * (s * 0.4).sin(),
+                    0.2 * (s * 2.1).cos(),
+                ]);
+                let z_ref: Vec<DVector<f64>> = (0..30)
+                    .map(|k| DVector::from_vec(vec![(0.1 * (k as f64 + s)).sin(), 0.0]))
+                    .collect();
+                let z_off = DVector::from_vec(vec![0.01, -0.005]);
+                let (x_target, u_target) = ipm.target(&z_ref[29], &z_off, &DVector::zeros(4));
+                let inp = MpcInput {
+                    x0,
+                    u_prev: DVector::from_element(1, 0.3 * (s * 0.9).sin()),
+                    z_ref,
+                    z_off,
+                    soft_off: DVector::from_element(1, 0.002),
+                    x_target,
+                    u_target,
+                };
+                let p0 = ipm.solve(&inp).unwrap();
+                let p1 = cla.solve(&inp).unwrap();
+                let p2 = sparse.solve(&inp).unwrap();
+                // Some states drop the pole (slack ~ 90 rad): round-off stops the interior
+                // point at Clarabel's reduced tolerances there.
+                assert!(p0.status.is_ok(), "nc {nc} case {i}: {:?}", p0.status);
+                solved += usize::from(p0.status == QpStatus::Solved);
+                assert_eq!(p0.solver, "interior_point");
+                assert!(p1.status.is_ok() && p2.status.is_ok());
+                assert!(
+                    (p0.objective - p1.objective).abs() <= 1e-8 * (1.0 + p1.objective.abs()),
+                    "nc {nc} case {i}: objective {} vs {}",
+                    p0.objective,
+                    p1.objective
+                );
+                for k in 0..if nc < 30 { 1 } else { 30 } {
+                    let (u0, u1, u2) = (p0.u[k][0], p1.u[k][0], p2.u[k][0]);
+                    assert!(
+                        (u0 - u1).abs() < tol_u && (u0 - u2).abs() < tol_u,
+                        "nc {nc} case {i} k {k}: {u0} {u1} {u2}"
+                    );
+                }
+                assert!(p0.u.iter().all(|u| (-1.5..=1.5).contains(&u[0])));
+                assert!((p0.slack_max - p2.slack_max).abs() < tol_u * (1.0 + p2.slack_max));
+            }
+            assert!(solved >= 10, "nc {nc}: {solved} of 12 solved to tolerance");
+            assert_eq!(ipm.dense_fallbacks(), 0);
+            assert_eq!(ipm.matrix_builds(), 1);
+        }
+    }
+
+    #[test]
+    fn unconverged_dense_solves_fall_back_to_clarabel_and_say_so() {
+        let (a, b) = paper000_discrete(0.05);
+        let mut prob = MpcProblem::unconstrained(
+            30,
+            DMatrix::identity(4, 4),
+            DMatrix::identity(4, 4),
+            DMatrix::identity(1, 1) * 0.1,
+        );
+        prob.formulation = Formulation::Prestabilised;
+        prob.u_min[0] = -1.5;
+        prob.u_max[0] = 1.5;
+        let settings = QpSettings {
+            max_iter: 3,
+            ..Default::default()
+        };
+        let mut mpc = LinearMpc::new(
+            prob.clone(),
+            DiscreteModel::linear(a.clone(), b.clone()),
+            settings,
+        )
+        .unwrap();
+        let plan = mpc
+            .solve(&input(DVector::from_vec(vec![1.0, 0.0, 0.1, 0.0]), 30, 4))
+            .unwrap();
+        assert_eq!(plan.status, QpStatus::MaxIterations);
+        assert_eq!(plan.solver, "clarabel");
+        assert_eq!(mpc.dense_fallbacks(), 1);
+        // Infeasible rows are final: no Clarabel retry.
+        prob.du_min[0] = 0.1;
+        prob.du_max[0] = 0.5;
+        let mut mpc =
+            LinearMpc::new(prob, DiscreteModel::linear(a, b), QpSettings::default()).unwrap();
+        let plan = mpc
+            .solve(&input(DVector::from_vec(vec![0.0, 0.0, 0.01, 0.0]), 30, 4))
+            .unwrap();
+        assert_eq!(plan.status, QpStatus::PrimalInfeasible);
+        assert_eq!(plan.solver, "interior_point");
+        assert_eq!(mpc.dense_fallbacks(), 0);
     }
 }

@@ -37,6 +37,22 @@ pub struct QpSettings {
     pub iterative_refinement: bool,
     /// Clarabel's Ruiz equilibration of the data (default true).
     pub equilibrate: bool,
+    /// Solver of the dense QPs of the condensed formulations (default `interior_point`). The
+    /// sparse formulation always uses Clarabel.
+    pub dense_solver: DenseSolver,
+}
+
+/// Which solver takes the dense QPs (condensed and prestabilised MPC formulations).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Deserialize, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum DenseSolver {
+    /// The dense interior point of [`crate::dense_qp`], same tolerances and iteration limit;
+    /// when it ends on the iteration limit or a numerical failure the QP is solved again by
+    /// Clarabel (infeasibility and the time limit are final).
+    #[default]
+    InteriorPoint,
+    /// Clarabel on the dense problem (fixed pattern, data updated in place).
+    Clarabel,
 }
 
 impl Default for QpSettings {
@@ -49,6 +65,7 @@ impl Default for QpSettings {
             tol_feas: 1e-8,
             iterative_refinement: true,
             equilibrate: true,
+            dense_solver: DenseSolver::InteriorPoint,
         }
     }
 }
