@@ -1,6 +1,8 @@
 //! Results: metrics from a [`RunLog`], `summary.json`, `trajectory.csv`, a printed table.
 //! Files are written atomically (temporary file + rename).
 
+pub mod compare;
+
 use crate::sim::RunLog;
 use crate::world::Scenario;
 use serde::Serialize;
