@@ -1,7 +1,11 @@
 //! MPC benchmarks on the cart-pendulum of paper 000 (4 states, 1 input, period 0.05 s).
 //!
 //! - `mpc_solve/{sparse,condensed}`: one QP of the linear MPC core, Np = 30, |u| <= 1.5 N
-//!   (data updated in place in the kept Clarabel solver).
+//!   (data updated in place in the kept Clarabel solver; condensed on the dense interior point).
+//! - `mpc_solve/prestabilised`: the prestabilised condensed QP (the default) on the dense interior
+//!   point; `prestabilised_clarabel`: the same dense QP handed to Clarabel.
+//! - `mpc_solve/prestabilised_new_model`: the same after a model change every solve (the maps and
+//!   the Hessian rebuilt, as in ampc).
 //! - `mpc_solve/*_no_refinement`: the same with Clarabel's iterative refinement off.
 //! - `mpc_solve/sparse_new_solver`: the same with a new Clarabel solver set up every solve.
 //! - `qp_floor/diagonal_n30_m60`: Clarabel on a diagonal QP with 30 variables and 60 bound rows
@@ -13,9 +17,10 @@
 //!   QP; Np = 30.
 use criterion::{criterion_group, criterion_main, Criterion};
 use mpc_controllers::analytic::{paper000_discrete, CartPendulum};
+use mpc_controllers::dense_qp::{DenseQp, DenseQpSolver};
 use mpc_controllers::mpc::{DiscreteModel, Formulation, LinearMpc, MpcInput, MpcProblem};
 use mpc_controllers::predictive::{Mpc, MpcSettings};
-use mpc_controllers::qp::{QpBuilder, QpSettings, QpSolver};
+use mpc_controllers::qp::{DenseSolver, QpBuilder, QpSettings, QpSolver};
 use mpc_controllers::{Controller, Observation, Preview, Signals};
 use nalgebra::{DMatrix, DVector};
 use std::hint::black_box;
@@ -78,9 +83,24 @@ fn bench(c: &mut Criterion) {
         iterative_refinement: false,
         ..Default::default()
     };
+    let clarabel = QpSettings {
+        dense_solver: DenseSolver::Clarabel,
+        ..Default::default()
+    };
     let variants = [
+        (
+            "prestabilised",
+            Formulation::Prestabilised,
+            QpSettings::default(),
+        ),
+        (
+            "prestabilised_clarabel",
+            Formulation::Prestabilised,
+            clarabel.clone(),
+        ),
         ("sparse", Formulation::Sparse, QpSettings::default()),
         ("condensed", Formulation::Condensed, QpSettings::default()),
+        ("condensed_clarabel", Formulation::Condensed, clarabel),
         (
             "sparse_no_refinement",
             Formulation::Sparse,
@@ -94,6 +114,23 @@ fn bench(c: &mut Criterion) {
         g.bench_function(name, |b| {
             b.iter(|| {
                 k += 1;
+                let plan = mpc.solve(black_box(&input(k))).unwrap();
+                assert!(plan.status.is_ok());
+                black_box(plan.u[0][0])
+            })
+        });
+    }
+    {
+        let mut mpc = problem(Formulation::Prestabilised, QpSettings::default());
+        let (a, b) = paper000_discrete(DT);
+        let mut k = 0;
+        g.bench_function("prestabilised_new_model", |bch| {
+            bch.iter(|| {
+                k += 1;
+                // A slightly different model each call: maps and Hessian rebuilt.
+                let s = 1.0 + 1e-6 * (k % 5) as f64;
+                mpc.set_model(DiscreteModel::linear(&a * s, b.clone()))
+                    .unwrap();
                 let plan = mpc.solve(black_box(&input(k))).unwrap();
                 assert!(plan.status.is_ok());
                 black_box(plan.u[0][0])
@@ -124,6 +161,18 @@ fn bench(c: &mut Criterion) {
         let mut s = QpSolver::new(QpSettings::default()).unwrap();
         c.bench_function("qp_floor/diagonal_n30_m60", |b| {
             b.iter(|| black_box(s.solve(black_box(&qp)).x[0]))
+        });
+        let mut dqp = DenseQp::zeros(30, 30);
+        for i in 0..30 {
+            dqp.h[(i, i)] = 1.0 + i as f64 * 0.01;
+            dqp.c[i] = -2.0;
+            dqp.g[(i, i)] = 1.0;
+            dqp.lo[i] = -1.0;
+            dqp.hi[i] = 1.0;
+        }
+        let mut d = DenseQpSolver::new(QpSettings::default()).unwrap();
+        c.bench_function("qp_floor/diagonal_n30_m60_dense_ipm", |b| {
+            b.iter(|| black_box(d.solve(black_box(&dqp)).x[0]))
         });
     }
 

@@ -407,13 +407,7 @@ impl DenseQpSolver {
         self.span
             .iter()
             .enumerate()
-            .map(|(r, &(a, b))| {
-                self.g[r * n + a..r * n + b]
-                    .iter()
-                    .zip(&x[a..b])
-                    .map(|(g, x)| g * x)
-                    .sum()
-            })
+            .map(|(r, &(a, b))| dot(&self.g[r * n + a..r * n + b], &x[a..b]))
             .collect()
     }
 
@@ -494,7 +488,7 @@ impl DenseQpSolver {
         let l = &self.l;
         for i in 0..n {
             let row = &l[i * n..i * n + i];
-            let s: f64 = row.iter().zip(&y[..i]).map(|(a, b)| a * b).sum();
+            let s = dot(row, &y[..i]);
             y[i] = (y[i] - s) / l[i * n + i];
         }
         for i in (0..n).rev() {
@@ -542,7 +536,7 @@ fn cholesky_in_place(l: &mut [f64], n: usize) -> bool {
     for j in 0..n {
         let (upto, below) = l.split_at_mut((j + 1) * n);
         let rowj = &mut upto[j * n..(j + 1) * n];
-        let d = rowj[j] - rowj[..j].iter().map(|v| v * v).sum::<f64>();
+        let d = rowj[j] - dot(&rowj[..j], &rowj[..j]);
         if !(d > 0.0 && d.is_finite()) {
             return false;
         }
@@ -550,11 +544,28 @@ fn cholesky_in_place(l: &mut [f64], n: usize) -> bool {
         rowj[j] = djj;
         let rowj = &rowj[..j];
         for ri in below.chunks_exact_mut(n) {
-            let s: f64 = ri[..j].iter().zip(rowj).map(|(a, b)| a * b).sum();
+            let s = dot(&ri[..j], rowj);
             ri[j] = (ri[j] - s) / djj;
         }
     }
     true
+}
+
+/// Dot product with four accumulators (a single running sum is bound by the add latency).
+#[inline]
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    let n = a.len().min(b.len());
+    let (a, b) = (&a[..n], &b[..n]);
+    let mut acc = [0.0; 4];
+    let (ca, cb) = (a.chunks_exact(4), b.chunks_exact(4));
+    let (ra, rb) = (ca.remainder(), cb.remainder());
+    for (x, y) in ca.zip(cb) {
+        for l in 0..4 {
+            acc[l] += x[l] * y[l];
+        }
+    }
+    let tail: f64 = ra.iter().zip(rb).map(|(x, y)| x * y).sum();
+    (acc[0] + acc[1]) + (acc[2] + acc[3]) + tail
 }
 
 /// Largest `a` in `[0, inf)` with `v + a dv >= 0`.

@@ -864,12 +864,12 @@ fn build_condensed(
         h.view_mut((0, 0), (cols, cols))
             .gemm_tr(2.0 * scale, &s, &ws, 1.0);
     };
-    for t in 1..=np {
+    for (t, s) in sx.iter().enumerate().skip(1) {
         let w = match (&p.terminal, t == np) {
             (Some(pt), true) => pt,
             _ => weight_x,
         };
-        add(&sx[t], w, t.min(nc) * nu, 1.0);
+        add(s, w, t.min(nc) * nu, 1.0);
     }
     let has_rdu = p.r_du.iter().any(|&v| v != 0.0);
     for j in 0..nc {
@@ -988,10 +988,10 @@ fn refresh_condensed(
     // Linear term (factor 2).
     let cqt = p.cz.transpose() * &p.q;
     let mut g = DVector::<f64>::zeros(nv);
-    for t in 1..=np {
+    for (t, f) in fx.iter().enumerate().skip(1) {
         let grad = match (&p.terminal, t == np) {
-            (Some(pt), true) => pt * (&fx[t] - &inp.x_target),
-            _ => &cqt * (&p.cz * &fx[t] + &inp.z_off - &inp.z_ref[t - 1]),
+            (Some(pt), true) => pt * (f - &inp.x_target),
+            _ => &cqt * (&p.cz * f + &inp.z_off - &inp.z_ref[t - 1]),
         };
         g.gemv_tr(1.0, &c.sx[t], &grad, 1.0);
     }
