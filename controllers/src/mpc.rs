@@ -856,38 +856,45 @@ fn build_condensed(
         };
         sx.push(next);
     }
-    // Hessian (factor 2 for 1/2 z'Hz): only the leading columns of Sx_t, Su_j are nonzero.
-    let mut h = DMatrix::<f64>::zeros(n, n);
-    let mut add = |s: &DMatrix<f64>, w: &DMatrix<f64>, cols: usize, scale: f64| {
-        let s = s.columns(0, cols);
-        let ws = w * s;
-        h.view_mut((0, 0), (cols, cols))
-            .gemm_tr(2.0 * scale, &s, &ws, 1.0);
+    // Hessian (factor 2 for 1/2 z'Hz): H_v = 2 S' Y with S the stacked maps Sx_t, Su_j, D_j
+    // and Y the same blocks times their weights, one blocked product.
+    let has_rdu = p.r_du.iter().any(|&v| v != 0.0);
+    let rows_s = np * nx + nc * nu * if has_rdu { 2 } else { 1 };
+    let mut st = DMatrix::<f64>::zeros(rows_s, nv);
+    let mut yt = DMatrix::<f64>::zeros(rows_s, nv);
+    let mut o = 0;
+    let mut put = |s: &DMatrix<f64>, w: &DMatrix<f64>, scale: f64| {
+        let r = s.nrows();
+        st.view_mut((o, 0), (r, nv)).copy_from(s);
+        yt.view_mut((o, 0), (r, nv)).copy_from(&(w * s * scale));
+        o += r;
     };
-    for (t, s) in sx.iter().enumerate().skip(1) {
+    for (t, sxt) in sx.iter().enumerate().skip(1) {
         let w = match (&p.terminal, t == np) {
             (Some(pt), true) => pt,
             _ => weight_x,
         };
-        add(s, w, t.min(nc) * nu, 1.0);
+        put(sxt, w, 1.0);
     }
-    let has_rdu = p.r_du.iter().any(|&v| v != 0.0);
     for j in 0..nc {
         let mult = if j + 1 == nc {
             (np - nc + 1) as f64
         } else {
             1.0
         };
-        add(&su[j], &p.r, (j + 1) * nu, mult);
+        put(&su[j], &p.r, mult);
         if has_rdu {
             let d = if j == 0 {
                 su[0].clone()
             } else {
                 &su[j] - &su[j - 1]
             };
-            add(&d, &p.r_du, (j + 1) * nu, 1.0);
+            put(&d, &p.r_du, 1.0);
         }
     }
+    let mut h = DMatrix::<f64>::zeros(n, n);
+    h.view_mut((0, 0), (nv, nv))
+        .gemm(2.0, &st.transpose(), &yt, 0.0);
     for e in nv..n {
         h[(e, e)] = 2.0 * p.slack_l2;
     }
