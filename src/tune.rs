@@ -126,10 +126,9 @@ pub fn relay_experiment(
             loops.len()
         )
     })?;
-    if !(spec.amplitude.is_finite() && spec.amplitude > 0.0)
-        || !(spec.duration.is_finite() && spec.duration > 0.0)
-        || !(spec.hysteresis >= 0.0)
-    {
+    let positive = |v: f64| v.is_finite() && v > 0.0;
+    let hysteresis_ok = spec.hysteresis.is_finite() && spec.hysteresis >= 0.0;
+    if !positive(spec.amplitude) || !positive(spec.duration) || !hysteresis_ok {
         return Err("amplitude and duration must be > 0, hysteresis >= 0".into());
     }
     if tuned.kp == 0.0 || !tuned.kp.is_finite() {
