@@ -372,7 +372,7 @@ pub fn crba<T: Scalar>(
     Ok(())
 }
 
-fn crba_inner<T: Scalar>(model: &Model, data: &mut Data<T>, m: &mut DMatrix<T>) {
+pub(crate) fn crba_inner<T: Scalar>(model: &Model, data: &mut Data<T>, m: &mut DMatrix<T>) {
     let nb = model.bodies.len();
     let k = model.root.nv();
     for i in 0..nb {

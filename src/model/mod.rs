@@ -38,11 +38,13 @@ mod build;
 mod report;
 pub mod spatial;
 mod state;
+mod tangent;
 
 pub use algorithms::*;
 pub use build::*;
 pub use report::{dynamics_report, report_for_model};
 pub use state::*;
+pub use tangent::{rnea_fast_f64, DualN};
 
 use num_dual::{Dual64, DualSVec64};
 

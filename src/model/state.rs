@@ -388,7 +388,30 @@ pub struct StateJacobians {
 
 /// Exact Jacobians of the continuous dynamics: `A = df/dx` (nx x nx), `B = df/du` (nx x nu), and
 /// `f(x, u)`, by forward-mode dual numbers.
+///
+/// Computed by implicit differentiation of the equations of motion with one multi-direction
+/// dual-number pass of the inverse dynamics (see the `tangent` module); equal to
+/// [`continuous_jacobians_dual`] to round-off.
 pub fn continuous_jacobians(
+    model: &Model,
+    x: &[f64],
+    u: &[f64],
+) -> Result<StateJacobians, ModelError> {
+    check_len("x", model.nq + model.nv, x.len())?;
+    check_len("u", model.nu, u.len())?;
+    let nx = model.nq + model.nv;
+    let mut value = vec![0.0; nx];
+    let mut jac = DMatrix::zeros(nx, nx + model.nu);
+    match super::tangent::fast_continuous(model, x, u, &mut value, &mut jac) {
+        Some(r) => r?,
+        None => return continuous_jacobians_dual(model, x, u),
+    }
+    Ok(split_jacobian(model, value, jac))
+}
+
+/// [`continuous_jacobians`] by dual numbers through the forward dynamics (ABA) itself: the
+/// reference path (slower), kept for cross-checks.
+pub fn continuous_jacobians_dual(
     model: &Model,
     x: &[f64],
     u: &[f64],
@@ -399,6 +422,10 @@ pub fn continuous_jacobians(
 /// Exact Jacobians of the discrete step: `A = dF/dx` (nx x nx), `B = dF/du` (nx x nu) and
 /// `F(x, u)`, by forward-mode dual numbers through the integrator (quaternion normalisation
 /// included).
+///
+/// For RK4 the tangent is propagated through the stages analytically, each stage's continuous
+/// Jacobian coming from one multi-direction dual pass of the inverse dynamics (see the `tangent`
+/// module); equal to [`step_jacobians_dual`] to round-off, and `value` equals [`discrete_step`].
 pub fn step_jacobians(
     model: &Model,
     x: &[f64],
@@ -406,7 +433,40 @@ pub fn step_jacobians(
     dt: f64,
     settings: StepSettings,
 ) -> Result<StateJacobians, ModelError> {
+    if settings.integrator != Integrator::Rk4 || settings.substeps == 0 || !dt.is_finite() {
+        return step_jacobians_dual(model, x, u, dt, settings);
+    }
+    check_len("x", model.nq + model.nv, x.len())?;
+    check_len("u", model.nu, u.len())?;
+    let nx = model.nq + model.nv;
+    let mut value = vec![0.0; nx];
+    let mut jac = DMatrix::zeros(nx, nx + model.nu);
+    match super::tangent::fast_rk4(model, x, u, dt, settings.substeps, &mut value, &mut jac) {
+        Some(r) => r?,
+        None => return step_jacobians_dual(model, x, u, dt, settings),
+    }
+    Ok(split_jacobian(model, value, jac))
+}
+
+/// [`step_jacobians`] by dual numbers (num-dual) through the whole integrator: the reference
+/// path (slower), kept for cross-checks and used for the semi-implicit Euler integrator.
+pub fn step_jacobians_dual(
+    model: &Model,
+    x: &[f64],
+    u: &[f64],
+    dt: f64,
+    settings: StepSettings,
+) -> Result<StateJacobians, ModelError> {
     jacobians_of(model, &StepEval { dt, settings }, x, u)
+}
+
+fn split_jacobian(model: &Model, value: Vec<f64>, jac: DMatrix<f64>) -> StateJacobians {
+    let nx = model.nq + model.nv;
+    StateJacobians {
+        value: DVector::from_vec(value),
+        a: jac.columns(0, nx).into_owned(),
+        b: jac.columns(nx, model.nu).into_owned(),
+    }
 }
 
 fn jacobians_of<E: DualEval>(

@@ -1,0 +1,978 @@
+//! Fast exact Jacobians of the continuous dynamics and of the RK4 step.
+//!
+//! Design (issue 3, "RK4 step with exact A, B <= 20 us"):
+//! - The continuous Jacobian at a point comes from implicit differentiation of the equations of
+//!   motion `RNEA(q, v, qdd) + D v - S u = 0` (Carpentier-Mansard):
+//!   `dqdd/dq = -M^-1 dRNEA/dq`, `dqdd/dv = -M^-1 (dRNEA/dv + D)`, `dqdd/du = M^-1 S`, with `M`
+//!   from CRBA (f64, Cholesky) and the RNEA partials at fixed `a = qdd` from ONE forward-mode pass of
+//!   a dedicated RNEA over [`DualN`] (a dual number with an inline `[f64; N]` tangent, no `Option`,
+//!   no heap), seeding every `q` and `v` direction at once. Model constants (placements, axes,
+//!   inertias, gravity) stay `f64`, so most products are `f64 x dual` (N + 1 multiplications).
+//!   The root's translation coordinates are not seeded: the dynamics is expressed in body frames and
+//!   the world's acceleration `(0, -g)` has no angular part, so RNEA does not depend on them
+//!   (structurally zero columns, as in the generic path).
+//! - `qdot(q, v)` is bilinear (quaternion kinematics) or linear; its Jacobian is formed exactly from
+//!   unit evaluations.
+//! - The RK4 step's tangent is propagated analytically: each stage's tangent is the continuous
+//!   Jacobian at the stage point applied to the stage point's tangent, and the quaternion
+//!   normalisation is differentiated in closed form. The values are the very f64 operations of
+//!   [`discrete_step`](super::discrete_step), so `value` equals the step bit for bit.
+//!
+//! The result is the derivative of the same function as the dual-number path
+//! ([`step_jacobians_dual`](super::step_jacobians_dual)); tests check both agree to 1e-9.
+
+use super::algorithms::{crba_inner, forward_dynamics_scratch};
+use super::build::{BodyJoint, Model, RootJoint};
+use super::state::config_rate;
+use super::{ModelError, StateWork};
+use nalgebra::DMatrix;
+use std::any::Any;
+use std::cell::RefCell;
+use std::ops::{Add, Div, Mul, Neg, Sub};
+
+/// A forward-mode dual number with `N` directions stored inline: `re + sum_k eps[k] e_k`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct DualN<const N: usize> {
+    /// Value.
+    pub re: f64,
+    /// Directional derivatives.
+    pub eps: [f64; N],
+}
+
+impl<const N: usize> DualN<N> {
+    /// A constant.
+    #[inline(always)]
+    pub fn cst(re: f64) -> Self {
+        DualN { re, eps: [0.0; N] }
+    }
+    /// The variable `re` seeded along direction `k` (`k >= N`: a constant).
+    #[inline]
+    pub fn var(re: f64, k: usize) -> Self {
+        let mut d = Self::cst(re);
+        if k < N {
+            d.eps[k] = 1.0;
+        }
+        d
+    }
+}
+
+impl<const N: usize> Add for DualN<N> {
+    type Output = Self;
+    #[inline(always)]
+    fn add(self, o: Self) -> Self {
+        let mut eps = self.eps;
+        for k in 0..N {
+            eps[k] += o.eps[k];
+        }
+        DualN {
+            re: self.re + o.re,
+            eps,
+        }
+    }
+}
+
+impl<const N: usize> Sub for DualN<N> {
+    type Output = Self;
+    #[inline(always)]
+    fn sub(self, o: Self) -> Self {
+        let mut eps = self.eps;
+        for k in 0..N {
+            eps[k] -= o.eps[k];
+        }
+        DualN {
+            re: self.re - o.re,
+            eps,
+        }
+    }
+}
+
+impl<const N: usize> Mul for DualN<N> {
+    type Output = Self;
+    #[inline(always)]
+    fn mul(self, o: Self) -> Self {
+        let mut eps = [0.0; N];
+        for k in 0..N {
+            eps[k] = self.eps[k] * o.re + self.re * o.eps[k];
+        }
+        DualN {
+            re: self.re * o.re,
+            eps,
+        }
+    }
+}
+
+impl<const N: usize> Mul<f64> for DualN<N> {
+    type Output = Self;
+    #[inline(always)]
+    fn mul(self, o: f64) -> Self {
+        let mut eps = self.eps;
+        for k in 0..N {
+            eps[k] *= o;
+        }
+        DualN {
+            re: self.re * o,
+            eps,
+        }
+    }
+}
+
+impl<const N: usize> Add<f64> for DualN<N> {
+    type Output = Self;
+    #[inline(always)]
+    fn add(self, o: f64) -> Self {
+        DualN {
+            re: self.re + o,
+            eps: self.eps,
+        }
+    }
+}
+
+impl<const N: usize> Div for DualN<N> {
+    type Output = Self;
+    #[inline(always)]
+    fn div(self, o: Self) -> Self {
+        let inv = 1.0 / o.re;
+        let re = self.re * inv;
+        let mut eps = [0.0; N];
+        for k in 0..N {
+            eps[k] = (self.eps[k] - re * o.eps[k]) * inv;
+        }
+        DualN { re, eps }
+    }
+}
+
+impl<const N: usize> Neg for DualN<N> {
+    type Output = Self;
+    #[inline(always)]
+    fn neg(self) -> Self {
+        let mut eps = self.eps;
+        for k in 0..N {
+            eps[k] = -eps[k];
+        }
+        DualN { re: -self.re, eps }
+    }
+}
+
+/// The number type the tangent kernel runs on (`f64` for checks, [`DualN`] for derivatives).
+pub(crate) trait Tn:
+    Copy
+    + Add<Output = Self>
+    + Sub<Output = Self>
+    + Mul<Output = Self>
+    + Mul<f64, Output = Self>
+    + Add<f64, Output = Self>
+    + Div<Output = Self>
+    + Neg<Output = Self>
+{
+    fn c(x: f64) -> Self;
+    fn sin_cos(self) -> (Self, Self);
+}
+
+impl Tn for f64 {
+    #[inline(always)]
+    fn c(x: f64) -> Self {
+        x
+    }
+    #[inline(always)]
+    fn sin_cos(self) -> (f64, f64) {
+        f64::sin_cos(self)
+    }
+}
+
+impl<const N: usize> Tn for DualN<N> {
+    #[inline(always)]
+    fn c(x: f64) -> Self {
+        DualN::cst(x)
+    }
+    #[inline(always)]
+    fn sin_cos(self) -> (Self, Self) {
+        let (s, c) = self.re.sin_cos();
+        (
+            DualN {
+                re: s,
+                eps: (self * c).eps,
+            },
+            DualN {
+                re: c,
+                eps: (self * -s).eps,
+            },
+        )
+    }
+}
+
+type V3<T> = [T; 3];
+/// Row-major 3x3.
+type M3<T> = [[T; 3]; 3];
+
+#[inline(always)]
+fn add3<T: Tn>(a: &V3<T>, b: &V3<T>) -> V3<T> {
+    [a[0] + b[0], a[1] + b[1], a[2] + b[2]]
+}
+#[inline(always)]
+fn sub3<T: Tn>(a: &V3<T>, b: &V3<T>) -> V3<T> {
+    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
+}
+#[inline(always)]
+fn cross<T: Tn>(a: &V3<T>, b: &V3<T>) -> V3<T> {
+    [
+        a[1] * b[2] - a[2] * b[1],
+        a[2] * b[0] - a[0] * b[2],
+        a[0] * b[1] - a[1] * b[0],
+    ]
+}
+/// `a x b` with a constant `a`.
+#[inline(always)]
+fn ccross<T: Tn>(a: &V3<f64>, b: &V3<T>) -> V3<T> {
+    [
+        b[2] * a[1] - b[1] * a[2],
+        b[0] * a[2] - b[2] * a[0],
+        b[1] * a[0] - b[0] * a[1],
+    ]
+}
+#[inline(always)]
+fn dot<T: Tn>(a: &V3<T>, b: &V3<T>) -> T {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}
+#[inline(always)]
+fn cdot<T: Tn>(a: &V3<f64>, b: &V3<T>) -> T {
+    b[0] * a[0] + b[1] * a[1] + b[2] * a[2]
+}
+/// `m v`.
+#[inline(always)]
+fn mv<T: Tn>(m: &M3<T>, v: &V3<T>) -> V3<T> {
+    [dot(&m[0], v), dot(&m[1], v), dot(&m[2], v)]
+}
+/// `m^T v`.
+#[inline(always)]
+fn mtv<T: Tn>(m: &M3<T>, v: &V3<T>) -> V3<T> {
+    [
+        m[0][0] * v[0] + m[1][0] * v[1] + m[2][0] * v[2],
+        m[0][1] * v[0] + m[1][1] * v[1] + m[2][1] * v[2],
+        m[0][2] * v[0] + m[1][2] * v[1] + m[2][2] * v[2],
+    ]
+}
+/// `m v` with a constant `m`.
+#[inline(always)]
+fn cmv<T: Tn>(m: &M3<f64>, v: &V3<T>) -> V3<T> {
+    [cdot(&m[0], v), cdot(&m[1], v), cdot(&m[2], v)]
+}
+
+fn m3f(m: &nalgebra::Matrix3<f64>) -> M3<f64> {
+    [
+        [m[(0, 0)], m[(0, 1)], m[(0, 2)]],
+        [m[(1, 0)], m[(1, 1)], m[(1, 2)]],
+        [m[(2, 0)], m[(2, 1)], m[(2, 2)]],
+    ]
+}
+fn v3f(v: &nalgebra::Vector3<f64>) -> V3<f64> {
+    [v.x, v.y, v.z]
+}
+
+/// Per-body scratch of the tangent RNEA.
+struct RneaBuf<T> {
+    rot: Vec<M3<T>>,
+    trans: Vec<V3<T>>,
+    /// Twist `(w, v)`.
+    vw: Vec<V3<T>>,
+    vv: Vec<V3<T>>,
+    aw: Vec<V3<T>>,
+    av: Vec<V3<T>>,
+    fn_: Vec<V3<T>>,
+    ff: Vec<V3<T>>,
+    q: Vec<T>,
+    v: Vec<T>,
+    tau: Vec<T>,
+}
+
+impl<T: Tn> RneaBuf<T> {
+    fn new(model: &Model) -> Self {
+        let nb = model.bodies.len();
+        let z = T::c(0.0);
+        let v = [z; 3];
+        RneaBuf {
+            rot: vec![[v; 3]; nb],
+            trans: vec![v; nb],
+            vw: vec![v; nb],
+            vv: vec![v; nb],
+            aw: vec![v; nb],
+            av: vec![v; nb],
+            fn_: vec![v; nb],
+            ff: vec![v; nb],
+            q: vec![z; model.nq],
+            v: vec![z; model.nv],
+            tau: vec![z; model.nv],
+        }
+    }
+}
+
+/// Inverse dynamics (no damping, no external forces) at `(q, v)` with a constant `a`, written for
+/// speed; `q`, `v` are in `buf.q`, `buf.v`, the result goes to `buf.tau`. Same equations and
+/// conventions as [`rnea`](super::rnea).
+fn rnea_kernel<T: Tn>(model: &Model, buf: &mut RneaBuf<T>, a: &[f64]) {
+    let q = &buf.q;
+    let v = &buf.v;
+    let z = T::c(0.0);
+    let one = T::c(1.0);
+    let ng = [-model.gravity.x, -model.gravity.y, -model.gravity.z];
+    // root: rotation, twist, acceleration (offset by -g), all in the root body frame
+    let (rot0, w0, v0, aw0, av0) = match model.root {
+        RootJoint::Fixed => {
+            let r = [[one, z, z], [z, one, z], [z, z, one]];
+            let zv = [z; 3];
+            (r, zv, zv, zv, [T::c(ng[0]), T::c(ng[1]), T::c(ng[2])])
+        }
+        RootJoint::Floating => {
+            let (w, x, y, zq) = (q[3], q[4], q[5], q[6]);
+            let s = T::c(2.0) / (w * w + x * x + y * y + zq * zq);
+            let r = [
+                [
+                    one - s * (y * y + zq * zq),
+                    s * (x * y - w * zq),
+                    s * (x * zq + w * y),
+                ],
+                [
+                    s * (x * y + w * zq),
+                    one - s * (x * x + zq * zq),
+                    s * (y * zq - w * x),
+                ],
+                [
+                    s * (x * zq - w * y),
+                    s * (y * zq + w * x),
+                    one - s * (x * x + y * y),
+                ],
+            ];
+            let w0 = mtv(&r, &[v[3], v[4], v[5]]);
+            let v0 = mtv(&r, &[v[0], v[1], v[2]]);
+            let c0 = cross(&w0, &v0);
+            let aw0 = mtv(&r, &[T::c(a[3]), T::c(a[4]), T::c(a[5])]);
+            let lin = [T::c(a[0]) + ng[0], T::c(a[1]) + ng[1], T::c(a[2]) + ng[2]];
+            let av0 = sub3(&mtv(&r, &lin), &c0);
+            (r, w0, v0, aw0, av0)
+        }
+        RootJoint::Planar => {
+            let (s, c) = q[2].sin_cos();
+            let r = [[c, -s, z], [s, c, z], [z, z, one]];
+            let w0 = [z, z, v[2]];
+            let v0 = mtv(&r, &[v[0], v[1], z]);
+            let c0 = cross(&w0, &v0);
+            let aw0 = [z, z, T::c(a[2])];
+            let lin = [T::c(a[0]) + ng[0], T::c(a[1]) + ng[1], T::c(ng[2])];
+            let av0 = sub3(&mtv(&r, &lin), &c0);
+            (r, w0, v0, aw0, av0)
+        }
+    };
+    buf.rot[0] = rot0;
+    buf.vw[0] = w0;
+    buf.vv[0] = v0;
+    buf.aw[0] = aw0;
+    buf.av[0] = av0;
+    let nb = model.bodies.len();
+    for i in 0..nb {
+        let b = &model.bodies[i];
+        if i > 0 {
+            let p = b.parent.unwrap_or(0);
+            let prot = m3f(&b.placement.rot);
+            let ptr = v3f(&b.placement.trans);
+            let (axis, revolute) = match b.joint {
+                BodyJoint::Revolute { axis } => (v3f(&axis), true),
+                BodyJoint::Prismatic { axis } => (v3f(&axis), false),
+                BodyJoint::Root(_) => unreachable!("only body 0 has the root joint"),
+            };
+            let (qi, vi, ai) = (q[b.iq], v[b.iv], a[b.iv]);
+            let (rot, trans) = if revolute {
+                // R = P (I + s K + (1 - c) K^2), K = [axis]x
+                let (s, c) = qi.sin_cos();
+                let omc = one - c;
+                let k = [
+                    [0.0, -axis[2], axis[1]],
+                    [axis[2], 0.0, -axis[0]],
+                    [-axis[1], axis[0], 0.0],
+                ];
+                let mut k2 = [[0.0; 3]; 3];
+                for r in 0..3 {
+                    for cc in 0..3 {
+                        k2[r][cc] = k[r][0] * k[0][cc] + k[r][1] * k[1][cc] + k[r][2] * k[2][cc];
+                    }
+                }
+                let mut pk = [[0.0; 3]; 3];
+                let mut pk2 = [[0.0; 3]; 3];
+                for r in 0..3 {
+                    for cc in 0..3 {
+                        pk[r][cc] =
+                            prot[r][0] * k[0][cc] + prot[r][1] * k[1][cc] + prot[r][2] * k[2][cc];
+                        pk2[r][cc] = prot[r][0] * k2[0][cc]
+                            + prot[r][1] * k2[1][cc]
+                            + prot[r][2] * k2[2][cc];
+                    }
+                }
+                let mut rot = [[z; 3]; 3];
+                for r in 0..3 {
+                    for cc in 0..3 {
+                        rot[r][cc] = s * pk[r][cc] + omc * pk2[r][cc] + prot[r][cc];
+                    }
+                }
+                (rot, [T::c(ptr[0]), T::c(ptr[1]), T::c(ptr[2])])
+            } else {
+                let pa = [
+                    prot[0][0] * axis[0] + prot[0][1] * axis[1] + prot[0][2] * axis[2],
+                    prot[1][0] * axis[0] + prot[1][1] * axis[1] + prot[1][2] * axis[2],
+                    prot[2][0] * axis[0] + prot[2][1] * axis[1] + prot[2][2] * axis[2],
+                ];
+                let rot = prot.map(|row| row.map(T::c));
+                (
+                    rot,
+                    [
+                        qi * pa[0] + ptr[0],
+                        qi * pa[1] + ptr[1],
+                        qi * pa[2] + ptr[2],
+                    ],
+                )
+            };
+            // X^-1 applied to the parent's twist and acceleration
+            let (pw, pv) = (buf.vw[p], buf.vv[p]);
+            let (paw, pav) = (buf.aw[p], buf.av[p]);
+            let mut w = mtv(&rot, &pw);
+            let mut lv = mtv(&rot, &sub3(&pv, &cross(&trans, &pw)));
+            let mut aw = mtv(&rot, &paw);
+            let mut av = mtv(&rot, &sub3(&pav, &cross(&trans, &paw)));
+            let jv = [vi * axis[0], vi * axis[1], vi * axis[2]];
+            if revolute {
+                w = add3(&w, &jv);
+                // c = v x vj, vj = (axis vi, 0)
+                let cw = cross(&w, &jv);
+                let cv = cross(&lv, &jv);
+                aw = add3(
+                    &add3(&aw, &cw),
+                    &[T::c(ai * axis[0]), T::c(ai * axis[1]), T::c(ai * axis[2])],
+                );
+                av = add3(&av, &cv);
+            } else {
+                lv = add3(&lv, &jv);
+                // vj = (0, axis vi): c = (0, w x vj)
+                let cv = cross(&w, &jv);
+                av = add3(
+                    &add3(&av, &cv),
+                    &[T::c(ai * axis[0]), T::c(ai * axis[1]), T::c(ai * axis[2])],
+                );
+            }
+            buf.rot[i] = rot;
+            buf.trans[i] = trans;
+            buf.vw[i] = w;
+            buf.vv[i] = lv;
+            buf.aw[i] = aw;
+            buf.av[i] = av;
+        }
+        // f = I a + v x* (I v)
+        let inr = &b.inertia;
+        let (m, com, ic) = (inr.mass, v3f(&inr.com), m3f(&inr.i_com));
+        let imul = |w: &V3<T>, lv: &V3<T>| -> (V3<T>, V3<T>) {
+            let d = sub3(lv, &ccross(&com, w));
+            let lin = [d[0] * m, d[1] * m, d[2] * m];
+            (add3(&cmv(&ic, w), &ccross(&com, &lin)), lin)
+        };
+        let (w, lv) = (buf.vw[i], buf.vv[i]);
+        let (hn, hf) = imul(&w, &lv);
+        let (an, af) = imul(&buf.aw[i], &buf.av[i]);
+        buf.fn_[i] = add3(&an, &add3(&cross(&w, &hn), &cross(&lv, &hf)));
+        buf.ff[i] = add3(&af, &cross(&w, &hf));
+    }
+    for i in (1..nb).rev() {
+        let b = &model.bodies[i];
+        let (fnn, ff) = (buf.fn_[i], buf.ff[i]);
+        buf.tau[b.iv] = match b.joint {
+            BodyJoint::Prismatic { axis } => cdot(&v3f(&axis), &ff),
+            BodyJoint::Revolute { axis } => cdot(&v3f(&axis), &fnn),
+            BodyJoint::Root(_) => unreachable!(),
+        };
+        let p = b.parent.unwrap_or(0);
+        let rot = &buf.rot[i];
+        let pf = mv(rot, &ff);
+        let pn = add3(&mv(rot, &fnn), &cross(&buf.trans[i], &pf));
+        buf.fn_[p] = add3(&buf.fn_[p], &pn);
+        buf.ff[p] = add3(&buf.ff[p], &pf);
+    }
+    let r = &buf.rot[0];
+    match model.root {
+        RootJoint::Fixed => {}
+        RootJoint::Floating => {
+            let f = mv(r, &buf.ff[0]);
+            let n = mv(r, &buf.fn_[0]);
+            buf.tau[..3].copy_from_slice(&f);
+            buf.tau[3..6].copy_from_slice(&n);
+        }
+        RootJoint::Planar => {
+            let f = mv(r, &buf.ff[0]);
+            buf.tau[0] = f[0];
+            buf.tau[1] = f[1];
+            buf.tau[2] = buf.fn_[0][2];
+        }
+    }
+}
+
+/// Which `q` entries the RNEA depends on (all but the root's translation).
+fn q_dirs(model: &Model) -> std::ops::Range<usize> {
+    let start = match model.root {
+        RootJoint::Fixed => 0,
+        RootJoint::Floating => 3,
+        RootJoint::Planar => 2,
+    };
+    start..model.nq
+}
+
+/// Number of dual directions the fast path needs.
+pub(crate) fn n_dirs(model: &Model) -> usize {
+    q_dirs(model).len() + model.nv
+}
+
+/// Workspace of the fast Jacobians (cached per thread, rebuilt when the model's sizes change).
+struct Work<const N: usize> {
+    model_id: u64,
+    nb: usize,
+    f64w: StateWork<f64>,
+    dual: RneaBuf<DualN<N>>,
+    mass: DMatrix<f64>,
+    /// Cholesky factor of M (row-major, lower).
+    chol: Vec<f64>,
+    /// dRNEA/d(x, u) of a stage plus the damping and actuation terms: nv x nz (row-major).
+    g: Vec<f64>,
+    /// qdot Jacobians (nq x nq and nq x nv, row-major).
+    cq: Vec<f64>,
+    cv: Vec<f64>,
+    /// Stage tangent of the point (nx x nz), its derivative, the running tangent, sum of stages.
+    t: Vec<f64>,
+    k: Vec<f64>,
+    p: Vec<f64>,
+    acc: Vec<f64>,
+    /// f64 vectors: stage point, stage rates k1..k4, scratch.
+    x: Vec<f64>,
+    xs: Vec<f64>,
+    ks: [Vec<f64>; 4],
+    tau: Vec<f64>,
+    tmpq: Vec<f64>,
+    qrate0: Vec<f64>,
+    unit: Vec<f64>,
+}
+
+impl<const N: usize> Work<N> {
+    fn new(model: &Model) -> Self {
+        let (nq, nv, nu) = (model.nq, model.nv, model.nu);
+        let nx = nq + nv;
+        let nz = nx + nu;
+        Work {
+            model_id: model.id,
+            nb: model.bodies.len(),
+            f64w: StateWork::new(model),
+            dual: RneaBuf::new(model),
+            mass: DMatrix::zeros(nv, nv),
+            chol: vec![0.0; nv * nv],
+            g: vec![0.0; nv * nz],
+            cq: vec![0.0; nq * nq],
+            cv: vec![0.0; nq * nv],
+            t: vec![0.0; nx * nz],
+            k: vec![0.0; nx * nz],
+            p: vec![0.0; nx * nz],
+            acc: vec![0.0; nx * nz],
+            x: vec![0.0; nx],
+            xs: vec![0.0; nx],
+            ks: [vec![0.0; nx], vec![0.0; nx], vec![0.0; nx], vec![0.0; nx]],
+            tau: vec![0.0; nv],
+            tmpq: vec![0.0; nq.max(nv)],
+            qrate0: vec![0.0; nq],
+            unit: vec![0.0; nq.max(nv)],
+        }
+    }
+    fn fits(&self, model: &Model) -> bool {
+        self.model_id == model.id
+            && self.nb == model.bodies.len()
+            && self.x.len() == model.nq + model.nv
+            && self.g.len() == model.nv * (model.nq + model.nv + model.nu)
+    }
+}
+
+thread_local! {
+    static CACHE: RefCell<Vec<Box<dyn Any>>> = const { RefCell::new(Vec::new()) };
+}
+
+/// Runs `f` on this thread's cached workspace for `model`.
+fn with_work<const N: usize, R>(model: &Model, f: impl FnOnce(&mut Work<N>) -> R) -> R {
+    let taken = CACHE.with(|c| {
+        let mut c = c.borrow_mut();
+        let pos = c
+            .iter()
+            .position(|w| w.downcast_ref::<Work<N>>().is_some_and(|w| w.fits(model)));
+        pos.map(|i| c.swap_remove(i))
+    });
+    let mut boxed: Box<dyn Any> = taken.unwrap_or_else(|| Box::new(Work::<N>::new(model)));
+    let r = f(boxed.downcast_mut::<Work<N>>().expect("type checked"));
+    CACHE.with(|c| {
+        let mut c = c.borrow_mut();
+        if c.len() >= 8 {
+            c.remove(0);
+        }
+        c.push(boxed);
+    });
+    r
+}
+
+/// In-place Cholesky (row-major n x n, lower); `false` if not positive definite.
+fn cholesky(a: &mut [f64], n: usize) -> bool {
+    for j in 0..n {
+        let mut d = a[j * n + j];
+        for p in 0..j {
+            d -= a[j * n + p] * a[j * n + p];
+        }
+        if !(d > 0.0) {
+            return false;
+        }
+        let d = d.sqrt();
+        a[j * n + j] = d;
+        for i in j + 1..n {
+            let mut s = a[i * n + j];
+            for p in 0..j {
+                s -= a[i * n + p] * a[j * n + p];
+            }
+            a[i * n + j] = s / d;
+        }
+    }
+    true
+}
+
+/// Solves `L L^T X = B` in place for `B` (n x m, row-major).
+fn cholesky_solve_rows(l: &[f64], n: usize, b: &mut [f64], m: usize) {
+    for i in 0..n {
+        for p in 0..i {
+            let lip = l[i * n + p];
+            if lip != 0.0 {
+                let (head, tail) = b.split_at_mut(i * m);
+                let src = &head[p * m..p * m + m];
+                for (x, s) in tail[..m].iter_mut().zip(src) {
+                    *x -= lip * s;
+                }
+            }
+        }
+        let inv = 1.0 / l[i * n + i];
+        for x in &mut b[i * m..i * m + m] {
+            *x *= inv;
+        }
+    }
+    for i in (0..n).rev() {
+        for p in i + 1..n {
+            let lpi = l[p * n + i];
+            if lpi != 0.0 {
+                let (head, tail) = b.split_at_mut(p * m);
+                for (x, s) in head[i * m..i * m + m].iter_mut().zip(&tail[..m]) {
+                    *x -= lpi * s;
+                }
+            }
+        }
+        let inv = 1.0 / l[i * n + i];
+        for x in &mut b[i * m..i * m + m] {
+            *x *= inv;
+        }
+    }
+}
+
+/// At the stage point `w.xs` with `qdd = w.ks[stage][nq..]` (already computed by the f64 forward
+/// dynamics, which left the kinematics of the point in `w.f64w.data`): writes
+/// `K = J(xs) [T; E_u]` (nx x nz) to `w.k`, where `T = w.t` is the tangent of the point (when
+/// `identity_t`, `T = [I 0]` and `K` is the Jacobian `[A B]` itself).
+fn stage_tangent<const N: usize>(
+    model: &Model,
+    w: &mut Work<N>,
+    stage: usize,
+    identity_t: bool,
+) -> Result<(), ModelError> {
+    let (nq, nv, nu) = (model.nq, model.nv, model.nu);
+    let nx = nq + nv;
+    let nz = nx + nu;
+    // M(q) from CRBA (the f64 kinematics of the point are in data)
+    crba_inner(model, &mut w.f64w.data, &mut w.mass);
+    for r in 0..nv {
+        for c in 0..nv {
+            w.chol[r * nv + c] = w.mass[(r, c)];
+        }
+    }
+    if !cholesky(&mut w.chol, nv) {
+        return Err(ModelError::Singular(
+            "the mass matrix is not positive definite".into(),
+        ));
+    }
+    // dRNEA/dq, dRNEA/dv at fixed a = qdd: one dual pass
+    let qd = q_dirs(model);
+    let nqd = qd.len();
+    for i in 0..nq {
+        w.dual.q[i] = if qd.contains(&i) {
+            DualN::var(w.xs[i], i - qd.start)
+        } else {
+            DualN::cst(w.xs[i])
+        };
+    }
+    for i in 0..nv {
+        w.dual.v[i] = DualN::var(w.xs[nq + i], nqd + i);
+    }
+    let qdd = &w.ks[stage][nq..];
+    rnea_kernel(model, &mut w.dual, qdd);
+    // G = [dRNEA/dq, dRNEA/dv + D, -S] (nv x nz)
+    w.g.fill(0.0);
+    for r in 0..nv {
+        let eps = &w.dual.tau[r].eps;
+        let row = &mut w.g[r * nz..(r + 1) * nz];
+        for (k, c) in qd.clone().enumerate() {
+            row[c] = eps[k];
+        }
+        for c in 0..nv {
+            row[nq + c] = eps[nqd + c];
+        }
+        row[nq + r] += model.damping[r];
+    }
+    for (k, &j) in model.actuated_v.iter().enumerate() {
+        w.g[j * nz + nx + k] -= 1.0;
+    }
+    // qdot Jacobians: qdot is bilinear in (q, v) with a v-linear part independent of q
+    w.unit.fill(0.0);
+    let (q, v) = w.xs.split_at(nq);
+    config_rate(model, &w.unit[..nq], v, &mut w.tmpq[..nq]);
+    w.qrate0.copy_from_slice(&w.tmpq[..nq]);
+    for c in 0..nq {
+        w.unit[c] = 1.0;
+        config_rate(model, &w.unit[..nq], v, &mut w.tmpq[..nq]);
+        w.unit[c] = 0.0;
+        for r in 0..nq {
+            w.cq[r * nq + c] = w.tmpq[r] - w.qrate0[r];
+        }
+    }
+    for c in 0..nv {
+        w.unit[c] = 1.0;
+        config_rate(model, q, &w.unit[..nv], &mut w.tmpq[..nq]);
+        w.unit[c] = 0.0;
+        for r in 0..nq {
+            w.cv[r * nv + c] = w.tmpq[r];
+        }
+    }
+    // K rows of q: Cq T_q + Cv T_v (T_q, T_v: rows of T)
+    let (kq, kv) = w.k.split_at_mut(nq * nz);
+    if identity_t {
+        for r in 0..nq {
+            let row = &mut kq[r * nz..(r + 1) * nz];
+            row[..nq].copy_from_slice(&w.cq[r * nq..(r + 1) * nq]);
+            row[nq..nx].copy_from_slice(&w.cv[r * nv..(r + 1) * nv]);
+            row[nx..].fill(0.0);
+        }
+    } else {
+        kq.fill(0.0);
+        for r in 0..nq {
+            let row = &mut kq[r * nz..(r + 1) * nz];
+            for c in 0..nq {
+                let a = w.cq[r * nq + c];
+                if a != 0.0 {
+                    for (x, t) in row.iter_mut().zip(&w.t[c * nz..(c + 1) * nz]) {
+                        *x += a * t;
+                    }
+                }
+            }
+            for c in 0..nv {
+                let a = w.cv[r * nv + c];
+                if a != 0.0 {
+                    for (x, t) in row.iter_mut().zip(&w.t[(nq + c) * nz..(nq + c + 1) * nz]) {
+                        *x += a * t;
+                    }
+                }
+            }
+        }
+    }
+    // K rows of v: -M^-1 (G_x T + G_u E_u)
+    if identity_t {
+        for (x, g) in kv.iter_mut().zip(&w.g) {
+            *x = -g;
+        }
+    } else {
+        for r in 0..nv {
+            let grow = &w.g[r * nz..(r + 1) * nz];
+            let row = &mut kv[r * nz..(r + 1) * nz];
+            row.fill(0.0);
+            for c in 0..nx {
+                let a = grow[c];
+                if a != 0.0 {
+                    for (x, t) in row.iter_mut().zip(&w.t[c * nz..(c + 1) * nz]) {
+                        *x -= a * t;
+                    }
+                }
+            }
+            for k in 0..nu {
+                row[nx + k] -= grow[nx + k];
+            }
+        }
+    }
+    cholesky_solve_rows(&w.chol, nv, kv, nz);
+    Ok(())
+}
+
+fn normalize_quaternion_tangent(model: &Model, x: &mut [f64], p: &mut [f64], nz: usize) {
+    if model.root != RootJoint::Floating {
+        return;
+    }
+    let n = (x[3] * x[3] + x[4] * x[4] + x[5] * x[5] + x[6] * x[6]).sqrt();
+    let qn = [x[3] / n, x[4] / n, x[5] / n, x[6] / n];
+    // d(q/|q|) = (dq - qn (qn . dq)) / |q|
+    for c in 0..nz {
+        let d = [p[3 * nz + c], p[4 * nz + c], p[5 * nz + c], p[6 * nz + c]];
+        let s = qn[0] * d[0] + qn[1] * d[1] + qn[2] * d[2] + qn[3] * d[3];
+        for k in 0..4 {
+            p[(3 + k) * nz + c] = (d[k] - qn[k] * s) / n;
+        }
+    }
+    for qi in &mut x[3..7] {
+        *qi /= n;
+    }
+}
+
+fn f_point<const N: usize>(
+    model: &Model,
+    w: &mut Work<N>,
+    u: &[f64],
+    stage: usize,
+) -> Result<(), ModelError> {
+    let nq = model.nq;
+    let (q, v) = w.xs.split_at(nq);
+    let k = &mut w.ks[stage];
+    let (qd, vd) = k.split_at_mut(nq);
+    config_rate(model, q, v, qd);
+    forward_dynamics_scratch(model, &mut w.f64w.data, q, v, u, &mut w.tau, vd)
+}
+
+/// `[A B]` (row-major nx x nz) and `f(x, u)` of the continuous dynamics.
+fn continuous_n<const N: usize>(
+    model: &Model,
+    x: &[f64],
+    u: &[f64],
+    value: &mut [f64],
+    jac: &mut DMatrix<f64>,
+) -> Result<(), ModelError> {
+    with_work::<N, _>(model, |w| {
+        let nz = model.nq + model.nv + model.nu;
+        w.xs.copy_from_slice(x);
+        f_point(model, w, u, 0)?;
+        stage_tangent(model, w, 0, true)?;
+        value.copy_from_slice(&w.ks[0]);
+        for r in 0..value.len() {
+            for c in 0..nz {
+                jac[(r, c)] = w.k[r * nz + c];
+            }
+        }
+        Ok(())
+    })
+}
+
+/// The RK4 step over `dt` in `substeps` substeps, its value and `[A B]`.
+fn rk4_n<const N: usize>(
+    model: &Model,
+    x: &[f64],
+    u: &[f64],
+    dt: f64,
+    substeps: usize,
+    value: &mut [f64],
+    jac: &mut DMatrix<f64>,
+) -> Result<(), ModelError> {
+    with_work::<N, _>(model, |w| {
+        let nx = model.nq + model.nv;
+        let nz = nx + model.nu;
+        let h = dt / substeps as f64;
+        w.x.copy_from_slice(x);
+        w.p.fill(0.0);
+        for i in 0..nx {
+            w.p[i * nz + i] = 1.0;
+        }
+        for s in 0..substeps {
+            let coef = [0.5 * h, 0.5 * h, h];
+            for stage in 0..4 {
+                if stage == 0 {
+                    w.xs.copy_from_slice(&w.x);
+                    w.t.copy_from_slice(&w.p);
+                } else {
+                    let c = coef[stage - 1];
+                    for i in 0..nx {
+                        w.xs[i] = w.x[i] + w.ks[stage - 1][i] * c;
+                    }
+                    for (t, (p, k)) in w.t.iter_mut().zip(w.p.iter().zip(&w.k)) {
+                        *t = p + k * c;
+                    }
+                }
+                f_point(model, w, u, stage)?;
+                stage_tangent(model, w, stage, s == 0 && stage == 0)?;
+                let wgt = if stage == 1 || stage == 2 { 2.0 } else { 1.0 };
+                if stage == 0 {
+                    w.acc.copy_from_slice(&w.k);
+                } else {
+                    for (a, k) in w.acc.iter_mut().zip(&w.k) {
+                        *a += k * wgt;
+                    }
+                }
+            }
+            let [k1, k2, k3, k4] = &w.ks;
+            for i in 0..nx {
+                w.x[i] += (k1[i] + (k2[i] + k3[i]) * 2.0 + k4[i]) * (h / 6.0);
+            }
+            for (p, a) in w.p.iter_mut().zip(&w.acc) {
+                *p += a * (h / 6.0);
+            }
+            normalize_quaternion_tangent(model, &mut w.x, &mut w.p, nz);
+        }
+        value.copy_from_slice(&w.x);
+        for r in 0..nx {
+            for c in 0..nz {
+                jac[(r, c)] = w.p[r * nz + c];
+            }
+        }
+        Ok(())
+    })
+}
+
+macro_rules! dispatch {
+    ($model:expr, $f:ident ( $($arg:expr),* )) => {{
+        match n_dirs($model) {
+            0..=4 => Some($f::<4>($model, $($arg),*)),
+            5..=8 => Some($f::<8>($model, $($arg),*)),
+            9..=10 => Some($f::<10>($model, $($arg),*)),
+            11..=12 => Some($f::<12>($model, $($arg),*)),
+            13..=14 => Some($f::<14>($model, $($arg),*)),
+            15..=16 => Some($f::<16>($model, $($arg),*)),
+            17..=20 => Some($f::<20>($model, $($arg),*)),
+            21..=24 => Some($f::<24>($model, $($arg),*)),
+            25..=32 => Some($f::<32>($model, $($arg),*)),
+            _ => None,
+        }
+    }};
+}
+
+/// Fast continuous Jacobian; `None` when the model is too large for the inline dual sizes.
+pub(crate) fn fast_continuous(
+    model: &Model,
+    x: &[f64],
+    u: &[f64],
+    value: &mut [f64],
+    jac: &mut DMatrix<f64>,
+) -> Option<Result<(), ModelError>> {
+    dispatch!(model, continuous_n(x, u, value, jac))
+}
+
+/// Fast RK4 step Jacobian; `None` when the model is too large for the inline dual sizes.
+pub(crate) fn fast_rk4(
+    model: &Model,
+    x: &[f64],
+    u: &[f64],
+    dt: f64,
+    substeps: usize,
+    value: &mut [f64],
+    jac: &mut DMatrix<f64>,
+) -> Option<Result<(), ModelError>> {
+    dispatch!(model, rk4_n(x, u, dt, substeps, value, jac))
+}
+
+/// The tangent RNEA in f64 (for tests: it must equal [`rnea`](super::rnea)).
+pub fn rnea_fast_f64(model: &Model, q: &[f64], v: &[f64], a: &[f64], tau: &mut [f64]) {
+    let mut buf = RneaBuf::<f64>::new(model);
+    buf.q.copy_from_slice(q);
+    buf.v.copy_from_slice(v);
+    rnea_kernel(model, &mut buf, a);
+    tau.copy_from_slice(&buf.tau);
+}
