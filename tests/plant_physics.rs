@@ -137,3 +137,37 @@ fn damped_pendulum_loses_energy_monotonically() {
     println!("energy above the bottom after 5 s: {ratio:.3} of the start (exp(-1.5) = {:.3})", (-1.5f64).exp());
     assert!((0.15..0.35).contains(&ratio), "{ratio}");
 }
+
+#[test]
+fn spatial_arm_conserves_momentum_in_three_dimensions() {
+    // Joint 3 is orthogonal to joints 1 and 2: the motion leaves the plane, gyroscopic terms matter.
+    let desc = robot("spatial_satellite.urdf");
+    let c = PlantConfig { solver_iterations: 40, ..cfg(RootMode::Floating, 0.0, 1e-3) };
+    let mut plant = Plant::new(&desc, &c, &InitialState { v: vec![0.3, -0.2, 0.5], ..InitialState::zero(3) }).unwrap();
+    let (p0, l0) = plant.momentum();
+    let c0 = plant.center_of_mass();
+    let mut out_of_plane = 0.0f64;
+    for k in 0..2000 {
+        let t = k as f64 * 1e-3;
+        plant.step(&[0.5 * (PI * t).sin(), 0.3, -0.4 * (2.0 * PI * t).cos()], &[]);
+        out_of_plane = out_of_plane.max(plant.link_pose(desc.link_index("tip").unwrap()).translation.z.abs());
+    }
+    let (p, l) = plant.momentum();
+    // Joint rates from a base at rest give the system a momentum: its centre of mass drifts at p0 / m.
+    let drift = c0 + p0 / desc.total_mass() * 2.0;
+    let (dp, dl, dc) = ((p - p0).norm(), (l - l0).norm(), (plant.center_of_mass() - drift).norm());
+    println!("spatial: |L0| {:.3e}, drift linear {dp:.3e}, angular {dl:.3e}, CoM {dc:.3e}; tip left the plane by {out_of_plane:.3} m", l0.norm());
+    assert!(out_of_plane > 0.05, "the motion stayed planar");
+    assert!(dp < 1e-9 && dc < 1e-6, "{dp} {dc}");
+    assert!(dl < 1e-3 * l0.norm().max(1.0), "{dl}");
+}
+
+#[test]
+fn joint_friction_the_plant_cannot_apply_is_reported() {
+    let urdf = r#"<robot name="f"><link name="base"/><joint name="j" type="continuous"><parent link="base"/><child link="arm"/><axis xyz="0 1 0"/><dynamics damping="0" friction="6"/></joint><link name="arm"><inertial><origin xyz="0.5 0 0"/><mass value="1"/><inertia ixx="1e-4" ixy="0" ixz="0" iyy="1e-4" iyz="0" izz="1e-4"/></inertial></link></robot>"#;
+    let desc = mpc_testbed::robot::parse_urdf_str(urdf, Path::new("friction.urdf"), &LoadOptions::default()).unwrap();
+    assert_eq!(desc.joints[0].friction, 6.0);
+    let plant = Plant::new(&desc, &cfg(RootMode::Fixed, -9.81, 1e-3), &InitialState::zero(1)).unwrap();
+    assert_eq!(plant.warnings().len(), 1);
+    assert!(plant.warnings()[0].contains("joint 'j': Coulomb friction 6 is not applied"));
+}

@@ -8,8 +8,10 @@
 //!
 //! Joint efforts act as internal, equal-and-opposite wrenches on the two bodies of a joint,
 //! saturated at the URDF effort limit. Viscous joint damping is applied the same way
-//! (`-b qdot`, explicit); Coulomb friction through a velocity motor of the joint whose force is
-//! bounded by the friction value. Contacts between robot links are off (one collision group);
+//! (`-b qdot`, explicit). Coulomb joint friction is NOT applied: rapier's joint velocity motor with
+//! its force bounded by the friction value did not hold a loaded joint (a 4.9 N m gravity load
+//! moved the same with 6, 60 or 600 N m of "friction"), so a joint with friction gets a warning
+//! in [`Plant::warnings`] and the run summary. Contacts between robot links are off (one collision group);
 //! an optional ground half-space collides with the robot.
 //!
 //! The state is read back from body poses and velocities: joint angles from the relative
@@ -125,6 +127,7 @@ pub struct Plant {
     /// Indices into `joints` of the actuated joints, in effort order.
     actuated: Vec<usize>,
     time: f64,
+    warnings: Vec<String>,
 }
 
 /// Rotation taking the x axis to `axis` (both unit).
@@ -230,6 +233,7 @@ impl Plant {
         }
         // Joints.
         let mut joints = Vec::new();
+        let mut warnings = Vec::new();
         for j in desc.moving_joints() {
             let jt = &desc.joints[j];
             let (pb, pin) = links[jt.parent];
@@ -251,7 +255,10 @@ impl Plant {
                 }
             }
             if jt.friction > 0.0 {
-                gj = gj.motor_velocity(axis, 0.0, 1.0e6).motor_max_force(axis, jt.friction);
+                warnings.push(format!(
+                    "joint '{}': Coulomb friction {} is not applied by the plant (rapier 0.36's velocity motor with a bounded force did not hold a loaded joint in our test; see src/plant docs)",
+                    jt.name, jt.friction
+                ));
             }
             world.insert_impulse_joint(bodies[pb].handle, bodies[cb].handle, gj.build());
             joints.push(PlantJoint {
@@ -268,7 +275,7 @@ impl Plant {
         }
         let actuated_ids = desc.actuated_joints();
         let actuated = desc.moving_joints().iter().enumerate().filter(|(_, j)| actuated_ids.contains(j)).map(|(k, _)| k).collect();
-        let mut plant = Plant { world, desc: desc.clone(), root: cfg.root, bodies, links, joints, actuated, time: 0.0 };
+        let mut plant = Plant { world, desc: desc.clone(), root: cfg.root, bodies, links, joints, actuated, time: 0.0, warnings };
         plant.set_state(init)?;
         Ok(plant)
     }
@@ -379,6 +386,19 @@ impl Plant {
         saturated
     }
 
+    /// World centre of mass of body `bi` (from our own mass data: rapier's cached world centre of
+    /// mass is only refreshed by a step, so it is stale right after [`Plant::set_state`]).
+    fn body_com(&self, bi: usize) -> Vector3<f64> {
+        let b = &self.bodies[bi];
+        (pose_na(self.world.bodies[b.handle].position()) * nalgebra::Point3::from(b.local_com)).coords
+    }
+
+    /// World velocity of the point `p` of body `bi`.
+    fn body_velocity_at(&self, bi: usize, p: &Vector3<f64>) -> Vector3<f64> {
+        let rb = &self.world.bodies[self.bodies[bi].handle];
+        vec_na(rb.linvel()) + vec_na(rb.angvel()).cross(&(p - self.body_com(bi)))
+    }
+
     fn apply_joint_effort(&mut self, k: usize, effort: f64) {
         let j = &self.joints[k];
         let (ph, ch) = (self.bodies[j.parent_body].handle, self.bodies[j.child_body].handle);
@@ -386,7 +406,7 @@ impl Plant {
         let axis = f1.rotation * Vector3::x();
         match j.kind {
             JointKind::Prismatic => {
-                let at = self.world.bodies[ch].center_of_mass();
+                let at = vec(&self.body_com(j.child_body));
                 self.world.bodies[ch].add_force(vec(&(axis * effort)), false);
                 self.world.bodies[ph].add_force_at_point(vec(&(-axis * effort)), at, false);
             }
@@ -424,11 +444,16 @@ impl Plant {
         let axis = f1.rotation * Vector3::x();
         match j.kind {
             JointKind::Prismatic => {
-                let at = vec(&f2.translation.vector);
-                vec_na(c.velocity_at_point(at) - p.velocity_at_point(at)).dot(&axis)
+                let at = f2.translation.vector;
+                (self.body_velocity_at(j.child_body, &at) - self.body_velocity_at(j.parent_body, &at)).dot(&axis)
             }
             _ => vec_na(c.angvel() - p.angvel()).dot(&axis),
         }
+    }
+
+    /// What the plant could not model as the description asks (reported in the run summary).
+    pub fn warnings(&self) -> &[String] {
+        &self.warnings
     }
 
     /// Names of the moving joints, in state order.
@@ -470,9 +495,8 @@ impl Plant {
     /// World linear velocity of a link frame's origin and world angular velocity.
     pub fn link_twist(&self, link: usize) -> (Vector3<f64>, Vector3<f64>) {
         let (bi, _) = self.links[link];
-        let rb = &self.world.bodies[self.bodies[bi].handle];
         let o = self.link_pose(link).translation.vector;
-        (vec_na(rb.velocity_at_point(vec(&o))), vec_na(rb.angvel()))
+        (self.body_velocity_at(bi, &o), vec_na(self.world.bodies[self.bodies[bi].handle].angvel()))
     }
 
     /// Root mode.
@@ -514,7 +538,7 @@ impl Plant {
             let com = (t * nalgebra::Point3::from(b.local_com)).coords;
             let r = t.rotation.to_rotation_matrix();
             let i_world = r.matrix() * b.inertia * r.matrix().transpose();
-            let v = vec_na(rb.velocity_at_point(vec(&com)));
+            let v = vec_na(rb.linvel());
             (com, v, vec_na(rb.angvel()), i_world, b.mass)
         })
     }

@@ -85,6 +85,9 @@ pub struct Summary {
     pub momentum_drift: MomentumDrift,
     pub mismatch: MismatchSummary,
     pub controller_report: BTreeMap<String, f64>,
+    /// What the plant could not model as the robot file asks.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub warnings: Vec<String>,
 }
 
 #[derive(Debug, Clone, Serialize)]
@@ -169,6 +172,7 @@ pub fn summarize(scenario: &Scenario, log: &RunLog) -> Summary {
             model: scenario.world.model.mismatch.clone(),
         },
         controller_report: log.controller_report.iter().cloned().collect(),
+        warnings: log.warnings.clone(),
     }
 }
 
@@ -305,6 +309,9 @@ pub fn table(s: &Summary) -> String {
     }
     for (k, v) in &s.controller_report {
         row(k, format!("{v:.6}"));
+    }
+    for w in &s.warnings {
+        row("warning", w.clone());
     }
     out
 }

@@ -73,6 +73,8 @@ pub struct RunLog {
     pub fallback_steps: usize,
     /// Values the controller reports (tuned gains, settings).
     pub controller_report: Vec<(String, f64)>,
+    /// What the plant could not model as asked (e.g. joint friction).
+    pub warnings: Vec<String>,
     /// Plant total momentum (linear, angular) at the start and at the end.
     pub momentum: [(Vector3<f64>, Vector3<f64>); 2],
 }
@@ -231,6 +233,7 @@ pub fn run(scenario: &Scenario, kind: &str) -> Result<RunLog, crate::world::Worl
         period,
         fallback_steps,
         controller_report: controller.report(),
+        warnings: plant.warnings().to_vec(),
         momentum: [momentum0, plant.momentum()],
     })
 }
