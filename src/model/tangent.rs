@@ -166,6 +166,10 @@ pub(crate) trait Tn:
 {
     fn c(x: f64) -> Self;
     fn sin_cos(self) -> (Self, Self);
+    /// The value.
+    fn val(&self) -> f64;
+    /// Adds `d` to the derivative along direction `k` (no-op for `f64`).
+    fn add_eps(&mut self, k: usize, d: f64);
 }
 
 impl Tn for f64 {
@@ -177,6 +181,12 @@ impl Tn for f64 {
     fn sin_cos(self) -> (f64, f64) {
         f64::sin_cos(self)
     }
+    #[inline(always)]
+    fn val(&self) -> f64 {
+        *self
+    }
+    #[inline(always)]
+    fn add_eps(&mut self, _k: usize, _d: f64) {}
 }
 
 impl<const N: usize> Tn for DualN<N> {
@@ -197,6 +207,16 @@ impl<const N: usize> Tn for DualN<N> {
                 eps: (self * -s).eps,
             },
         )
+    }
+    #[inline(always)]
+    fn val(&self) -> f64 {
+        self.re
+    }
+    #[inline(always)]
+    fn add_eps(&mut self, k: usize, d: f64) {
+        if k < N {
+            self.eps[k] += d;
+        }
     }
 }
 
@@ -268,10 +288,98 @@ fn v3f(v: &nalgebra::Vector3<f64>) -> V3<f64> {
     [v.x, v.y, v.z]
 }
 
+/// The pose of a body in its parent (`rot`, `trans`, f64) and its derivative (`drot`, `dtrans`)
+/// with respect to the joint coordinate, whose dual direction is `dir`.
+#[derive(Clone, Copy, Default)]
+struct JointX {
+    rot: M3<f64>,
+    trans: V3<f64>,
+    drot: M3<f64>,
+    dtrans: V3<f64>,
+    dir: usize,
+}
+
+#[inline(always)]
+fn fmv(m: &M3<f64>, v: &V3<f64>) -> V3<f64> {
+    [
+        m[0][0] * v[0] + m[0][1] * v[1] + m[0][2] * v[2],
+        m[1][0] * v[0] + m[1][1] * v[1] + m[1][2] * v[2],
+        m[2][0] * v[0] + m[2][1] * v[1] + m[2][2] * v[2],
+    ]
+}
+#[inline(always)]
+fn fmtv(m: &M3<f64>, v: &V3<f64>) -> V3<f64> {
+    [
+        m[0][0] * v[0] + m[1][0] * v[1] + m[2][0] * v[2],
+        m[0][1] * v[0] + m[1][1] * v[1] + m[2][1] * v[2],
+        m[0][2] * v[0] + m[1][2] * v[1] + m[2][2] * v[2],
+    ]
+}
+#[inline(always)]
+fn fcross(a: &V3<f64>, b: &V3<f64>) -> V3<f64> {
+    [
+        a[1] * b[2] - a[2] * b[1],
+        a[2] * b[0] - a[0] * b[2],
+        a[0] * b[1] - a[1] * b[0],
+    ]
+}
+/// `m^T v` with a constant `m`.
+#[inline(always)]
+fn cmtv<T: Tn>(m: &M3<f64>, v: &V3<T>) -> V3<T> {
+    [
+        v[0] * m[0][0] + v[1] * m[1][0] + v[2] * m[2][0],
+        v[0] * m[0][1] + v[1] * m[1][1] + v[2] * m[2][1],
+        v[0] * m[0][2] + v[1] * m[1][2] + v[2] * m[2][2],
+    ]
+}
+#[inline(always)]
+fn re3<T: Tn>(v: &V3<T>) -> V3<f64> {
+    [v[0].val(), v[1].val(), v[2].val()]
+}
+
+impl JointX {
+    /// A motion `(w, v)` of the parent, in the body: `(R^T w, R^T (v - t x w))`.
+    #[inline(always)]
+    fn inv_motion<T: Tn>(&self, w: &V3<T>, v: &V3<T>) -> (V3<T>, V3<T>) {
+        let d = sub3(v, &ccross(&self.trans, w));
+        let mut ow = cmtv(&self.rot, w);
+        let mut ov = cmtv(&self.rot, &d);
+        let (wr, dr) = (re3(w), re3(&d));
+        let dw = fmtv(&self.drot, &wr);
+        let tw = fcross(&self.dtrans, &wr);
+        let dv1 = fmtv(&self.drot, &dr);
+        let dv2 = fmtv(&self.rot, &tw);
+        for j in 0..3 {
+            ow[j].add_eps(self.dir, dw[j]);
+            ov[j].add_eps(self.dir, dv1[j] - dv2[j]);
+        }
+        (ow, ov)
+    }
+    /// A force `(n, f)` of the body, in the parent: `(R n + t x R f, R f)`.
+    #[inline(always)]
+    fn force<T: Tn>(&self, n: &V3<T>, f: &V3<T>) -> (V3<T>, V3<T>) {
+        let mut of = cmv(&self.rot, f);
+        let mut on = add3(&cmv(&self.rot, n), &ccross(&self.trans, &of));
+        let (nr, fr) = (re3(n), re3(f));
+        let df = fmv(&self.drot, &fr);
+        let ofr = re3(&of);
+        let dn1 = fmv(&self.drot, &nr);
+        let dn2 = fcross(&self.dtrans, &ofr);
+        let dn3 = fcross(&self.trans, &df);
+        for j in 0..3 {
+            of[j].add_eps(self.dir, df[j]);
+            on[j].add_eps(self.dir, dn1[j] + dn2[j] + dn3[j]);
+        }
+        (on, of)
+    }
+}
+
 /// Per-body scratch of the tangent RNEA.
 struct RneaBuf<T> {
-    rot: Vec<M3<T>>,
-    trans: Vec<V3<T>>,
+    /// Root rotation.
+    rot0: M3<T>,
+    /// Joint transforms in f64 with their derivative along the joint's own coordinate.
+    jx: Vec<JointX>,
     /// Twist `(w, v)`.
     vw: Vec<V3<T>>,
     vv: Vec<V3<T>>,
@@ -290,8 +398,8 @@ impl<T: Tn> RneaBuf<T> {
         let z = T::c(0.0);
         let v = [z; 3];
         RneaBuf {
-            rot: vec![[v; 3]; nb],
-            trans: vec![v; nb],
+            rot0: [v; 3],
+            jx: vec![JointX::default(); nb],
             vw: vec![v; nb],
             vv: vec![v; nb],
             aw: vec![v; nb],
@@ -308,12 +416,14 @@ impl<T: Tn> RneaBuf<T> {
 /// Inverse dynamics (no damping, no external forces) at `(q, v)` with a constant `a`, written for
 /// speed; `q`, `v` are in `buf.q`, `buf.v`, the result goes to `buf.tau`. Same equations and
 /// conventions as [`rnea`](super::rnea).
+#[inline(always)]
 fn rnea_kernel<T: Tn>(model: &Model, buf: &mut RneaBuf<T>, a: &[f64]) {
     let q = &buf.q;
     let v = &buf.v;
     let z = T::c(0.0);
     let one = T::c(1.0);
     let ng = [-model.gravity.x, -model.gravity.y, -model.gravity.z];
+    let qstart = q_dirs(model).start;
     // root: rotation, twist, acceleration (offset by -g), all in the root body frame
     let (rot0, w0, v0, aw0, av0) = match model.root {
         RootJoint::Fixed => {
@@ -361,7 +471,7 @@ fn rnea_kernel<T: Tn>(model: &Model, buf: &mut RneaBuf<T>, a: &[f64]) {
             (r, w0, v0, aw0, av0)
         }
     };
-    buf.rot[0] = rot0;
+    buf.rot0 = rot0;
     buf.vw[0] = w0;
     buf.vv[0] = v0;
     buf.aw[0] = aw0;
@@ -378,11 +488,11 @@ fn rnea_kernel<T: Tn>(model: &Model, buf: &mut RneaBuf<T>, a: &[f64]) {
                 BodyJoint::Prismatic { axis } => (v3f(&axis), false),
                 BodyJoint::Root(_) => unreachable!("only body 0 has the root joint"),
             };
-            let (qi, vi, ai) = (q[b.iq], v[b.iv], a[b.iv]);
-            let (rot, trans) = if revolute {
-                // R = P (I + s K + (1 - c) K^2), K = [axis]x
+            let (qi, vi, ai) = (q[b.iq].val(), v[b.iv], a[b.iv]);
+            let dir = b.iq - qstart;
+            let jx = if revolute {
+                // R = P (I + s K + (1 - c) K^2), dR/dq = P (c K + s K^2), K = [axis]x
                 let (s, c) = qi.sin_cos();
-                let omc = one - c;
                 let k = [
                     [0.0, -axis[2], axis[1]],
                     [axis[2], 0.0, -axis[0]],
@@ -394,47 +504,51 @@ fn rnea_kernel<T: Tn>(model: &Model, buf: &mut RneaBuf<T>, a: &[f64]) {
                         k2[r][cc] = k[r][0] * k[0][cc] + k[r][1] * k[1][cc] + k[r][2] * k[2][cc];
                     }
                 }
-                let mut pk = [[0.0; 3]; 3];
-                let mut pk2 = [[0.0; 3]; 3];
+                let mut rj = [[0.0; 3]; 3];
+                let mut drj = [[0.0; 3]; 3];
                 for r in 0..3 {
                     for cc in 0..3 {
-                        pk[r][cc] =
-                            prot[r][0] * k[0][cc] + prot[r][1] * k[1][cc] + prot[r][2] * k[2][cc];
-                        pk2[r][cc] = prot[r][0] * k2[0][cc]
-                            + prot[r][1] * k2[1][cc]
-                            + prot[r][2] * k2[2][cc];
+                        let id = if r == cc { 1.0 } else { 0.0 };
+                        rj[r][cc] = id + s * k[r][cc] + (1.0 - c) * k2[r][cc];
+                        drj[r][cc] = c * k[r][cc] + s * k2[r][cc];
                     }
                 }
-                let mut rot = [[z; 3]; 3];
+                let mut rot = [[0.0; 3]; 3];
+                let mut drot = [[0.0; 3]; 3];
                 for r in 0..3 {
                     for cc in 0..3 {
-                        rot[r][cc] = s * pk[r][cc] + omc * pk2[r][cc] + prot[r][cc];
+                        rot[r][cc] = prot[r][0] * rj[0][cc]
+                            + prot[r][1] * rj[1][cc]
+                            + prot[r][2] * rj[2][cc];
+                        drot[r][cc] = prot[r][0] * drj[0][cc]
+                            + prot[r][1] * drj[1][cc]
+                            + prot[r][2] * drj[2][cc];
                     }
                 }
-                (rot, [T::c(ptr[0]), T::c(ptr[1]), T::c(ptr[2])])
-            } else {
-                let pa = [
-                    prot[0][0] * axis[0] + prot[0][1] * axis[1] + prot[0][2] * axis[2],
-                    prot[1][0] * axis[0] + prot[1][1] * axis[1] + prot[1][2] * axis[2],
-                    prot[2][0] * axis[0] + prot[2][1] * axis[1] + prot[2][2] * axis[2],
-                ];
-                let rot = prot.map(|row| row.map(T::c));
-                (
+                JointX {
                     rot,
-                    [
-                        qi * pa[0] + ptr[0],
-                        qi * pa[1] + ptr[1],
-                        qi * pa[2] + ptr[2],
+                    trans: ptr,
+                    drot,
+                    dtrans: [0.0; 3],
+                    dir,
+                }
+            } else {
+                let pa = fmv(&prot, &axis);
+                JointX {
+                    rot: prot,
+                    trans: [
+                        ptr[0] + pa[0] * qi,
+                        ptr[1] + pa[1] * qi,
+                        ptr[2] + pa[2] * qi,
                     ],
-                )
+                    drot: [[0.0; 3]; 3],
+                    dtrans: pa,
+                    dir,
+                }
             };
             // X^-1 applied to the parent's twist and acceleration
-            let (pw, pv) = (buf.vw[p], buf.vv[p]);
-            let (paw, pav) = (buf.aw[p], buf.av[p]);
-            let mut w = mtv(&rot, &pw);
-            let mut lv = mtv(&rot, &sub3(&pv, &cross(&trans, &pw)));
-            let mut aw = mtv(&rot, &paw);
-            let mut av = mtv(&rot, &sub3(&pav, &cross(&trans, &paw)));
+            let (mut w, mut lv) = jx.inv_motion(&buf.vw[p], &buf.vv[p]);
+            let (mut aw, mut av) = jx.inv_motion(&buf.aw[p], &buf.av[p]);
             let jv = [vi * axis[0], vi * axis[1], vi * axis[2]];
             if revolute {
                 w = add3(&w, &jv);
@@ -455,8 +569,7 @@ fn rnea_kernel<T: Tn>(model: &Model, buf: &mut RneaBuf<T>, a: &[f64]) {
                     &[T::c(ai * axis[0]), T::c(ai * axis[1]), T::c(ai * axis[2])],
                 );
             }
-            buf.rot[i] = rot;
-            buf.trans[i] = trans;
+            buf.jx[i] = jx;
             buf.vw[i] = w;
             buf.vv[i] = lv;
             buf.aw[i] = aw;
@@ -485,13 +598,11 @@ fn rnea_kernel<T: Tn>(model: &Model, buf: &mut RneaBuf<T>, a: &[f64]) {
             BodyJoint::Root(_) => unreachable!(),
         };
         let p = b.parent.unwrap_or(0);
-        let rot = &buf.rot[i];
-        let pf = mv(rot, &ff);
-        let pn = add3(&mv(rot, &fnn), &cross(&buf.trans[i], &pf));
+        let (pn, pf) = buf.jx[i].force(&fnn, &ff);
         buf.fn_[p] = add3(&buf.fn_[p], &pn);
         buf.ff[p] = add3(&buf.ff[p], &pf);
     }
-    let r = &buf.rot[0];
+    let r = &buf.rot0;
     match model.root {
         RootJoint::Fixed => {}
         RootJoint::Floating => {
@@ -638,6 +749,7 @@ fn cholesky(a: &mut [f64], n: usize) -> bool {
 }
 
 /// Solves `L L^T X = B` in place for `B` (n x m, row-major).
+#[inline(always)]
 fn cholesky_solve_rows(l: &[f64], n: usize, b: &mut [f64], m: usize) {
     for i in 0..n {
         for p in 0..i {
@@ -676,7 +788,8 @@ fn cholesky_solve_rows(l: &[f64], n: usize, b: &mut [f64], m: usize) {
 /// dynamics, which left the kinematics of the point in `w.f64w.data`): writes
 /// `K = J(xs) [T; E_u]` (nx x nz) to `w.k`, where `T = w.t` is the tangent of the point (when
 /// `identity_t`, `T = [I 0]` and `K` is the Jacobian `[A B]` itself).
-fn stage_tangent<const N: usize>(
+#[inline(always)]
+fn stage_tangent_impl<const N: usize>(
     model: &Model,
     w: &mut Work<N>,
     stage: usize,
@@ -805,6 +918,36 @@ fn stage_tangent<const N: usize>(
     }
     cholesky_solve_rows(&w.chol, nv, kv, nz);
     Ok(())
+}
+
+/// [`stage_tangent_impl`], compiled for AVX2 + FMA when the CPU has them (the same operations in
+/// the same order: results are identical, only the vector width changes).
+fn stage_tangent<const N: usize>(
+    model: &Model,
+    w: &mut Work<N>,
+    stage: usize,
+    identity_t: bool,
+) -> Result<(), ModelError> {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
+        {
+            // SAFETY: the CPU supports the features the function is compiled for.
+            return unsafe { stage_tangent_avx2(model, w, stage, identity_t) };
+        }
+    }
+    stage_tangent_impl(model, w, stage, identity_t)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn stage_tangent_avx2<const N: usize>(
+    model: &Model,
+    w: &mut Work<N>,
+    stage: usize,
+    identity_t: bool,
+) -> Result<(), ModelError> {
+    stage_tangent_impl(model, w, stage, identity_t)
 }
 
 fn normalize_quaternion_tangent(model: &Model, x: &mut [f64], p: &mut [f64], nz: usize) {
