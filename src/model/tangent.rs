@@ -374,6 +374,20 @@ impl JointX {
     }
 }
 
+/// Momentum `I (w, v)` of a body with mass `m`, centre of mass `com`, inertia `ic` about it.
+#[inline(always)]
+fn inertia_mul<T: Tn>(
+    m: f64,
+    com: &V3<f64>,
+    ic: &M3<f64>,
+    w: &V3<T>,
+    lv: &V3<T>,
+) -> (V3<T>, V3<T>) {
+    let d = sub3(lv, &ccross(com, w));
+    let lin = [d[0] * m, d[1] * m, d[2] * m];
+    (add3(&cmv(ic, w), &ccross(com, &lin)), lin)
+}
+
 /// Per-body scratch of the tangent RNEA.
 struct RneaBuf<T> {
     /// Root rotation.
@@ -578,14 +592,9 @@ fn rnea_kernel<T: Tn>(model: &Model, buf: &mut RneaBuf<T>, a: &[f64]) {
         // f = I a + v x* (I v)
         let inr = &b.inertia;
         let (m, com, ic) = (inr.mass, v3f(&inr.com), m3f(&inr.i_com));
-        let imul = |w: &V3<T>, lv: &V3<T>| -> (V3<T>, V3<T>) {
-            let d = sub3(lv, &ccross(&com, w));
-            let lin = [d[0] * m, d[1] * m, d[2] * m];
-            (add3(&cmv(&ic, w), &ccross(&com, &lin)), lin)
-        };
         let (w, lv) = (buf.vw[i], buf.vv[i]);
-        let (hn, hf) = imul(&w, &lv);
-        let (an, af) = imul(&buf.aw[i], &buf.av[i]);
+        let (hn, hf) = inertia_mul(m, &com, &ic, &w, &lv);
+        let (an, af) = inertia_mul(m, &com, &ic, &buf.aw[i], &buf.av[i]);
         buf.fn_[i] = add3(&an, &add3(&cross(&w, &hn), &cross(&lv, &hf)));
         buf.ff[i] = add3(&af, &cross(&w, &hf));
     }
