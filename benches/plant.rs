@@ -13,15 +13,47 @@ fn plant(urdf: &str, root: RootMode, gravity: f64, q: Vec<f64>) -> Plant {
     plant_with(urdf, root, gravity, q, 1e-4, 1)
 }
 
-fn plant_with(urdf: &str, root: RootMode, gravity: f64, q: Vec<f64>, dt: f64, iterations: usize) -> Plant {
-    let desc = load_urdf(&Path::new(env!("CARGO_MANIFEST_DIR")).join("assets").join(urdf), &LoadOptions::default()).unwrap();
-    let cfg = PlantConfig { root, gravity: Vector3::new(0.0, 0.0, gravity), dt, solver_iterations: iterations, ground: None };
+fn plant_with(
+    urdf: &str,
+    root: RootMode,
+    gravity: f64,
+    q: Vec<f64>,
+    dt: f64,
+    iterations: usize,
+) -> Plant {
+    let desc = load_urdf(
+        &Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("assets")
+            .join(urdf),
+        &LoadOptions::default(),
+    )
+    .unwrap();
+    let cfg = PlantConfig {
+        root,
+        gravity: Vector3::new(0.0, 0.0, gravity),
+        dt,
+        solver_iterations: iterations,
+        ground: None,
+    };
     let n = q.len();
-    Plant::new(&desc, &cfg, &InitialState { q, ..InitialState::zero(n) }).unwrap()
+    Plant::new(
+        &desc,
+        &cfg,
+        &InitialState {
+            q,
+            ..InitialState::zero(n)
+        },
+    )
+    .unwrap()
 }
 
 fn physics_step(c: &mut Criterion) {
-    let mut sat = plant("planar_satellite.urdf", RootMode::Floating, 0.0, vec![0.3, -0.5]);
+    let mut sat = plant(
+        "planar_satellite.urdf",
+        RootMode::Floating,
+        0.0,
+        vec![0.3, -0.5],
+    );
     c.bench_function("plant step: planar satellite, dt 1e-4, 1 iteration", |b| {
         b.iter(|| black_box(sat.step(black_box(&[0.5, -0.2]), &[])))
     });
@@ -29,11 +61,24 @@ fn physics_step(c: &mut Criterion) {
     c.bench_function("plant step: cart-pendulum, dt 1e-4, 1 iteration", |b| {
         b.iter(|| black_box(cart.step(black_box(&[0.1]), &[])))
     });
-    let mut sat_default = plant_with("planar_satellite.urdf", RootMode::Floating, 0.0, vec![0.3, -0.5], 1e-3, 40);
-    c.bench_function("plant step: planar satellite, world default dt 1e-3, 40 iterations", |b| {
-        b.iter(|| black_box(sat_default.step(black_box(&[0.5, -0.2]), &[])))
-    });
-    let mut sat_read = plant("planar_satellite.urdf", RootMode::Floating, 0.0, vec![0.3, -0.5]);
+    let mut sat_default = plant_with(
+        "planar_satellite.urdf",
+        RootMode::Floating,
+        0.0,
+        vec![0.3, -0.5],
+        1e-3,
+        40,
+    );
+    c.bench_function(
+        "plant step: planar satellite, world default dt 1e-3, 40 iterations",
+        |b| b.iter(|| black_box(sat_default.step(black_box(&[0.5, -0.2]), &[]))),
+    );
+    let mut sat_read = plant(
+        "planar_satellite.urdf",
+        RootMode::Floating,
+        0.0,
+        vec![0.3, -0.5],
+    );
     c.bench_function("plant read: q and v of the planar satellite", |b| {
         b.iter(|| black_box((sat_read.q(), sat_read.v())));
         sat_read.step(&[0.0, 0.0], &[]);

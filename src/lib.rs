@@ -1,9 +1,9 @@
 //! mpc-testbed: URDF robots simulated in rapier3d-f64 (the plant) and controlled by model-based
 //! controllers that predict with their own, deliberately mismatched, rigid-body model.
-pub mod robot;
 pub mod model;
 pub mod plant;
-pub mod world;
-pub mod sim;
 pub mod report;
+pub mod robot;
+pub mod sim;
 pub mod tune;
+pub mod world;

@@ -3,13 +3,32 @@
 use std::process::Command;
 
 fn dynamics(args: &[&str]) -> (Option<i32>, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_mpc-testbed")).arg("dynamics").args(args).current_dir(env!("CARGO_MANIFEST_DIR")).output().unwrap();
-    (out.status.code(), String::from_utf8_lossy(&out.stdout).into_owned(), String::from_utf8_lossy(&out.stderr).into_owned())
+    let out = Command::new(env!("CARGO_BIN_EXE_mpc-testbed"))
+        .arg("dynamics")
+        .args(args)
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .unwrap();
+    (
+        out.status.code(),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
 }
 
 #[test]
 fn pendulum_dynamics_match_the_closed_form() {
-    let (code, out, err) = dynamics(&["assets/pendulum.urdf", "--root", "fixed", "--q", "0.5", "--v", "1.0", "--tau", "2.0"]);
+    let (code, out, err) = dynamics(&[
+        "assets/pendulum.urdf",
+        "--root",
+        "fixed",
+        "--q",
+        "0.5",
+        "--v",
+        "1.0",
+        "--tau",
+        "2.0",
+    ]);
     assert_eq!(code, Some(0), "{err}");
     let j: serde_json::Value = serde_json::from_str(&out).unwrap();
     let (m, l, g, b, i) = (1.0, 1.0, 9.81, 0.3, 1e-5);
@@ -18,8 +37,19 @@ fn pendulum_dynamics_match_the_closed_form() {
     assert!((j["bias"][0].as_f64().unwrap() - m * g * l * 0.5f64.sin()).abs() < 1e-12);
     assert!((j["damping"][0].as_f64().unwrap() - b).abs() < 1e-15);
     let qdd = (2.0 - b * 1.0 - m * g * l * 0.5f64.sin()) / inertia;
-    assert!((j["forward_dynamics"][0].as_f64().unwrap() - qdd).abs() < 1e-10, "{}", j["forward_dynamics"]);
-    for key in ["coordinates", "inverse_dynamics", "frames", "jacobians", "centroidal_momentum", "center_of_mass"] {
+    assert!(
+        (j["forward_dynamics"][0].as_f64().unwrap() - qdd).abs() < 1e-10,
+        "{}",
+        j["forward_dynamics"]
+    );
+    for key in [
+        "coordinates",
+        "inverse_dynamics",
+        "frames",
+        "jacobians",
+        "centroidal_momentum",
+        "center_of_mass",
+    ] {
         assert!(j.get(key).is_some(), "no {key}");
     }
 }
@@ -30,10 +60,14 @@ fn world_mismatch_is_applied_and_bad_vectors_are_rejected() {
     let world = dir.path().join("w.toml");
     let urdf = format!("{}/assets/pendulum.urdf", env!("CARGO_MANIFEST_DIR"));
     std::fs::write(&world, format!("[robot]\nurdf = \"{urdf}\"\nroot = \"fixed\"\n[physics]\ngravity = [0.0, 0.0, -9.8]\n[sim]\nduration = 1.0\ncontrol_period = 0.01\n[controller]\nkind = \"pid\"\n[model.mismatch.link.arm]\nmass = 2.0\n")).unwrap();
-    let (code, out, err) = dynamics(&[&urdf, "--root", "fixed", "--world", world.to_str().unwrap()]);
+    let (code, out, err) =
+        dynamics(&[&urdf, "--root", "fixed", "--world", world.to_str().unwrap()]);
     assert_eq!(code, Some(0), "{err}");
     let j: serde_json::Value = serde_json::from_str(&out).unwrap();
-    assert!((j["mass_matrix"][0][0].as_f64().unwrap() - (2.0 + 1e-5)).abs() < 1e-12, "mass scales m l^2, the inertia about the centre keeps its own scale");
+    assert!(
+        (j["mass_matrix"][0][0].as_f64().unwrap() - (2.0 + 1e-5)).abs() < 1e-12,
+        "mass scales m l^2, the inertia about the centre keeps its own scale"
+    );
     let (code, _, err) = dynamics(&["assets/pendulum.urdf", "--root", "fixed", "--q", "0.5,1"]);
     assert_eq!(code, Some(2));
     assert!(err.contains("expected 1 entries, got 2"), "{err}");

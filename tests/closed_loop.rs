@@ -6,7 +6,9 @@ use mpc_testbed::world::Scenario;
 use std::path::{Path, PathBuf};
 
 fn world(name: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("worlds").join(name)
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("worlds")
+        .join(name)
 }
 
 fn col(log: &mpc_testbed::sim::RunLog, name: &str) -> Vec<f64> {
@@ -16,7 +18,11 @@ fn col(log: &mpc_testbed::sim::RunLog, name: &str) -> Vec<f64> {
 
 #[test]
 fn same_world_and_seed_give_identical_trajectories() {
-    let set = ["sensors.noise.pole.q=0.002".to_string(), "sensors.delay.cart.q=2".to_string(), "sim.duration=3".to_string()];
+    let set = [
+        "sensors.noise.pole.q=0.002".to_string(),
+        "sensors.delay.cart.q=2".to_string(),
+        "sim.duration=3".to_string(),
+    ];
     let s = Scenario::load(&world("cart_pendulum_pid.toml"), &set).unwrap();
     let a = trajectory_csv(&run(&s, "pid").unwrap());
     let b = trajectory_csv(&run(&s, "pid").unwrap());
@@ -60,13 +66,23 @@ fn impulse_and_force_change_the_free_base_momentum_by_what_they_deliver() {
         + "\n[[disturbance]]\nkind = \"impulse\"\nlink = \"link2\"\ntime = 0.1\nimpulse = [0.5, -0.2, 0.0]\npoint = [0.3, 0.0, 0.0]\n\n[[disturbance]]\nkind = \"force\"\nlink = \"base\"\nstart = 0.2\nduration = 0.3\nforce = [0.0, 1.0, 0.0]\n";
     let dir = tempfile::tempdir().unwrap();
     let file = dir.path().join("kick.toml");
-    std::fs::write(&file, text.replace("../assets/", &format!("{}/assets/", env!("CARGO_MANIFEST_DIR")))).unwrap();
+    std::fs::write(
+        &file,
+        text.replace(
+            "../assets/",
+            &format!("{}/assets/", env!("CARGO_MANIFEST_DIR")),
+        ),
+    )
+    .unwrap();
     let s = Scenario::load(&file, &set).unwrap();
     let log = run(&s, "open_loop").unwrap();
     let [(p0, _), (p1, _)] = log.momentum;
     let dp = p1 - p0;
     println!("momentum change {dp:?}");
-    assert!((dp - nalgebra::Vector3::new(0.5, 0.1, 0.0)).norm() < 1e-9, "{dp:?}");
+    assert!(
+        (dp - nalgebra::Vector3::new(0.5, 0.1, 0.0)).norm() < 1e-9,
+        "{dp:?}"
+    );
 }
 
 #[test]
@@ -87,26 +103,63 @@ fn a_failure_condition_ends_the_run_and_keeps_the_log() {
 fn overrides_change_values_and_run_writes_its_files() {
     let dir = tempfile::tempdir().unwrap();
     let out = std::process::Command::new(env!("CARGO_BIN_EXE_mpc-testbed"))
-        .args(["run", world("cart_pendulum_pid.toml").to_str().unwrap(), "--set", "sim.duration=0.5", "--out"])
+        .args([
+            "run",
+            world("cart_pendulum_pid.toml").to_str().unwrap(),
+            "--set",
+            "sim.duration=0.5",
+            "--out",
+        ])
         .arg(dir.path())
         .output()
         .unwrap();
-    assert_eq!(out.status.code(), Some(0), "{}", String::from_utf8_lossy(&out.stderr));
-    let summary: serde_json::Value = serde_json::from_slice(&std::fs::read(dir.path().join("summary.json")).unwrap()).unwrap();
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let summary: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.path().join("summary.json")).unwrap()).unwrap();
     assert_eq!(summary["steps"], 50);
     assert_eq!(summary["status"], "ok");
-    for key in ["world", "controller", "duration_s", "run_time_s", "real_time_factor", "solve_time_s", "tracking_error", "effort"] {
+    for key in [
+        "world",
+        "controller",
+        "duration_s",
+        "run_time_s",
+        "real_time_factor",
+        "solve_time_s",
+        "tracking_error",
+        "effort",
+    ] {
         assert!(summary.get(key).is_some(), "summary lacks {key}");
     }
     let csv = std::fs::read_to_string(dir.path().join("trajectory.csv")).unwrap();
     let header = csv.lines().next().unwrap();
-    for c in ["t", "plant.cart.q", "plant.pole.v", "u.cart", "y.pole.q", "ctrl.status"] {
-        assert!(header.split(',').any(|h| h == c), "no column {c} in {header}");
+    for c in [
+        "t",
+        "plant.cart.q",
+        "plant.pole.v",
+        "u.cart",
+        "y.pole.q",
+        "ctrl.status",
+    ] {
+        assert!(
+            header.split(',').any(|h| h == c),
+            "no column {c} in {header}"
+        );
     }
     assert_eq!(csv.lines().count(), 51);
     // A failed run exits 1 and still writes its files.
     let out = std::process::Command::new(env!("CARGO_BIN_EXE_mpc-testbed"))
-        .args(["run", world("cart_pendulum_pid.toml").to_str().unwrap(), "--set", "failure.max_abs.pole.q=0.05", "--out"])
+        .args([
+            "run",
+            world("cart_pendulum_pid.toml").to_str().unwrap(),
+            "--set",
+            "failure.max_abs.pole.q=0.05",
+            "--out",
+        ])
         .arg(dir.path().join("failed"))
         .output()
         .unwrap();
@@ -123,5 +176,10 @@ fn lqr_on_the_urdf_model_balances_the_rapier_cart_pendulum() {
     let pole = col(&log, "pole.q");
     let cart = col(&log, "cart.q");
     assert!(pole.iter().all(|v| v.abs() < 0.2));
-    assert!(pole.last().unwrap().abs() < 1e-3 && cart.last().unwrap().abs() < 1e-2, "{} {}", pole.last().unwrap(), cart.last().unwrap());
+    assert!(
+        pole.last().unwrap().abs() < 1e-3 && cart.last().unwrap().abs() < 1e-2,
+        "{} {}",
+        pole.last().unwrap(),
+        cart.last().unwrap()
+    );
 }

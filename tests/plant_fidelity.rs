@@ -15,8 +15,18 @@ fn torques(t: f64) -> [f64; 2] {
 
 /// (final joint angles, final base x, y, yaw) of the plant at physics step `dt`.
 fn plant_final(dt: f64, iterations: usize) -> ([f64; 2], [f64; 3]) {
-    let desc = load_urdf(&Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/planar_satellite.urdf"), &LoadOptions::default()).unwrap();
-    let cfg = PlantConfig { root: RootMode::Floating, gravity: Vector3::zeros(), dt, solver_iterations: iterations, ground: None };
+    let desc = load_urdf(
+        &Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/planar_satellite.urdf"),
+        &LoadOptions::default(),
+    )
+    .unwrap();
+    let cfg = PlantConfig {
+        root: RootMode::Floating,
+        gravity: Vector3::zeros(),
+        dt,
+        solver_iterations: iterations,
+        ground: None,
+    };
     let mut plant = Plant::new(&desc, &cfg, &InitialState::zero(2)).unwrap();
     let sub = (0.01 / dt).round() as usize;
     for k in 0..400 {
@@ -27,14 +37,32 @@ fn plant_final(dt: f64, iterations: usize) -> ([f64; 2], [f64; 3]) {
     }
     let q = plant.q();
     let base = plant.link_pose(desc.root);
-    ([q[0], q[1]], [base.translation.x, base.translation.y, base.rotation.euler_angles().2])
+    (
+        [q[0], q[1]],
+        [
+            base.translation.x,
+            base.translation.y,
+            base.rotation.euler_angles().2,
+        ],
+    )
 }
 
 /// The same from the model's RK4 (planar root: q = [x, y, yaw, q1, q2]).
 fn reference_final() -> ([f64; 2], [f64; 3]) {
-    let desc = load_urdf(&Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/planar_satellite.urdf"), &LoadOptions::default()).unwrap();
-    let model = Model::new(&desc, RootJoint::Planar).unwrap().with_gravity(Vector3::zeros());
-    let m = RigidBodyModel::new(model).with_step(StepSettings { substeps: 100, ..Default::default() }).unwrap();
+    let desc = load_urdf(
+        &Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/planar_satellite.urdf"),
+        &LoadOptions::default(),
+    )
+    .unwrap();
+    let model = Model::new(&desc, RootJoint::Planar)
+        .unwrap()
+        .with_gravity(Vector3::zeros());
+    let m = RigidBodyModel::new(model)
+        .with_step(StepSettings {
+            substeps: 100,
+            ..Default::default()
+        })
+        .unwrap();
     let mut x = DVector::<f64>::zeros(10);
     for k in 0..400 {
         let u = torques(k as f64 * 0.01);
@@ -73,7 +101,10 @@ fn plant_agrees_with_rk4_of_the_rigid_body_equations() {
         errors.push(dq);
     }
     let ratio = errors[0] / errors[2];
-    assert!((7.0..13.0).contains(&ratio), "10x smaller dt: error ratio {ratio}");
+    assert!(
+        (7.0..13.0).contains(&ratio),
+        "10x smaller dt: error ratio {ratio}"
+    );
     // dt 1e-4 with 1 iteration is the effective step of dt 4e-4 with 4: between the 1e-3 and 2.5e-4 runs.
     assert!(errors[3] < errors[0] && errors[3] > errors[1]);
 }

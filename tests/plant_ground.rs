@@ -7,22 +7,47 @@ use nalgebra::{Isometry3, Vector3};
 use std::path::Path;
 
 fn block(ground: Ground, init: InitialState) -> Plant {
-    let desc = load_urdf(&Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/mesh_box.urdf"), &LoadOptions::default()).unwrap();
-    assert!(matches!(desc.links[0].collisions[0].geometry, Geometry::Mesh { .. }));
-    let cfg = PlantConfig { root: RootMode::Floating, gravity: Vector3::new(0.0, 0.0, -9.81), dt: 1e-3, solver_iterations: 8, ground: Some(ground) };
+    let desc = load_urdf(
+        &Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/mesh_box.urdf"),
+        &LoadOptions::default(),
+    )
+    .unwrap();
+    assert!(matches!(
+        desc.links[0].collisions[0].geometry,
+        Geometry::Mesh { .. }
+    ));
+    let cfg = PlantConfig {
+        root: RootMode::Floating,
+        gravity: Vector3::new(0.0, 0.0, -9.81),
+        dt: 1e-3,
+        solver_iterations: 8,
+        ground: Some(ground),
+    };
     Plant::new(&desc, &cfg, &init).unwrap()
 }
 
 #[test]
 fn a_dropped_mesh_block_rests_on_the_ground() {
-    let init = InitialState { base_pose: Isometry3::translation(0.0, 0.0, 0.3), ..InitialState::zero(0) };
-    let mut p = block(Ground { height: 0.0, friction: 0.8 }, init);
+    let init = InitialState {
+        base_pose: Isometry3::translation(0.0, 0.0, 0.3),
+        ..InitialState::zero(0)
+    };
+    let mut p = block(
+        Ground {
+            height: 0.0,
+            friction: 0.8,
+        },
+        init,
+    );
     for _ in 0..2000 {
         p.step(&[], &[]);
     }
     let z = p.link_pose(0).translation.z;
     let (v, w) = p.link_twist(0);
-    println!("rest height {z:.5} m (half thickness 0.05), speed {:.2e}", v.norm());
+    println!(
+        "rest height {z:.5} m (half thickness 0.05), speed {:.2e}",
+        v.norm()
+    );
     assert!((z - 0.05).abs() < 5e-3, "{z}");
     assert!(v.norm() < 1e-3 && w.norm() < 1e-2);
 }
@@ -35,7 +60,13 @@ fn coulomb_friction_stops_a_sliding_block_where_it_should() {
         base_linear_velocity: Vector3::new(1.0, 0.0, 0.0),
         ..InitialState::zero(0)
     };
-    let mut p = block(Ground { height: 0.0, friction: 0.5 }, init);
+    let mut p = block(
+        Ground {
+            height: 0.0,
+            friction: 0.5,
+        },
+        init,
+    );
     for _ in 0..1000 {
         p.step(&[], &[]);
     }

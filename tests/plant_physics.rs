@@ -7,18 +7,35 @@ use std::f64::consts::PI;
 use std::path::Path;
 
 fn robot(name: &str) -> RobotDescription {
-    load_urdf(&Path::new(env!("CARGO_MANIFEST_DIR")).join("assets").join(name), &LoadOptions::default()).unwrap()
+    load_urdf(
+        &Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("assets")
+            .join(name),
+        &LoadOptions::default(),
+    )
+    .unwrap()
 }
 
 fn cfg(root: RootMode, gravity: f64, dt: f64) -> PlantConfig {
-    PlantConfig { root, gravity: Vector3::new(0.0, 0.0, gravity), dt, solver_iterations: 4, ground: None }
+    PlantConfig {
+        root,
+        gravity: Vector3::new(0.0, 0.0, gravity),
+        dt,
+        solver_iterations: 4,
+        ground: None,
+    }
 }
 
 /// satellite_open_loop: tau1 = 2 sin(pi t), tau2 = cos(2 pi t) held over 10 ms for 4 s.
 /// Returns the maximum drift of linear momentum, angular momentum and of the centre of mass.
 fn satellite_drift(dt: f64) -> (f64, f64, f64) {
     let desc = robot("planar_satellite.urdf");
-    let mut plant = Plant::new(&desc, &cfg(RootMode::Floating, 0.0, dt), &InitialState::zero(2)).unwrap();
+    let mut plant = Plant::new(
+        &desc,
+        &cfg(RootMode::Floating, 0.0, dt),
+        &InitialState::zero(2),
+    )
+    .unwrap();
     let (p0, l0) = plant.momentum();
     let c0 = plant.center_of_mass();
     let substeps = (0.01 / dt).round() as usize;
@@ -40,7 +57,9 @@ fn satellite_drift(dt: f64) -> (f64, f64, f64) {
 #[test]
 fn free_floating_momentum_is_the_engines() {
     let (dp, dl, dc) = satellite_drift(1e-3);
-    println!("dt 1e-3: linear momentum drift {dp:.3e} kg m/s, angular {dl:.3e} kg m^2/s, CoM {dc:.3e} m");
+    println!(
+        "dt 1e-3: linear momentum drift {dp:.3e} kg m/s, angular {dl:.3e} kg m^2/s, CoM {dc:.3e} m"
+    );
     assert!(dp < 1e-9, "linear momentum drift {dp:e}");
     assert!(dl < 2e-3, "angular momentum drift {dl:e}");
     assert!(dc < 1e-6, "centre of mass moved {dc:e}");
@@ -63,14 +82,26 @@ fn initial_state_reads_back() {
     let plant = Plant::new(&desc, &cfg(RootMode::Floating, 0.0, 1e-3), &init).unwrap();
     let q = plant.q();
     let v = plant.v();
-    assert!((q[0] - 0.4).abs() < 1e-12 && (q[1] + 1.1).abs() < 1e-12, "{q:?}");
-    assert!((v[0] - 0.5).abs() < 1e-12 && (v[1] + 0.25).abs() < 1e-12, "{v:?}");
+    assert!(
+        (q[0] - 0.4).abs() < 1e-12 && (q[1] + 1.1).abs() < 1e-12,
+        "{q:?}"
+    );
+    assert!(
+        (v[0] - 0.5).abs() < 1e-12 && (v[1] + 0.25).abs() < 1e-12,
+        "{v:?}"
+    );
     let base = plant.link_pose(desc.root);
     assert!((base.translation.vector - init.base_pose.translation.vector).norm() < 1e-12);
     let (vb, wb) = plant.link_twist(desc.root);
-    assert!((vb - init.base_linear_velocity).norm() < 1e-12 && (wb - init.base_angular_velocity).norm() < 1e-12);
+    assert!(
+        (vb - init.base_linear_velocity).norm() < 1e-12
+            && (wb - init.base_angular_velocity).norm() < 1e-12
+    );
     // The tip frame sits at the end of the arm: base + 0.327 + 0.62 along the rotated chain.
-    let tip = plant.link_pose(desc.link_index("tip").unwrap()).translation.vector;
+    let tip = plant
+        .link_pose(desc.link_index("tip").unwrap())
+        .translation
+        .vector;
     let (a0, a1, a2) = (0.7, 0.7 + 0.4, 0.7 + 0.4 - 1.1);
     let expect = Vector3::new(
         0.3 + 0.327 * f64::cos(a0) + 0.62 * f64::cos(a1) + 0.6 * f64::cos(a2),
@@ -83,18 +114,32 @@ fn initial_state_reads_back() {
 #[test]
 fn cart_pendulum_initial_state_and_prismatic_reading() {
     let desc = robot("cart_pendulum.urdf");
-    let init = InitialState { q: vec![0.25, 0.1], v: vec![-0.3, 0.2], ..InitialState::zero(2) };
+    let init = InitialState {
+        q: vec![0.25, 0.1],
+        v: vec![-0.3, 0.2],
+        ..InitialState::zero(2)
+    };
     let plant = Plant::new(&desc, &cfg(RootMode::Fixed, -9.81, 1e-3), &init).unwrap();
     let (q, v) = (plant.q(), plant.v());
-    assert!((q[0] - 0.25).abs() < 1e-12 && (q[1] - 0.1).abs() < 1e-12, "{q:?}");
-    assert!((v[0] + 0.3).abs() < 1e-12 && (v[1] - 0.2).abs() < 1e-12, "{v:?}");
+    assert!(
+        (q[0] - 0.25).abs() < 1e-12 && (q[1] - 0.1).abs() < 1e-12,
+        "{q:?}"
+    );
+    assert!(
+        (v[0] + 0.3).abs() < 1e-12 && (v[1] - 0.2).abs() < 1e-12,
+        "{v:?}"
+    );
 }
 
 /// Free swing of the undamped cart-pendulum from a 0.5 rad tilt for 5 s: the largest energy
 /// error relative to the energy scale m g l.
 fn cart_pendulum_energy_error(dt: f64) -> f64 {
     let desc = robot("cart_pendulum.urdf");
-    let init = InitialState { q: vec![0.0, 2.5], v: vec![0.0, 0.0], ..InitialState::zero(2) };
+    let init = InitialState {
+        q: vec![0.0, 2.5],
+        v: vec![0.0, 0.0],
+        ..InitialState::zero(2)
+    };
     let mut plant = Plant::new(&desc, &cfg(RootMode::Fixed, -9.81, dt), &init).unwrap();
     let e0 = plant.energy();
     let scale = 0.4 * 9.81 * 0.4;
@@ -111,10 +156,16 @@ fn cart_pendulum_energy_error(dt: f64) -> f64 {
 fn undamped_swing_energy_error_is_first_order() {
     let e1 = cart_pendulum_energy_error(1e-3);
     let e2 = cart_pendulum_energy_error(5e-4);
-    println!("relative energy error: {e1:.3e} at dt 1e-3, {e2:.3e} at dt 5e-4, ratio {:.2}", e1 / e2);
+    println!(
+        "relative energy error: {e1:.3e} at dt 1e-3, {e2:.3e} at dt 5e-4, ratio {:.2}",
+        e1 / e2
+    );
     assert!(e1 > 0.0 && e2 > 0.0);
     let ratio = e1 / e2;
-    assert!((1.5..=2.7).contains(&ratio), "not first order: ratio {ratio}");
+    assert!(
+        (1.5..=2.7).contains(&ratio),
+        "not first order: ratio {ratio}"
+    );
     // Measured: 1.35e-3 at dt = 1e-3, i.e. about 1.35 dt; the bound allows 2 dt.
     assert!(e1 <= 2.0 * 1e-3, "energy error {e1} above 2 dt");
 }
@@ -122,7 +173,11 @@ fn undamped_swing_energy_error_is_first_order() {
 #[test]
 fn damped_pendulum_loses_energy_monotonically() {
     let desc = robot("pendulum.urdf");
-    let init = InitialState { q: vec![1.2], v: vec![0.0], ..InitialState::zero(1) };
+    let init = InitialState {
+        q: vec![1.2],
+        v: vec![0.0],
+        ..InitialState::zero(1)
+    };
     let mut plant = Plant::new(&desc, &cfg(RootMode::Fixed, -9.8, 1e-3), &init).unwrap();
     let mut prev = plant.energy();
     let e0 = prev;
@@ -134,7 +189,10 @@ fn damped_pendulum_loses_energy_monotonically() {
     }
     // Damping 0.3 N m s/rad on a 1 kg, 1 m pendulum: the energy decays at about b/(m l^2) = 0.3 /s.
     let ratio = (prev - (-9.8)) / (e0 - (-9.8));
-    println!("energy above the bottom after 5 s: {ratio:.3} of the start (exp(-1.5) = {:.3})", (-1.5f64).exp());
+    println!(
+        "energy above the bottom after 5 s: {ratio:.3} of the start (exp(-1.5) = {:.3})",
+        (-1.5f64).exp()
+    );
     assert!((0.15..0.35).contains(&ratio), "{ratio}");
 }
 
@@ -142,20 +200,44 @@ fn damped_pendulum_loses_energy_monotonically() {
 fn spatial_arm_conserves_momentum_in_three_dimensions() {
     // Joint 3 is orthogonal to joints 1 and 2: the motion leaves the plane, gyroscopic terms matter.
     let desc = robot("spatial_satellite.urdf");
-    let c = PlantConfig { solver_iterations: 40, ..cfg(RootMode::Floating, 0.0, 1e-3) };
-    let mut plant = Plant::new(&desc, &c, &InitialState { v: vec![0.3, -0.2, 0.5], ..InitialState::zero(3) }).unwrap();
+    let c = PlantConfig {
+        solver_iterations: 40,
+        ..cfg(RootMode::Floating, 0.0, 1e-3)
+    };
+    let mut plant = Plant::new(
+        &desc,
+        &c,
+        &InitialState {
+            v: vec![0.3, -0.2, 0.5],
+            ..InitialState::zero(3)
+        },
+    )
+    .unwrap();
     let (p0, l0) = plant.momentum();
     let c0 = plant.center_of_mass();
     let mut out_of_plane = 0.0f64;
     for k in 0..2000 {
         let t = k as f64 * 1e-3;
-        plant.step(&[0.5 * (PI * t).sin(), 0.3, -0.4 * (2.0 * PI * t).cos()], &[]);
-        out_of_plane = out_of_plane.max(plant.link_pose(desc.link_index("tip").unwrap()).translation.z.abs());
+        plant.step(
+            &[0.5 * (PI * t).sin(), 0.3, -0.4 * (2.0 * PI * t).cos()],
+            &[],
+        );
+        out_of_plane = out_of_plane.max(
+            plant
+                .link_pose(desc.link_index("tip").unwrap())
+                .translation
+                .z
+                .abs(),
+        );
     }
     let (p, l) = plant.momentum();
     // Joint rates from a base at rest give the system a momentum: its centre of mass drifts at p0 / m.
     let drift = c0 + p0 / desc.total_mass() * 2.0;
-    let (dp, dl, dc) = ((p - p0).norm(), (l - l0).norm(), (plant.center_of_mass() - drift).norm());
+    let (dp, dl, dc) = (
+        (p - p0).norm(),
+        (l - l0).norm(),
+        (plant.center_of_mass() - drift).norm(),
+    );
     println!("spatial: |L0| {:.3e}, drift linear {dp:.3e}, angular {dl:.3e}, CoM {dc:.3e}; tip left the plane by {out_of_plane:.3} m", l0.norm());
     assert!(out_of_plane > 0.05, "the motion stayed planar");
     assert!(dp < 1e-9 && dc < 1e-6, "{dp} {dc}");
@@ -165,9 +247,19 @@ fn spatial_arm_conserves_momentum_in_three_dimensions() {
 #[test]
 fn joint_friction_the_plant_cannot_apply_is_reported() {
     let urdf = r#"<robot name="f"><link name="base"/><joint name="j" type="continuous"><parent link="base"/><child link="arm"/><axis xyz="0 1 0"/><dynamics damping="0" friction="6"/></joint><link name="arm"><inertial><origin xyz="0.5 0 0"/><mass value="1"/><inertia ixx="1e-4" ixy="0" ixz="0" iyy="1e-4" iyz="0" izz="1e-4"/></inertial></link></robot>"#;
-    let desc = mpc_testbed::robot::parse_urdf_str(urdf, Path::new("friction.urdf"), &LoadOptions::default()).unwrap();
+    let desc = mpc_testbed::robot::parse_urdf_str(
+        urdf,
+        Path::new("friction.urdf"),
+        &LoadOptions::default(),
+    )
+    .unwrap();
     assert_eq!(desc.joints[0].friction, 6.0);
-    let plant = Plant::new(&desc, &cfg(RootMode::Fixed, -9.81, 1e-3), &InitialState::zero(1)).unwrap();
+    let plant = Plant::new(
+        &desc,
+        &cfg(RootMode::Fixed, -9.81, 1e-3),
+        &InitialState::zero(1),
+    )
+    .unwrap();
     assert_eq!(plant.warnings().len(), 1);
     assert!(plant.warnings()[0].contains("joint 'j': Coulomb friction 6 is not applied"));
 }

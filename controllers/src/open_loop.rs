@@ -13,7 +13,8 @@ impl OpenLoop {
     pub fn new(signals: &Signals, schedule: &[(String, Profile)]) -> Result<Self, ControlError> {
         let mut out = vec![Profile::Constant(0.0); signals.actuated.len()];
         for (joint, p) in schedule {
-            p.validate().map_err(|e| ControlError::Config(format!("open_loop.{joint}: {e}")))?;
+            p.validate()
+                .map_err(|e| ControlError::Config(format!("open_loop.{joint}: {e}")))?;
             out[signals.actuated_index(joint)?] = p.clone();
         }
         Ok(OpenLoop { schedule: out })
@@ -26,7 +27,11 @@ impl Controller for OpenLoop {
     }
 
     fn step(&mut self, t: f64, _obs: &Observation, _r: &Preview) -> Result<Command, ControlError> {
-        let u = DVector::from_iterator(self.schedule.len(), self.schedule.iter().map(|p| p.eval(t)));
-        Ok(Command { u, ..Default::default() })
+        let u =
+            DVector::from_iterator(self.schedule.len(), self.schedule.iter().map(|p| p.eval(t)));
+        Ok(Command {
+            u,
+            ..Default::default()
+        })
     }
 }

@@ -71,17 +71,30 @@ impl Pid {
         }
         let mut out = Vec::new();
         for (i, l) in loops.iter().enumerate() {
-            for (k, v) in [("kp", l.kp), ("ki", l.ki), ("kd", l.kd), ("tf", l.tf), ("setpoint", l.setpoint)] {
+            for (k, v) in [
+                ("kp", l.kp),
+                ("ki", l.ki),
+                ("kd", l.kd),
+                ("tf", l.tf),
+                ("setpoint", l.setpoint),
+            ] {
                 if !v.is_finite() {
-                    return Err(ControlError::Config(format!("pid loop {i}: {k} must be finite")));
+                    return Err(ControlError::Config(format!(
+                        "pid loop {i}: {k} must be finite"
+                    )));
                 }
             }
             if l.tf < 0.0 || l.limit.is_nan() || l.limit <= 0.0 {
-                return Err(ControlError::Config(format!("pid loop {i}: tf must be >= 0 and limit > 0")));
+                return Err(ControlError::Config(format!(
+                    "pid loop {i}: tf must be >= 0 and limit > 0"
+                )));
             }
             out.push(LoopState {
                 y: signals.measured_index(&l.measured)?,
-                r: l.reference.as_deref().map(|r| signals.reference_index(r)).transpose()?,
+                r: l.reference
+                    .as_deref()
+                    .map(|r| signals.reference_index(r))
+                    .transpose()?,
                 u: signals.actuated_index(&l.joint)?,
                 cfg: l.clone(),
                 integral: 0.0,
@@ -89,7 +102,11 @@ impl Pid {
                 y_prev: None,
             });
         }
-        Ok(Pid { loops: out, period: signals.period, limit: signals.effort_limit.clone() })
+        Ok(Pid {
+            loops: out,
+            period: signals.period,
+            limit: signals.effort_limit.clone(),
+        })
     }
 }
 
@@ -106,7 +123,12 @@ impl Controller for Pid {
         }
     }
 
-    fn step(&mut self, _t: f64, obs: &Observation, reference: &Preview) -> Result<Command, ControlError> {
+    fn step(
+        &mut self,
+        _t: f64,
+        obs: &Observation,
+        reference: &Preview,
+    ) -> Result<Command, ControlError> {
         let dt = self.period;
         let mut u: DVector<f64> = DVector::zeros(self.limit.len());
         let mut errors = Vec::with_capacity(self.loops.len());
@@ -115,7 +137,10 @@ impl Controller for Pid {
         for l in &mut self.loops {
             let y = obs.y[l.y];
             if !y.is_finite() {
-                return Err(ControlError::Failed(format!("pid: measured {} is not finite", l.cfg.measured)));
+                return Err(ControlError::Failed(format!(
+                    "pid: measured {} is not finite",
+                    l.cfg.measured
+                )));
             }
             let r = l.r.map(|i| reference.at(0)[i]).unwrap_or(l.cfg.setpoint);
             let e = r - y;
@@ -127,7 +152,13 @@ impl Controller for Pid {
             u[l.u] += v;
             errors.push(e);
             // -1 / +1 when the loop's own limit clipped it low / high.
-            clipped.push(if raw > l.cfg.limit { 1.0 } else if raw < -l.cfg.limit { -1.0 } else { 0.0 });
+            clipped.push(if raw > l.cfg.limit {
+                1.0
+            } else if raw < -l.cfg.limit {
+                -1.0
+            } else {
+                0.0
+            });
         }
         for (j, lim) in self.limit.iter().enumerate() {
             u[j] = u[j].clamp(-lim, *lim);
@@ -142,7 +173,10 @@ impl Controller for Pid {
                 l.integral += e * dt;
             }
         }
-        Ok(Command { u, diag: Diagnostics::default() })
+        Ok(Command {
+            u,
+            diag: Diagnostics::default(),
+        })
     }
 }
 
@@ -161,15 +195,31 @@ mod tests {
     }
 
     fn lp(kp: f64, ki: f64, kd: f64) -> PidLoop {
-        PidLoop { measured: "x.q".into(), reference: Some("x.q".into()), setpoint: 0.0, joint: "x".into(), kp, ki, kd, tf: 0.0, limit: f64::INFINITY }
+        PidLoop {
+            measured: "x.q".into(),
+            reference: Some("x.q".into()),
+            setpoint: 0.0,
+            joint: "x".into(),
+            kp,
+            ki,
+            kd,
+            tf: 0.0,
+            limit: f64::INFINITY,
+        }
     }
 
     fn obs(y: f64) -> Observation {
-        Observation { y: DVector::from_element(1, y), x: DVector::zeros(0) }
+        Observation {
+            y: DVector::from_element(1, y),
+            x: DVector::zeros(0),
+        }
     }
 
     fn refr(r: f64) -> Preview {
-        Preview { dt: 0.1, values: vec![DVector::from_element(1, r)] }
+        Preview {
+            dt: 0.1,
+            values: vec![DVector::from_element(1, r)],
+        }
     }
 
     #[test]

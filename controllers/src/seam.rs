@@ -50,21 +50,33 @@ impl Signals {
     /// Index of a measured signal.
     pub fn measured_index(&self, name: &str) -> Result<usize, ControlError> {
         self.measured.iter().position(|s| s == name).ok_or_else(|| {
-            ControlError::Config(format!("no measured signal '{name}' (available: {})", self.measured.join(", ")))
+            ControlError::Config(format!(
+                "no measured signal '{name}' (available: {})",
+                self.measured.join(", ")
+            ))
         })
     }
 
     /// Index of a reference channel.
     pub fn reference_index(&self, name: &str) -> Result<usize, ControlError> {
-        self.reference.iter().position(|s| s == name).ok_or_else(|| {
-            ControlError::Config(format!("no reference channel '{name}' (the reference has: {})", self.reference.join(", ")))
-        })
+        self.reference
+            .iter()
+            .position(|s| s == name)
+            .ok_or_else(|| {
+                ControlError::Config(format!(
+                    "no reference channel '{name}' (the reference has: {})",
+                    self.reference.join(", ")
+                ))
+            })
     }
 
     /// Index of an actuated joint.
     pub fn actuated_index(&self, name: &str) -> Result<usize, ControlError> {
         self.actuated.iter().position(|s| s == name).ok_or_else(|| {
-            ControlError::Config(format!("no actuated joint '{name}' (actuated: {})", self.actuated.join(", ")))
+            ControlError::Config(format!(
+                "no actuated joint '{name}' (actuated: {})",
+                self.actuated.join(", ")
+            ))
         })
     }
 }
@@ -158,7 +170,12 @@ pub trait Controller {
     fn reset(&mut self, _obs: &Observation) {}
 
     /// One control step: measurement and reference in, effort out.
-    fn step(&mut self, t: f64, obs: &Observation, reference: &Preview) -> Result<Command, ControlError>;
+    fn step(
+        &mut self,
+        t: f64,
+        obs: &Observation,
+        reference: &Preview,
+    ) -> Result<Command, ControlError>;
 
     /// Settings worth echoing into the run summary (e.g. gains found by auto-tuning).
     fn report(&self) -> Vec<(String, f64)> {

@@ -51,10 +51,17 @@ impl Profile {
     pub fn validate(&self) -> Result<(), String> {
         if let Profile::Table { times, values, .. } = self {
             if times.is_empty() || times.len() != values.len() {
-                return Err(format!("a table needs as many times as values and at least one (got {} and {})", times.len(), values.len()));
+                return Err(format!(
+                    "a table needs as many times as values and at least one (got {} and {})",
+                    times.len(),
+                    values.len()
+                ));
             }
             if let Some(w) = times.windows(2).find(|w| w[1] <= w[0]) {
-                return Err(format!("table times must be strictly increasing ({} then {})", w[0], w[1]));
+                return Err(format!(
+                    "table times must be strictly increasing ({} then {})",
+                    w[0], w[1]
+                ));
             }
             if times.iter().chain(values).any(|v| !v.is_finite()) {
                 return Err("table entries must be finite".into());
@@ -67,17 +74,28 @@ impl Profile {
     pub fn eval(&self, t: f64) -> f64 {
         match self {
             Profile::Constant(v) => *v,
-            Profile::Step { time, before, after } => {
+            Profile::Step {
+                time,
+                before,
+                after,
+            } => {
                 if t < *time {
                     *before
                 } else {
                     *after
                 }
             }
-            Profile::Sinusoid { amplitude, frequency, phase, offset } => {
-                offset + amplitude * (2.0 * std::f64::consts::PI * frequency * t + phase).sin()
-            }
-            Profile::Table { times, values, interpolation } => {
+            Profile::Sinusoid {
+                amplitude,
+                frequency,
+                phase,
+                offset,
+            } => offset + amplitude * (2.0 * std::f64::consts::PI * frequency * t + phase).sin(),
+            Profile::Table {
+                times,
+                values,
+                interpolation,
+            } => {
                 let n = times.len();
                 if t <= times[0] {
                     return values[0];
@@ -100,7 +118,11 @@ impl Profile {
     /// For a step: (time, before, after); used by step-response metrics.
     pub fn as_step(&self) -> Option<(f64, f64, f64)> {
         match self {
-            Profile::Step { time, before, after } => Some((*time, *before, *after)),
+            Profile::Step {
+                time,
+                before,
+                after,
+            } => Some((*time, *before, *after)),
             _ => None,
         }
     }
@@ -112,30 +134,55 @@ mod tests {
 
     #[test]
     fn table_interpolates_and_holds() {
-        let p = Profile::Table { times: vec![0.0, 1.0, 3.0], values: vec![0.0, 2.0, 0.0], interpolation: Interpolation::Linear };
+        let p = Profile::Table {
+            times: vec![0.0, 1.0, 3.0],
+            values: vec![0.0, 2.0, 0.0],
+            interpolation: Interpolation::Linear,
+        };
         assert_eq!(p.eval(-1.0), 0.0);
         assert!((p.eval(0.5) - 1.0).abs() < 1e-15);
         assert!((p.eval(2.0) - 1.0).abs() < 1e-15);
         assert_eq!(p.eval(9.0), 0.0);
-        let h = Profile::Table { times: vec![0.0, 1.0], values: vec![1.0, 2.0], interpolation: Interpolation::Hold };
+        let h = Profile::Table {
+            times: vec![0.0, 1.0],
+            values: vec![1.0, 2.0],
+            interpolation: Interpolation::Hold,
+        };
         assert_eq!(h.eval(0.99), 1.0);
         assert_eq!(h.eval(1.0), 2.0);
     }
 
     #[test]
     fn sinusoid_and_step() {
-        let s = Profile::Sinusoid { amplitude: 2.0, frequency: 0.5, phase: 0.0, offset: 0.0 };
+        let s = Profile::Sinusoid {
+            amplitude: 2.0,
+            frequency: 0.5,
+            phase: 0.0,
+            offset: 0.0,
+        };
         assert!((s.eval(0.5) - 2.0).abs() < 1e-12);
-        let st = Profile::Step { time: 1.0, before: 0.0, after: 3.0 };
+        let st = Profile::Step {
+            time: 1.0,
+            before: 0.0,
+            after: 3.0,
+        };
         assert_eq!(st.eval(0.999), 0.0);
         assert_eq!(st.eval(1.0), 3.0);
     }
 
     #[test]
     fn bad_tables_are_rejected() {
-        let p = Profile::Table { times: vec![0.0, 0.0], values: vec![1.0, 2.0], interpolation: Interpolation::Linear };
+        let p = Profile::Table {
+            times: vec![0.0, 0.0],
+            values: vec![1.0, 2.0],
+            interpolation: Interpolation::Linear,
+        };
         assert!(p.validate().unwrap_err().contains("strictly increasing"));
-        let q = Profile::Table { times: vec![0.0], values: vec![], interpolation: Interpolation::Linear };
+        let q = Profile::Table {
+            times: vec![0.0],
+            values: vec![],
+            interpolation: Interpolation::Linear,
+        };
         assert!(q.validate().is_err());
     }
 }

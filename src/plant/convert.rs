@@ -24,7 +24,10 @@ pub fn pose(p: &Isometry3<f64>) -> Pose {
 }
 
 pub fn pose_na(p: &Pose) -> Isometry3<f64> {
-    Isometry3::from_parts(Translation3::from(vec_na(p.translation)), rot_na(&p.rotation))
+    Isometry3::from_parts(
+        Translation3::from(vec_na(p.translation)),
+        rot_na(&p.rotation),
+    )
 }
 
 pub fn mat(m: &Matrix3<f64>) -> rapier3d_f64::math::Matrix {

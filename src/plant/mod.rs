@@ -86,7 +86,11 @@ impl InitialState {
 #[derive(Debug, thiserror::Error)]
 pub enum PlantError {
     #[error("{file}: link '{link}': {message}")]
-    Link { file: String, link: String, message: String },
+    Link {
+        file: String,
+        link: String,
+        message: String,
+    },
     #[error("{0}")]
     Config(String),
 }
@@ -132,8 +136,9 @@ pub struct Plant {
 
 /// Rotation taking the x axis to `axis` (both unit).
 fn x_to(axis: &Unit<Vector3<f64>>) -> UnitQuaternion<f64> {
-    UnitQuaternion::rotation_between(&Vector3::x(), axis)
-        .unwrap_or_else(|| UnitQuaternion::from_axis_angle(&Vector3::z_axis(), std::f64::consts::PI))
+    UnitQuaternion::rotation_between(&Vector3::x(), axis).unwrap_or_else(|| {
+        UnitQuaternion::from_axis_angle(&Vector3::z_axis(), std::f64::consts::PI)
+    })
 }
 
 fn wrap(a: f64) -> f64 {
@@ -146,9 +151,16 @@ const GROUND_GROUP: Group = Group::GROUP_2;
 
 impl Plant {
     /// Builds the rapier world and sets the initial state.
-    pub fn new(desc: &RobotDescription, cfg: &PlantConfig, init: &InitialState) -> Result<Plant, PlantError> {
+    pub fn new(
+        desc: &RobotDescription,
+        cfg: &PlantConfig,
+        init: &InitialState,
+    ) -> Result<Plant, PlantError> {
         if !(cfg.dt.is_finite() && cfg.dt > 0.0) {
-            return Err(PlantError::Config(format!("physics dt must be positive, got {}", cfg.dt)));
+            return Err(PlantError::Config(format!(
+                "physics dt must be positive, got {}",
+                cfg.dt
+            )));
         }
         let file = desc.source.display().to_string();
         // Group links into bodies: a fixed joint welds its child to the parent's body.
@@ -181,11 +193,17 @@ impl Plant {
                     message: "moves but has no mass (give it an <inertial>)".into(),
                 });
             }
-            let mut builder = if fixed { RigidBodyBuilder::fixed() } else { RigidBodyBuilder::dynamic() };
+            let mut builder = if fixed {
+                RigidBodyBuilder::fixed()
+            } else {
+                RigidBodyBuilder::dynamic()
+            };
             builder = builder.can_sleep(false);
             if is_root && cfg.root == RootMode::Planar {
                 builder = builder.locked_axes(
-                    LockedAxes::TRANSLATION_LOCKED_Z | LockedAxes::ROTATION_LOCKED_X | LockedAxes::ROTATION_LOCKED_Y,
+                    LockedAxes::TRANSLATION_LOCKED_Z
+                        | LockedAxes::ROTATION_LOCKED_X
+                        | LockedAxes::ROTATION_LOCKED_Y,
                 );
             }
             if mass > 0.0 {
@@ -196,7 +214,12 @@ impl Plant {
                 ));
             }
             let handle = world.insert_body(builder);
-            bodies.push(Body { handle, local_com, mass, inertia });
+            bodies.push(Body {
+                handle,
+                local_com,
+                mass,
+                inertia,
+            });
         }
         // Colliders: density 0 (mass comes from the URDF inertials), robot links never collide
         // with each other, only with the ground; without a ground there is nothing to collide
@@ -205,11 +228,12 @@ impl Plant {
         for (li, link) in desc.links.iter().enumerate().filter(|_| with_colliders) {
             let (bi, in_body) = links[li];
             for shape in &link.collisions {
-                let Some(builder) = collider_for(&shape.geometry).map_err(|message| PlantError::Link {
-                    file: file.clone(),
-                    link: link.name.clone(),
-                    message,
-                })?
+                let Some(builder) =
+                    collider_for(&shape.geometry).map_err(|message| PlantError::Link {
+                        file: file.clone(),
+                        link: link.name.clone(),
+                        message,
+                    })?
                 else {
                     continue;
                 };
@@ -218,16 +242,26 @@ impl Plant {
                     .position(pose(&local) * pose(&geometry_frame(&shape.geometry)))
                     .density(0.0)
                     .friction(cfg.ground.map(|g| g.friction).unwrap_or(0.5))
-                    .collision_groups(InteractionGroups::new(ROBOT_GROUP, GROUND_GROUP, InteractionTestMode::And));
+                    .collision_groups(InteractionGroups::new(
+                        ROBOT_GROUP,
+                        GROUND_GROUP,
+                        InteractionTestMode::And,
+                    ));
                 world.insert_collider(collider, Some(bodies[bi].handle));
             }
         }
         if let Some(g) = cfg.ground {
-            let ground = world.insert_body(RigidBodyBuilder::fixed().translation(Vector::new(0.0, 0.0, g.height)));
+            let ground = world.insert_body(
+                RigidBodyBuilder::fixed().translation(Vector::new(0.0, 0.0, g.height)),
+            );
             world.insert_collider(
                 ColliderBuilder::halfspace(rapier3d_f64::na::Unit::new_unchecked(Vector::Z))
                     .friction(g.friction)
-                    .collision_groups(InteractionGroups::new(GROUND_GROUP, ROBOT_GROUP, InteractionTestMode::And)),
+                    .collision_groups(InteractionGroups::new(
+                        GROUND_GROUP,
+                        ROBOT_GROUP,
+                        InteractionTestMode::And,
+                    )),
                 Some(ground),
             );
         }
@@ -274,8 +308,24 @@ impl Plant {
             });
         }
         let actuated_ids = desc.actuated_joints();
-        let actuated = desc.moving_joints().iter().enumerate().filter(|(_, j)| actuated_ids.contains(j)).map(|(k, _)| k).collect();
-        let mut plant = Plant { world, desc: desc.clone(), root: cfg.root, bodies, links, joints, actuated, time: 0.0, warnings };
+        let actuated = desc
+            .moving_joints()
+            .iter()
+            .enumerate()
+            .filter(|(_, j)| actuated_ids.contains(j))
+            .map(|(k, _)| k)
+            .collect();
+        let mut plant = Plant {
+            world,
+            desc: desc.clone(),
+            root: cfg.root,
+            bodies,
+            links,
+            joints,
+            actuated,
+            time: 0.0,
+            warnings,
+        };
         plant.set_state(init)?;
         Ok(plant)
     }
@@ -315,7 +365,10 @@ impl Plant {
             let v_at = vp + wp.cross(&(oc - tp.translation.vector));
             let (wc, vc) = match j.kind {
                 JointKind::Prismatic => (wp, v_at + axis * init.v[k]),
-                _ => (wp + axis * init.v[k], v_at + (axis * init.v[k]).cross(&(oc - pj))),
+                _ => (
+                    wp + axis * init.v[k],
+                    v_at + (axis * init.v[k]).cross(&(oc - pj)),
+                ),
             };
             state[j.child_body] = (tc, wc, vc);
             assigned[j.child_body] = true;
@@ -339,7 +392,10 @@ impl Plant {
             rb.set_position(pose(&t), true);
             let com = t * nalgebra::Point3::from(b.local_com);
             rb.set_angvel(vec(&w), true);
-            rb.set_linvel(vec(&(v + w.cross(&(com.coords - t.translation.vector)))), true);
+            rb.set_linvel(
+                vec(&(v + w.cross(&(com.coords - t.translation.vector)))),
+                true,
+            );
         }
         Ok(())
     }
@@ -390,7 +446,8 @@ impl Plant {
     /// mass is only refreshed by a step, so it is stale right after [`Plant::set_state`]).
     fn body_com(&self, bi: usize) -> Vector3<f64> {
         let b = &self.bodies[bi];
-        (pose_na(self.world.bodies[b.handle].position()) * nalgebra::Point3::from(b.local_com)).coords
+        (pose_na(self.world.bodies[b.handle].position()) * nalgebra::Point3::from(b.local_com))
+            .coords
     }
 
     /// World velocity of the point `p` of body `bi`.
@@ -401,7 +458,10 @@ impl Plant {
 
     fn apply_joint_effort(&mut self, k: usize, effort: f64) {
         let j = &self.joints[k];
-        let (ph, ch) = (self.bodies[j.parent_body].handle, self.bodies[j.child_body].handle);
+        let (ph, ch) = (
+            self.bodies[j.parent_body].handle,
+            self.bodies[j.child_body].handle,
+        );
         let f1 = pose_na(self.world.bodies[ph].position()) * j.frame1;
         let axis = f1.rotation * Vector3::x();
         match j.kind {
@@ -428,7 +488,9 @@ impl Plant {
     fn joint_position_raw(&self, k: usize) -> f64 {
         let (f1, f2) = self.joint_frames(k);
         match self.joints[k].kind {
-            JointKind::Prismatic => (f2.translation.vector - f1.translation.vector).dot(&(f1.rotation * Vector3::x())),
+            JointKind::Prismatic => {
+                (f2.translation.vector - f1.translation.vector).dot(&(f1.rotation * Vector3::x()))
+            }
             _ => {
                 let r = f1.rotation.inverse() * f2.rotation;
                 wrap(2.0 * r.i.atan2(r.w))
@@ -445,7 +507,9 @@ impl Plant {
         match j.kind {
             JointKind::Prismatic => {
                 let at = f2.translation.vector;
-                (self.body_velocity_at(j.child_body, &at) - self.body_velocity_at(j.parent_body, &at)).dot(&axis)
+                (self.body_velocity_at(j.child_body, &at)
+                    - self.body_velocity_at(j.parent_body, &at))
+                .dot(&axis)
             }
             _ => vec_na(c.angvel() - p.angvel()).dot(&axis),
         }
@@ -463,12 +527,18 @@ impl Plant {
 
     /// Names of the actuated joints, in effort order.
     pub fn actuated_names(&self) -> Vec<String> {
-        self.actuated.iter().map(|&k| self.joints[k].name.clone()).collect()
+        self.actuated
+            .iter()
+            .map(|&k| self.joints[k].name.clone())
+            .collect()
     }
 
     /// Effort limits of the actuated joints.
     pub fn effort_limits(&self) -> Vec<f64> {
-        self.actuated.iter().map(|&k| self.joints[k].effort_limit).collect()
+        self.actuated
+            .iter()
+            .map(|&k| self.joints[k].effort_limit)
+            .collect()
     }
 
     /// Overrides the effort limit of actuated joint `a` (e.g. a world's bound on the input).
@@ -483,7 +553,9 @@ impl Plant {
 
     /// Joint velocities, in state order.
     pub fn v(&self) -> Vec<f64> {
-        (0..self.joints.len()).map(|k| self.joint_velocity(k)).collect()
+        (0..self.joints.len())
+            .map(|k| self.joint_velocity(k))
+            .collect()
     }
 
     /// World pose of a link frame.
@@ -496,7 +568,10 @@ impl Plant {
     pub fn link_twist(&self, link: usize) -> (Vector3<f64>, Vector3<f64>) {
         let (bi, _) = self.links[link];
         let o = self.link_pose(link).translation.vector;
-        (self.body_velocity_at(bi, &o), vec_na(self.world.bodies[self.bodies[bi].handle].angvel()))
+        (
+            self.body_velocity_at(bi, &o),
+            vec_na(self.world.bodies[self.bodies[bi].handle].angvel()),
+        )
     }
 
     /// Root mode.
@@ -521,7 +596,13 @@ impl Plant {
 
     /// Applies an impulse (N s) at a point of a link (link frame) and an angular impulse (N m s),
     /// both world frame, now.
-    pub fn apply_impulse(&mut self, link: usize, point: Vector3<f64>, impulse: Vector3<f64>, angular: Vector3<f64>) {
+    pub fn apply_impulse(
+        &mut self,
+        link: usize,
+        point: Vector3<f64>,
+        impulse: Vector3<f64>,
+        angular: Vector3<f64>,
+    ) {
         let at = self.link_pose(link) * nalgebra::Point3::from(point);
         let (bi, _) = self.links[link];
         let rb = &mut self.world.bodies[self.bodies[bi].handle];
@@ -531,7 +612,10 @@ impl Plant {
 
     /// Per body: world centre of mass, velocity of the centre of mass, angular velocity,
     /// world inertia about the centre of mass, mass.
-    fn body_states(&self) -> impl Iterator<Item = (Vector3<f64>, Vector3<f64>, Vector3<f64>, Matrix3<f64>, f64)> + '_ {
+    fn body_states(
+        &self,
+    ) -> impl Iterator<Item = (Vector3<f64>, Vector3<f64>, Vector3<f64>, Matrix3<f64>, f64)> + '_
+    {
         self.bodies.iter().filter(|b| b.mass > 0.0).map(|b| {
             let rb = &self.world.bodies[b.handle];
             let t = pose_na(rb.position());
@@ -568,7 +652,9 @@ impl Plant {
     pub fn energy(&self) -> f64 {
         let g = vec_na(self.world.gravity);
         self.body_states()
-            .map(|(c, v, w, i, m)| 0.5 * m * v.norm_squared() + 0.5 * w.dot(&(i * w)) - m * g.dot(&c))
+            .map(|(c, v, w, i, m)| {
+                0.5 * m * v.norm_squared() + 0.5 * w.dot(&(i * w)) - m * g.dot(&c)
+            })
             .sum()
     }
 }
@@ -584,7 +670,11 @@ pub struct ExternalWrench {
 }
 
 /// Mass, centre of mass (body frame) and inertia about it (body axes) of body `bi`.
-fn merged_inertia(desc: &RobotDescription, links: &[(usize, Isometry3<f64>)], bi: usize) -> (f64, Vector3<f64>, Matrix3<f64>) {
+fn merged_inertia(
+    desc: &RobotDescription,
+    links: &[(usize, Isometry3<f64>)],
+    bi: usize,
+) -> (f64, Vector3<f64>, Matrix3<f64>) {
     let parts: Vec<(f64, Vector3<f64>, Matrix3<f64>)> = desc
         .links
         .iter()
@@ -594,7 +684,11 @@ fn merged_inertia(desc: &RobotDescription, links: &[(usize, Isometry3<f64>)], bi
             l.inertial.as_ref().map(|i| {
                 let frame = in_body * i.origin;
                 let r = frame.rotation.to_rotation_matrix();
-                (i.mass, frame.translation.vector, r.matrix() * i.inertia * r.matrix().transpose())
+                (
+                    i.mass,
+                    frame.translation.vector,
+                    r.matrix() * i.inertia * r.matrix().transpose(),
+                )
             })
         })
         .collect();
@@ -616,7 +710,9 @@ fn merged_inertia(desc: &RobotDescription, links: &[(usize, Isometry3<f64>)], bi
 /// Rapier shapes are along y (cylinder); URDF's along z: the extra rotation per geometry.
 fn geometry_frame(g: &Geometry) -> Isometry3<f64> {
     match g {
-        Geometry::Cylinder { .. } => Isometry3::rotation(Vector3::x() * std::f64::consts::FRAC_PI_2),
+        Geometry::Cylinder { .. } => {
+            Isometry3::rotation(Vector3::x() * std::f64::consts::FRAC_PI_2)
+        }
         _ => Isometry3::identity(),
     }
 }
@@ -635,10 +731,20 @@ fn collider_for(g: &Geometry) -> Result<Option<ColliderBuilder>, String> {
                 .meshes
                 .iter()
                 .flat_map(|m| m.vertices.iter())
-                .map(|v| Vector::new(v[0] as f64 * scale.x, v[1] as f64 * scale.y, v[2] as f64 * scale.z))
+                .map(|v| {
+                    Vector::new(
+                        v[0] as f64 * scale.x,
+                        v[1] as f64 * scale.y,
+                        v[2] as f64 * scale.z,
+                    )
+                })
                 .collect();
-            ColliderBuilder::convex_hull(&points)
-                .ok_or_else(|| format!("mesh '{}': no convex hull (fewer than 4 points, or flat)", path.display()))?
+            ColliderBuilder::convex_hull(&points).ok_or_else(|| {
+                format!(
+                    "mesh '{}': no convex hull (fewer than 4 points, or flat)",
+                    path.display()
+                )
+            })?
         }
     }))
 }

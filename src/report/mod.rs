@@ -22,12 +22,22 @@ pub struct Stats {
 impl Stats {
     pub fn of(values: &[f64]) -> Stats {
         if values.is_empty() {
-            return Stats { mean: 0.0, p50: 0.0, p95: 0.0, max: 0.0 };
+            return Stats {
+                mean: 0.0,
+                p50: 0.0,
+                p95: 0.0,
+                max: 0.0,
+            };
         }
         let mut v = values.to_vec();
         v.sort_by(f64::total_cmp);
         let pct = |p: f64| v[((p * (v.len() - 1) as f64).round() as usize).min(v.len() - 1)];
-        Stats { mean: v.iter().sum::<f64>() / v.len() as f64, p50: pct(0.5), p95: pct(0.95), max: v[v.len() - 1] }
+        Stats {
+            mean: v.iter().sum::<f64>() / v.len() as f64,
+            p50: pct(0.5),
+            p95: pct(0.95),
+            max: v[v.len() - 1],
+        }
     }
 }
 
@@ -118,8 +128,14 @@ pub fn summarize(scenario: &Scenario, log: &RunLog) -> Summary {
     let mut tracking = BTreeMap::new();
     let mut steps = BTreeMap::new();
     for (ri, name) in log.reference.iter().enumerate() {
-        let Some(si) = log.signals.iter().position(|s| s == name) else { continue };
-        let err: Vec<f64> = log.records.iter().map(|r| r.truth[si] - r.reference[ri]).collect();
+        let Some(si) = log.signals.iter().position(|s| s == name) else {
+            continue;
+        };
+        let err: Vec<f64> = log
+            .records
+            .iter()
+            .map(|r| r.truth[si] - r.reference[ri])
+            .collect();
         if !err.is_empty() {
             tracking.insert(
                 name.clone(),
@@ -152,7 +168,11 @@ pub fn summarize(scenario: &Scenario, log: &RunLog) -> Summary {
         duration_s: duration,
         steps: n,
         run_time_s: log.wall_time,
-        real_time_factor: if log.wall_time > 0.0 { duration / log.wall_time } else { f64::INFINITY },
+        real_time_factor: if log.wall_time > 0.0 {
+            duration / log.wall_time
+        } else {
+            f64::INFINITY
+        },
         solve_time_s: Stats::of(&log.records.iter().map(|r| r.solve_time).collect::<Vec<_>>()),
         tracking_error: tracking,
         effort: EffortSummary {
@@ -166,7 +186,10 @@ pub fn summarize(scenario: &Scenario, log: &RunLog) -> Summary {
         steady_state_error: first_step.as_ref().map(|s| s.steady_state_error),
         step_response: steps,
         fallback_steps: log.fallback_steps,
-        momentum_drift: MomentumDrift { linear: (p1 - p0).norm(), angular: (l1 - l0).norm() },
+        momentum_drift: MomentumDrift {
+            linear: (p1 - p0).norm(),
+            angular: (l1 - l0).norm(),
+        },
         mismatch: MismatchSummary {
             plant: scenario.world.plant.mismatch.clone(),
             model: scenario.world.model.mismatch.clone(),
@@ -178,7 +201,10 @@ pub fn summarize(scenario: &Scenario, log: &RunLog) -> Summary {
 
 fn effort(u: &[f64]) -> Effort {
     if u.is_empty() {
-        return Effort { rms: 0.0, max_abs: 0.0 };
+        return Effort {
+            rms: 0.0,
+            max_abs: 0.0,
+        };
     }
     Effort {
         rms: (u.iter().map(|v| v * v).sum::<f64>() / u.len() as f64).sqrt(),
@@ -201,11 +227,31 @@ pub fn step_response(ys: &[(f64, f64)], t_step: f64, before: f64, after: f64) ->
         settled_from = Some(*t);
     }
     // Settled only if the band holds up to the end of the run and the run did not end inside it.
-    let settling = settled_from.and_then(|t| if post.last().is_some_and(|l| l.0 > t) { Some(t - t_step) } else { None });
-    let overshoot = post.iter().map(|(_, y)| dir * (y - after) / scale).fold(0.0, f64::max);
-    let undershoot = post.iter().map(|(_, y)| -dir * (y - before) / scale).fold(0.0, f64::max);
-    let sse = post.last().map(|(_, y)| (after - y).abs()).unwrap_or(f64::NAN);
-    StepResponse { settling_time_s: settling, overshoot, undershoot, steady_state_error: sse }
+    let settling = settled_from.and_then(|t| {
+        if post.last().is_some_and(|l| l.0 > t) {
+            Some(t - t_step)
+        } else {
+            None
+        }
+    });
+    let overshoot = post
+        .iter()
+        .map(|(_, y)| dir * (y - after) / scale)
+        .fold(0.0, f64::max);
+    let undershoot = post
+        .iter()
+        .map(|(_, y)| -dir * (y - before) / scale)
+        .fold(0.0, f64::max);
+    let sse = post
+        .last()
+        .map(|(_, y)| (after - y).abs())
+        .unwrap_or(f64::NAN);
+    StepResponse {
+        settling_time_s: settling,
+        overshoot,
+        undershoot,
+        steady_state_error: sse,
+    }
 }
 
 /// Column names of `trajectory.csv`.
@@ -224,7 +270,10 @@ pub fn trajectory_columns(log: &RunLog) -> Vec<String> {
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
     let dir = path.parent().unwrap_or(Path::new("."));
     std::fs::create_dir_all(dir)?;
-    let tmp = dir.join(format!(".{}.tmp", path.file_name().and_then(|n| n.to_str()).unwrap_or("out")));
+    let tmp = dir.join(format!(
+        ".{}.tmp",
+        path.file_name().and_then(|n| n.to_str()).unwrap_or("out")
+    ));
     {
         let mut f = std::fs::File::create(&tmp)?;
         f.write_all(bytes)?;
@@ -252,7 +301,12 @@ pub fn trajectory_csv(log: &RunLog) -> Vec<u8> {
         row.push(r.status.to_string());
         row.push(r.iterations.to_string());
         row.push(u8::from(r.saturated).to_string());
-        row.extend(log.extra_names.iter().enumerate().map(|(i, _)| r.extra.get(i).map(|v| num(*v)).unwrap_or_default()));
+        row.extend(
+            log.extra_names
+                .iter()
+                .enumerate()
+                .map(|(i, _)| r.extra.get(i).map(|v| num(*v)).unwrap_or_default()),
+        );
         let _ = w.write_record(row);
     }
     w.into_inner().unwrap_or_default()
@@ -282,28 +336,56 @@ pub fn table(s: &Summary) -> String {
     row("world", s.world.clone());
     row("controller", s.controller.clone());
     row("status", s.status.clone());
-    row("simulated", format!("{:.3} s in {} steps", s.duration_s, s.steps));
-    row("run time", format!("{:.3} s (x{:.1} real time)", s.run_time_s, s.real_time_factor));
+    row(
+        "simulated",
+        format!("{:.3} s in {} steps", s.duration_s, s.steps),
+    );
+    row(
+        "run time",
+        format!(
+            "{:.3} s (x{:.1} real time)",
+            s.run_time_s, s.real_time_factor
+        ),
+    );
     row(
         "solve time",
-        format!("mean {:.1} us, p95 {:.1} us, max {:.1} us", s.solve_time_s.mean * 1e6, s.solve_time_s.p95 * 1e6, s.solve_time_s.max * 1e6),
+        format!(
+            "mean {:.1} us, p95 {:.1} us, max {:.1} us",
+            s.solve_time_s.mean * 1e6,
+            s.solve_time_s.p95 * 1e6,
+            s.solve_time_s.max * 1e6
+        ),
     );
     for (k, t) in &s.tracking_error {
-        row(&format!("error {k}"), format!("mean {:.4e}, rms {:.4e}, max {:.4e}", t.mean_abs, t.rms, t.max_abs));
+        row(
+            &format!("error {k}"),
+            format!(
+                "mean {:.4e}, rms {:.4e}, max {:.4e}",
+                t.mean_abs, t.rms, t.max_abs
+            ),
+        );
     }
     for (k, st) in &s.step_response {
         row(
             &format!("step {k}"),
             format!(
                 "settling {}, overshoot {:.1} %, undershoot {:.1} %, steady-state error {:.2e}",
-                st.settling_time_s.map(|t| format!("{t:.3} s")).unwrap_or_else(|| "not settled".into()),
+                st.settling_time_s
+                    .map(|t| format!("{t:.3} s"))
+                    .unwrap_or_else(|| "not settled".into()),
                 st.overshoot * 100.0,
                 st.undershoot * 100.0,
                 st.steady_state_error
             ),
         );
     }
-    row("effort", format!("rms {:.4}, max {:.4}, saturated steps {}", s.effort.rms, s.effort.max_abs, s.effort.saturated_steps));
+    row(
+        "effort",
+        format!(
+            "rms {:.4}, max {:.4}, saturated steps {}",
+            s.effort.rms, s.effort.max_abs, s.effort.saturated_steps
+        ),
+    );
     if s.fallback_steps > 0 {
         row("solver fallbacks", s.fallback_steps.to_string());
     }
@@ -326,7 +408,15 @@ mod tests {
         let ys: Vec<(f64, f64)> = (0..60)
             .map(|k| {
                 let t = k as f64 * 0.1;
-                let y = if t < 0.5 { -0.2 * t } else if t < 2.0 { 1.2 } else if t < 3.0 { 1.05 } else { 1.0 };
+                let y = if t < 0.5 {
+                    -0.2 * t
+                } else if t < 2.0 {
+                    1.2
+                } else if t < 3.0 {
+                    1.05
+                } else {
+                    1.0
+                };
                 (t, y)
             })
             .collect();

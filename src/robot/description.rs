@@ -67,12 +67,25 @@ pub struct Shape {
 /// URDF geometry. Cylinders and capsules are along the shape frame's z axis (URDF convention).
 #[derive(Debug, Clone, PartialEq)]
 pub enum Geometry {
-    Box { size: Vector3<f64> },
-    Cylinder { radius: f64, length: f64 },
-    Capsule { radius: f64, length: f64 },
-    Sphere { radius: f64 },
+    Box {
+        size: Vector3<f64>,
+    },
+    Cylinder {
+        radius: f64,
+        length: f64,
+    },
+    Capsule {
+        radius: f64,
+        length: f64,
+    },
+    Sphere {
+        radius: f64,
+    },
     /// A mesh file, resolved to a path that exists, with a per-axis scale.
-    Mesh { path: PathBuf, scale: Vector3<f64> },
+    Mesh {
+        path: PathBuf,
+        scale: Vector3<f64>,
+    },
 }
 
 /// Joint types of URDF (spherical is rejected at load).
@@ -148,10 +161,21 @@ impl RobotDescription {
     /// Joints in a topological order: every joint comes after the joint of its parent link.
     pub fn joints_topological(&self) -> Vec<usize> {
         let mut order = Vec::with_capacity(self.joints.len());
-        let mut stack: Vec<usize> = self.links[self.root].child_joints.iter().rev().copied().collect();
+        let mut stack: Vec<usize> = self.links[self.root]
+            .child_joints
+            .iter()
+            .rev()
+            .copied()
+            .collect();
         while let Some(j) = stack.pop() {
             order.push(j);
-            stack.extend(self.links[self.joints[j].child].child_joints.iter().rev().copied());
+            stack.extend(
+                self.links[self.joints[j].child]
+                    .child_joints
+                    .iter()
+                    .rev()
+                    .copied(),
+            );
         }
         order
     }
@@ -188,7 +212,11 @@ impl RobotDescription {
 
     /// Total mass of all links.
     pub fn total_mass(&self) -> f64 {
-        self.links.iter().filter_map(|l| l.inertial.as_ref()).map(|i| i.mass).sum()
+        self.links
+            .iter()
+            .filter_map(|l| l.inertial.as_ref())
+            .map(|i| i.mass)
+            .sum()
     }
 }
 

@@ -25,7 +25,14 @@ pub struct LinkMismatch {
 
 impl Default for LinkMismatch {
     fn default() -> Self {
-        LinkMismatch { mass: 1.0, inertia: 1.0, length: 1.0, inertia_follows_length: false, com_shift: [0.0; 3], damping: 1.0 }
+        LinkMismatch {
+            mass: 1.0,
+            inertia: 1.0,
+            length: 1.0,
+            inertia_follows_length: false,
+            com_shift: [0.0; 3],
+            damping: 1.0,
+        }
     }
 }
 
@@ -43,19 +50,29 @@ pub struct Mismatch {
 impl Mismatch {
     /// True if applying it changes nothing.
     pub fn is_identity(&self) -> bool {
-        self.all == LinkMismatch::default() && self.link.values().all(|l| *l == LinkMismatch::default())
+        self.all == LinkMismatch::default()
+            && self.link.values().all(|l| *l == LinkMismatch::default())
     }
 
     /// Checks factors are positive and finite and link names exist.
     pub fn validate(&self, robot: &RobotDescription) -> Result<(), String> {
         let check = |name: &str, m: &LinkMismatch| -> Result<(), String> {
-            for (k, v) in [("mass", m.mass), ("inertia", m.inertia), ("length", m.length)] {
+            for (k, v) in [
+                ("mass", m.mass),
+                ("inertia", m.inertia),
+                ("length", m.length),
+            ] {
                 if !(v.is_finite() && v > 0.0) {
-                    return Err(format!("{name}{k} must be a positive finite factor, got {v}"));
+                    return Err(format!(
+                        "{name}{k} must be a positive finite factor, got {v}"
+                    ));
                 }
             }
             if !(m.damping.is_finite() && m.damping >= 0.0) {
-                return Err(format!("{name}damping must be a non-negative finite factor, got {}", m.damping));
+                return Err(format!(
+                    "{name}damping must be a non-negative finite factor, got {}",
+                    m.damping
+                ));
             }
             if m.com_shift.iter().any(|v| !v.is_finite()) {
                 return Err(format!("{name}com_shift must be finite"));
@@ -65,7 +82,10 @@ impl Mismatch {
         check("", &self.all)?;
         for (name, m) in &self.link {
             if robot.link_index(name).is_none() {
-                return Err(format!("link.{name}: no link named '{name}' in {}", robot.source.display()));
+                return Err(format!(
+                    "link.{name}: no link named '{name}' in {}",
+                    robot.source.display()
+                ));
             }
             check(&format!("link.{name}."), m)?;
         }
@@ -82,7 +102,8 @@ impl Mismatch {
             let inertia = self.all.inertia * own.inertia;
             let length = self.all.length * own.length;
             let follows = self.all.inertia_follows_length || own.inertia_follows_length;
-            let shift = nalgebra::Vector3::from(self.all.com_shift) + nalgebra::Vector3::from(own.com_shift);
+            let shift = nalgebra::Vector3::from(self.all.com_shift)
+                + nalgebra::Vector3::from(own.com_shift);
             let damping = self.all.damping * own.damping;
             if let Some(i) = out.links[li].inertial.as_mut() {
                 i.mass *= mass;

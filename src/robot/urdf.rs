@@ -17,7 +17,11 @@ pub enum RobotError {
     #[error("{file}: not a valid URDF: {message}")]
     Parse { file: PathBuf, message: String },
     #[error("{file}: {element}: {message}")]
-    Invalid { file: PathBuf, element: String, message: String },
+    Invalid {
+        file: PathBuf,
+        element: String,
+        message: String,
+    },
 }
 
 /// Defaults applied while loading, set from the world file.
@@ -43,12 +47,21 @@ pub fn parse_urdf_str(
     options: &LoadOptions,
 ) -> Result<RobotDescription, RobotError> {
     let file = path.to_path_buf();
-    let parse_err = |message: String| RobotError::Parse { file: file.clone(), message };
+    let parse_err = |message: String| RobotError::Parse {
+        file: file.clone(),
+        message,
+    };
     let doc = roxmltree::Document::parse(text).map_err(|e| parse_err(e.to_string()))?;
     let facts = XmlFacts::collect(&doc);
     let robot = urdf_rs::read_from_string(text).map_err(|e| parse_err(e.to_string()))?;
     let dir = path.parent().map(Path::to_path_buf).unwrap_or_default();
-    Builder { file: file.clone(), dir, facts, options }.build(&robot)
+    Builder {
+        file: file.clone(),
+        dir,
+        facts,
+        options,
+    }
+    .build(&robot)
 }
 
 /// What urdf-rs does not tell: which optional elements are present, and element lines.
@@ -108,7 +121,11 @@ struct Builder<'a> {
 
 impl Builder<'_> {
     fn invalid(&self, element: String, message: impl Into<String>) -> RobotError {
-        RobotError::Invalid { file: self.file.clone(), element, message: message.into() }
+        RobotError::Invalid {
+            file: self.file.clone(),
+            element,
+            message: message.into(),
+        }
     }
 
     fn link_el(&self, name: &str) -> String {
@@ -129,7 +146,10 @@ impl Builder<'_> {
         if values.iter().all(|v| v.is_finite()) {
             Ok(())
         } else {
-            Err(self.invalid(el.to_string(), format!("{what} must be finite numbers, got {values:?}")))
+            Err(self.invalid(
+                el.to_string(),
+                format!("{what} must be finite numbers, got {values:?}"),
+            ))
         }
     }
 
@@ -166,10 +186,16 @@ impl Builder<'_> {
                 return Err(self.invalid(el, "joint name used twice"));
             }
             let parent = *index.get(&j.parent.link).ok_or_else(|| {
-                self.invalid(el.clone(), format!("parent link '{}' does not exist", j.parent.link))
+                self.invalid(
+                    el.clone(),
+                    format!("parent link '{}' does not exist", j.parent.link),
+                )
             })?;
             let child = *index.get(&j.child.link).ok_or_else(|| {
-                self.invalid(el.clone(), format!("child link '{}' does not exist", j.child.link))
+                self.invalid(
+                    el.clone(),
+                    format!("child link '{}' does not exist", j.child.link),
+                )
             })?;
             if parent == child {
                 return Err(self.invalid(el, "parent and child are the same link (a cycle)"));
@@ -188,7 +214,9 @@ impl Builder<'_> {
             joints.push(self.joint(j, &el, parent, child)?);
         }
 
-        let roots: Vec<usize> = (0..links.len()).filter(|&i| links[i].parent_joint.is_none()).collect();
+        let roots: Vec<usize> = (0..links.len())
+            .filter(|&i| links[i].parent_joint.is_none())
+            .collect();
         let root = match roots.as_slice() {
             [r] => *r,
             [] => return Err(self.invalid("robot".into(), "no root link: the joints form a cycle")),
@@ -196,15 +224,27 @@ impl Builder<'_> {
                 let names: Vec<&str> = many.iter().map(|&i| links[i].name.as_str()).collect();
                 return Err(self.invalid(
                     "robot".into(),
-                    format!("several root links (links that are no joint's child): {}", names.join(", ")),
+                    format!(
+                        "several root links (links that are no joint's child): {}",
+                        names.join(", ")
+                    ),
                 ));
             }
         };
         // Every link must be reachable from the root; otherwise some links form a cycle.
-        let desc = RobotDescription { name: robot.name.clone(), source: self.file.clone(), links, joints, root };
+        let desc = RobotDescription {
+            name: robot.name.clone(),
+            source: self.file.clone(),
+            links,
+            joints,
+            root,
+        };
         let reached = desc.joints_topological().len();
         if reached != desc.joints.len() {
-            return Err(self.invalid("robot".into(), "the joints form a cycle (some links are not reachable from the root)"));
+            return Err(self.invalid(
+                "robot".into(),
+                "the joints form a cycle (some links are not reachable from the root)",
+            ));
         }
         self.check_inertials(desc)
     }
@@ -217,48 +257,82 @@ impl Builder<'_> {
             let t = &i.inertia;
             self.finite(&el, "inertial mass", &[i.mass.value])?;
             self.finite(&el, "inertia", &[t.ixx, t.ixy, t.ixz, t.iyy, t.iyz, t.izz])?;
-            let inertia = Matrix3::new(t.ixx, t.ixy, t.ixz, t.ixy, t.iyy, t.iyz, t.ixz, t.iyz, t.izz);
-            Some(Inertial { mass: i.mass.value, origin, inertia })
+            let inertia = Matrix3::new(
+                t.ixx, t.ixy, t.ixz, t.ixy, t.iyy, t.iyz, t.ixz, t.iyz, t.izz,
+            );
+            Some(Inertial {
+                mass: i.mass.value,
+                origin,
+                inertia,
+            })
         } else {
             None
         };
         let shapes = |list: Vec<(&urdf_rs::Pose, &urdf_rs::Geometry)>, what: &str| {
             list.into_iter()
                 .map(|(o, g)| {
-                    Ok(Shape { origin: self.pose(&el, &format!("{what} origin"), o)?, geometry: self.geometry(&el, what, g)? })
+                    Ok(Shape {
+                        origin: self.pose(&el, &format!("{what} origin"), o)?,
+                        geometry: self.geometry(&el, what, g)?,
+                    })
                 })
                 .collect::<Result<Vec<_>, RobotError>>()
         };
         Ok(Link {
             name: l.name.clone(),
             inertial,
-            collisions: shapes(l.collision.iter().map(|c| (&c.origin, &c.geometry)).collect(), "collision")?,
-            visuals: shapes(l.visual.iter().map(|v| (&v.origin, &v.geometry)).collect(), "visual")?,
+            collisions: shapes(
+                l.collision
+                    .iter()
+                    .map(|c| (&c.origin, &c.geometry))
+                    .collect(),
+                "collision",
+            )?,
+            visuals: shapes(
+                l.visual.iter().map(|v| (&v.origin, &v.geometry)).collect(),
+                "visual",
+            )?,
             parent_joint: None,
             child_joints: Vec::new(),
         })
     }
 
-    fn geometry(&self, el: &str, what: &str, g: &urdf_rs::Geometry) -> Result<Geometry, RobotError> {
+    fn geometry(
+        &self,
+        el: &str,
+        what: &str,
+        g: &urdf_rs::Geometry,
+    ) -> Result<Geometry, RobotError> {
         let positive = |name: &str, values: &[f64]| -> Result<(), RobotError> {
             if values.iter().all(|v| v.is_finite() && *v > 0.0) {
                 Ok(())
             } else {
-                Err(self.invalid(el.to_string(), format!("{what} {name} must be positive finite numbers, got {values:?}")))
+                Err(self.invalid(
+                    el.to_string(),
+                    format!("{what} {name} must be positive finite numbers, got {values:?}"),
+                ))
             }
         };
         Ok(match g {
             urdf_rs::Geometry::Box { size } => {
                 positive("box size", &size.0)?;
-                Geometry::Box { size: Vector3::from(size.0) }
+                Geometry::Box {
+                    size: Vector3::from(size.0),
+                }
             }
             urdf_rs::Geometry::Cylinder { radius, length } => {
                 positive("cylinder radius and length", &[*radius, *length])?;
-                Geometry::Cylinder { radius: *radius, length: *length }
+                Geometry::Cylinder {
+                    radius: *radius,
+                    length: *length,
+                }
             }
             urdf_rs::Geometry::Capsule { radius, length } => {
                 positive("capsule radius and length", &[*radius, *length])?;
-                Geometry::Capsule { radius: *radius, length: *length }
+                Geometry::Capsule {
+                    radius: *radius,
+                    length: *length,
+                }
             }
             urdf_rs::Geometry::Sphere { radius } => {
                 positive("sphere radius", &[*radius])?;
@@ -271,10 +345,16 @@ impl Builder<'_> {
                 if !path.is_file() {
                     return Err(self.invalid(
                         el.to_string(),
-                        format!("{what} mesh file '{filename}' not found (looked for {})", path.display()),
+                        format!(
+                            "{what} mesh file '{filename}' not found (looked for {})",
+                            path.display()
+                        ),
                     ));
                 }
-                Geometry::Mesh { path, scale: Vector3::from(scale) }
+                Geometry::Mesh {
+                    path,
+                    scale: Vector3::from(scale),
+                }
             }
         })
     }
@@ -290,7 +370,11 @@ impl Builder<'_> {
                 self.dir.join("..").join(pkg).join(sub),
                 self.dir.join(pkg).join(sub),
             ];
-            return candidates.iter().find(|p| p.is_file()).cloned().unwrap_or_else(|| candidates[0].clone());
+            return candidates
+                .iter()
+                .find(|p| p.is_file())
+                .cloned()
+                .unwrap_or_else(|| candidates[0].clone());
         }
         let f = filename.strip_prefix("file://").unwrap_or(filename);
         let p = Path::new(f);
@@ -301,7 +385,13 @@ impl Builder<'_> {
         }
     }
 
-    fn joint(&self, j: &urdf_rs::Joint, el: &str, parent: usize, child: usize) -> Result<Joint, RobotError> {
+    fn joint(
+        &self,
+        j: &urdf_rs::Joint,
+        el: &str,
+        parent: usize,
+        child: usize,
+    ) -> Result<Joint, RobotError> {
         let kind = match j.joint_type {
             urdf_rs::JointType::Revolute => JointKind::Revolute,
             urdf_rs::JointType::Continuous => JointKind::Continuous,
@@ -310,17 +400,27 @@ impl Builder<'_> {
             urdf_rs::JointType::Floating => JointKind::Floating,
             urdf_rs::JointType::Planar => JointKind::Planar,
             urdf_rs::JointType::Spherical => {
-                return Err(self.invalid(el.to_string(), "type 'spherical' is not supported (not part of URDF 1.0)"))
+                return Err(self.invalid(
+                    el.to_string(),
+                    "type 'spherical' is not supported (not part of URDF 1.0)",
+                ))
             }
         };
         let origin = self.pose(el, "origin", &j.origin)?;
         let axis_v = Vector3::from(j.axis.xyz.0);
         self.finite(el, "axis", &j.axis.xyz.0)?;
-        let needs_axis = matches!(kind, JointKind::Revolute | JointKind::Continuous | JointKind::Prismatic | JointKind::Planar);
+        let needs_axis = matches!(
+            kind,
+            JointKind::Revolute | JointKind::Continuous | JointKind::Prismatic | JointKind::Planar
+        );
         if needs_axis && axis_v.norm() < 1e-12 {
             return Err(self.invalid(el.to_string(), "axis is zero"));
         }
-        let axis = Unit::new_normalize(if axis_v.norm() < 1e-12 { Vector3::x() } else { axis_v });
+        let axis = Unit::new_normalize(if axis_v.norm() < 1e-12 {
+            Vector3::x()
+        } else {
+            axis_v
+        });
         if needs_axis && !self.facts.joints_with_axis.contains(&j.name) {
             // URDF's default axis is x; accepted, as the spec says.
         }
@@ -329,7 +429,16 @@ impl Builder<'_> {
             let attrs = &self.facts.limit_attrs[&j.name];
             let l = &j.limit;
             let has = |a: &str| attrs.contains(a);
-            self.finite(el, "limit", &[if has("lower") { l.lower } else { 0.0 }, if has("upper") { l.upper } else { 0.0 }, if has("effort") { l.effort } else { 0.0 }, if has("velocity") { l.velocity } else { 0.0 }])?;
+            self.finite(
+                el,
+                "limit",
+                &[
+                    if has("lower") { l.lower } else { 0.0 },
+                    if has("upper") { l.upper } else { 0.0 },
+                    if has("effort") { l.effort } else { 0.0 },
+                    if has("velocity") { l.velocity } else { 0.0 },
+                ],
+            )?;
             if kind != JointKind::Continuous {
                 limits.lower = has("lower").then_some(l.lower);
                 limits.upper = has("upper").then_some(l.upper);
@@ -337,14 +446,23 @@ impl Builder<'_> {
             limits.effort = (has("effort") && l.effort > 0.0).then_some(l.effort);
             limits.velocity = (has("velocity") && l.velocity > 0.0).then_some(l.velocity);
             if has("effort") && l.effort < 0.0 {
-                return Err(self.invalid(el.to_string(), format!("limit effort must not be negative, got {}", l.effort)));
+                return Err(self.invalid(
+                    el.to_string(),
+                    format!("limit effort must not be negative, got {}", l.effort),
+                ));
             }
             if has("velocity") && l.velocity < 0.0 {
-                return Err(self.invalid(el.to_string(), format!("limit velocity must not be negative, got {}", l.velocity)));
+                return Err(self.invalid(
+                    el.to_string(),
+                    format!("limit velocity must not be negative, got {}", l.velocity),
+                ));
             }
             if let (Some(lo), Some(hi)) = (limits.lower, limits.upper) {
                 if lo > hi {
-                    return Err(self.invalid(el.to_string(), format!("limit lower ({lo}) is greater than upper ({hi})")));
+                    return Err(self.invalid(
+                        el.to_string(),
+                        format!("limit lower ({lo}) is greater than upper ({hi})"),
+                    ));
                 }
             }
         } else if matches!(kind, JointKind::Revolute | JointKind::Prismatic) {
@@ -354,7 +472,13 @@ impl Builder<'_> {
             Some(d) => {
                 self.finite(el, "dynamics", &[d.damping, d.friction])?;
                 if d.damping < 0.0 || d.friction < 0.0 {
-                    return Err(self.invalid(el.to_string(), format!("dynamics damping and friction must not be negative, got {} and {}", d.damping, d.friction)));
+                    return Err(self.invalid(
+                        el.to_string(),
+                        format!(
+                            "dynamics damping and friction must not be negative, got {} and {}",
+                            d.damping, d.friction
+                        ),
+                    ));
                 }
                 (d.damping, d.friction)
             }
@@ -363,14 +487,26 @@ impl Builder<'_> {
         if j.mimic.is_some() {
             return Err(self.invalid(el.to_string(), "<mimic> is not supported"));
         }
-        Ok(Joint { name: j.name.clone(), kind, parent, child, origin, axis, limits, damping, friction })
+        Ok(Joint {
+            name: j.name.clone(),
+            kind,
+            parent,
+            child,
+            origin,
+            axis,
+            limits,
+            damping,
+            friction,
+        })
     }
 
     /// Mass properties: positive mass and a physical inertia on every link that moves; a link
     /// without inertial only where it is a frame fixed to its parent (or a default is set).
     fn check_inertials(&self, mut d: RobotDescription) -> Result<RobotDescription, RobotError> {
         for li in 0..d.links.len() {
-            let fixed_to_parent = d.links[li].parent_joint.is_some_and(|j| d.joints[j].kind == JointKind::Fixed);
+            let fixed_to_parent = d.links[li]
+                .parent_joint
+                .is_some_and(|j| d.joints[j].kind == JointKind::Fixed);
             let el = self.link_el(&d.links[li].name);
             match &d.links[li].inertial {
                 None if fixed_to_parent || li == d.root => {} // a frame, or a root the world may fix
@@ -406,7 +542,9 @@ pub fn check_inertia(i: &Matrix3<f64>) -> Result<(), String> {
     let (a, b, c) = (eig[0], eig[1], eig[2]);
     let scale = a.abs().max(b.abs()).max(c.abs()).max(f64::MIN_POSITIVE);
     if a.min(b).min(c) <= 1e-12 * scale || a.min(b).min(c) <= 0.0 {
-        return Err(format!("inertia tensor is not positive definite (principal moments {a:.6e}, {b:.6e}, {c:.6e})"));
+        return Err(format!(
+            "inertia tensor is not positive definite (principal moments {a:.6e}, {b:.6e}, {c:.6e})"
+        ));
     }
     let tol = 1e-9 * scale;
     if a > b + c + tol || b > a + c + tol || c > a + b + tol {

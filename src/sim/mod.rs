@@ -90,7 +90,10 @@ pub fn run(scenario: &Scenario, kind: &str) -> Result<RunLog, crate::world::Worl
     let layout = SignalLayout::new(&plant, &w.sensors.links);
     let channel = |key: &str, sig: &str| {
         layout.index(sig).ok_or_else(|| {
-            scenario.error(&format!("{key}.{sig}"), format!("no signal '{sig}' (signals: {})", layout.names().join(", ")))
+            scenario.error(
+                &format!("{key}.{sig}"),
+                format!("no signal '{sig}' (signals: {})", layout.names().join(", ")),
+            )
         })
     };
     let mut noise = vec![0.0; layout.names().len()];
@@ -119,13 +122,21 @@ pub fn run(scenario: &Scenario, kind: &str) -> Result<RunLog, crate::world::Worl
             let link = match d {
                 DisturbanceSpec::Impulse { link, .. } | DisturbanceSpec::Force { link, .. } => link,
             };
-            (scenario.plant_robot.link_index(link).unwrap_or(0), d.clone())
+            (
+                scenario.plant_robot.link_index(link).unwrap_or(0),
+                d.clone(),
+            )
         })
         .collect();
     let mut impulse_done = vec![false; disturbances.len()];
     let period = scenario.period;
     let preview_len = controller.preview_len().max(1);
-    let ref_at = |t: f64| DVector::from_iterator(scenario.reference.len(), scenario.reference.iter().map(|(_, p)| p.eval(t)));
+    let ref_at = |t: f64| {
+        DVector::from_iterator(
+            scenario.reference.len(),
+            scenario.reference.iter().map(|(_, p)| p.eval(t)),
+        )
+    };
     let momentum0 = plant.momentum();
     let mut records = Vec::with_capacity(scenario.steps);
     let mut status = RunStatus::Ok;
@@ -140,16 +151,33 @@ pub fn run(scenario: &Scenario, kind: &str) -> Result<RunLog, crate::world::Worl
             break;
         }
         let measured = sensors.measure(&truth);
-        let obs = Observation { x: built.state_map.as_ref().map(|m| m.state(&measured)).unwrap_or_default(), y: measured.clone() };
+        let obs = Observation {
+            x: built
+                .state_map
+                .as_ref()
+                .map(|m| m.state(&measured))
+                .unwrap_or_default(),
+            y: measured.clone(),
+        };
         if k == 0 {
             controller.reset(&obs);
         }
-        let preview = Preview { dt: period, values: (0..preview_len).map(|i| ref_at(t + i as f64 * period)).collect() };
+        let preview = Preview {
+            dt: period,
+            values: (0..preview_len)
+                .map(|i| ref_at(t + i as f64 * period))
+                .collect(),
+        };
         let t0 = Instant::now();
         let result = controller.step(t, &obs, &preview);
         let solve_time = t0.elapsed().as_secs_f64();
         let cmd = match result {
-            Ok(c) if c.u.len() == scenario.effort_limits.len() && c.u.iter().all(|v| v.is_finite()) => c,
+            Ok(c)
+                if c.u.len() == scenario.effort_limits.len()
+                    && c.u.iter().all(|v| v.is_finite()) =>
+            {
+                c
+            }
             Ok(c) => {
                 status = RunStatus::ControllerError(format!(
                     "effort {:?} at t = {t:.4} s is not {} finite numbers",
@@ -178,13 +206,31 @@ pub fn run(scenario: &Scenario, kind: &str) -> Result<RunLog, crate::world::Worl
             let mut wrenches = Vec::new();
             for (i, (link, d)) in disturbances.iter().enumerate() {
                 match d {
-                    DisturbanceSpec::Impulse { time, impulse, angular_impulse, point, .. } => {
+                    DisturbanceSpec::Impulse {
+                        time,
+                        impulse,
+                        angular_impulse,
+                        point,
+                        ..
+                    } => {
                         if !impulse_done[i] && ts >= time - half {
-                            plant.apply_impulse(*link, Vector3::from(*point), Vector3::from(*impulse), Vector3::from(*angular_impulse));
+                            plant.apply_impulse(
+                                *link,
+                                Vector3::from(*point),
+                                Vector3::from(*impulse),
+                                Vector3::from(*angular_impulse),
+                            );
                             impulse_done[i] = true;
                         }
                     }
-                    DisturbanceSpec::Force { start, duration, force, torque, point, .. } => {
+                    DisturbanceSpec::Force {
+                        start,
+                        duration,
+                        force,
+                        torque,
+                        point,
+                        ..
+                    } => {
                         if ts >= start - half && ts < start + duration - half {
                             wrenches.push(ExternalWrench {
                                 link: *link,
@@ -212,7 +258,11 @@ pub fn run(scenario: &Scenario, kind: &str) -> Result<RunLog, crate::world::Worl
         });
         let after = layout.read(&plant);
         if let Some(i) = after.iter().position(|v| !v.is_finite()) {
-            status = RunStatus::Failed(format!("non-finite {} at t = {:.4} s", layout.names()[i], t + period));
+            status = RunStatus::Failed(format!(
+                "non-finite {} at t = {:.4} s",
+                layout.names()[i],
+                t + period
+            ));
             break;
         }
         if let Some((_, sig, b)) = failure.iter().find(|(i, _, b)| after[*i].abs() > *b) {

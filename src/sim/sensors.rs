@@ -18,7 +18,12 @@ pub struct Sensors {
 impl Sensors {
     /// `noise[i]` is the standard deviation of channel i, `delay[i]` its delay in samples.
     pub fn new(noise: Vec<f64>, delay: Vec<usize>, seed: u64) -> Sensors {
-        Sensors { noise, delay, history: VecDeque::new(), rng: ChaCha8Rng::seed_from_u64(seed) }
+        Sensors {
+            noise,
+            delay,
+            history: VecDeque::new(),
+            rng: ChaCha8Rng::seed_from_u64(seed),
+        }
     }
 
     /// The measured signals for this sample, given the true ones.
@@ -59,21 +64,32 @@ mod tests {
         for k in 0..5 {
             out.push(s.measure(&DVector::from_vec(vec![k as f64, k as f64])));
         }
-        assert_eq!(out.iter().map(|y| y[0]).collect::<Vec<_>>(), vec![0.0, 1.0, 2.0, 3.0, 4.0]);
-        assert_eq!(out.iter().map(|y| y[1]).collect::<Vec<_>>(), vec![0.0, 0.0, 0.0, 1.0, 2.0]);
+        assert_eq!(
+            out.iter().map(|y| y[0]).collect::<Vec<_>>(),
+            vec![0.0, 1.0, 2.0, 3.0, 4.0]
+        );
+        assert_eq!(
+            out.iter().map(|y| y[1]).collect::<Vec<_>>(),
+            vec![0.0, 0.0, 0.0, 1.0, 2.0]
+        );
     }
 
     #[test]
     fn noise_is_seeded_and_has_its_deviation() {
         let draw = |seed| {
             let mut s = Sensors::new(vec![0.1], vec![0], seed);
-            (0..20000).map(|_| s.measure(&DVector::from_element(1, 1.0))[0]).collect::<Vec<_>>()
+            (0..20000)
+                .map(|_| s.measure(&DVector::from_element(1, 1.0))[0])
+                .collect::<Vec<_>>()
         };
         let a = draw(7);
         assert_eq!(a, draw(7));
         assert_ne!(a, draw(8));
         let mean = a.iter().sum::<f64>() / a.len() as f64;
         let sd = (a.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / a.len() as f64).sqrt();
-        assert!((mean - 1.0).abs() < 3e-3 && (sd - 0.1).abs() < 3e-3, "{mean} {sd}");
+        assert!(
+            (mean - 1.0).abs() < 3e-3 && (sd - 0.1).abs() < 3e-3,
+            "{mean} {sd}"
+        );
     }
 }

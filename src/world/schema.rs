@@ -12,7 +12,13 @@ pub type SignalMap<T> = BTreeMap<String, BTreeMap<String, T>>;
 
 /// Flattens a [`SignalMap`] to `("a.b", value)` pairs in name order.
 pub fn flatten<T: Clone>(m: &SignalMap<T>) -> Vec<(String, T)> {
-    m.iter().flat_map(|(a, inner)| inner.iter().map(move |(b, v)| (format!("{a}.{b}"), v.clone()))).collect()
+    m.iter()
+        .flat_map(|(a, inner)| {
+            inner
+                .iter()
+                .map(move |(b, v)| (format!("{a}.{b}"), v.clone()))
+        })
+        .collect()
 }
 
 /// The whole world file.
@@ -105,7 +111,12 @@ pub struct PhysicsTable {
 
 impl Default for PhysicsTable {
     fn default() -> Self {
-        PhysicsTable { gravity: default_gravity(), dt: default_dt(), solver_iterations: default_iterations(), ground: None }
+        PhysicsTable {
+            gravity: default_gravity(),
+            dt: default_dt(),
+            solver_iterations: default_iterations(),
+            ground: None,
+        }
     }
 }
 
