@@ -12,7 +12,9 @@ use std::path::Path;
 fn satellite(root: RootJoint) -> Model {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/planar_satellite.urdf");
     let robot = load_urdf(&path, &Default::default()).unwrap();
-    Model::new(&robot, root).unwrap().with_gravity(Vector3::zeros())
+    Model::new(&robot, root)
+        .unwrap()
+        .with_gravity(Vector3::zeros())
 }
 
 fn state(model: &Model) -> (Vec<f64>, Vec<f64>) {
@@ -25,17 +27,44 @@ fn state(model: &Model) -> (Vec<f64>, Vec<f64>) {
 }
 
 fn bench(c: &mut Criterion) {
-    for (label, root) in [("floating", RootJoint::Floating), ("planar", RootJoint::Planar)] {
+    for (label, root) in [
+        ("floating", RootJoint::Floating),
+        ("planar", RootJoint::Planar),
+    ] {
         let model = satellite(root);
         let mut data = Data::<f64>::new(&model);
         let (q, v) = state(&model);
-        let tau: Vec<f64> = (0..model.nv).map(|i| if i >= model.root.nv() { 1.0 } else { 0.0 }).collect();
+        let tau: Vec<f64> = (0..model.nv)
+            .map(|i| if i >= model.root.nv() { 1.0 } else { 0.0 })
+            .collect();
         let mut out = vec![0.0; model.nv];
         c.bench_function(&format!("aba/satellite_{label}"), |b| {
-            b.iter(|| aba(&model, &mut data, black_box(&q), black_box(&v), black_box(&tau), None, &mut out).unwrap())
+            b.iter(|| {
+                aba(
+                    &model,
+                    &mut data,
+                    black_box(&q),
+                    black_box(&v),
+                    black_box(&tau),
+                    None,
+                    &mut out,
+                )
+                .unwrap()
+            })
         });
         c.bench_function(&format!("rnea/satellite_{label}"), |b| {
-            b.iter(|| rnea(&model, &mut data, black_box(&q), black_box(&v), black_box(&tau), None, &mut out).unwrap())
+            b.iter(|| {
+                rnea(
+                    &model,
+                    &mut data,
+                    black_box(&q),
+                    black_box(&v),
+                    black_box(&tau),
+                    None,
+                    &mut out,
+                )
+                .unwrap()
+            })
         });
         let mut m = DMatrix::zeros(model.nv, model.nv);
         c.bench_function(&format!("crba/satellite_{label}"), |b| {
@@ -47,7 +76,18 @@ fn bench(c: &mut Criterion) {
         let mut work = StateWork::<f64>::new(&model);
         let mut xn = vec![0.0; x.len()];
         c.bench_function(&format!("rk4_step/satellite_{label}"), |b| {
-            b.iter(|| discrete_step(&model, &mut work, black_box(&x), black_box(&u), 0.01, settings, &mut xn).unwrap())
+            b.iter(|| {
+                discrete_step(
+                    &model,
+                    &mut work,
+                    black_box(&x),
+                    black_box(&u),
+                    0.01,
+                    settings,
+                    &mut xn,
+                )
+                .unwrap()
+            })
         });
         c.bench_function(&format!("rk4_step_with_exact_ab/satellite_{label}"), |b| {
             b.iter(|| step_jacobians(&model, black_box(&x), black_box(&u), 0.01, settings).unwrap())
