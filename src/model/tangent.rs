@@ -741,7 +741,7 @@ fn cholesky(a: &mut [f64], n: usize) -> bool {
         for p in 0..j {
             d -= a[j * n + p] * a[j * n + p];
         }
-        if !(d > 0.0) {
+        if d.is_nan() || d <= 0.0 {
             return false;
         }
         let d = d.sqrt();
@@ -842,9 +842,7 @@ fn stage_tangent_impl<const N: usize>(
         for (k, c) in qd.clone().enumerate() {
             row[c] = eps[k];
         }
-        for c in 0..nv {
-            row[nq + c] = eps[nqd + c];
-        }
+        row[nq..nq + nv].copy_from_slice(&eps[nqd..nqd + nv]);
         row[nq + r] += model.damping[r];
     }
     for (k, &j) in model.actuated_v.iter().enumerate() {
