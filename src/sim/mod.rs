@@ -142,14 +142,23 @@ pub fn run(scenario: &Scenario, kind: &str) -> Result<RunLog, crate::world::Worl
     let mut status = RunStatus::Ok;
     let mut fallback_steps = 0;
     let mut extra_names: Vec<String> = Vec::new();
+    let non_finite = |y: &DVector<f64>, t: f64| {
+        y.iter()
+            .position(|v| !v.is_finite())
+            .map(|i| RunStatus::Failed(format!("non-finite {} at t = {t:.4} s", layout.names()[i])))
+    };
     let start = Instant::now();
-    for k in 0..scenario.steps {
-        let t = k as f64 * period;
-        let truth = layout.read(&plant);
-        if let Some(i) = truth.iter().position(|v| !v.is_finite()) {
-            status = RunStatus::Failed(format!("non-finite {} at t = {t:.4} s", layout.names()[i]));
-            break;
+    // The true signals at the start of each period are those read at the end of the previous one.
+    let mut truth = layout.read(&plant);
+    let steps = match non_finite(&truth, 0.0) {
+        Some(s) => {
+            status = s;
+            0
         }
+        None => scenario.steps,
+    };
+    for k in 0..steps {
+        let t = k as f64 * period;
         let measured = sensors.measure(&truth);
         let obs = Observation {
             x: built
@@ -246,7 +255,7 @@ pub fn run(scenario: &Scenario, kind: &str) -> Result<RunLog, crate::world::Worl
         }
         records.push(Record {
             t,
-            truth,
+            truth: truth.clone(),
             measured,
             reference: preview.values[0].clone(),
             u: cmd.u,
@@ -256,16 +265,12 @@ pub fn run(scenario: &Scenario, kind: &str) -> Result<RunLog, crate::world::Worl
             extra: cmd.diag.extra.iter().map(|(_, v)| *v).collect(),
             solve_time,
         });
-        let after = layout.read(&plant);
-        if let Some(i) = after.iter().position(|v| !v.is_finite()) {
-            status = RunStatus::Failed(format!(
-                "non-finite {} at t = {:.4} s",
-                layout.names()[i],
-                t + period
-            ));
+        truth = layout.read(&plant);
+        if let Some(s) = non_finite(&truth, t + period) {
+            status = s;
             break;
         }
-        if let Some((_, sig, b)) = failure.iter().find(|(i, _, b)| after[*i].abs() > *b) {
+        if let Some((_, sig, b)) = failure.iter().find(|(i, _, b)| truth[*i].abs() > *b) {
             status = RunStatus::Failed(format!("|{sig}| > {b} at t = {:.4} s", t + period));
             break;
         }
