@@ -15,11 +15,13 @@ pub mod kalman;
 pub mod lqr;
 pub mod model;
 pub mod mpc;
+pub mod nmpc;
 pub mod open_loop;
 pub mod pid;
 pub mod predictive;
 pub mod qp;
 pub mod riccati;
+pub mod trajopt;
 mod seam;
 mod signal;
 

@@ -1,0 +1,1 @@
+//! Nonlinear MPC by multiple shooting and Gauss-Newton SQP (work in progress).

@@ -1,0 +1,1 @@
+//! Trajectory optimisation: single shooting and direct collocation by SQP (work in progress).
