@@ -11,6 +11,7 @@
 pub mod adapt;
 pub mod analytic;
 pub mod dense_qp;
+pub mod inverse_dynamics;
 pub mod kalman;
 pub mod lqr;
 pub mod model;
@@ -21,9 +22,9 @@ pub mod pid;
 pub mod predictive;
 pub mod qp;
 pub mod riccati;
-pub mod trajopt;
 mod seam;
 mod signal;
+pub mod trajopt;
 
 pub use seam::*;
 pub use signal::{Interpolation, Profile};

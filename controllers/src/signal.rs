@@ -8,6 +8,9 @@ pub enum Interpolation {
     Linear,
     /// Hold the last sample (zero-order hold).
     Hold,
+    /// Rest-to-rest between samples: the quintic `10 s^3 - 15 s^4 + 6 s^5` of the normalised time
+    /// `s`, so velocity and acceleration are zero at every sample (waypoint paths with stops).
+    Smooth,
 }
 
 /// A scalar function of time.
@@ -108,6 +111,11 @@ impl Profile {
                     Interpolation::Hold => values[i],
                     Interpolation::Linear => {
                         let w = (t - times[i]) / (times[i + 1] - times[i]);
+                        values[i] + w * (values[i + 1] - values[i])
+                    }
+                    Interpolation::Smooth => {
+                        let w = (t - times[i]) / (times[i + 1] - times[i]);
+                        let w = w * w * w * (10.0 + w * (-15.0 + 6.0 * w));
                         values[i] + w * (values[i + 1] - values[i])
                     }
                 }

@@ -30,7 +30,10 @@ pub struct Row {
     pub status: String,
     pub solve_mean_us: f64,
     pub solve_p95_us: f64,
-    /// Tracked signal whose error is shown (the first reference channel).
+    /// Wall time of the whole run, plant included (s).
+    pub run_time_s: f64,
+    /// Error shown: a frame's Euclidean position error (`tip_position`) when the reference has
+    /// one, else the first reference channel.
     pub signal: Option<String>,
     pub error_mean: Option<f64>,
     pub error_max: Option<f64>,
@@ -42,20 +45,29 @@ pub struct Row {
     pub effort_rms: f64,
     pub effort_max: f64,
     pub fallback_steps: usize,
+    /// The paper's figures for this controller, when the world states them.
+    pub paper: Option<crate::world::PaperFigures>,
 }
 
 impl Row {
-    fn of(s: &Summary) -> Row {
-        let first = s.tracking_error.iter().next();
+    fn of(s: &Summary, paper: Option<&crate::world::PaperFigures>) -> Row {
+        let (signal, error_mean, error_max) = match s.tracking_error.positions.iter().next() {
+            Some((k, p)) => (Some(k.clone()), Some(p.mean_norm), Some(p.max_norm)),
+            None => match s.tracking_error.signals.iter().next() {
+                Some((k, t)) => (Some(k.clone()), Some(t.mean_abs), Some(t.max_abs)),
+                None => (None, None, None),
+            },
+        };
         let step = s.step_response.values().next();
         Row {
             controller: s.controller.clone(),
             status: s.status.clone(),
             solve_mean_us: s.solve_time_s.mean * 1e6,
             solve_p95_us: s.solve_time_s.p95 * 1e6,
-            signal: first.map(|(k, _)| k.clone()),
-            error_mean: first.map(|(_, t)| t.mean_abs),
-            error_max: first.map(|(_, t)| t.max_abs),
+            run_time_s: s.run_time_s,
+            signal,
+            error_mean,
+            error_max,
             settling_time_s: s.settling_time_s,
             overshoot_pct: step.map(|st| st.overshoot * 100.0),
             undershoot_pct: step.map(|st| st.undershoot * 100.0),
@@ -63,6 +75,7 @@ impl Row {
             effort_rms: s.effort.rms,
             effort_max: s.effort.max_abs,
             fallback_steps: s.fallback_steps,
+            paper: paper.cloned(),
         }
     }
 }
@@ -95,13 +108,14 @@ pub fn markdown(world: &str, rows: &[Row]) -> String {
         "# compare: {world}\n\nTracking error of `{signal}` (true plant value against the reference); settling time in a \
          2 % band; overshoot and undershoot (the opposite-direction dip) in % of the step.\n\n"
     );
-    s.push_str("| controller | status | solve mean (us) | solve p95 (us) | error mean | error max | settling (s) | overshoot (%) | undershoot (%) | effort rms | effort max | fallbacks | colour |\n");
-    s.push_str("|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
+    s.push_str("| controller | status | run time (s) | solve mean (us) | solve p95 (us) | error mean | error max | settling (s) | overshoot (%) | undershoot (%) | effort rms | effort max | fallbacks | colour |\n");
+    s.push_str("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
     for (i, r) in rows.iter().enumerate() {
         s.push_str(&format!(
-            "| {} | {} | {:.1} | {:.1} | {} | {} | {} | {} | {} | {:.4} | {:.4} | {} | {} |\n",
+            "| {} | {} | {:.3} | {:.1} | {:.1} | {} | {} | {} | {} | {} | {:.4} | {:.4} | {} | {} |\n",
             r.controller,
             r.status,
+            r.run_time_s,
             r.solve_mean_us,
             r.solve_p95_us,
             sci(r.error_mean),
@@ -114,6 +128,24 @@ pub fn markdown(world: &str, rows: &[Row]) -> String {
             r.fallback_steps,
             COLOURS[i % COLOURS.len()].0
         ));
+    }
+    let papers: Vec<&Row> = rows.iter().filter(|r| r.paper.is_some()).collect();
+    if !papers.is_empty() {
+        s.push_str("\nBeside the paper (its run time is the whole simulation on its machine and tool; ours on this one):\n\n");
+        s.push_str("| controller | run time (s) | paper run time (s) | error mean | paper error mean | paper source |\n");
+        s.push_str("|---|---|---|---|---|---|\n");
+        for r in papers {
+            let p = r.paper.as_ref().expect("filtered");
+            s.push_str(&format!(
+                "| {} | {:.3} | {} | {} | {} | {} |\n",
+                r.controller,
+                r.run_time_s,
+                opt(p.run_time_s, 1),
+                sci(r.error_mean),
+                sci(p.error_mean),
+                p.source
+            ));
+        }
     }
     s.push_str(
         "\nPlot `compare.png` / `compare.svg`: top, the output of each controller (colour above) over the \
@@ -130,6 +162,7 @@ pub fn csv(rows: &[Row]) -> Vec<u8> {
         "status",
         "solve_mean_us",
         "solve_p95_us",
+        "run_time_s",
         "signal",
         "error_mean",
         "error_max",
@@ -148,6 +181,7 @@ pub fn csv(rows: &[Row]) -> Vec<u8> {
             r.status.clone(),
             format!("{}", r.solve_mean_us),
             format!("{}", r.solve_p95_us),
+            format!("{}", r.run_time_s),
             r.signal.clone().unwrap_or_default(),
             o(r.error_mean),
             o(r.error_max),
@@ -169,12 +203,27 @@ struct Series {
     u: Vec<f64>,
 }
 
+/// Reference channel the plot shows: a frame's `x` when the reference has its `x` and `y` (the
+/// channel whose position error the table shows), else the first channel.
+fn plotted(log: &RunLog) -> Option<usize> {
+    let has = |n: &str| log.reference.iter().any(|r| r == n);
+    log.reference
+        .iter()
+        .position(|n| {
+            n.strip_suffix(".x")
+                .is_some_and(|f| f != "base" && has(&format!("{f}.y")))
+        })
+        .or(if log.reference.is_empty() {
+            None
+        } else {
+            Some(0)
+        })
+}
+
 fn series(log: &RunLog) -> Series {
     let t = log.records.iter().map(|r| r.t).collect();
-    let y = match log
-        .reference
-        .first()
-        .and_then(|n| log.signals.iter().position(|s| s == n))
+    let y = match plotted(log)
+        .and_then(|ri| log.signals.iter().position(|s| *s == log.reference[ri]))
     {
         Some(i) => log.records.iter().map(|r| r.truth[i]).collect(),
         None => Vec::new(),
@@ -307,8 +356,8 @@ pub fn plot(dir: &Path, logs: &[RunLog], bound: f64) -> Result<(), String> {
     let reference: Vec<(f64, f64)> = logs
         .iter()
         .max_by_key(|l| l.records.len())
-        .filter(|l| !l.reference.is_empty())
-        .map(|l| l.records.iter().map(|r| (r.t, r.reference[0])).collect())
+        .and_then(|l| plotted(l).map(|ri| (l, ri)))
+        .map(|(l, ri)| l.records.iter().map(|r| (r.t, r.reference[ri])).collect())
         .unwrap_or_default();
     let (w, h) = (1000u32, 700u32);
     let png = dir.join("compare.png");
@@ -339,7 +388,7 @@ pub fn compare(scenario: &Scenario, kinds: &[String], dir: &Path) -> Result<Comp
         let summary = summarize(scenario, &log);
         write_run(&dir.join(kind), &log, &summary)
             .map_err(|e| format!("{}: {e}", dir.join(kind).display()))?;
-        rows.push(Row::of(&summary));
+        rows.push(Row::of(&summary, scenario.world.paper.get(kind)));
         logs.push(log);
     }
     let md = markdown(&scenario.name, &rows);

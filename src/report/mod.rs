@@ -49,6 +49,31 @@ pub struct Tracking {
     pub max_abs: f64,
 }
 
+/// Euclidean position error of a frame whose `<frame>.x|y|z` are reference channels (the paper's
+/// "average error" of the end effector).
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct PositionError {
+    pub mean_norm: f64,
+    pub max_norm: f64,
+}
+
+/// Tracking errors: one entry per reference channel that is a signal (`pole.q`), and one
+/// `<frame>_position` entry per frame with at least two position channels in the reference.
+#[derive(Debug, Clone, Serialize, PartialEq, Default)]
+pub struct TrackingErrors {
+    #[serde(flatten)]
+    pub signals: BTreeMap<String, Tracking>,
+    #[serde(flatten)]
+    pub positions: BTreeMap<String, PositionError>,
+}
+
+impl std::ops::Index<&str> for TrackingErrors {
+    type Output = Tracking;
+    fn index(&self, name: &str) -> &Tracking {
+        &self.signals[name]
+    }
+}
+
 /// Step-response figures of one output (for step references).
 #[derive(Debug, Clone, Serialize, PartialEq)]
 pub struct StepResponse {
@@ -82,7 +107,7 @@ pub struct Summary {
     pub run_time_s: f64,
     pub real_time_factor: f64,
     pub solve_time_s: Stats,
-    pub tracking_error: BTreeMap<String, Tracking>,
+    pub tracking_error: TrackingErrors,
     pub effort: EffortSummary,
     #[serde(skip_serializing_if = "BTreeMap::is_empty")]
     pub step_response: BTreeMap<String, StepResponse>,
@@ -121,6 +146,46 @@ pub struct MismatchSummary {
     pub model: crate::robot::mismatch::Mismatch,
 }
 
+/// `<frame>_position` errors for frames with two or three of `<frame>.x|y|z` in the reference.
+fn position_errors(log: &RunLog) -> BTreeMap<String, PositionError> {
+    let mut frames: BTreeMap<&str, Vec<(usize, usize)>> = BTreeMap::new();
+    for (ri, name) in log.reference.iter().enumerate() {
+        let Some((frame, axis)) = name.rsplit_once('.') else {
+            continue;
+        };
+        if !matches!(axis, "x" | "y" | "z") || frame == "base" {
+            continue;
+        }
+        if let Some(si) = log.signals.iter().position(|s| s == name) {
+            frames.entry(frame).or_default().push((ri, si));
+        }
+    }
+    let mut out = BTreeMap::new();
+    for (frame, ch) in frames {
+        if ch.len() < 2 || log.records.is_empty() {
+            continue;
+        }
+        let norms: Vec<f64> = log
+            .records
+            .iter()
+            .map(|r| {
+                ch.iter()
+                    .map(|&(ri, si)| (r.truth[si] - r.reference[ri]).powi(2))
+                    .sum::<f64>()
+                    .sqrt()
+            })
+            .collect();
+        out.insert(
+            format!("{frame}_position"),
+            PositionError {
+                mean_norm: norms.iter().sum::<f64>() / norms.len() as f64,
+                max_norm: norms.iter().fold(0.0, |m: f64, e| m.max(*e)),
+            },
+        );
+    }
+    out
+}
+
 /// Computes the summary of a run.
 pub fn summarize(scenario: &Scenario, log: &RunLog) -> Summary {
     let n = log.records.len();
@@ -151,6 +216,7 @@ pub fn summarize(scenario: &Scenario, log: &RunLog) -> Summary {
             steps.insert(name.clone(), step_response(&ys, t_step, before, after));
         }
     }
+    let positions = position_errors(log);
     let mut per_joint = BTreeMap::new();
     let mut all = Vec::new();
     for (j, name) in log.joints.iter().enumerate() {
@@ -174,7 +240,10 @@ pub fn summarize(scenario: &Scenario, log: &RunLog) -> Summary {
             f64::INFINITY
         },
         solve_time_s: Stats::of(&log.records.iter().map(|r| r.solve_time).collect::<Vec<_>>()),
-        tracking_error: tracking,
+        tracking_error: TrackingErrors {
+            signals: tracking,
+            positions,
+        },
         effort: EffortSummary {
             per_joint,
             rms: total.rms,
@@ -356,7 +425,13 @@ pub fn table(s: &Summary) -> String {
             s.solve_time_s.max * 1e6
         ),
     );
-    for (k, t) in &s.tracking_error {
+    for (k, t) in &s.tracking_error.positions {
+        row(
+            &format!("error {k}"),
+            format!("mean norm {:.4e}, max norm {:.4e}", t.mean_norm, t.max_norm),
+        );
+    }
+    for (k, t) in &s.tracking_error.signals {
         row(
             &format!("error {k}"),
             format!(

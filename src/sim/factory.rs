@@ -38,7 +38,7 @@ pub struct Built {
 }
 
 /// Controller kinds this build knows.
-pub const KINDS: &[&str] = &["open_loop", "pid", "lqr", "mpc", "ampc"];
+pub const KINDS: &[&str] = &["open_loop", "pid", "lqr", "mpc", "ampc", "inverse_dynamics"];
 
 /// The controller's own model: the scenario's model robot (after `[model.mismatch]`), with the
 /// world's root and gravity, as a state-space `Dynamics` whose state names are signal names.
@@ -51,9 +51,12 @@ pub fn model_of(scenario: &Scenario) -> Result<crate::model::RigidBodyModel, Wor
     };
     let model = Model::new(&scenario.model_robot, root)
         .map_err(|e| scenario.error("robot.urdf", e.to_string()))?;
-    Ok(RigidBodyModel::new(
-        model.with_gravity(scenario.plant.gravity),
-    ))
+    let m = RigidBodyModel::new(model.with_gravity(scenario.plant.gravity));
+    if scenario.world.model.outputs.is_empty() {
+        return Ok(m);
+    }
+    m.with_outputs(&scenario.world.model.outputs)
+        .map_err(|e| scenario.error("model.outputs", e.to_string()))
 }
 
 /// Builds controller `kind` for the scenario.
@@ -102,11 +105,22 @@ pub fn build(
                 ),
             }
         }
-        "lqr" | "mpc" | "ampc" => {
+        "lqr" | "mpc" | "ampc" | "inverse_dynamics" => {
             let model = model_of(scenario)?;
             let names = mpc_controllers::model::Dynamics::state_names(&model);
             let state_map = StateMap::new(&names, layout).map_err(|e| scenario.error(&key, e))?;
             let controller: Box<dyn Controller> = match kind {
+                "inverse_dynamics" => {
+                    let settings = c.inverse_dynamics.as_ref().ok_or_else(missing)?;
+                    Box::new(
+                        mpc_controllers::inverse_dynamics::InverseDynamics::new(
+                            &signals,
+                            settings,
+                            Box::new(model),
+                        )
+                        .map_err(cfg_err)?,
+                    )
+                }
                 "lqr" => {
                     let settings = c.lqr.as_ref().ok_or_else(missing)?;
                     Box::new(

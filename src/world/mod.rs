@@ -509,6 +509,7 @@ impl ProfileSpec {
         let interp = |i: &InterpolationSpec| match i {
             InterpolationSpec::Linear => Interpolation::Linear,
             InterpolationSpec::Hold => Interpolation::Hold,
+            InterpolationSpec::Smooth => Interpolation::Smooth,
         };
         let p = match self {
             ProfileSpec::Constant { value } => Profile::Constant(*value),

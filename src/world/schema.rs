@@ -49,6 +49,23 @@ pub struct WorldFile {
     pub disturbances: Vec<DisturbanceSpec>,
     #[serde(default)]
     pub failure: FailureTable,
+    /// A paper's figures per controller kind, shown beside ours by `compare`.
+    #[serde(default)]
+    pub paper: BTreeMap<String, PaperFigures>,
+}
+
+/// What a paper reports for one controller on this scenario (`[paper.<kind>]`).
+#[derive(Debug, Clone, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct PaperFigures {
+    /// Where the figures come from, e.g. "paper 003, Table XI (MATLAB)".
+    pub source: String,
+    /// Run time of the whole simulation (s).
+    #[serde(default)]
+    pub run_time_s: Option<f64>,
+    /// Mean tracking error (same quantity as our `error mean` column).
+    #[serde(default)]
+    pub error_mean: Option<f64>,
 }
 
 #[derive(Debug, Clone, Deserialize, Serialize)]
@@ -181,6 +198,10 @@ pub struct PlantTable {
 pub struct ModelTable {
     #[serde(default)]
     pub mismatch: Mismatch,
+    /// Outputs `y = g(x)` of the controller's model, by name: a state (`joint1.q`) or a frame
+    /// coordinate `<frame>.x|y|z|vx|vy|vz` (e.g. `tip.x`); controllers track them by these names.
+    #[serde(default)]
+    pub outputs: Vec<String>,
 }
 
 #[derive(Debug, Clone, Default, Deserialize, Serialize)]
@@ -215,6 +236,9 @@ pub struct ControllerTable {
     /// Adaptive MPC (`adapt = "linearize"` or `"estimate"` in the table).
     #[serde(default)]
     pub ampc: Option<mpc_controllers::predictive::MpcSettings>,
+    /// Computed torque on a frame's position (free-floating bases stay unforced).
+    #[serde(default)]
+    pub inverse_dynamics: Option<mpc_controllers::inverse_dynamics::InverseDynamicsSettings>,
 }
 
 #[derive(Debug, Clone, Deserialize, Serialize)]
@@ -270,6 +294,8 @@ pub enum InterpolationSpec {
     #[default]
     Linear,
     Hold,
+    /// Rest-to-rest quintic between samples (zero velocity and acceleration at each sample).
+    Smooth,
 }
 
 /// A disturbance on a named link.
