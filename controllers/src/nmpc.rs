@@ -33,11 +33,18 @@
 //! `S_{k+1} = A_k S_k + B_k E_j`: a dense QP in the `Nc nu` moves and the slacks, solved by the
 //! dense interior point or Clarabel per `qp.dense_solver`) or sparse (the multiple-shooting QP
 //! with the dynamics as equality rows, Clarabel, its factorisation pattern kept across solves);
-//! see [`NmpcFormulation`] for the measurement behind the default.
+//! see [`NmpcFormulation`] for the measurement behind the default. The QP objective is `J`
+//! less a constant (Hessian `2 W`, gradient `2 W res`, slacks `rho`), the convention of
+//! [`crate::mpc::LinearMpc`]. A condensed QP's interior-point solution is polished: the active set
+//! it suggests is solved exactly (a few corrections allowed) and kept when it passes the KKT
+//! checks, which removes the interior point's offsets from weakly active rows (else a noise floor
+//! of ~1e-6 in the SQP step).
 //!
 //! Modes ([`NmpcMode`]):
 //! - `rti`: one SQP iteration per sample with a full step: linearise at the shifted previous
-//!   solution (the first shooting state replaced by the measurement), one QP, update.
+//!   solution (the first shooting state replaced by the measurement), one QP, update. A sample
+//!   without a previous solution to shift (the first one, or the one after a fallback) is
+//!   iterated as in `converged`.
 //! - `converged`: iterate until the KKT residual is at most `kkt_tolerance` or `max_iterations`
 //!   QPs were solved; each step is globalised by a backtracking (Armijo) line search on the L1
 //!   merit `phi = J + mu sum_k |x_{k+1} - F(x_k, u_k)|_1` (J with the soft penalty evaluated
@@ -111,8 +118,8 @@ pub struct NmpcSettings {
     /// Control horizon (default = np); inputs after it are held at the last free move.
     #[serde(default)]
     pub nc: Option<usize>,
-    /// Tracked variables: names of model outputs (`Dynamics::output_names`) or states (outputs
-    /// first). Each follows the reference channel of the same name; a name without a channel
+    /// Tracked variables: names of states or model outputs (`Dynamics::output_names`; a name that
+    /// is both is read from the state). Each follows the reference channel of the same name; a name without a channel
     /// tracks zero. Default: all states.
     #[serde(default)]
     pub track: Vec<String>,
@@ -291,6 +298,7 @@ pub struct Nmpc {
     steps: u64,
     fallbacks: u64,
     dense_fallbacks: u64,
+    polished: u64,
 }
 
 fn nonneg(v: &DVector<f64>, what: &str) -> Result<(), ControlError> {
@@ -365,10 +373,12 @@ impl Nmpc {
             )));
         }
         let sel = |name: &str| -> Result<Sel, ControlError> {
-            if let Some(i) = output_names.iter().position(|n| n == name) {
-                Ok(Sel::Output(i))
-            } else if let Some(i) = state_names.iter().position(|n| n == name) {
+            // A state name is read from the state even when the model also lists it as an output
+            // (the default outputs are the states): no output Jacobian needed for it.
+            if let Some(i) = state_names.iter().position(|n| n == name) {
                 Ok(Sel::State(i))
+            } else if let Some(i) = output_names.iter().position(|n| n == name) {
+                Ok(Sel::Output(i))
             } else {
                 Err(ControlError::Config(format!(
                     "nmpc: '{name}' is neither a model output ({}) nor a state ({})",
@@ -507,6 +517,7 @@ impl Nmpc {
             steps: 0,
             fallbacks: 0,
             dense_fallbacks: 0,
+            polished: 0,
             dynamics,
         })
     }
@@ -946,6 +957,8 @@ impl Nmpc {
                 h[(c, r)] = v;
             }
         }
+        // The QP objective is J less a constant (P = 2 W, q = 2 W res): the L1 penalty enters as
+        // rho.
         for e in nv..n {
             g[e] = self.rho;
         }
@@ -994,23 +1007,48 @@ impl Nmpc {
             qp.lo[i] = lo;
             qp.hi[i] = hi;
         }
+        let clarabel = |solver: &mut QpSolver| {
+            let mut sol = solver.solve(&qp.to_sparse());
+            // Per-side multipliers (upper, then lower, row by row) to signed row multipliers.
+            let mut z = vec![0.0; qp.g.nrows()];
+            let mut i = 0;
+            for (r, zr) in z.iter_mut().enumerate() {
+                if qp.hi[r] < f64::INFINITY {
+                    *zr += sol.z.get(i).copied().unwrap_or(f64::NAN);
+                    i += 1;
+                }
+                if qp.lo[r] > f64::NEG_INFINITY {
+                    *zr -= sol.z.get(i).copied().unwrap_or(f64::NAN);
+                    i += 1;
+                }
+            }
+            sol.z = z;
+            sol
+        };
         let sol = match self.dense_solver {
             DenseSolver::InteriorPoint => {
                 let sol = self.dense.solve(&qp);
                 if matches!(sol.status, QpStatus::MaxIterations | QpStatus::Failed(_)) {
                     self.dense_fallbacks += 1;
-                    self.qp.solve(&qp.to_sparse())
+                    clarabel(&mut self.qp)
                 } else {
                     sol
                 }
             }
-            DenseSolver::Clarabel => self.qp.solve(&qp.to_sparse()),
+            DenseSolver::Clarabel => clarabel(&mut self.qp),
         };
         check_solution(&sol)?;
-        let v = DVector::from_column_slice(&sol.x[..nv]);
+        let x = match polish(&qp, &sol.x, &sol.z) {
+            Some(x) => {
+                self.polished += 1;
+                x
+            }
+            None => DVector::from_column_slice(&sol.x),
+        };
+        let v = x.rows(0, nv).into_owned();
         let du = (0..nc).map(|j| v.rows(j * nu, nu).into_owned()).collect();
         let dx = (0..=np).map(|k| &sx[k] * &v + &fx[k]).collect();
-        let eps_max = sol.x[nv..].iter().fold(0.0_f64, |m, &v| m.max(v));
+        let eps_max = x.rows(nv, n - nv).iter().fold(0.0_f64, |m, &v| m.max(v));
         Ok(Step {
             du,
             dx,
@@ -1129,8 +1167,10 @@ impl Nmpc {
         mut it: Iterate,
         refs: &Refs,
         u_prev: &DVector<f64>,
+        cold: bool,
     ) -> Result<(Iterate, SolveStatus, u32, u32, f64, f64, f64), String> {
-        let rti = self.mode == NmpcMode::Rti;
+        // RTI without a previous solution to shift iterates like `converged`.
+        let rti = self.mode == NmpcMode::Rti && !cold;
         let max_iter = if rti { 1 } else { self.max_iter };
         let mut qp_iters = 0u32;
         let mut mu = 1.0_f64;
@@ -1164,7 +1204,9 @@ impl Nmpc {
             let m0 = self.model_cost(&it, &lin, &step, 0.0, refs, u_prev);
             let md = self.model_cost(&it, &lin, &step, 1.0, refs, u_prev);
             let pred_cost = m0 - md;
-            if c_l1 > 0.0 {
+            // Raise mu only for defects above round-off (else it would chase noise).
+            let x_scale = it.x.iter().fold(1.0_f64, |m, x| m.max(inf_norm(x)));
+            if c_l1 > 1e-12 * x_scale * (self.nx * self.np) as f64 {
                 mu = mu.max(-pred_cost / (0.9 * c_l1) * 1.1);
             }
             let pred = pred_cost + mu * c_l1;
@@ -1204,6 +1246,105 @@ impl Nmpc {
         Ok((it, status, iters, qp_iters, kkt, cost, slack))
     }
 }
+
+/// Active-set polish of an interior-point solution of a dense QP (as OSQP's): the rows whose
+/// multiplier exceeds their slack are taken as active and the equality-constrained QP on them is
+/// solved exactly (one LU of its KKT matrix). Kept when it is primal feasible, its multipliers
+/// have the right signs and the KKT system was solved accurately; `None` otherwise (the interior
+/// point's solution is used). It removes the interior point's offsets from weakly active bounds,
+/// which would otherwise show as a noise floor of about 1e-6 in the SQP step.
+fn polish(qp: &DenseQp, x: &[f64], z: &[f64]) -> Option<DVector<f64>> {
+    let n = qp.h.nrows();
+    let m = qp.g.nrows();
+    if x.len() != n || z.len() != m || z.iter().any(|v| !v.is_finite()) {
+        return None;
+    }
+    let xv = DVector::from_column_slice(x);
+    let gx = &qp.g * &xv;
+    // (row, upper side?)
+    let mut act: Vec<(usize, bool)> = Vec::new();
+    for r in 0..m {
+        let (up, lo) = (qp.hi[r] - gx[r], gx[r] - qp.lo[r]);
+        if z[r] > 0.0 && z[r] > up {
+            act.push((r, true));
+        } else if z[r] < 0.0 && -z[r] > lo {
+            act.push((r, false));
+        }
+    }
+    let scale_b = qp
+        .lo
+        .iter()
+        .chain(qp.hi.iter())
+        .filter(|v| v.is_finite())
+        .fold(1.0_f64, |a, v| a.max(v.abs()));
+    let scale_c = 1.0 + inf_norm(&qp.c);
+    let (tol_p, tol_d) = (1e-9 * scale_b, 1e-9 * scale_c);
+    // A few active-set corrections of the interior point's guess: drop rows whose multiplier has
+    // the wrong sign, add rows the solution violates.
+    for _ in 0..POLISH_ROUNDS {
+        let na = act.len();
+        if na > n {
+            return None;
+        }
+        let mut k = DMatrix::<f64>::zeros(n + na, n + na);
+        k.view_mut((0, 0), (n, n)).copy_from(&qp.h);
+        let mut rhs = DVector::<f64>::zeros(n + na);
+        rhs.rows_mut(0, n).copy_from(&(-&qp.c));
+        for (i, &(r, upper)) in act.iter().enumerate() {
+            for j in 0..n {
+                k[(n + i, j)] = qp.g[(r, j)];
+                k[(j, n + i)] = qp.g[(r, j)];
+            }
+            rhs[n + i] = if upper { qp.hi[r] } else { qp.lo[r] };
+        }
+        let sol = k.clone().lu().solve(&rhs)?;
+        if !finite_v(&sol) || inf_norm(&(&k * &sol - &rhs)) > 1e-9 * scale_c.max(scale_b) {
+            return None;
+        }
+        let xp = sol.rows(0, n).into_owned();
+        let gxp = &qp.g * &xp;
+        // Stationarity H x + c + G_A' y = 0: y >= 0 on upper sides, <= 0 on lower sides.
+        let wrong: Vec<usize> = act
+            .iter()
+            .enumerate()
+            .filter(|(i, &(_, upper))| {
+                let y = sol[n + i];
+                (upper && y < -tol_d) || (!upper && y > tol_d)
+            })
+            .map(|(i, _)| i)
+            .collect();
+        let violated: Vec<(usize, bool)> = (0..m)
+            .filter_map(|r| {
+                if gxp[r] > qp.hi[r] + tol_p {
+                    Some((r, true))
+                } else if gxp[r] < qp.lo[r] - tol_p {
+                    Some((r, false))
+                } else {
+                    None
+                }
+            })
+            .collect();
+        if wrong.is_empty() && violated.is_empty() {
+            return Some(xp);
+        }
+        let mut next: Vec<(usize, bool)> = act
+            .iter()
+            .enumerate()
+            .filter(|(i, _)| !wrong.contains(i))
+            .map(|(_, a)| *a)
+            .collect();
+        for v in violated {
+            if !next.iter().any(|a| a.0 == v.0) {
+                next.push(v);
+            }
+        }
+        act = next;
+    }
+    None
+}
+
+/// Active-set corrections tried by [`polish`].
+const POLISH_ROUNDS: usize = 4;
 
 fn check_solution(sol: &QpSolution) -> Result<(), String> {
     if !sol.status.is_ok() {
@@ -1262,12 +1403,13 @@ impl Controller for Nmpc {
         let refs = self.refs(reference)?;
         self.steps += 1;
         let u_prev = self.u_prev_or(&refs);
+        let cold = self.guess.is_none();
         let guess = match self.guess.take() {
             Some(prev) => self.shifted(&prev, &x0),
             None => self.cold_start(&x0, &refs),
         };
         let mut diag = Diagnostics::default();
-        let (u, kkt, qp_iters, cost, slack) = match self.sqp(guess, &refs, &u_prev) {
+        let (u, kkt, qp_iters, cost, slack) = match self.sqp(guess, &refs, &u_prev, cold) {
             Ok((it, status, iters, qp_iters, kkt, cost, slack)) => {
                 let mut pred = DMatrix::zeros(self.nx, self.np + 1);
                 for (k, x) in it.x.iter().enumerate() {
