@@ -5,7 +5,9 @@
 //! per function); the main result goes to the caller's output argument.
 
 use super::build::{BodyJoint, Model, RootJoint};
-use super::spatial::{m3, mat6_mul_motion, mm3, mv3, mv6, skew, v3, Force, Inertia, Motion, Se3};
+use super::spatial::{
+    m3, mat6_mul_motion, mm3, mtv3, mv3, skew, v3, Force, Inertia, Motion, OriginInertia, Se3,
+};
 use super::{check_len, ModelError, Scalar};
 use nalgebra::{DMatrix, Matrix3, Matrix6, Vector3, Vector6};
 
@@ -18,6 +20,10 @@ pub struct Data<T: Scalar> {
     axis: Vec<Vector3<T>>,
     inertia: Vec<Inertia<T>>,
     inertia6: Vec<Matrix6<T>>,
+    /// Body inertias about the body frame origin (CRBA's representation).
+    inertia_o: Vec<OriginInertia<T>>,
+    /// Composite inertias (CRBA), body frame.
+    ycrb: Vec<OriginInertia<T>>,
     gravity: Vector3<T>,
     /// Pose of each body in its parent body (the root's: in the world).
     pub li_m_i: Vec<Se3<T>>,
@@ -38,9 +44,6 @@ pub struct Data<T: Scalar> {
     uu: Vec<T>,
     /// Motion subspace of the root joint (body frame), columns `0..root.nv()`.
     root_s: Matrix6<T>,
-    root_u: Matrix6<T>,
-    root_l: Matrix6<T>,
-    root_uvec: Vector6<T>,
     /// Mass matrix scratch (nv x nv).
     mass: DMatrix<T>,
 }
@@ -78,6 +81,8 @@ impl<T: Scalar> Data<T> {
                 .collect(),
             axis,
             inertia6: inertia.iter().map(|i| i.matrix()).collect(),
+            inertia_o: inertia.iter().map(OriginInertia::from_inertia).collect(),
+            ycrb: vec![OriginInertia::from_inertia(&Inertia::zero()); nb],
             inertia,
             gravity: v3(&model.gravity),
             li_m_i: vec![Se3::identity(); nb],
@@ -92,9 +97,6 @@ impl<T: Scalar> Data<T> {
             dinv: vec![T::zero(); nb],
             uu: vec![T::zero(); nb],
             root_s: Matrix6::zeros(),
-            root_u: Matrix6::zeros(),
-            root_l: Matrix6::zeros(),
-            root_uvec: Vector6::zeros(),
             mass: DMatrix::zeros(model.nv, model.nv),
         }
     }
@@ -372,58 +374,99 @@ pub fn crba<T: Scalar>(
     Ok(())
 }
 
+/// CRBA after the position kinematics (Pinocchio's `crba` with `Ycrb`): composite inertias in
+/// origin form, then one force column `F = Ic_i S_i` per 1-DOF joint carried to the root, and the
+/// root block `S_0^T Ic_0 S_0`.
 pub(crate) fn crba_inner<T: Scalar>(model: &Model, data: &mut Data<T>, m: &mut DMatrix<T>) {
     let nb = model.bodies.len();
     let k = model.root.nv();
-    for i in 0..nb {
-        data.ia[i] = data.inertia6[i];
-    }
+    data.ycrb.copy_from_slice(&data.inertia_o);
     for i in (1..nb).rev() {
         let parent = model.bodies[i].parent.unwrap_or(0);
-        let contrib = data.li_m_i[i].act_inertia6(&data.ia[i]);
-        data.ia[parent] += contrib;
+        let y = data.ycrb[i].act(&data.li_m_i[i]);
+        data.ycrb[parent].add_assign(&y);
     }
     m.fill(T::zero());
-    // columns of body i's dofs, propagated to the root
-    for i in (0..nb).rev() {
-        let b = &model.bodies[i];
-        let ncol = if i == 0 { k } else { 1 };
-        for col in 0..ncol {
-            let s = if i == 0 {
-                root_col(data, col)
-            } else {
-                joint_s(model, data, i)
-            };
-            let ci = b.iv + col;
-            let mut f = mat6_mul_motion(&data.ia[i], &s);
-            // own block
-            for row in 0..ncol {
-                let sr = if i == 0 {
-                    root_col(data, row)
-                } else {
-                    joint_s(model, data, i)
-                };
-                m[(b.iv + row, ci)] = sr.dot(&f);
+    for i in (1..nb).rev() {
+        let ci = model.bodies[i].iv;
+        let mut f = data.ycrb[i].mul_axis(&data.axis[i], is_prismatic(model, i));
+        m[(ci, ci)] = joint_dot(model, data, i, &f);
+        let mut j = i;
+        loop {
+            f = data.li_m_i[j].act_force(&f);
+            j = model.bodies[j].parent.unwrap_or(0);
+            if j == 0 {
+                break;
             }
-            let mut j = i;
-            while j != 0 {
-                f = data.li_m_i[j].act_force(&f);
-                j = model.bodies[j].parent.unwrap_or(0);
-                let bj = &model.bodies[j];
-                let nr = if j == 0 { k } else { 1 };
-                for row in 0..nr {
-                    let sr = if j == 0 {
-                        root_col(data, row)
-                    } else {
-                        joint_s(model, data, j)
-                    };
-                    let val = sr.dot(&f);
-                    m[(bj.iv + row, ci)] = val;
-                    m[(ci, bj.iv + row)] = val;
-                }
-            }
+            let rj = model.bodies[j].iv;
+            let val = joint_dot(model, data, j, &f);
+            m[(rj, ci)] = val;
+            m[(ci, rj)] = val;
+        }
+        for r in 0..k {
+            let val = root_col(data, r).dot(&f);
+            m[(r, ci)] = val;
+            m[(ci, r)] = val;
         }
     }
+    for c in 0..k {
+        let f = data.ycrb[0].mul_motion(&root_col(data, c));
+        for r in 0..=c {
+            let val = root_col(data, r).dot(&f);
+            m[(r, c)] = val;
+            m[(c, r)] = val;
+        }
+    }
+}
+
+/// True when body `i` (`i >= 1`) is moved by a prismatic joint.
+#[inline]
+fn is_prismatic(model: &Model, i: usize) -> bool {
+    matches!(model.bodies[i].joint, BodyJoint::Prismatic { .. })
+}
+
+/// `S_i . f` for the 1-DOF joint of body `i`: one 3-vector dot product.
+#[inline]
+fn joint_dot<T: Scalar>(model: &Model, data: &Data<T>, i: usize, f: &Force<T>) -> T {
+    if is_prismatic(model, i) {
+        data.axis[i].dot(&f.f)
+    } else {
+        data.axis[i].dot(&f.n)
+    }
+}
+
+/// `I S_i` for the 1-DOF joint of body `i` and a symmetric 6x6 `I`: three of its columns.
+#[inline]
+fn inertia6_mul_axis<T: Scalar>(
+    model: &Model,
+    data: &Data<T>,
+    i: usize,
+    ia: &Matrix6<T>,
+) -> Force<T> {
+    let off = if is_prismatic(model, i) { 3 } else { 0 };
+    let a = &data.axis[i];
+    let col = |r: usize| ia[(r, off)] * a.x + ia[(r, off + 1)] * a.y + ia[(r, off + 2)] * a.z;
+    Force {
+        n: Vector3::new(col(0), col(1), col(2)),
+        f: Vector3::new(col(3), col(4), col(5)),
+    }
+}
+
+/// `I - u u^T / d` for a symmetric `I` (`dinv = 1 / d`): the articulated inertia a 1-DOF joint
+/// passes to its parent.
+#[inline]
+fn rank1_downdate<T: Scalar>(ia: &Matrix6<T>, u: &Force<T>, dinv: T) -> Matrix6<T> {
+    let uv = u.to_vector();
+    let ud = uv * dinv;
+    let mut out = *ia;
+    for c in 0..6 {
+        for r in c..6 {
+            let x = ia[(r, c)] - uv[r] * ud[c];
+            out[(r, c)] = x;
+            out[(c, r)] = x;
+        }
+    }
+    out
 }
 
 /// In-place Cholesky of the leading `k x k` block of `a` (lower factor); `false` if not positive
@@ -491,6 +534,9 @@ pub fn aba<T: Scalar>(
     aba_inner(model, data, tau, fext, qdd)
 }
 
+/// ABA after the kinematics (Featherstone; Pinocchio's `aba`): a backward pass of articulated
+/// inertias with the 1-DOF joints' rank-1 updates, the root solve, and a forward pass of
+/// accelerations. `qdd` gets the accelerations, `data.a` the body accelerations (offset by `-g`).
 fn aba_inner<T: Scalar>(
     model: &Model,
     data: &mut Data<T>,
@@ -499,7 +545,6 @@ fn aba_inner<T: Scalar>(
     qdd: &mut [T],
 ) -> Result<(), ModelError> {
     let nb = model.bodies.len();
-    let k = model.root.nv();
     for i in 0..nb {
         data.ia[i] = data.inertia6[i];
         let inertia = &data.inertia[i];
@@ -510,77 +555,15 @@ fn aba_inner<T: Scalar>(
         data.pa[i] = p;
     }
     for i in (1..nb).rev() {
-        let b = &model.bodies[i];
-        let s = joint_s(model, data, i);
-        let u = mat6_mul_motion(&data.ia[i], &s);
-        let d = s.dot(&u);
-        if d.re().is_nan() || d.re() <= 0.0 {
-            return Err(ModelError::Singular(format!(
-                "joint '{}' moves no mass (articulated inertia {})",
-                b.joint_name,
-                d.re()
-            )));
-        }
-        let dinv = T::one() / d;
-        let uu = tau[b.iv] - s.dot(&data.pa[i]);
-        data.u[i] = u;
-        data.dinv[i] = dinv;
-        data.uu[i] = uu;
-        let parent = b.parent.unwrap_or(0);
-        if parent == 0 && k == 0 {
-            continue;
-        }
-        let uv = u.to_vector();
-        let ud: Vector6<T> = uv * dinv;
-        let ia = Matrix6::from_fn(|r, c| data.ia[i][(r, c)] - uv[r] * ud[c]);
-        let pa =
-            data.pa[i] + mat6_mul_motion(&ia, &data.c[i]) + Force::from_vector(&(uv * (uu * dinv)));
-        let ia_p = data.li_m_i[i].act_inertia6(&ia);
-        data.ia[parent] += ia_p;
-        let pa_p = data.li_m_i[i].act_force(&pa);
-        data.pa[parent] = data.pa[parent] + pa_p;
+        aba_backward_joint(model, data, tau, i)?;
     }
     let aw = gravity_accel(data);
-    let mut a0 = data.li_m_i[0].act_inv_motion(&aw);
-    if k > 0 {
-        a0 = a0 + data.c[0];
-        // U = IA S, D = S^T U, u = tau - S^T pA
-        let (ia0, s0) = (&data.ia[0], &data.root_s);
-        let mut u = Matrix6::zeros();
-        for c in 0..k {
-            let col = mv6(ia0, &s0.column(c).into_owned());
-            u.set_column(c, &col);
-        }
-        let mut d = Matrix6::zeros();
-        for r in 0..k {
-            for c in 0..=r {
-                let v = s0.column(r).dot(&u.column(c));
-                d[(r, c)] = v;
-                d[(c, r)] = v;
-            }
-        }
-        if !cholesky(&mut d, k) {
-            return Err(ModelError::Singular(
-                "the root body's articulated inertia is not positive definite".into(),
-            ));
-        }
-        let mut rhs = Vector6::zeros();
-        let a0v = a0.to_vector();
-        let pav = data.pa[0].to_vector();
-        for j in 0..k {
-            let sj = data.root_s.column(j);
-            rhs[j] = tau[j] - sj.dot(&pav) - u.column(j).dot(&a0v);
-        }
-        cholesky_solve(&d, k, &mut rhs);
-        for j in 0..k {
-            qdd[j] = rhs[j];
-            a0 = a0 + root_col(data, j).scale(rhs[j]);
-        }
-        data.root_u = u;
-        data.root_l = d;
-        data.root_uvec = rhs;
-    }
-    data.a[0] = a0;
+    let a0 = data.li_m_i[0].act_inv_motion(&aw);
+    data.a[0] = match model.root {
+        RootJoint::Fixed => a0,
+        RootJoint::Floating => aba_root_floating(data, tau, a0 + data.c[0], qdd)?,
+        RootJoint::Planar => aba_root_general(model, data, tau, a0 + data.c[0], qdd)?,
+    };
     for i in 1..nb {
         let b = &model.bodies[i];
         let parent = b.parent.unwrap_or(0);
@@ -591,6 +574,120 @@ fn aba_inner<T: Scalar>(
         data.a[i] = ap + joint_s(model, data, i).scale(acc);
     }
     Ok(())
+}
+
+/// ABA's backward step at the 1-DOF joint of body `i`: `U = I_a S`, `D = S^T U`,
+/// `u = tau - S^T p_a`, then `I_a - U U^T / D` and `p_a + I_a' c + U u / D` go to the parent.
+#[inline]
+fn aba_backward_joint<T: Scalar>(
+    model: &Model,
+    data: &mut Data<T>,
+    tau: &[T],
+    i: usize,
+) -> Result<(), ModelError> {
+    let b = &model.bodies[i];
+    let u = inertia6_mul_axis(model, data, i, &data.ia[i]);
+    let d = joint_dot(model, data, i, &u);
+    if d.re().is_nan() || d.re() <= 0.0 {
+        return Err(ModelError::Singular(format!(
+            "joint '{}' moves no mass (articulated inertia {})",
+            b.joint_name,
+            d.re()
+        )));
+    }
+    let dinv = T::one() / d;
+    let uu = tau[b.iv] - joint_dot(model, data, i, &data.pa[i]);
+    data.u[i] = u;
+    data.dinv[i] = dinv;
+    data.uu[i] = uu;
+    let parent = b.parent.unwrap_or(0);
+    if parent == 0 && model.root == RootJoint::Fixed {
+        return Ok(());
+    }
+    let ia = rank1_downdate(&data.ia[i], &u, dinv);
+    let ud = uu * dinv;
+    let pa = data.pa[i]
+        + mat6_mul_motion(&ia, &data.c[i])
+        + Force {
+            n: u.n * ud,
+            f: u.f * ud,
+        };
+    let x = data.li_m_i[i];
+    x.add_act_inertia6(&ia, &mut data.ia[parent]);
+    data.pa[parent] = data.pa[parent] + x.act_force(&pa);
+    Ok(())
+}
+
+/// The floating root's solve. Its motion subspace `S` (body frame, world-frame coordinates) is
+/// square and orthogonal (`S^-1 = S^T`), so ABA's root equation `I_a (a0 + S qdd0) + p_a = S tau0`
+/// is solved for the body acceleration `a = I_a^-1 (S tau0 - p_a)` by one 6x6 Cholesky, and
+/// `qdd0 = S^T (a - a0)`. `a0` is the acceleration at `qdd0 = 0`. Returns `a`.
+fn aba_root_floating<T: Scalar>(
+    data: &Data<T>,
+    tau: &[T],
+    a0: Motion<T>,
+    qdd: &mut [T],
+) -> Result<Motion<T>, ModelError> {
+    let r = &data.li_m_i[0].rot;
+    let s_tau = Force {
+        n: mtv3(r, &Vector3::new(tau[3], tau[4], tau[5])),
+        f: mtv3(r, &Vector3::new(tau[0], tau[1], tau[2])),
+    };
+    let mut l = data.ia[0];
+    if !cholesky(&mut l, 6) {
+        return Err(ModelError::Singular(
+            "the root body's articulated inertia is not positive definite".into(),
+        ));
+    }
+    let mut x = (s_tau - data.pa[0]).to_vector();
+    cholesky_solve(&l, 6, &mut x);
+    let a = Motion::from_vector(&x);
+    let da = a - a0;
+    let lin = mv3(r, &da.v);
+    let ang = mv3(r, &da.w);
+    qdd[..3].copy_from_slice(lin.as_slice());
+    qdd[3..6].copy_from_slice(ang.as_slice());
+    Ok(a)
+}
+
+/// The root solve for a root joint with `k < 6` columns `S` (planar): `U = I_a S`,
+/// `D = S^T U` (Cholesky), `qdd0 = D^-1 (tau0 - S^T p_a - U^T a0)`. Returns `a0 + S qdd0`.
+fn aba_root_general<T: Scalar>(
+    model: &Model,
+    data: &Data<T>,
+    tau: &[T],
+    a0: Motion<T>,
+    qdd: &mut [T],
+) -> Result<Motion<T>, ModelError> {
+    let k = model.root.nv();
+    let mut u = [Force::zero(); 6];
+    for c in 0..k {
+        u[c] = mat6_mul_motion(&data.ia[0], &root_col(data, c));
+    }
+    let mut d = Matrix6::zeros();
+    for r in 0..k {
+        for c in 0..=r {
+            let v = root_col(data, r).dot(&u[c]);
+            d[(r, c)] = v;
+            d[(c, r)] = v;
+        }
+    }
+    if !cholesky(&mut d, k) {
+        return Err(ModelError::Singular(
+            "the root body's articulated inertia is not positive definite".into(),
+        ));
+    }
+    let mut rhs = Vector6::zeros();
+    for j in 0..k {
+        rhs[j] = tau[j] - root_col(data, j).dot(&data.pa[0]) - a0.dot(&u[j]);
+    }
+    cholesky_solve(&d, k, &mut rhs);
+    let mut a = a0;
+    for j in 0..k {
+        qdd[j] = rhs[j];
+        a = a + root_col(data, j).scale(rhs[j]);
+    }
+    Ok(a)
 }
 
 /// Forward dynamics with the model's viscous damping and the efforts `u` on the actuated joints

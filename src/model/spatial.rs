@@ -308,24 +308,147 @@ impl<T: Scalar> Se3<T> {
             f: mtv3(&self.rot, &f.f),
         }
     }
-    /// A spatial inertia (6x6, `[n; f] = I [w; v]`) in B coordinates, in A coordinates:
-    /// `Xf I Xf^T`.
+    /// A spatial inertia (6x6, `[n; f] = I [w; v]`, symmetric) in B coordinates, in A
+    /// coordinates: `Xf I Xf^T`.
     pub fn act_inertia6(&self, i: &Matrix6<T>) -> Matrix6<T> {
-        let r = &self.rot;
-        let rxrt = |x: Matrix3<T>| mmt3(&mm3(r, &x), r);
-        let a = rxrt(i.fixed_view::<3, 3>(0, 0).into_owned());
-        let b = rxrt(i.fixed_view::<3, 3>(0, 3).into_owned());
-        let c = rxrt(i.fixed_view::<3, 3>(3, 3).into_owned());
-        let t = skew(&self.trans);
-        let tc = mm3(&t, &c);
-        let ur = b + tc;
-        let ul = a + mmt3(&t, &b) - mm3(&b, &t) - mm3(&tc, &t);
         let mut out = Matrix6::zeros();
-        out.fixed_view_mut::<3, 3>(0, 0).copy_from(&ul);
-        out.fixed_view_mut::<3, 3>(0, 3).copy_from(&ur);
-        out.fixed_view_mut::<3, 3>(3, 0).copy_from(&ur.transpose());
-        out.fixed_view_mut::<3, 3>(3, 3).copy_from(&c);
+        self.add_act_inertia6(i, &mut out);
         out
+    }
+
+    /// `acc += Xf I Xf^T` for a symmetric spatial inertia `I` in B coordinates (the articulated
+    /// inertia pass of ABA). With the blocks `I = [[A, B], [B^T, C]]` rotated (`A' = R A R^T`, ...)
+    /// and `[t]` the skew of the translation: `ur = B' + [t] C'`, `ul = A' + [t] B'^T - ur [t]`,
+    /// `lr = C'`; the skew products are written as cross products.
+    pub fn add_act_inertia6(&self, i: &Matrix6<T>, acc: &mut Matrix6<T>) {
+        let r = &self.rot;
+        let a = rot_sym3(r, &i.fixed_view::<3, 3>(0, 0).into_owned());
+        let b = mmt3(&mm3(r, &i.fixed_view::<3, 3>(0, 3).into_owned()), r);
+        let c = rot_sym3(r, &i.fixed_view::<3, 3>(3, 3).into_owned());
+        let t = &self.trans;
+        // ur = B' + [t] C' (column-wise t x c_j)
+        let tc = skew_mul3(t, &c);
+        let ur = b + tc;
+        // [t] B'^T (column j: t x row_j(B')) and ur [t] (row r: row_r(ur) x t)
+        let tbt = skew_mul3(t, &b.transpose());
+        let urt = -skew_mul3(t, &ur.transpose()).transpose();
+        let ul = a + tbt - urt;
+        for col in 0..3 {
+            for row in 0..3 {
+                acc[(row, col)] += ul[(row, col)];
+                acc[(row, col + 3)] += ur[(row, col)];
+                acc[(col + 3, row)] += ur[(row, col)];
+                acc[(row + 3, col + 3)] += c[(row, col)];
+            }
+        }
+    }
+}
+
+/// `[t]x m`, column by column as `t x m_j`.
+#[inline]
+fn skew_mul3<T: Scalar>(t: &Vector3<T>, m: &Matrix3<T>) -> Matrix3<T> {
+    let mut out = Matrix3::zeros();
+    for j in 0..3 {
+        let (x, y, z) = (m[(0, j)], m[(1, j)], m[(2, j)]);
+        out[(0, j)] = t.y * z - t.z * y;
+        out[(1, j)] = t.z * x - t.x * z;
+        out[(2, j)] = t.x * y - t.y * x;
+    }
+    out
+}
+
+/// `r s r^T` for a symmetric `s` (only the upper triangle is computed, then mirrored).
+#[inline]
+fn rot_sym3<T: Scalar>(r: &Matrix3<T>, s: &Matrix3<T>) -> Matrix3<T> {
+    let rs = mm3(r, s);
+    let mut out = Matrix3::zeros();
+    for row in 0..3 {
+        for col in row..3 {
+            let x = rs[(row, 0)] * r[(col, 0)]
+                + rs[(row, 1)] * r[(col, 1)]
+                + rs[(row, 2)] * r[(col, 2)];
+            out[(row, col)] = x;
+            out[(col, row)] = x;
+        }
+    }
+    out
+}
+
+/// A rigid-body inertia about the frame origin (Pinocchio's CRBA representation): mass `m`, first
+/// moment `h = m c` and the rotational inertia about the origin `I_o = I_c - m [c]x^2`
+/// (symmetric). Sums of bodies given in one frame are plain sums, and a change of frame costs two
+/// 3x3 products, so CRBA composes these instead of 6x6 matrices.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct OriginInertia<T: Scalar> {
+    pub mass: T,
+    pub h: Vector3<T>,
+    pub i: Matrix3<T>,
+}
+
+impl<T: Scalar> OriginInertia<T> {
+    /// From mass, centre of mass and inertia about the centre of mass.
+    pub fn from_inertia(x: &Inertia<T>) -> Self {
+        let c = skew(&x.com);
+        OriginInertia {
+            mass: x.mass,
+            h: x.com * x.mass,
+            i: x.i_com - mm3(&c, &c) * x.mass,
+        }
+    }
+
+    /// This inertia (in frame B) in frame A, `pose` being B in A: with `y = R h`,
+    /// `h' = y + m t` and `I' = R I R^T - (t y^T + y t^T) + 2 (t.y) 1 - m (t t^T - |t|^2 1)`.
+    #[inline]
+    pub fn act(&self, pose: &Se3<T>) -> Self {
+        let t = &pose.trans;
+        let y = mv3(&pose.rot, &self.h);
+        let m = self.mass;
+        let mut i = rot_sym3(&pose.rot, &self.i);
+        let diag = t.dot(&y) * T::cst(2.0) + t.dot(t) * m;
+        for r in 0..3 {
+            for c in 0..3 {
+                i[(r, c)] -= t[r] * y[c] + y[r] * t[c] + t[r] * t[c] * m;
+            }
+            i[(r, r)] += diag;
+        }
+        OriginInertia {
+            mass: m,
+            h: y + t * m,
+            i,
+        }
+    }
+
+    /// `self += other` (both in the same frame).
+    #[inline]
+    pub fn add_assign(&mut self, o: &Self) {
+        self.mass += o.mass;
+        self.h += o.h;
+        self.i += o.i;
+    }
+
+    /// Momentum `I m = (I_o w + h x v, m v - h x w)`.
+    #[inline]
+    pub fn mul_motion(&self, x: &Motion<T>) -> Force<T> {
+        Force {
+            n: mv3(&self.i, &x.w) + self.h.cross(&x.v),
+            f: x.v * self.mass - self.h.cross(&x.w),
+        }
+    }
+
+    /// `I S` for a revolute (`S = (axis, 0)`) or prismatic (`S = (0, axis)`) joint.
+    #[inline]
+    pub fn mul_axis(&self, axis: &Vector3<T>, prismatic: bool) -> Force<T> {
+        if prismatic {
+            Force {
+                n: self.h.cross(axis),
+                f: axis * self.mass,
+            }
+        } else {
+            Force {
+                n: mv3(&self.i, axis),
+                f: axis.cross(&self.h),
+            }
+        }
     }
 }
 
