@@ -50,6 +50,18 @@ enum Command {
         #[arg(long = "set", value_name = "KEY=VALUE")]
         set: Vec<String>,
     },
+    /// Plan a world's `[plan]` manoeuvre: writes DIR/plan.csv (re-simulated at a fine step: the
+    /// reference a run tracks), DIR/plan_knots.csv and DIR/plan.json; prints the figures.
+    Plan {
+        /// World file (TOML) with a [plan] table.
+        world: PathBuf,
+        /// Output folder (default runs/<world>-plan).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Override any world value: key.path=value (repeatable), e.g. plan.method=shooting.
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+    },
     /// Print the model's dynamics at a state as JSON: coordinates, mass matrix, bias, damping,
     /// forward and inverse dynamics, frames, Jacobians, centroidal momentum, centre of mass.
     Dynamics {
@@ -162,6 +174,40 @@ fn execute(cmd: Command) -> Result<(), Failure> {
                 serde_json::to_string_pretty(&json).unwrap_or_default()
             );
             Ok(())
+        }
+        Command::Plan { world, out, set } => {
+            let scenario =
+                Scenario::load(&world, &set).map_err(|e| Failure::Input(e.to_string()))?;
+            let Some(plan) = &scenario.plan else {
+                return Err(Failure::Input(format!(
+                    "{}: the world has no [plan] table",
+                    world.display()
+                )));
+            };
+            let dir = out
+                .unwrap_or_else(|| PathBuf::from("runs").join(format!("{}-plan", scenario.name)));
+            let write = |name: &str, bytes: &[u8]| {
+                report::write_atomic(&dir.join(name), bytes).map_err(|e| {
+                    Failure::Input(format!("{}: cannot write: {e}", dir.join(name).display()))
+                })
+            };
+            write("plan.csv", &plan.dense.to_csv())?;
+            if let Some(k) = &plan.knots {
+                write("plan_knots.csv", &k.to_csv())?;
+            }
+            if let Some(r) = &plan.report {
+                let json = serde_json::to_string_pretty(r).unwrap_or_default();
+                write("plan.json", json.as_bytes())?;
+                print!("{}", report::plan_table(r));
+            }
+            println!("  {:<24} {}", "written", dir.display());
+            match &plan.report {
+                Some(r) if !r.converged => Err(Failure::Run(format!(
+                    "the planner did not converge: {}",
+                    r.status
+                ))),
+                _ => Ok(()),
+            }
         }
         Command::Compare {
             world,

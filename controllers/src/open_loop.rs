@@ -35,3 +35,52 @@ impl Controller for OpenLoop {
         })
     }
 }
+
+/// `feedforward`: replays planned efforts given as reference channels `<joint>.u` (e.g. a
+/// `[plan]`'s), the mean of the reference over each period held (exact for piecewise-linear
+/// plans). Joints without a channel get zero effort.
+pub struct FeedForward {
+    channels: Vec<Option<usize>>,
+}
+
+impl FeedForward {
+    /// Finds the `<joint>.u` channel of each actuated joint; at least one must exist.
+    pub fn new(signals: &Signals) -> Result<Self, ControlError> {
+        let channels: Vec<Option<usize>> = signals
+            .actuated
+            .iter()
+            .map(|j| signals.reference_index(&format!("{j}.u")).ok())
+            .collect();
+        if channels.iter().all(Option::is_none) {
+            return Err(ControlError::Config(format!(
+                "feedforward needs reference channels <joint>.u (e.g. from [plan] with feedforward = true); the reference has: {}",
+                signals.reference.join(", ")
+            )));
+        }
+        Ok(FeedForward { channels })
+    }
+}
+
+impl Controller for FeedForward {
+    fn name(&self) -> &str {
+        "feedforward"
+    }
+
+    fn preview_len(&self) -> usize {
+        2
+    }
+
+    fn step(&mut self, _t: f64, _obs: &Observation, r: &Preview) -> Result<Command, ControlError> {
+        let u = DVector::from_iterator(
+            self.channels.len(),
+            self.channels.iter().map(|c| match c {
+                Some(i) => 0.5 * (r.at(0)[*i] + r.at(1)[*i]),
+                None => 0.0,
+            }),
+        );
+        Ok(Command {
+            u,
+            ..Default::default()
+        })
+    }
+}

@@ -123,6 +123,47 @@ pub struct Summary {
     /// What the plant could not model as the robot file asks.
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub warnings: Vec<String>,
+    /// The world's planned manoeuvre (`[plan]`), when it has one and it was planned.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub plan: Option<crate::plan::PlanReport>,
+}
+
+/// The planner's figures as a two-column table.
+pub fn plan_table(r: &crate::plan::PlanReport) -> String {
+    let mut out = String::new();
+    let mut row = |k: &str, v: String| out.push_str(&format!("  {k:<24} {v}\n"));
+    row(
+        "plan",
+        format!(
+            "{} with {} knots: {} after {} SQP iterations ({})",
+            r.method,
+            r.knots,
+            if r.converged {
+                "converged"
+            } else {
+                "NOT converged"
+            },
+            r.iterations,
+            r.status
+        ),
+    );
+    row(
+        "plan figures",
+        format!(
+            "objective {:.5}, constraint violation {:.2e}, max |u| {:.4}, solve {:.3} s",
+            r.objective, r.constraint_violation, r.max_abs_u, r.solve_time_s
+        ),
+    );
+    for t in &r.terminal {
+        row(
+            &format!("plan {}", t.output),
+            format!(
+                "target {:.4} +- {}: knots {:.5}, re-simulated {:.5}",
+                t.target, t.tolerance, t.at_knots, t.resimulated
+            ),
+        );
+    }
+    out
 }
 
 #[derive(Debug, Clone, Serialize)]
@@ -265,6 +306,7 @@ pub fn summarize(scenario: &Scenario, log: &RunLog) -> Summary {
         },
         controller_report: log.controller_report.iter().cloned().collect(),
         warnings: log.warnings.clone(),
+        plan: scenario.plan.as_ref().and_then(|p| p.report.clone()),
     }
 }
 
@@ -469,6 +511,9 @@ pub fn table(s: &Summary) -> String {
     }
     for w in &s.warnings {
         row("warning", w.clone());
+    }
+    if let Some(p) = &s.plan {
+        out.push_str(&plan_table(p));
     }
     out
 }

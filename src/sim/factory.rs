@@ -41,21 +41,43 @@ pub struct Built {
 pub const KINDS: &[&str] = &["open_loop", "pid", "lqr", "mpc", "ampc", "inverse_dynamics"];
 
 /// The controller's own model: the scenario's model robot (after `[model.mismatch]`), with the
-/// world's root and gravity, as a state-space `Dynamics` whose state names are signal names.
+/// world's root, gravity and `[model] outputs`, as a state-space `Dynamics` whose state names are
+/// signal names.
 pub fn model_of(scenario: &Scenario) -> Result<crate::model::RigidBodyModel, WorldError> {
+    model_from(
+        scenario,
+        &scenario.model_robot,
+        &scenario.world.model.outputs,
+    )
+}
+
+/// A model of `robot` with the world's root and gravity and the given outputs.
+pub fn model_from(
+    scenario: &Scenario,
+    robot: &crate::robot::RobotDescription,
+    outputs: &[String],
+) -> Result<crate::model::RigidBodyModel, WorldError> {
     use crate::model::{Model, RigidBodyModel, RootJoint};
     let root = match scenario.plant.root {
         crate::plant::RootMode::Fixed => RootJoint::Fixed,
         crate::plant::RootMode::Floating => RootJoint::Floating,
         crate::plant::RootMode::Planar => RootJoint::Planar,
     };
-    let model = Model::new(&scenario.model_robot, root)
-        .map_err(|e| scenario.error("robot.urdf", e.to_string()))?;
-    let m = RigidBodyModel::new(model.with_gravity(scenario.plant.gravity));
-    if scenario.world.model.outputs.is_empty() {
+    let model = Model::new(robot, root).map_err(|e| scenario.error("robot.urdf", e.to_string()))?;
+    let substeps = scenario.world.model.substeps;
+    if substeps == 0 {
+        return Err(scenario.error("model.substeps", "must be at least 1"));
+    }
+    let m = RigidBodyModel::new(model.with_gravity(scenario.plant.gravity))
+        .with_step(crate::model::StepSettings {
+            substeps,
+            ..Default::default()
+        })
+        .map_err(|e| scenario.error("model.substeps", e.to_string()))?;
+    if outputs.is_empty() {
         return Ok(m);
     }
-    m.with_outputs(&scenario.world.model.outputs)
+    m.with_outputs(outputs)
         .map_err(|e| scenario.error("model.outputs", e.to_string()))
 }
 
@@ -89,6 +111,9 @@ pub fn build(
             }
             Box::new(OpenLoop::new(&signals, &schedule).map_err(cfg_err)?)
         }
+        "feedforward" => {
+            Box::new(mpc_controllers::open_loop::FeedForward::new(&signals).map_err(cfg_err)?)
+        }
         "pid" => {
             let table = c.pid.as_ref().ok_or_else(missing)?;
             match &table.tune {
@@ -105,11 +130,18 @@ pub fn build(
                 ),
             }
         }
-        "lqr" | "mpc" | "ampc" | "inverse_dynamics" => {
+        "lqr" | "mpc" | "ampc" | "nmpc" | "inverse_dynamics" => {
             let model = model_of(scenario)?;
             let names = mpc_controllers::model::Dynamics::state_names(&model);
             let state_map = StateMap::new(&names, layout).map_err(|e| scenario.error(&key, e))?;
             let controller: Box<dyn Controller> = match kind {
+                "nmpc" => {
+                    let settings = c.nmpc.as_ref().ok_or_else(missing)?;
+                    Box::new(
+                        mpc_controllers::nmpc::Nmpc::new(&signals, settings, Box::new(model))
+                            .map_err(cfg_err)?,
+                    )
+                }
                 "inverse_dynamics" => {
                     let settings = c.inverse_dynamics.as_ref().ok_or_else(missing)?;
                     Box::new(

@@ -108,8 +108,15 @@ pub fn run(scenario: &Scenario, kind: &str) -> Result<RunLog, crate::world::Worl
     for (sig, b) in flatten(&w.failure.max_abs) {
         failure.push((channel("failure.max_abs", &sig)?, sig, b));
     }
+    // Reference channels name signals, or `<joint>.u` feed-forward efforts of actuated joints.
+    let actuated = plant.actuated_names();
     for (sig, _) in &scenario.reference {
-        channel("reference", sig)?;
+        let feedforward = sig
+            .strip_suffix(".u")
+            .is_some_and(|j| actuated.iter().any(|a| a == j));
+        if !feedforward {
+            channel("reference", sig)?;
+        }
     }
     let built = factory::build(scenario, kind, &layout, &plant)?;
     let mut controller: Box<dyn Controller> = built.controller;

@@ -32,6 +32,8 @@ pub struct Scenario {
     pub file: PathBuf,
     /// The parsed file (after overrides), for controller tables and echoing.
     pub world: WorldFile,
+    /// The robot as the URDF describes it (before any mismatch).
+    pub robot: RobotDescription,
     /// The robot as the plant has it (after `[plant.mismatch]`).
     pub plant_robot: RobotDescription,
     /// The robot as the controller's model has it (after `[model.mismatch]`).
@@ -45,8 +47,10 @@ pub struct Scenario {
     pub substeps: usize,
     /// Number of control steps in the run.
     pub steps: usize,
-    /// Reference per tracked signal, in name order.
+    /// Reference per tracked signal, in name order (a `[plan]`'s channels after the world's).
     pub reference: Vec<(String, Profile)>,
+    /// The manoeuvre of the world's `[plan]` table, planned (or read) when the world loads.
+    pub plan: Option<crate::plan::PlannedManoeuvre>,
     text: String,
 }
 
@@ -68,7 +72,9 @@ impl Scenario {
             text: &text,
         };
         let scenario = cx.resolve(world)?;
-        Ok(Scenario { text, ..scenario })
+        let mut scenario = Scenario { text, ..scenario };
+        crate::plan::attach(&mut scenario)?;
+        Ok(scenario)
     }
 
     /// An error about `key`, with the key's line in the file.
@@ -488,6 +494,7 @@ impl Checker<'_> {
         Ok(Scenario {
             name,
             file: self.file.to_path_buf(),
+            robot,
             plant_robot,
             model_robot,
             plant,
@@ -497,6 +504,7 @@ impl Checker<'_> {
             substeps: substeps as usize,
             steps,
             reference,
+            plan: None,
             world: w,
             text: String::new(),
         })

@@ -49,9 +49,81 @@ pub struct WorldFile {
     pub disturbances: Vec<DisturbanceSpec>,
     #[serde(default)]
     pub failure: FailureTable,
+    /// A manoeuvre planned by trajectory optimisation before the run; its trajectory becomes
+    /// reference channels (see `crate::plan`).
+    #[serde(default)]
+    pub plan: Option<PlanTable>,
     /// A paper's figures per controller kind, shown beside ours by `compare`.
     #[serde(default)]
     pub paper: BTreeMap<String, PaperFigures>,
+}
+
+/// `[plan]`: a fixed-final-time manoeuvre from the world's initial state.
+#[derive(Debug, Clone, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct PlanTable {
+    /// `shooting`, `trapezoidal` (default) or `hermite_simpson`.
+    #[serde(default)]
+    pub method: mpc_controllers::trajopt::Method,
+    /// Final time (s).
+    pub duration: f64,
+    /// Knots including both ends (default 21, as in paper 003).
+    #[serde(default = "default_knots")]
+    pub knots: usize,
+    /// Bound on |u| per actuated joint: one value or one per joint (default the effort limits).
+    #[serde(default)]
+    pub u_max: Vec<f64>,
+    /// Terminal conditions on model outputs or states: `[plan.terminal] tip.x = 1.0`.
+    pub terminal: SignalMap<f64>,
+    /// Allowed deviation of each terminal condition (default 0.01).
+    #[serde(default = "default_plan_tolerance")]
+    pub tolerance: f64,
+    /// SQP iteration cap (default 100).
+    #[serde(default = "default_plan_iterations")]
+    pub max_iterations: usize,
+    /// Model steps per shooting interval (default 10).
+    #[serde(default = "default_shooting_substeps")]
+    pub shooting_substeps: usize,
+    /// Which robot the planner uses: `model` (default: the controller's model, after
+    /// `[model.mismatch]`) or `urdf` (the robot file as written: one nominal plan for worlds that
+    /// differ only by their mismatch).
+    #[serde(default)]
+    pub robot: PlanRobot,
+    /// Plan columns that become reference channels (default: every state and model output).
+    #[serde(default)]
+    pub reference: Option<Vec<String>>,
+    /// Also give the planned efforts as reference channels `<joint>.u` (feed-forward; default true).
+    #[serde(default = "yes")]
+    pub feedforward: bool,
+    /// Read the plan from this CSV (written by `mpc-testbed plan`, relative to the world file)
+    /// instead of planning.
+    #[serde(default)]
+    pub file: Option<String>,
+}
+
+/// The robot a `[plan]` is computed on.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Deserialize, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PlanRobot {
+    #[default]
+    Model,
+    Urdf,
+}
+
+fn default_knots() -> usize {
+    21
+}
+fn default_plan_tolerance() -> f64 {
+    0.01
+}
+fn default_plan_iterations() -> usize {
+    100
+}
+fn default_shooting_substeps() -> usize {
+    10
+}
+fn yes() -> bool {
+    true
 }
 
 /// What a paper reports for one controller on this scenario (`[paper.<kind>]`).
@@ -193,7 +265,7 @@ pub struct PlantTable {
     pub effort_limit: BTreeMap<String, f64>,
 }
 
-#[derive(Debug, Clone, Default, Deserialize, Serialize)]
+#[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct ModelTable {
     #[serde(default)]
@@ -202,6 +274,23 @@ pub struct ModelTable {
     /// coordinate `<frame>.x|y|z|vx|vy|vz` (e.g. `tip.x`); controllers track them by these names.
     #[serde(default)]
     pub outputs: Vec<String>,
+    /// RK4 substeps of the model's discrete step per control period (default 1).
+    #[serde(default = "one")]
+    pub substeps: usize,
+}
+
+fn one() -> usize {
+    1
+}
+
+impl Default for ModelTable {
+    fn default() -> Self {
+        ModelTable {
+            mismatch: Mismatch::default(),
+            outputs: Vec::new(),
+            substeps: 1,
+        }
+    }
 }
 
 #[derive(Debug, Clone, Default, Deserialize, Serialize)]
@@ -236,6 +325,9 @@ pub struct ControllerTable {
     /// Adaptive MPC (`adapt = "linearize"` or `"estimate"` in the table).
     #[serde(default)]
     pub ampc: Option<mpc_controllers::predictive::MpcSettings>,
+    /// Nonlinear MPC (multiple shooting, Gauss-Newton SQP).
+    #[serde(default)]
+    pub nmpc: Option<mpc_controllers::nmpc::NmpcSettings>,
     /// Computed torque on a frame's position (free-floating bases stay unforced).
     #[serde(default)]
     pub inverse_dynamics: Option<mpc_controllers::inverse_dynamics::InverseDynamicsSettings>,

@@ -1,0 +1,394 @@
+//! `[plan]`: a world's manoeuvre planned by trajectory optimisation before the run
+//! (`mpc_controllers::trajopt`), and its trajectory turned into reference channels.
+//!
+//! The planner starts from the world's initial state (read from a plant built as the run builds
+//! it), on the controller's model (`plan.robot = "model"`) or on the robot file as written
+//! (`"urdf"`). Its knots are then re-simulated with the same model at a fine step under the
+//! method's input law (zero-order hold for shooting, linear or quadratic for collocation), so the
+//! reference is a trajectory the model can follow exactly; the report gives the terminal
+//! conditions both at the knots and after this re-simulation (the latter is the independent check
+//! of a collocation plan). Reference channels: every state and model output (or the list in
+//! `plan.reference`), and `<joint>.u` feed-forward efforts when `plan.feedforward` is set.
+
+use crate::plant::Plant;
+use crate::sim::factory::{model_from, StateMap};
+use crate::sim::signals::SignalLayout;
+use crate::world::{flatten, PlanRobot, Scenario, WorldError};
+use mpc_controllers::model::Dynamics;
+use mpc_controllers::trajopt::{self, PlanProblem, Target};
+use mpc_controllers::{Interpolation, Profile};
+use nalgebra::DVector;
+use serde::Serialize;
+use std::path::Path;
+
+/// Re-simulation step of a plan (s); smaller when the control period is.
+const RESAMPLE_DT: f64 = 1e-3;
+
+/// Samples of named columns over time.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Table {
+    /// Column names (without `t`).
+    pub columns: Vec<String>,
+    /// Sample times (s), increasing.
+    pub t: Vec<f64>,
+    /// `rows[k][c]`: column `c` at `t[k]`.
+    pub rows: Vec<Vec<f64>>,
+}
+
+impl Table {
+    /// The column named `name`.
+    pub fn column(&self, name: &str) -> Option<Vec<f64>> {
+        let c = self.columns.iter().position(|n| n == name)?;
+        Some(self.rows.iter().map(|r| r[c]).collect())
+    }
+
+    /// CSV text with a `t` column first.
+    pub fn to_csv(&self) -> Vec<u8> {
+        let mut w = csv::Writer::from_writer(Vec::new());
+        let mut header = vec!["t".to_string()];
+        header.extend(self.columns.iter().cloned());
+        let _ = w.write_record(&header);
+        for (t, r) in self.t.iter().zip(&self.rows) {
+            let mut rec = vec![format!("{t}")];
+            rec.extend(r.iter().map(|v| format!("{v}")));
+            let _ = w.write_record(&rec);
+        }
+        w.into_inner().unwrap_or_default()
+    }
+
+    /// Reads a CSV written by [`Table::to_csv`].
+    pub fn from_csv(path: &Path) -> Result<Table, String> {
+        let mut r = csv::Reader::from_path(path).map_err(|e| format!("cannot read: {e}"))?;
+        let header: Vec<String> = r
+            .headers()
+            .map_err(|e| e.to_string())?
+            .iter()
+            .map(str::to_string)
+            .collect();
+        if header.first().map(String::as_str) != Some("t") {
+            return Err("the first column must be `t`".into());
+        }
+        let mut t = Vec::new();
+        let mut rows = Vec::new();
+        for (i, rec) in r.records().enumerate() {
+            let rec = rec.map_err(|e| format!("row {}: {e}", i + 2))?;
+            let vals = rec
+                .iter()
+                .map(|v| v.trim().parse::<f64>())
+                .collect::<Result<Vec<_>, _>>()
+                .map_err(|e| format!("row {}: {e}", i + 2))?;
+            if vals.len() != header.len() || vals.iter().any(|v| !v.is_finite()) {
+                return Err(format!(
+                    "row {}: need {} finite numbers",
+                    i + 2,
+                    header.len()
+                ));
+            }
+            if t.last().is_some_and(|&l| vals[0] <= l) {
+                return Err(format!("row {}: times must increase", i + 2));
+            }
+            t.push(vals[0]);
+            rows.push(vals[1..].to_vec());
+        }
+        if t.is_empty() {
+            return Err("no rows".into());
+        }
+        Ok(Table {
+            columns: header[1..].to_vec(),
+            t,
+            rows,
+        })
+    }
+}
+
+/// A terminal condition: its target, the plan's value at the last knot and after re-simulation.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct TerminalCheck {
+    pub output: String,
+    pub target: f64,
+    pub tolerance: f64,
+    pub at_knots: f64,
+    pub resimulated: f64,
+}
+
+/// How the planner did (`summary.json`'s `plan`, `plan.json`).
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct PlanReport {
+    pub method: String,
+    pub knots: usize,
+    pub iterations: usize,
+    pub converged: bool,
+    pub status: String,
+    /// Max over dynamics defects, terminal excess over tolerance and bound violation.
+    pub constraint_violation: f64,
+    /// Integral of |u|^2 (the method's quadrature).
+    pub objective: f64,
+    pub solve_time_s: f64,
+    pub max_abs_u: f64,
+    pub terminal: Vec<TerminalCheck>,
+}
+
+/// A world's planned manoeuvre.
+#[derive(Debug, Clone)]
+pub struct PlannedManoeuvre {
+    /// The trajectory the reference follows (re-simulated, or read from `plan.file`).
+    pub dense: Table,
+    /// The optimiser's knots (absent when read from a file).
+    pub knots: Option<Table>,
+    /// The optimiser's figures (absent when read from a file).
+    pub report: Option<PlanReport>,
+}
+
+/// Plans (or reads) the world's `[plan]` and appends its reference channels. No-op without one.
+pub fn attach(scenario: &mut Scenario) -> Result<(), WorldError> {
+    let Some(p) = scenario.world.plan.clone() else {
+        return Ok(());
+    };
+    let joints: Vec<String> = scenario
+        .plant_robot
+        .actuated_joints()
+        .iter()
+        .map(|&j| scenario.plant_robot.joints[j].name.clone())
+        .collect();
+    let manoeuvre = match &p.file {
+        Some(f) => {
+            let path = scenario.dir().join(f);
+            let dense = Table::from_csv(&path)
+                .map_err(|e| scenario.error("plan.file", format!("{}: {e}", path.display())))?;
+            PlannedManoeuvre {
+                dense,
+                knots: None,
+                report: None,
+            }
+        }
+        None => plan(scenario, &joints)?,
+    };
+    let wanted: Vec<String> = match &p.reference {
+        Some(list) => list.clone(),
+        None => manoeuvre
+            .dense
+            .columns
+            .iter()
+            .filter(|c| !c.ends_with(".u"))
+            .cloned()
+            .collect(),
+    };
+    let mut channels = wanted;
+    if p.feedforward {
+        channels.extend(joints.iter().map(|j| format!("{j}.u")));
+    }
+    for name in channels {
+        let values = manoeuvre.dense.column(&name).ok_or_else(|| {
+            scenario.error(
+                "plan.reference",
+                format!(
+                    "the plan has no column '{name}' (columns: {})",
+                    manoeuvre.dense.columns.join(", ")
+                ),
+            )
+        })?;
+        if scenario.reference.iter().any(|(n, _)| *n == name) {
+            return Err(scenario.error(
+                &format!("reference.{name}"),
+                "this channel also comes from [plan]; give it in one place",
+            ));
+        }
+        scenario.reference.push((
+            name,
+            Profile::Table {
+                times: manoeuvre.dense.t.clone(),
+                values,
+                interpolation: Interpolation::Linear,
+            },
+        ));
+    }
+    scenario.reference.sort_by(|a, b| a.0.cmp(&b.0));
+    scenario.plan = Some(manoeuvre);
+    Ok(())
+}
+
+/// Runs the optimiser of the world's `[plan]` and re-simulates its result.
+fn plan(scenario: &Scenario, joints: &[String]) -> Result<PlannedManoeuvre, WorldError> {
+    let p = scenario.world.plan.as_ref().expect("attach checked");
+    let err = |key: &str, m: String| scenario.error(key, m);
+    if !(p.duration.is_finite() && p.duration > 0.0) {
+        return Err(err("plan.duration", "must be a positive time".into()));
+    }
+    if p.knots < 2 {
+        return Err(err("plan.knots", "at least 2 knots".into()));
+    }
+    if !(p.tolerance.is_finite() && p.tolerance >= 0.0) {
+        return Err(err("plan.tolerance", "must be finite and >= 0".into()));
+    }
+    if p.max_iterations == 0 || p.shooting_substeps == 0 {
+        return Err(err(
+            "plan.max_iterations",
+            "max_iterations and shooting_substeps must be at least 1".into(),
+        ));
+    }
+    let terminal = flatten(&p.terminal);
+    if terminal.is_empty() {
+        return Err(err(
+            "plan.terminal",
+            "a plan needs at least one terminal condition".into(),
+        ));
+    }
+    let robot = match p.robot {
+        PlanRobot::Model => &scenario.model_robot,
+        PlanRobot::Urdf => &scenario.robot,
+    };
+    // Outputs: the world's model outputs, then the terminal names that are not states.
+    let mut outputs = scenario.world.model.outputs.clone();
+    let probe = model_from(scenario, robot, &[])?;
+    let states = probe.state_names();
+    for (n, _) in &terminal {
+        if !states.contains(n) && !outputs.contains(n) {
+            outputs.push(n.clone());
+        }
+    }
+    let model = model_from(scenario, robot, &outputs)
+        .map_err(|e| scenario.error("plan.terminal", e.message))?;
+    let x0 = initial_state(scenario, &model.state_names())?;
+    let nu = joints.len();
+    let u_max = match p.u_max.len() {
+        0 => DVector::from_column_slice(&scenario.effort_limits),
+        1 => DVector::from_element(nu, p.u_max[0]),
+        n if n == nu => DVector::from_column_slice(&p.u_max),
+        n => {
+            return Err(err(
+                "plan.u_max",
+                format!("{n} values for {nu} actuated joints (give one or one per joint)"),
+            ))
+        }
+    };
+    if u_max.iter().any(|v| !(*v > 0.0)) {
+        return Err(err("plan.u_max", "bounds must be positive".into()));
+    }
+    let problem = PlanProblem {
+        method: p.method,
+        duration: p.duration,
+        knots: p.knots,
+        x0: x0.clone(),
+        u_min: -&u_max,
+        u_max: u_max.clone(),
+        terminal: terminal
+            .iter()
+            .map(|(n, v)| Target::new(n.clone(), *v, p.tolerance))
+            .collect(),
+        max_iterations: p.max_iterations,
+        tolerance: 1e-8,
+        shooting_substeps: p.shooting_substeps,
+    };
+    let result = trajopt::plan(&model, &problem).map_err(|e| err("plan", e.to_string()))?;
+    // Re-simulate the input law at a fine step.
+    let h = p.duration / (p.knots - 1) as f64;
+    let per_knot = (h / RESAMPLE_DT.min(scenario.period)).ceil().max(1.0) as usize;
+    let dt = h / per_knot as f64;
+    let steps = per_knot * (p.knots - 1);
+    let names = model.state_names();
+    let out_names = model.output_names();
+    let mut columns = names.clone();
+    columns.extend(out_names.iter().filter(|n| !names.contains(n)).cloned());
+    columns.extend(joints.iter().map(|j| format!("{j}.u")));
+    let extra_out: Vec<usize> = out_names
+        .iter()
+        .enumerate()
+        .filter(|(_, n)| !names.contains(n))
+        .map(|(i, _)| i)
+        .collect();
+    let row = |x: &DVector<f64>, u: &DVector<f64>| {
+        let y = model.output(x);
+        let mut r: Vec<f64> = x.iter().copied().collect();
+        r.extend(extra_out.iter().map(|&i| y[i]));
+        r.extend(u.iter().copied());
+        r
+    };
+    let mut x = x0;
+    let mut t_dense = Vec::with_capacity(steps + 1);
+    let mut rows = Vec::with_capacity(steps + 1);
+    for k in 0..steps {
+        let t = k as f64 * dt;
+        let u = result.input_at(t + 0.5 * dt);
+        t_dense.push(t);
+        rows.push(row(&x, &result.input_at(t)));
+        x = model.step(&x, &u, dt);
+        if x.iter().any(|v| !v.is_finite()) {
+            return Err(err(
+                "plan",
+                format!("the re-simulated plan is not finite at t = {t:.3} s"),
+            ));
+        }
+    }
+    t_dense.push(p.duration);
+    let u_end = result.input_at(p.duration);
+    rows.push(row(&x, &u_end));
+    let dense = Table {
+        columns: columns.clone(),
+        t: t_dense,
+        rows,
+    };
+    let knots = Table {
+        columns,
+        t: result.t.clone(),
+        rows: result
+            .x
+            .iter()
+            .zip(&result.u)
+            .map(|(x, u)| row(x, u))
+            .collect(),
+    };
+    let y_knot = result.y.last().cloned().unwrap_or_default();
+    let y_sim = model.output(&x);
+    let terminal = terminal
+        .iter()
+        .map(|(n, v)| {
+            let i = out_names.iter().position(|o| o == n);
+            let s = names.iter().position(|o| o == n);
+            let (a, b) = match (i, s) {
+                (Some(i), _) => (y_knot.get(i).copied().unwrap_or(f64::NAN), y_sim[i]),
+                (None, Some(s)) => (result.x.last().map(|x| x[s]).unwrap_or(f64::NAN), x[s]),
+                _ => (f64::NAN, f64::NAN),
+            };
+            TerminalCheck {
+                output: n.clone(),
+                target: *v,
+                tolerance: p.tolerance,
+                at_knots: a,
+                resimulated: b,
+            }
+        })
+        .collect();
+    let max_abs_u = result
+        .u
+        .iter()
+        .chain(&result.u_mid)
+        .flat_map(|u| u.iter().map(|v| v.abs()))
+        .fold(0.0, f64::max);
+    let report = PlanReport {
+        method: result.method.name().into(),
+        knots: p.knots,
+        iterations: result.iterations,
+        converged: result.converged,
+        status: result.status.clone(),
+        constraint_violation: result.constraint_violation,
+        objective: result.objective,
+        solve_time_s: result.solve_time.as_secs_f64(),
+        max_abs_u,
+        terminal,
+    };
+    Ok(PlannedManoeuvre {
+        dense,
+        knots: Some(knots),
+        report: Some(report),
+    })
+}
+
+/// The world's initial state in the model's coordinates, read from a plant built as the run
+/// builds it (so the plan starts exactly where the run does).
+fn initial_state(scenario: &Scenario, names: &[String]) -> Result<DVector<f64>, WorldError> {
+    let plant = Plant::new(&scenario.plant_robot, &scenario.plant, &scenario.initial)
+        .map_err(|e| scenario.error("robot", e.to_string()))?;
+    let layout = SignalLayout::new(&plant, &scenario.world.sensors.links);
+    let map = StateMap::new(names, &layout).map_err(|e| scenario.error("plan", e))?;
+    Ok(map.state(&layout.read(&plant)))
+}
