@@ -8,7 +8,11 @@
 //! reference is a trajectory the model can follow exactly; the report gives the terminal
 //! conditions both at the knots and after this re-simulation (the latter is the independent check
 //! of a collocation plan). Reference channels: every state and model output (or the list in
-//! `plan.reference`), and `<joint>.u` feed-forward efforts when `plan.feedforward` is set.
+//! `plan.reference`), and `<joint>.u` feed-forward efforts when `plan.feedforward` is set: at time
+//! `t` the mean of the planned input over `[t, t + control period)`, the zero-order-hold effort a
+//! controller sampling at the period should apply (the plan's instantaneous input lags by half a
+//! period, which the light satellite arm turns into centimetres over 4 s). `plan_knots.csv` has the
+//! optimiser's own knot values.
 
 use crate::plant::Plant;
 use crate::sim::factory::{model_from, StateMap};
@@ -296,6 +300,16 @@ fn plan(scenario: &Scenario, joints: &[String]) -> Result<PlannedManoeuvre, Worl
         .filter(|(_, n)| !names.contains(n))
         .map(|(i, _)| i)
         .collect();
+    // The `<joint>.u` columns hold the mean of the plan's input over the next control period: the
+    // zero-order-hold effort that reproduces the plan best when sampled at the period.
+    let period = scenario.period;
+    let held = |t: f64| {
+        let n = 16;
+        (0..n)
+            .map(|i| result.input_at(t + (i as f64 + 0.5) * period / n as f64))
+            .fold(DVector::zeros(nu), |a, b| a + b)
+            / n as f64
+    };
     let row = |x: &DVector<f64>, u: &DVector<f64>| {
         let y = model.output(x);
         let mut r: Vec<f64> = x.iter().copied().collect();
@@ -310,7 +324,7 @@ fn plan(scenario: &Scenario, joints: &[String]) -> Result<PlannedManoeuvre, Worl
         let t = k as f64 * dt;
         let u = result.input_at(t + 0.5 * dt);
         t_dense.push(t);
-        rows.push(row(&x, &result.input_at(t)));
+        rows.push(row(&x, &held(t)));
         x = model.step(&x, &u, dt);
         if x.iter().any(|v| !v.is_finite()) {
             return Err(err(
@@ -320,8 +334,7 @@ fn plan(scenario: &Scenario, joints: &[String]) -> Result<PlannedManoeuvre, Worl
         }
     }
     t_dense.push(p.duration);
-    let u_end = result.input_at(p.duration);
-    rows.push(row(&x, &u_end));
+    rows.push(row(&x, &held(p.duration)));
     let dense = Table {
         columns: columns.clone(),
         t: t_dense,

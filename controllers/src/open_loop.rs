@@ -37,8 +37,8 @@ impl Controller for OpenLoop {
 }
 
 /// `feedforward`: replays planned efforts given as reference channels `<joint>.u` (e.g. a
-/// `[plan]`'s), the mean of the reference over each period held (exact for piecewise-linear
-/// plans). Joints without a channel get zero effort.
+/// `[plan]`'s, which are already the mean effort over each control period), held over the period.
+/// Joints without a channel get zero effort.
 pub struct FeedForward {
     channels: Vec<Option<usize>>,
 }
@@ -66,17 +66,10 @@ impl Controller for FeedForward {
         "feedforward"
     }
 
-    fn preview_len(&self) -> usize {
-        2
-    }
-
     fn step(&mut self, _t: f64, _obs: &Observation, r: &Preview) -> Result<Command, ControlError> {
         let u = DVector::from_iterator(
             self.channels.len(),
-            self.channels.iter().map(|c| match c {
-                Some(i) => 0.5 * (r.at(0)[*i] + r.at(1)[*i]),
-                None => 0.0,
-            }),
+            self.channels.iter().map(|c| c.map(|i| r.at(0)[i]).unwrap_or(0.0)),
         );
         Ok(Command {
             u,
