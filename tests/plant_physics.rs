@@ -245,7 +245,7 @@ fn spatial_arm_conserves_momentum_in_three_dimensions() {
 }
 
 #[test]
-fn joint_friction_the_plant_cannot_apply_is_reported() {
+fn joint_friction_is_applied_without_a_warning() {
     let urdf = r#"<robot name="f"><link name="base"/><joint name="j" type="continuous"><parent link="base"/><child link="arm"/><axis xyz="0 1 0"/><dynamics damping="0" friction="6"/></joint><link name="arm"><inertial><origin xyz="0.5 0 0"/><mass value="1"/><inertia ixx="1e-4" ixy="0" ixz="0" iyy="1e-4" iyz="0" izz="1e-4"/></inertial></link></robot>"#;
     let desc = mpc_testbed::robot::parse_urdf_str(
         urdf,
@@ -254,12 +254,16 @@ fn joint_friction_the_plant_cannot_apply_is_reported() {
     )
     .unwrap();
     assert_eq!(desc.joints[0].friction, 6.0);
-    let plant = Plant::new(
+    let mut plant = Plant::new(
         &desc,
         &cfg(RootMode::Fixed, -9.81, 1e-3),
         &InitialState::zero(1),
     )
     .unwrap();
-    assert_eq!(plant.warnings().len(), 1);
-    assert!(plant.warnings()[0].contains("joint 'j': Coulomb friction 6 is not applied"));
+    assert!(plant.warnings().is_empty(), "{:?}", plant.warnings());
+    // The arm lies horizontal: a 4.9 N m gravity load below the 6 N m friction holds it.
+    for _ in 0..1000 {
+        plant.step(&[], &[]);
+    }
+    assert!(plant.q()[0].abs() < 1e-3, "{}", plant.q()[0]);
 }

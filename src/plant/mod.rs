@@ -8,10 +8,17 @@
 //!
 //! Joint efforts act as internal, equal-and-opposite wrenches on the two bodies of a joint,
 //! saturated at the URDF effort limit. Viscous joint damping is applied the same way
-//! (`-b qdot`, explicit). Coulomb joint friction is NOT applied: rapier's joint velocity motor with
-//! its force bounded by the friction value did not hold a loaded joint (a 4.9 N m gravity load
-//! moved the same with 6, 60 or 600 N m of "friction"), so a joint with friction gets a warning
-//! in [`Plant::warnings`] and the run summary. Contacts between robot links are off (one collision group);
+//! (`-b qdot`, explicit). Coulomb joint friction (URDF `friction`) is applied by the plant too, as
+//! an internal torque (force) constant over each physics step, computed before the step by
+//! implicit time-stepping friction (see [`friction`]): from the robot's joint-space mass matrix
+//! (free base included) and the predicted end-of-step joint velocities, the torques that stop the
+//! friction joints, clamped to `+-F` (projected Gauss-Seidel when several joints have friction).
+//! A joint sticks when the torque needed to hold it is below `F` and slides with `|tau| = F`
+//! against its motion otherwise. rapier's own joint velocity motor is not used: its constraint
+//! row's effective mass is the child body's inertia about its own centre of mass, and it is
+//! solved as one Gauss-Seidel row beside the joint's locks, so a point-mass link is not held
+//! whatever the force bound (tests/plant_friction.rs has the probe). Contacts between robot
+//! links are off (one collision group);
 //! an optional ground half-space collides with the robot.
 //!
 //! The state is read back from body poses and velocities: joint angles from the relative
@@ -20,9 +27,11 @@
 //! the bodies' poses and velocities ([`Plant::set_state`]); a test reads them back.
 
 mod convert;
+mod friction;
 
 use crate::robot::{Geometry, JointKind, RobotDescription};
 use convert::*;
+use friction::{BodyNow, Freedom, Friction, JointNow};
 use nalgebra::{Isometry3, Matrix3, Translation3, Unit, UnitQuaternion, Vector3};
 use rapier3d_f64::prelude::*;
 
@@ -132,6 +141,8 @@ pub struct Plant {
     actuated: Vec<usize>,
     time: f64,
     warnings: Vec<String>,
+    /// Coulomb joint friction (`None` when no joint has any).
+    friction: Option<Friction>,
 }
 
 /// Rotation taking the x axis to `axis` (both unit).
@@ -267,7 +278,8 @@ impl Plant {
         }
         // Joints.
         let mut joints = Vec::new();
-        let mut warnings = Vec::new();
+        let warnings = Vec::new();
+        let mut friction_values = Vec::new();
         for j in desc.moving_joints() {
             let jt = &desc.joints[j];
             let (pb, pin) = links[jt.parent];
@@ -288,12 +300,6 @@ impl Plant {
                     gj = gj.limits(axis, [lo, hi]);
                 }
             }
-            if jt.friction > 0.0 {
-                warnings.push(format!(
-                    "joint '{}': Coulomb friction {} is not applied by the plant (rapier 0.36's velocity motor with a bounded force did not hold a loaded joint in our test; see src/plant docs)",
-                    jt.name, jt.friction
-                ));
-            }
             world.insert_impulse_joint(bodies[pb].handle, bodies[cb].handle, gj.build());
             joints.push(PlantJoint {
                 name: jt.name.clone(),
@@ -306,6 +312,11 @@ impl Plant {
                 damping: jt.damping,
                 q: 0.0,
             });
+            friction_values.push(if jt.friction.is_finite() {
+                jt.friction.max(0.0)
+            } else {
+                0.0
+            });
         }
         let actuated_ids = desc.actuated_joints();
         let actuated = desc
@@ -315,6 +326,18 @@ impl Plant {
             .filter(|(_, j)| actuated_ids.contains(j))
             .map(|(k, _)| k)
             .collect();
+        let mut parent = vec![None; bodies.len()];
+        for (k, j) in joints.iter().enumerate() {
+            parent[j.child_body] = Some((k, j.parent_body));
+        }
+        let freedom: Vec<Freedom> = (0..bodies.len())
+            .map(|b| match (b, cfg.root) {
+                (0, RootMode::Fixed) => Freedom::Fixed,
+                (0, RootMode::Planar) => Freedom::Planar,
+                _ => Freedom::Free,
+            })
+            .collect();
+        let friction = Friction::new(&parent, &freedom, &friction_values);
         let mut plant = Plant {
             world,
             desc: desc.clone(),
@@ -325,6 +348,7 @@ impl Plant {
             actuated,
             time: 0.0,
             warnings,
+            friction,
         };
         plant.set_state(init)?;
         Ok(plant)
@@ -374,6 +398,9 @@ impl Plant {
             assigned[j.child_body] = true;
             j.q = init.q[k];
         }
+        if let Some(f) = &mut self.friction {
+            f.reset();
+        }
         // Bodies reached through floating/planar joints start at zero relative motion.
         for j in self.desc.joints_topological() {
             let jt = &self.desc.joints[j];
@@ -416,8 +443,15 @@ impl Plant {
             applied[k] = demand.clamp(-lim, lim);
             saturated[a] = applied[k] != demand;
         }
-        for (k, effort) in applied.into_iter().enumerate() {
-            let total = effort - self.joints[k].damping * self.joint_velocity(k);
+        let mut totals: Vec<f64> = applied
+            .into_iter()
+            .enumerate()
+            .map(|(k, effort)| effort - self.joints[k].damping * self.joint_velocity(k))
+            .collect();
+        if self.friction.is_some() {
+            self.add_friction(&mut totals, wrenches);
+        }
+        for (k, total) in totals.into_iter().enumerate() {
             if total != 0.0 {
                 self.apply_joint_effort(k, total);
             }
@@ -430,7 +464,12 @@ impl Plant {
             rb.add_torque(vec(&w.torque), false);
         }
         self.world.step();
-        self.time += self.world.integration_parameters.dt;
+        let dt = self.world.integration_parameters.dt;
+        self.time += dt;
+        if let Some(mut f) = self.friction.take() {
+            f.after_step(|k| self.joint_velocity(k), dt);
+            self.friction = Some(f);
+        }
         for k in 0..self.joints.len() {
             let raw = self.joint_position_raw(k);
             let j = &mut self.joints[k];
@@ -440,6 +479,55 @@ impl Plant {
             };
         }
         saturated
+    }
+
+    /// Adds the Coulomb friction torques of the coming step to `totals` (the generalized force
+    /// of every joint: effort and damping), see [`friction`].
+    fn add_friction(&mut self, totals: &mut [f64], wrenches: &[ExternalWrench]) {
+        let Some(mut friction) = self.friction.take() else {
+            return;
+        };
+        let g = vec_na(self.world.gravity);
+        let bodies: Vec<BodyNow> = self
+            .bodies
+            .iter()
+            .enumerate()
+            .map(|(bi, b)| {
+                let r = pose_na(self.world.bodies[b.handle].position())
+                    .rotation
+                    .to_rotation_matrix();
+                BodyNow {
+                    com: self.body_com(bi),
+                    mass: b.mass,
+                    inertia: r.matrix() * b.inertia * r.matrix().transpose(),
+                }
+            })
+            .collect();
+        let mut body_force: Vec<(Vector3<f64>, Vector3<f64>)> = bodies
+            .iter()
+            .map(|b| (g * b.mass, Vector3::zeros()))
+            .collect();
+        for w in wrenches {
+            let bi = self.links[w.link].0;
+            let at = (self.link_pose(w.link) * nalgebra::Point3::from(w.point)).coords;
+            let (f, t) = &mut body_force[bi];
+            *f += w.force;
+            *t += w.torque + (at - bodies[bi].com).cross(&w.force);
+        }
+        let joints: Vec<JointNow> = (0..self.joints.len())
+            .map(|k| {
+                let (f1, _) = self.joint_frames(k);
+                JointNow {
+                    axis: f1.rotation * Vector3::x(),
+                    anchor: f1.translation.vector,
+                    prismatic: self.joints[k].kind == JointKind::Prismatic,
+                    velocity: self.joint_velocity(k),
+                    force: totals[k],
+                }
+            })
+            .collect();
+        friction.add_torques(&bodies, &joints, &body_force, self.dt(), totals);
+        self.friction = Some(friction);
     }
 
     /// World centre of mass of body `bi` (from our own mass data: rapier's cached world centre of
