@@ -3,16 +3,15 @@
 //!
 //! The planner starts from the world's initial state (read from a plant built as the run builds
 //! it), on the controller's model (`plan.robot = "model"`) or on the robot file as written
-//! (`"urdf"`). Its knots are then re-simulated with the same model at a fine step under the
-//! method's input law (zero-order hold for shooting, linear or quadratic for collocation), so the
-//! reference is a trajectory the model can follow exactly; the report gives the terminal
-//! conditions both at the knots and after this re-simulation (the latter is the independent check
-//! of a collocation plan). Reference channels: every state and model output (or the list in
-//! `plan.reference`), and `<joint>.u` feed-forward efforts when `plan.feedforward` is set: at time
-//! `t` the mean of the planned input over `[t, t + control period)`, the zero-order-hold effort a
-//! controller sampling at the period should apply (the plan's instantaneous input lags by half a
-//! period, which the light satellite arm turns into centimetres over 4 s). `plan_knots.csv` has the
-//! optimiser's own knot values.
+//! (`"urdf"`). Its result is then re-simulated with the same model at a fine step under the
+//! efforts a sampled controller can apply: over each control period the mean of the method's input
+//! law (zero-order hold for shooting, linear or quadratic for collocation), held. So the reference
+//! is a trajectory the model follows exactly under zero-order hold at the control period (the
+//! plan's own input law would not be: the light satellite arm turns the difference into
+//! millimetres over 4 s). The report gives the terminal conditions at the knots and after this
+//! re-simulation (an independent check of a collocation plan). Reference channels: every state
+//! and model output (or the list in `plan.reference`), and `<joint>.u`, the held efforts, when
+//! `plan.feedforward` is set. `plan_knots.csv` has the optimiser's own knot values.
 
 use crate::plant::Plant;
 use crate::sim::factory::{model_from, StateMap};
@@ -25,7 +24,7 @@ use nalgebra::DVector;
 use serde::Serialize;
 use std::path::Path;
 
-/// Re-simulation step of a plan (s); smaller when the control period is.
+/// Largest re-simulation step of a plan (s); a whole fraction of the control period.
 const RESAMPLE_DT: f64 = 1e-3;
 
 /// Samples of named columns over time.
@@ -284,11 +283,13 @@ fn plan(scenario: &Scenario, joints: &[String]) -> Result<PlannedManoeuvre, Worl
         shooting_substeps: p.shooting_substeps,
     };
     let result = trajopt::plan(&model, &problem).map_err(|e| err("plan", e.to_string()))?;
-    // Re-simulate the input law at a fine step.
-    let h = p.duration / (p.knots - 1) as f64;
-    let per_knot = (h / RESAMPLE_DT.min(scenario.period)).ceil().max(1.0) as usize;
-    let dt = h / per_knot as f64;
-    let steps = per_knot * (p.knots - 1);
+    // Re-simulate under the efforts a controller sampling at the control period can apply: over
+    // each period, the mean of the plan's input law, held (zero-order hold), at a fine step.
+    let period = scenario.period;
+    let per_period = (period / RESAMPLE_DT).ceil().max(1.0) as usize;
+    let dt = period / per_period as f64;
+    let periods = (p.duration / period - 1e-9).ceil().max(1.0) as usize;
+    let steps = per_period * periods;
     let names = model.state_names();
     let out_names = model.output_names();
     let mut columns = names.clone();
@@ -300,11 +301,8 @@ fn plan(scenario: &Scenario, joints: &[String]) -> Result<PlannedManoeuvre, Worl
         .filter(|(_, n)| !names.contains(n))
         .map(|(i, _)| i)
         .collect();
-    // The `<joint>.u` columns hold the mean of the plan's input over the next control period: the
-    // zero-order-hold effort that reproduces the plan best when sampled at the period.
-    let period = scenario.period;
     let held = |t: f64| {
-        let n = 16;
+        let n = 32;
         (0..n)
             .map(|i| result.input_at(t + (i as f64 + 0.5) * period / n as f64))
             .fold(DVector::zeros(nu), |a, b| a + b)
@@ -320,11 +318,14 @@ fn plan(scenario: &Scenario, joints: &[String]) -> Result<PlannedManoeuvre, Worl
     let mut x = x0;
     let mut t_dense = Vec::with_capacity(steps + 1);
     let mut rows = Vec::with_capacity(steps + 1);
+    let mut u = held(0.0);
     for k in 0..steps {
         let t = k as f64 * dt;
-        let u = result.input_at(t + 0.5 * dt);
+        if k % per_period == 0 {
+            u = held(t);
+        }
         t_dense.push(t);
-        rows.push(row(&x, &held(t)));
+        rows.push(row(&x, &u));
         x = model.step(&x, &u, dt);
         if x.iter().any(|v| !v.is_finite()) {
             return Err(err(
@@ -333,8 +334,9 @@ fn plan(scenario: &Scenario, joints: &[String]) -> Result<PlannedManoeuvre, Worl
             ));
         }
     }
-    t_dense.push(p.duration);
-    rows.push(row(&x, &held(p.duration)));
+    let t_end = steps as f64 * dt;
+    t_dense.push(t_end);
+    rows.push(row(&x, &held(t_end)));
     let dense = Table {
         columns: columns.clone(),
         t: t_dense,
