@@ -25,29 +25,51 @@
 //!
 //! # SQP
 //! Each iteration linearises the constraints at the iterate `z` and solves the QP
-//! `min ½ pᵀ H p + ∇Jᵀ p` s.t. linearised defects and terminal rows, and the input box
-//! `u_min - u <= p_u <= u_max - u`. `H` is the exact objective Hessian (`2 w_i` on each input
-//! entry, `w_i` its quadrature weight; zero on states); **the constraint curvature term of the
-//! Lagrangian Hessian is left out** (a constrained Gauss-Newton step: always convex, no
-//! second derivatives of the model, locally linear convergence whose rate is set by the
-//! multipliers times the dynamics' curvature). The step is globalised by a backtracking line
-//! search on the L1 merit `J + μ (Σ|c_eq| + Σ max(0, c_in))` with `μ >= 1.1 ‖λ‖∞` from the QP
-//! multipliers (Armijo, η = 1e-4), with one second-order correction when the full step is
-//! rejected (against the Maratos effect). Input bounds are linear: every iterate is projected
-//! onto the box, so the bounds hold exactly at every knot (midpoints included for
-//! Hermite-Simpson) and, for shooting, on every interval.
+//! `min ½ pᵀ H p + ∇Jᵀ p` s.t. the linearised defects and terminal rows, the input box
+//! `u_min - u <= p_u <= u_max - u` and a trust region `|p_u| <= Δ` on the input entries.
+//!
+//! `H` is the exact objective Hessian (`2 w_i` on each input entry, `w_i` its quadrature
+//! weight) plus the constraint curvature `∇²(λᵀ c)` at the previous QP's multipliers:
+//! - collocation: exact second derivatives per element (trapezoidal: each knot's
+//!   `σ_kᵀ f(x_k, u_k)`, `σ_k = -h/2 (λ_{k-1} + λ_k)`; Hermite-Simpson: each interval's
+//!   `λ_kᵀ defect_k` through the midpoint; both: the terminal `νᵀ y(x_N)`) by forward differences
+//!   of their exact gradients from [`Dynamics::linearize`]. The QP must be convex: when
+//!   `2W + H_c` is not positive definite, `ρ J_aᵀ J_a` is added (`J_a`: equality rows and active
+//!   terminal rows; constant on the linearised active set, so the QP minimiser is unchanged) with
+//!   the smallest `ρ` (powers of ten) that makes it positive definite; if none does, each
+//!   element Hessian is projected onto the PSD cone (negative eigenvalues clipped). The first
+//!   iteration (no multipliers yet) uses the objective Hessian alone (Gauss-Newton).
+//! - shooting: damped BFGS (Powell) on the Lagrangian Hessian from `2W`, with the exact
+//!   terminal Jacobians (a finite-difference Hessian would cost one adjoint sweep per input).
+//!
+//! Globalisation: a backtracking line search on the L1 merit `J + μ (Σ|c_eq| + Σ max(0, c_in))`
+//! (Armijo, η = 1e-4, on the directional derivative of the linearised violation; `μ` by
+//! Powell's update from the QP multipliers, so it follows them down as well as up), with one
+//! second-order correction when the full step is rejected (Maratos effect). The trust region
+//! starts infinite, shrinks to the length the line search could use (at least a tenth of the
+//! step) and doubles after a full step that reached it. When the linearised constraints are
+//! inconsistent (the QP is primal infeasible: typically far from the solution, or inside a small
+//! trust region) the QP is solved in elastic mode: L1-penalised slacks on the terminal rows,
+//! penalty raised tenfold until the step removes at least a tenth of the linearised violation
+//! (and `μ >= ρ`). Input bounds are linear: every iterate is projected onto the box (entries
+//! within 1e-9 of a bound snapped onto it), so the bounds hold exactly at every knot (midpoints
+//! included for Hermite-Simpson) and, for shooting, on every interval.
 //!
 //! Converged when the constraint violation (max of |defect|, terminal excess and bound
 //! violation) is `<= tolerance` and the QP step satisfies `‖p‖∞ <= 1e3 · tolerance ·
-//! (1 + ‖z‖∞)` (with the Gauss-Newton Hessian the KKT stationarity residual of the NLP at `z`
-//! is `H p`, so this is a scaled KKT test as well). Otherwise the iteration cap, a failed QP or a
-//! failed line search end the solve with `converged = false` and a status saying why (not an
-//! error).
+//! (1 + ‖z‖∞)` outside the trust region (the KKT stationarity residual at `z` is `H p`, so this
+//! is a scaled KKT test as well). Otherwise the iteration cap, a failed QP, a stalled elastic
+//! phase (terminal conditions unreachable) or a collapsed trust region end the solve with
+//! `converged = false` and a status saying why (not an error).
+//!
+//! Setting the environment variable `TRAJOPT_TRACE` prints one line per SQP iteration to stderr
+//! (Hessian kind, objective, violation, step, trust region, multipliers, penalty, line search,
+//! timings).
 //!
 //! Initial guess: `u = 0` (projected onto the box), `x = x0` at every knot.
 
-use crate::model::Dynamics;
-use crate::qp::{QpBuilder, QpSettings, QpSolver};
+use crate::model::{Dynamics, Linearization};
+use crate::qp::{QpBuilder, QpSettings, QpSolver, QpStatus};
 use crate::ControlError;
 use nalgebra::{DMatrix, DVector};
 use std::time::{Duration, Instant};
@@ -563,7 +585,74 @@ trait Transcription {
     fn boxes(&self) -> &[(usize, f64, f64)];
     fn residuals(&self, z: &[f64]) -> Option<Residuals>;
     fn linearize(&self, z: &[f64]) -> Option<(Residuals, Jacobian)>;
+    /// Upper-triangle entries (fixed pattern, duplicates add up) of a positive semidefinite
+    /// approximation of the constraint part `∇²(λᵀ c)` of the Lagrangian Hessian: the exact
+    /// second derivative of each element (collocation knot / interval, terminal state, shooting
+    /// inputs) by forward differences of its exact gradient `Jᵀ λ`, symmetrised and projected onto
+    /// the PSD cone (negative eigenvalues clipped). `None` for the multipliers gives the pattern
+    /// with zero values. Without `project` the element Hessians are left indefinite (the caller
+    /// convexifies the sum).
+    fn hessian(
+        &self,
+        z: &[f64],
+        lam: Option<(&[f64], &[f64])>,
+        project: bool,
+    ) -> Vec<(usize, usize, f64)>;
     fn assemble(&self, z: &[f64]) -> Plan;
+    /// Whether the curvature comes from damped BFGS instead of [`Transcription::hessian`]
+    /// (shooting: a finite-difference Hessian would cost one adjoint sweep per input).
+    fn quasi_newton(&self) -> bool {
+        false
+    }
+}
+
+/// Forward-difference Jacobian of `grad` at `v`, symmetrised; projected onto the PSD cone
+/// (negative eigenvalues clipped) when `project`.
+fn fd_hessian(
+    v: &[f64],
+    grad: &dyn Fn(&[f64]) -> Option<DVector<f64>>,
+    project: bool,
+) -> Option<DMatrix<f64>> {
+    let n = v.len();
+    let g0 = grad(v)?;
+    let mut h = DMatrix::zeros(n, n);
+    let mut vp = v.to_vec();
+    for j in 0..n {
+        let eps = 1e-7 * (1.0 + v[j].abs());
+        vp[j] = v[j] + eps;
+        let g = grad(&vp)?;
+        vp[j] = v[j];
+        for i in 0..n {
+            h[(i, j)] = (g[i] - g0[i]) / eps;
+        }
+    }
+    let h = (&h + h.transpose()) * 0.5;
+    if !finite(h.as_slice()) {
+        return None;
+    }
+    if !project {
+        return Some(h);
+    }
+    let eig = h.symmetric_eigen();
+    let d = eig.eigenvalues.map(|e| e.max(0.0));
+    Some(&eig.eigenvectors * DMatrix::from_diagonal(&d) * eig.eigenvectors.transpose())
+}
+
+/// Pushes the upper triangle of `h` (rows/columns `idx`) as triplets; zeros when `h` is None.
+fn push_block(idx: &[usize], h: Option<&DMatrix<f64>>, out: &mut Vec<(usize, usize, f64)>) {
+    for a in 0..idx.len() {
+        for b in 0..idx.len() {
+            let (i, j) = (idx[a], idx[b]);
+            if i <= j {
+                out.push((i, j, h.map_or(0.0, |h| h[(a, b)])));
+            }
+        }
+    }
+}
+
+/// Signed terminal multipliers `ν_i = λ⁺_i - λ⁻_i` (rows `y - t - tol <= 0`, `t - y - tol <= 0`).
+fn terminal_nu(lam_in: &[f64]) -> Vec<f64> {
+    lam_in.chunks(2).map(|c| c[0] - c[1]).collect()
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -657,6 +746,52 @@ impl Collocation<'_> {
     }
 }
 
+type Blocks = (
+    DVector<f64>,
+    DMatrix<f64>,
+    DMatrix<f64>,
+    DMatrix<f64>,
+    DMatrix<f64>,
+    Option<DMatrix<f64>>,
+);
+
+impl Collocation<'_> {
+    /// Defect of an interval and its Jacobian blocks w.r.t. `x_k, u_k, x_{k+1}, u_{k+1}` and (HS)
+    /// the midpoint input, from the knots' continuous linearizations.
+    fn interval(
+        &self,
+        l0: &Linearization,
+        l1: &Linearization,
+        um: Option<&DVector<f64>>,
+    ) -> Blocks {
+        let h = self.c.h;
+        let nx = self.c.nx;
+        let eye = DMatrix::<f64>::identity(nx, nx);
+        match um {
+            Some(um) => {
+                let xm = (&l0.x0 + &l1.x0) * 0.5 + (&l0.f0 - &l1.f0) * (h / 8.0);
+                let lm = self.c.dyn_.linearize(&xm, um, None);
+                let def = &l1.x0 - &l0.x0 - (&l0.f0 + &lm.f0 * 4.0 + &l1.f0) * (h / 6.0);
+                let am4 = &lm.a * 4.0;
+                let jx0 = -&eye - (&l0.a + &am4 * (&eye * 0.5 + &l0.a * (h / 8.0))) * (h / 6.0);
+                let ju0 = -(&l0.b + &am4 * &l0.b * (h / 8.0)) * (h / 6.0);
+                let jx1 = &eye - (&l1.a + &am4 * (&eye * 0.5 - &l1.a * (h / 8.0))) * (h / 6.0);
+                let ju1 = -(&l1.b - &am4 * &l1.b * (h / 8.0)) * (h / 6.0);
+                let jum = -&lm.b * (4.0 * h / 6.0);
+                (def, jx0, ju0, jx1, ju1, Some(jum))
+            }
+            None => {
+                let def = &l1.x0 - &l0.x0 - (&l0.f0 + &l1.f0) * (h / 2.0);
+                let jx0 = -&eye - &l0.a * (h / 2.0);
+                let ju0 = -&l0.b * (h / 2.0);
+                let jx1 = &eye - &l1.a * (h / 2.0);
+                let ju1 = -&l1.b * (h / 2.0);
+                (def, jx0, ju0, jx1, ju1, None)
+            }
+        }
+    }
+}
+
 /// Collocation with its precomputed weights and boxes.
 struct ColTr<'a> {
     col: Collocation<'a>,
@@ -710,7 +845,7 @@ impl Transcription for ColTr<'_> {
         let s = &self.col;
         let c = &s.c;
         let d = c.dyn_;
-        let (nx, nu, h) = (c.nx, c.nu, c.h);
+        let (nx, nu) = (c.nx, c.nu);
         let mut eq = Vec::with_capacity(c.knots * nx);
         let mut jeq: Vec<Vec<(usize, f64)>> = Vec::with_capacity(c.knots * nx);
         let x_first = s.x(z, 0);
@@ -721,29 +856,11 @@ impl Transcription for ColTr<'_> {
         let lins: Vec<_> = (0..c.knots)
             .map(|k| d.linearize(&s.x(z, k), &s.u(z, k), None))
             .collect();
-        let eye = DMatrix::<f64>::identity(nx, nx);
         for k in 0..c.knots - 1 {
             let (l0, l1) = (&lins[k], &lins[k + 1]);
             // Jacobian blocks of the defect w.r.t. x_k, u_k, x_{k+1}, u_{k+1} (and u_m).
-            let (def, jx0, ju0, jx1, ju1, jum) = if s.simpson {
-                let xm = (&l0.x0 + &l1.x0) * 0.5 + (&l0.f0 - &l1.f0) * (h / 8.0);
-                let lm = d.linearize(&xm, &s.um(z, k), None);
-                let def = &l1.x0 - &l0.x0 - (&l0.f0 + &lm.f0 * 4.0 + &l1.f0) * (h / 6.0);
-                let am4 = &lm.a * 4.0;
-                let jx0 = -&eye - (&l0.a + &am4 * (&eye * 0.5 + &l0.a * (h / 8.0))) * (h / 6.0);
-                let ju0 = -(&l0.b + &am4 * &l0.b * (h / 8.0)) * (h / 6.0);
-                let jx1 = &eye - (&l1.a + &am4 * (&eye * 0.5 - &l1.a * (h / 8.0))) * (h / 6.0);
-                let ju1 = -(&l1.b - &am4 * &l1.b * (h / 8.0)) * (h / 6.0);
-                let jum = -&lm.b * (4.0 * h / 6.0);
-                (def, jx0, ju0, jx1, ju1, Some(jum))
-            } else {
-                let def = &l1.x0 - &l0.x0 - (&l0.f0 + &l1.f0) * (h / 2.0);
-                let jx0 = -&eye - &l0.a * (h / 2.0);
-                let ju0 = -&l0.b * (h / 2.0);
-                let jx1 = &eye - &l1.a * (h / 2.0);
-                let ju1 = -&l1.b * (h / 2.0);
-                (def, jx0, ju0, jx1, ju1, None)
-            };
+            let um = s.simpson.then(|| s.um(z, k));
+            let (def, jx0, ju0, jx1, ju1, jum) = s.interval(l0, l1, um.as_ref());
             for i in 0..nx {
                 let mut row = Vec::with_capacity(2 * (nx + nu) + nu);
                 row.extend((0..nx).map(|j| (s.xi(k) + j, jx0[(i, j)])));
@@ -769,6 +886,126 @@ impl Transcription for ColTr<'_> {
                 .chain(&jin)
                 .all(|r| r.iter().all(|e| e.1.is_finite()));
         ok.then_some((Residuals { eq, ineq }, Jacobian { eq: jeq, ineq: jin }))
+    }
+
+    fn hessian(
+        &self,
+        z: &[f64],
+        lam: Option<(&[f64], &[f64])>,
+        project: bool,
+    ) -> Vec<(usize, usize, f64)> {
+        let s = &self.col;
+        let c = &s.c;
+        let d = c.dyn_;
+        let (nx, nu, h, nk) = (c.nx, c.nu, c.h, c.knots);
+        let mut out = Vec::new();
+        let lam_def = |k: usize| -> Option<DVector<f64>> {
+            lam.map(|(le, _)| DVector::from_column_slice(&le[nx + k * nx..nx + (k + 1) * nx]))
+        };
+        let nu_t: Option<Vec<f64>> = lam.map(|(_, li)| terminal_nu(li));
+        let rows: Vec<usize> = c.targets.iter().map(|t| t.0).collect();
+        let knot_idx = |k: usize| -> Vec<usize> {
+            (s.xi(k)..s.xi(k) + nx)
+                .chain(s.ui(k)..s.ui(k) + nu)
+                .collect()
+        };
+        if !s.simpson {
+            // Trapezoidal: block diagonal per knot, φ_k = σ_kᵀ f(x_k, u_k) (+ νᵀ y(x_N) at the
+            // end) with σ_k = -h/2 (λ_{k-1} + λ_k).
+            for k in 0..nk {
+                let idx = knot_idx(k);
+                let blk = lam.and_then(|_| {
+                    let mut sigma = DVector::zeros(nx);
+                    if k > 0 {
+                        sigma += lam_def(k - 1)?;
+                    }
+                    if k + 1 < nk {
+                        sigma += lam_def(k)?;
+                    }
+                    sigma *= -h / 2.0;
+                    let last = k + 1 == nk && !rows.is_empty();
+                    let nu_t = nu_t.clone();
+                    let v: Vec<f64> = idx.iter().map(|&i| z[i]).collect();
+                    let grad = |v: &[f64]| -> Option<DVector<f64>> {
+                        let l = d.linearize(
+                            &DVector::from_column_slice(&v[..nx]),
+                            &DVector::from_column_slice(&v[nx..]),
+                            None,
+                        );
+                        let mut g = DVector::zeros(nx + nu);
+                        g.rows_mut(0, nx).copy_from(&(l.a.transpose() * &sigma));
+                        g.rows_mut(nx, nu).copy_from(&(l.b.transpose() * &sigma));
+                        if last {
+                            let nu_t = nu_t.as_ref()?;
+                            for (r, &yi) in rows.iter().enumerate() {
+                                for j in 0..nx {
+                                    g[j] += nu_t[r] * l.c[(yi, j)];
+                                }
+                            }
+                        }
+                        Some(g)
+                    };
+                    fd_hessian(&v, &grad, project)
+                });
+                push_block(&idx, blk.as_ref(), &mut out);
+            }
+            return out;
+        }
+        // Hermite-Simpson: one element per interval (x_k, u_k, x_{k+1}, u_{k+1}, u_m), and the
+        // terminal state.
+        for k in 0..nk - 1 {
+            let mut idx = knot_idx(k);
+            idx.extend(knot_idx(k + 1));
+            idx.extend(s.mi(k)..s.mi(k) + nu);
+            let blk = lam.and_then(|_| {
+                let lk = lam_def(k)?;
+                let v: Vec<f64> = idx.iter().map(|&i| z[i]).collect();
+                let grad = |v: &[f64]| -> Option<DVector<f64>> {
+                    let b = nx + nu;
+                    let l0 = d.linearize(
+                        &DVector::from_column_slice(&v[..nx]),
+                        &DVector::from_column_slice(&v[nx..b]),
+                        None,
+                    );
+                    let l1 = d.linearize(
+                        &DVector::from_column_slice(&v[b..b + nx]),
+                        &DVector::from_column_slice(&v[b + nx..2 * b]),
+                        None,
+                    );
+                    let um = DVector::from_column_slice(&v[2 * b..]);
+                    let (_, jx0, ju0, jx1, ju1, jum) = s.interval(&l0, &l1, Some(&um));
+                    let mut g = DVector::zeros(v.len());
+                    g.rows_mut(0, nx).copy_from(&(jx0.transpose() * &lk));
+                    g.rows_mut(nx, nu).copy_from(&(ju0.transpose() * &lk));
+                    g.rows_mut(b, nx).copy_from(&(jx1.transpose() * &lk));
+                    g.rows_mut(b + nx, nu).copy_from(&(ju1.transpose() * &lk));
+                    g.rows_mut(2 * b, nu).copy_from(&(jum?.transpose() * &lk));
+                    Some(g)
+                };
+                fd_hessian(&v, &grad, project)
+            });
+            push_block(&idx, blk.as_ref(), &mut out);
+        }
+        if !rows.is_empty() {
+            let idx: Vec<usize> = (s.xi(nk - 1)..s.xi(nk - 1) + nx).collect();
+            let blk = nu_t.as_ref().and_then(|nu_t| {
+                let v: Vec<f64> = idx.iter().map(|&i| z[i]).collect();
+                let u = s.u(z, nk - 1);
+                let grad = |v: &[f64]| -> Option<DVector<f64>> {
+                    let l = d.linearize(&DVector::from_column_slice(v), &u, None);
+                    let mut g = DVector::zeros(nx);
+                    for (r, &yi) in rows.iter().enumerate() {
+                        for j in 0..nx {
+                            g[j] += nu_t[r] * l.c[(yi, j)];
+                        }
+                    }
+                    Some(g)
+                };
+                fd_hessian(&v, &grad, project)
+            });
+            push_block(&idx, blk.as_ref(), &mut out);
+        }
+        out
     }
 
     fn assemble(&self, z: &[f64]) -> Plan {
@@ -830,6 +1067,44 @@ impl<'a> Shooting<'a> {
     fn u(&self, z: &[f64], k: usize) -> DVector<f64> {
         let nu = self.c.nu;
         DVector::from_column_slice(&z[k * nu..(k + 1) * nu])
+    }
+    /// Gradient of `Σ_i ν_i y_i(x_N(u))` over the terminal targets (adjoint sweep).
+    fn weighted_gradient(&self, z: &[f64], nu_t: &DVector<f64>) -> Option<DVector<f64>> {
+        let c = &self.c;
+        let nu = c.nu;
+        let dt = c.h / c.substeps as f64;
+        let mut x = c.x0.clone();
+        let mut lins = Vec::with_capacity((c.knots - 1) * c.substeps);
+        for k in 0..c.knots - 1 {
+            let u = self.u(z, k);
+            for _ in 0..c.substeps {
+                let l = c.dyn_.linearize(&x, &u, Some(dt));
+                x = l.f0;
+                lins.push((l.a, l.b));
+            }
+        }
+        if !finite(x.as_slice()) {
+            return None;
+        }
+        let cy = c.dyn_.linearize(&x, &DVector::zeros(nu), None).c;
+        let mut sv = DMatrix::zeros(1, c.nx);
+        for (r, t) in c.targets.iter().enumerate() {
+            for j in 0..c.nx {
+                sv[(0, j)] += nu_t[r] * cy[(t.0, j)];
+            }
+        }
+        let mut g = DVector::zeros(self.n());
+        for k in (0..c.knots - 1).rev() {
+            for j in (0..c.substeps).rev() {
+                let (a, b) = &lins[k * c.substeps + j];
+                let sb = &sv * b;
+                for q in 0..nu {
+                    g[k * nu + q] += sb[(0, q)];
+                }
+                sv = &sv * a;
+            }
+        }
+        finite(g.as_slice()).then_some(g)
     }
     /// Knot states (`knots` entries), or None when the simulation leaves the finite numbers.
     fn simulate(&self, z: &[f64]) -> Option<Vec<DVector<f64>>> {
@@ -924,6 +1199,25 @@ impl Transcription for ShootTr<'_> {
             },
         ))
     }
+    fn quasi_newton(&self) -> bool {
+        true
+    }
+    fn hessian(
+        &self,
+        z: &[f64],
+        lam: Option<(&[f64], &[f64])>,
+        project: bool,
+    ) -> Vec<(usize, usize, f64)> {
+        let idx: Vec<usize> = (0..self.s.n()).collect();
+        let mut out = Vec::new();
+        let blk = lam.and_then(|(_, li)| {
+            let nu_t = DVector::from_vec(terminal_nu(li));
+            let grad = |v: &[f64]| self.s.weighted_gradient(v, &nu_t);
+            fd_hessian(z, &grad, project)
+        });
+        push_block(&idx, blk.as_ref(), &mut out);
+        out
+    }
     fn assemble(&self, z: &[f64]) -> Plan {
         let c = &self.s.c;
         let x = self
@@ -961,6 +1255,8 @@ struct SqpOutcome {
     status: String,
 }
 
+const PROX: f64 = 1e-10;
+
 fn bound_violation(boxes: &[(usize, f64, f64)], z: &[f64]) -> f64 {
     boxes
         .iter()
@@ -985,13 +1281,16 @@ fn project(boxes: &[(usize, f64, f64)], z: &mut [f64]) {
 /// The QP of the step at `z`: `H = diag(2 w)`, gradient `2 w z`, constraint values `res`.
 /// `elastic = Some(rho)` adds one slack `s_i >= 0` per nonlinear inequality row
 /// (`c_i + J_i p <= s_i`) with the cost `rho Σ s_i`, so the QP is feasible whatever the
-/// linearisation (the slacks follow the step variables).
+/// linearisation (the slacks follow the step variables). `delta` bounds each input entry of the
+/// step (trust region; infinite: none).
 fn build_qp(
     tr: &dyn Transcription,
     z: &[f64],
     res: &Residuals,
     jac: &Jacobian,
     elastic: Option<f64>,
+    delta: f64,
+    hess: &[(usize, usize, f64)],
 ) -> crate::qp::Qp {
     let n = z.len();
     let m_in = res.ineq.len();
@@ -999,10 +1298,13 @@ fn build_qp(
     let w = tr.weights();
     let mut b = QpBuilder::new(n_all);
     for i in 0..n {
-        if w[i] != 0.0 {
-            b.hess(i, i, 2.0 * w[i]);
-            b.lin(i, 2.0 * w[i] * z[i]);
-        }
+        // A tiny proximal term keeps P positive definite (states have no cost); it shortens the
+        // step by a relative 1e-10 and leaves the fixed point (p = 0) alone.
+        b.hess(i, i, 2.0 * w[i] + PROX);
+        b.lin(i, 2.0 * w[i] * z[i]);
+    }
+    for &(i, j, v) in hess {
+        b.hess(i, j, v);
     }
     for (row, r) in jac.eq.iter().zip(&res.eq) {
         b.eq(row.clone(), -r);
@@ -1015,8 +1317,8 @@ fn build_qp(
         b.le(row, -r);
     }
     for &(i, lo, hi) in tr.boxes() {
-        b.le(vec![(i, 1.0)], hi - z[i]);
-        b.le(vec![(i, -1.0)], z[i] - lo);
+        b.le(vec![(i, 1.0)], (hi - z[i]).min(delta));
+        b.le(vec![(i, -1.0)], (z[i] - lo).min(delta));
     }
     if let Some(rho) = elastic {
         for k in 0..m_in {
@@ -1043,6 +1345,85 @@ fn linear_l1(res: &Residuals, jac: &Jacobian, p: &[f64]) -> f64 {
             .sum::<f64>()
 }
 
+/// The constraint-curvature entries of the QP Hessian at multipliers `lam` (previous QP):
+/// the exact element Hessians when `2W + H_c + ρ J_aᵀ J_a` is positive definite for some `ρ`
+/// (`J_a`: the equality rows and the terminal rows with a nonzero multiplier; on the linearised
+/// active set the term `ρ |J_a p|²` is constant, so the QP's minimiser is the one of the exact
+/// Hessian), else the PSD-projected element Hessians. Returns the entries and a label.
+fn curvature(
+    tr: &dyn Transcription,
+    z: &[f64],
+    lam: Option<(&[f64], &[f64])>,
+    jac: &Jacobian,
+    rho_hint: &mut f64,
+) -> (Vec<(usize, usize, f64)>, &'static str) {
+    let Some((le, li)) = lam else {
+        return (tr.hessian(z, None, true), "gn");
+    };
+    let n = z.len();
+    let w = tr.weights();
+    let hx = tr.hessian(z, lam, false);
+    let mut hd = DMatrix::<f64>::zeros(n, n);
+    for i in 0..n {
+        hd[(i, i)] = 2.0 * w[i] + PROX;
+    }
+    for &(i, j, v) in &hx {
+        hd[(i, j)] += v;
+        if i != j {
+            hd[(j, i)] += v;
+        }
+    }
+    if !finite(hd.as_slice()) {
+        return (tr.hessian(z, lam, true), "projected");
+    }
+    if hd.clone().cholesky().is_some() {
+        return (hx, "exact");
+    }
+    let lmax = le.iter().chain(li).fold(0.0f64, |m, v| m.max(v.abs()));
+    let mut g = DMatrix::<f64>::zeros(n, n);
+    let active = jac.eq.iter().chain(
+        jac.ineq
+            .iter()
+            .zip(li)
+            .filter(|(_, l)| l.abs() > 1e-9 * (1.0 + lmax))
+            .map(|(r, _)| r),
+    );
+    for row in active {
+        for &(a, va) in row {
+            for &(b, vb) in row {
+                g[(a, b)] += va * vb;
+            }
+        }
+    }
+    let dmax = (0..n).fold(0.0f64, |m, i| m.max(hd[(i, i)].abs()));
+    let gmax = (0..n).fold(0.0f64, |m, i| m.max(g[(i, i)]));
+    if gmax > 0.0 {
+        let s0 = dmax.max(1e-12) / gmax;
+        // Start just below the last penalty that worked (the augmentation changes slowly).
+        let mut rho = if *rho_hint > 0.0 {
+            (0.1 * *rho_hint).max(1e-2 * s0)
+        } else {
+            1e-2 * s0
+        };
+        while rho <= 1e8 * s0 {
+            if (&hd + &g * rho).cholesky().is_some() {
+                *rho_hint = rho;
+                let mut out = hx;
+                for j in 0..n {
+                    for i in 0..=j {
+                        if g[(i, j)] != 0.0 {
+                            out.push((i, j, rho * g[(i, j)]));
+                        }
+                    }
+                }
+                return (out, "augmented");
+            }
+            rho *= 10.0;
+        }
+    }
+    (tr.hessian(z, lam, true), "projected")
+}
+
 fn sqp(tr: &dyn Transcription, mut z: Vec<f64>, max_iter: usize, tol: f64) -> SqpOutcome {
     let w = tr.weights().to_vec();
     let merit = |z: &[f64], mu: f64| -> f64 {
@@ -1067,28 +1448,123 @@ fn sqp(tr: &dyn Transcription, mut z: Vec<f64>, max_iter: usize, tol: f64) -> Sq
             }
         }
     };
+    let trace = std::env::var_os("TRAJOPT_TRACE").is_some();
+    let n = z.len();
+    let boxes = tr.boxes().to_vec();
     let mut mu = 0.0f64;
+    let mut rho = 0.0f64;
+    let mut delta = f64::INFINITY;
+    let mut lam_prev: Option<(Vec<f64>, Vec<f64>)> = None;
+    let mut rho_aug = 0.0f64;
+    // Previous iterate and its constraint Jacobian (BFGS), and the BFGS matrix.
+    let mut prev: Option<(Vec<f64>, Jacobian)> = None;
+    let mut bfgs = DMatrix::<f64>::from_diagonal(&DVector::from_iterator(
+        n,
+        (0..n).map(|i| 2.0 * w[i] + PROX),
+    ));
     let mut status = String::new();
     let mut converged = false;
     let mut iterations = 0;
     let step_tol = 1e3 * tol;
     for it in 0..max_iter {
+        iterations = it + 1;
+        let t_lin = Instant::now();
         let Some((res, jac)) = tr.linearize(&z) else {
             status = format!("non-finite dynamics or derivatives at iteration {it}");
             break;
         };
-        let viol = res.max().max(bound_violation(tr.boxes(), &z));
-        let qp = build_qp(tr, &z, &res, &jac, None);
-        let mut sol = solver.solve(&qp);
-        iterations = it + 1;
+        let viol = res.max().max(bound_violation(&boxes, &z));
+        let d_lin = t_lin.elapsed();
+        let t_hess = Instant::now();
+        let (hess, hess_kind) = if tr.quasi_newton() {
+            // Damped BFGS (Powell) on the Lagrangian Hessian, from the objective's 2W.
+            if let (Some((z_old, jac_old)), Some((le, li))) = (&prev, &lam_prev) {
+                let jt_lam = |j: &Jacobian| {
+                    let mut g = vec![0.0; n];
+                    for (row, l) in j.eq.iter().zip(le).chain(j.ineq.iter().zip(li)) {
+                        for &(c, v) in row {
+                            g[c] += v * l;
+                        }
+                    }
+                    g
+                };
+                let (g1, g0) = (jt_lam(&jac), jt_lam(jac_old));
+                let sv = DVector::from_iterator(n, (0..n).map(|i| z[i] - z_old[i]));
+                let mut yv =
+                    DVector::from_iterator(n, (0..n).map(|i| 2.0 * w[i] * sv[i] + g1[i] - g0[i]));
+                let bs = &bfgs * &sv;
+                let sbs = sv.dot(&bs);
+                let sy = sv.dot(&yv);
+                if sbs > 1e-300 && finite(yv.as_slice()) {
+                    if sy < 0.2 * sbs {
+                        let theta = 0.8 * sbs / (sbs - sy);
+                        yv = &yv * theta + &bs * (1.0 - theta);
+                    }
+                    let sy = sv.dot(&yv);
+                    bfgs += &yv * yv.transpose() / sy - &bs * bs.transpose() / sbs;
+                }
+            }
+            let mut out = Vec::with_capacity(n * (n + 1) / 2);
+            for j in 0..n {
+                for i in 0..=j {
+                    let base = if i == j { 2.0 * w[i] + PROX } else { 0.0 };
+                    out.push((i, j, bfgs[(i, j)] - base));
+                }
+            }
+            (out, "bfgs")
+        } else {
+            curvature(
+                tr,
+                &z,
+                lam_prev.as_ref().map(|(a, b)| (a.as_slice(), b.as_slice())),
+                &jac,
+                &mut rho_aug,
+            )
+        };
+        let d_hess = t_hess.elapsed();
+        let t_qp = Instant::now();
+        let gmax = (0..n).fold(0.0f64, |m, i| m.max((2.0 * w[i] * z[i]).abs()));
+        let mut sol = solver.solve(&build_qp(tr, &z, &res, &jac, None, delta, &hess));
         let mut elastic = None;
-        if matches!(sol.status, crate::qp::QpStatus::PrimalInfeasible) {
-            // Inconsistent linearisation: elastic mode (L1-penalised slacks on the nonlinear
-            // inequality rows), penalty well above the current multiplier estimate.
-            let gmax = (0..z.len()).fold(0.0f64, |m, i| m.max((2.0 * w[i] * z[i]).abs()));
-            let rho = (10.0 * mu).max(1e3 * (1.0 + gmax));
-            sol = solver.solve(&build_qp(tr, &z, &res, &jac, Some(rho)));
+        if matches!(sol.status, QpStatus::PrimalInfeasible) {
+            // Inconsistent linearisation (or trust region): elastic mode, L1-penalised slacks on
+            // the nonlinear inequality rows.
+            if rho == 0.0 {
+                rho = 10.0 * (1.0 + mu.max(gmax));
+            }
+            sol = solver.solve(&build_qp(tr, &z, &res, &jac, Some(rho), delta, &hess));
+            // Steering: raise the penalty until the step removes at least a tenth of the
+            // violation in the linearisation (or the penalty is at its cap).
+            let c1 = res.l1();
+            while sol.status.is_ok()
+                && rho < 1e8
+                && c1 - linear_l1(&res, &jac, &sol.x[..n]) < 0.1 * c1
+            {
+                rho *= 10.0;
+                sol = solver.solve(&build_qp(tr, &z, &res, &jac, Some(rho), delta, &hess));
+            }
             elastic = Some(rho);
+        }
+        if !sol.status.is_ok() && !matches!(sol.status, QpStatus::PrimalInfeasible) {
+            // Numerical trouble: once more in elastic mode inside a smaller trust region.
+            if rho == 0.0 {
+                rho = 10.0 * (1.0 + mu.max(gmax));
+            }
+            let pu_prev = if delta.is_finite() { delta } else { 1.0 };
+            let d2 = 0.5 * pu_prev;
+            let sol2 = solver.solve(&build_qp(tr, &z, &res, &jac, Some(rho), d2, &hess));
+            if trace {
+                eprintln!(
+                    "sqp {it:>3}: QP {} -> elastic retry in delta {d2:.2e}: {}",
+                    sol.status.describe(),
+                    sol2.status.describe()
+                );
+            }
+            if sol2.status.is_ok() {
+                sol = sol2;
+                elastic = Some(rho);
+                delta = d2;
+            }
         }
         if !sol.status.is_ok() {
             status = format!(
@@ -1097,10 +1573,13 @@ fn sqp(tr: &dyn Transcription, mut z: Vec<f64>, max_iter: usize, tol: f64) -> Sq
             );
             break;
         }
-        let p = &sol.x[..z.len()];
+        let d_qp = t_qp.elapsed();
+        let p = sol.x[..n].to_vec();
         let pmax = p.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        let pu_max = boxes.iter().fold(0.0f64, |m, b| m.max(p[b.0].abs()));
         let zmax = z.iter().fold(0.0f64, |m, v| m.max(v.abs()));
-        let small = pmax <= step_tol * (1.0 + zmax);
+        let tr_active = pu_max >= 0.999 * delta;
+        let small = pmax <= step_tol * (1.0 + zmax) && !tr_active;
         if viol <= tol && small && elastic.is_none() {
             converged = true;
             status =
@@ -1109,6 +1588,10 @@ fn sqp(tr: &dyn Transcription, mut z: Vec<f64>, max_iter: usize, tol: f64) -> Sq
             break;
         }
         if small && viol > tol && elastic.is_some() {
+            if rho < 1e8 {
+                rho *= 10.0;
+                continue;
+            }
             status = format!(
                 "stalled at violation {viol:.2e} (iteration {it}): the linearised constraints stay \
                  inconsistent, the terminal conditions look unreachable"
@@ -1118,14 +1601,21 @@ fn sqp(tr: &dyn Transcription, mut z: Vec<f64>, max_iter: usize, tol: f64) -> Sq
         // Penalty from the multipliers of the nonlinear rows (equalities, then the terminal rows).
         let n_nl = res.eq.len() + res.ineq.len();
         let lam = sol.z[..n_nl].iter().fold(0.0f64, |m, v| m.max(v.abs()));
-        mu = mu.max(1.1 * lam + 1e-8);
-        if let Some(rho) = elastic {
-            mu = mu.max(rho);
-        }
+        lam_prev = Some((
+            sol.z[..res.eq.len()].to_vec(),
+            sol.z[res.eq.len()..n_nl].to_vec(),
+        ));
+        // Powell's update: the penalty follows the multipliers down as well as up (a penalty
+        // left at an early, large value makes the line search reject useful steps).
+        mu = if elastic.is_some() {
+            mu.max(rho)
+        } else {
+            (1.1 * lam + 1e-8).max(0.5 * (mu + 1.1 * lam))
+        };
         let c1 = res.l1();
-        let c1_lin = linear_l1(&res, &jac, p);
-        let grad_p: f64 = (0..z.len()).map(|i| 2.0 * w[i] * z[i] * p[i]).sum();
-        let php: f64 = (0..z.len()).map(|i| 2.0 * w[i] * p[i] * p[i]).sum();
+        let c1_lin = linear_l1(&res, &jac, &p);
+        let grad_p: f64 = (0..n).map(|i| 2.0 * w[i] * z[i] * p[i]).sum();
+        let php: f64 = (0..n).map(|i| 2.0 * w[i] * p[i] * p[i]).sum();
         // Directional derivative bound of the merit along p (convex in the linearised rows).
         let mut dphi = grad_p - mu * (c1 - c1_lin);
         if dphi > -0.5 * php && c1 - c1_lin > 1e-300 {
@@ -1136,15 +1626,14 @@ fn sqp(tr: &dyn Transcription, mut z: Vec<f64>, max_iter: usize, tol: f64) -> Sq
         let phi0 = objective(&w, &z) + mu * c1;
         let trial = |alpha: f64, dir: &[f64]| -> Vec<f64> {
             let mut zn: Vec<f64> = z.iter().zip(dir).map(|(a, b)| a + alpha * b).collect();
-            project(tr.boxes(), &mut zn);
+            project(&boxes, &mut zn);
             zn
         };
         let eta = 1e-4;
-        let mut accepted: Option<Vec<f64>> = None;
-        let full = trial(1.0, p);
-        let phi_full = merit(&full, mu);
-        if phi_full <= phi0 + eta * dphi {
-            accepted = Some(full);
+        let mut accepted: Option<(Vec<f64>, f64)> = None;
+        let full = trial(1.0, &p);
+        if merit(&full, mu) <= phi0 + eta * dphi {
+            accepted = Some((full, 1.0));
         } else if let Some(rf) = tr.residuals(&full) {
             // Second-order correction: same QP with constraint values c(z + p) - J p.
             let mut rs = Residuals {
@@ -1157,44 +1646,62 @@ fn sqp(tr: &dyn Transcription, mut z: Vec<f64>, max_iter: usize, tol: f64) -> Sq
             for (k, row) in jac.ineq.iter().enumerate() {
                 rs.ineq[k] -= row.iter().map(|&(j, v)| v * p[j]).sum::<f64>();
             }
-            let qp2 = build_qp(tr, &z, &rs, &jac, elastic);
-            let sol2 = solver.solve(&qp2);
+            let sol2 = solver.solve(&build_qp(tr, &z, &rs, &jac, elastic, delta, &hess));
             if sol2.status.is_ok() {
-                let soc = trial(1.0, &sol2.x[..z.len()]);
+                let soc = trial(1.0, &sol2.x[..n]);
                 if merit(&soc, mu) <= phi0 + eta * dphi {
-                    accepted = Some(soc);
+                    accepted = Some((soc, 1.0));
                 }
             }
         }
-        if accepted.is_none() {
+        if accepted.is_none() && dphi < 0.0 {
             let mut alpha = 0.5;
-            while alpha > 1e-10 {
-                let zn = trial(alpha, p);
+            while alpha > 1e-4 {
+                let zn = trial(alpha, &p);
                 if merit(&zn, mu) <= phi0 + eta * alpha * dphi {
-                    accepted = Some(zn);
+                    accepted = Some((zn, alpha));
                     break;
                 }
                 alpha *= 0.5;
             }
         }
-        match accepted {
-            Some(zn) => z = zn,
-            None => {
-                status = format!(
-                    "line search failed at iteration {it} (violation {viol:.2e}, step {pmax:.2e})"
-                );
-                break;
-            }
+        if trace {
+            eprintln!(
+                "sqp {it:>3}: {hess_kind} J {:.6e} viol {viol:.3e} |p| {pmax:.3e} |p_u| {pu_max:.3e} delta {delta:.2e} lam {lam:.2e} mu {mu:.3e} elastic {elastic:?} qp {} ({} it) alpha {:?} [lin {d_lin:.1?} hess {d_hess:.1?} qp {d_qp:.1?}]",
+                objective(&w, &z),
+                sol.status.describe(),
+                sol.iterations,
+                accepted.as_ref().map(|a| a.1)
+            );
         }
-        if it + 1 == max_iter {
-            iterations = max_iter;
+        // Trust region on the input entries of the step: shrink it to what the line search could
+        // use, widen it after full steps that reached it.
+        match accepted {
+            Some((zn, alpha)) => {
+                if tr.quasi_newton() {
+                    prev = Some((z.clone(), jac));
+                }
+                z = zn;
+                if alpha < 1.0 {
+                    delta = alpha.max(0.1) * pu_max;
+                } else if tr_active {
+                    delta *= 2.0;
+                }
+            }
+            None => delta = 1e-2 * pu_max,
+        }
+        if delta < 1e-12 {
+            status = format!(
+                "line search failed at iteration {it} (violation {viol:.2e}, step {pmax:.2e})"
+            );
+            break;
         }
     }
     let violation = tr
         .residuals(&z)
         .map(|r| r.max())
         .unwrap_or(f64::NAN)
-        .max(bound_violation(tr.boxes(), &z));
+        .max(bound_violation(&boxes, &z));
     if !converged && status.is_empty() {
         status = format!("iteration limit {max_iter} reached (violation {violation:.2e})");
     }
