@@ -11,8 +11,8 @@
 //!   The root's translation coordinates are not seeded: the dynamics is expressed in body frames and
 //!   the world's acceleration `(0, -g)` has no angular part, so RNEA does not depend on them
 //!   (structurally zero columns, as in the generic path).
-//! - `qdot(q, v)` is bilinear (quaternion kinematics) or linear; its Jacobian is formed exactly from
-//!   unit evaluations.
+//! - `qdot(q, v)` is bilinear (quaternion kinematics) or linear; its Jacobian is written in closed
+//!   form (identity blocks and the quaternion-product matrices).
 //! - The RK4 step's tangent is propagated analytically: each stage's tangent is the continuous
 //!   Jacobian at the stage point applied to the stage point's tangent, and the quaternion
 //!   normalisation is differentiated in closed form. The values are the very f64 operations of
@@ -668,9 +668,6 @@ struct Work<const N: usize> {
     xs: Vec<f64>,
     ks: [Vec<f64>; 4],
     tau: Vec<f64>,
-    tmpq: Vec<f64>,
-    qrate0: Vec<f64>,
-    unit: Vec<f64>,
 }
 
 impl<const N: usize> Work<N> {
@@ -696,9 +693,6 @@ impl<const N: usize> Work<N> {
             xs: vec![0.0; nx],
             ks: [vec![0.0; nx], vec![0.0; nx], vec![0.0; nx], vec![0.0; nx]],
             tau: vec![0.0; nv],
-            tmpq: vec![0.0; nq.max(nv)],
-            qrate0: vec![0.0; nq],
-            unit: vec![0.0; nq.max(nv)],
         }
     }
     fn fits(&self, model: &Model) -> bool {
@@ -793,6 +787,47 @@ fn cholesky_solve_rows(l: &[f64], n: usize, b: &mut [f64], m: usize) {
     }
 }
 
+/// The Jacobians of `qdot(q, v)` ([`config_rate`]): `cq = dqdot/dq` (nq x nq) and
+/// `cv = dqdot/dv` (nq x nv), row-major. Joint and root position rates are `v` (identity blocks);
+/// a floating root's quaternion rate `1/2 (0, w) * q` is bilinear, so its blocks are the
+/// quaternion-product matrices `1/2 Omega(w)` and `1/2 Q(q)`.
+fn config_rate_jacobians(model: &Model, q: &[f64], v: &[f64], cq: &mut [f64], cv: &mut [f64]) {
+    let (nq, nv) = (model.nq, model.nv);
+    let (kq, kv) = (model.root.nq(), model.root.nv());
+    cq.fill(0.0);
+    cv.fill(0.0);
+    for j in 0..nv - kv {
+        cv[(kq + j) * nv + kv + j] = 1.0;
+    }
+    match model.root {
+        RootJoint::Fixed => {}
+        RootJoint::Planar => {
+            for j in 0..3 {
+                cv[j * nv + j] = 1.0;
+            }
+        }
+        RootJoint::Floating => {
+            for j in 0..3 {
+                cv[j * nv + j] = 1.0;
+            }
+            let h = 0.5;
+            let (ox, oy, oz) = (v[3] * h, v[4] * h, v[5] * h);
+            let dq = [
+                [0.0, -ox, -oy, -oz],
+                [ox, 0.0, -oz, oy],
+                [oy, oz, 0.0, -ox],
+                [oz, -oy, ox, 0.0],
+            ];
+            let (qw, qx, qy, qz) = (q[3] * h, q[4] * h, q[5] * h, q[6] * h);
+            let dw = [[-qx, -qy, -qz], [qw, qz, -qy], [-qz, qw, qx], [qy, -qx, qw]];
+            for r in 0..4 {
+                cq[(3 + r) * nq + 3..(3 + r) * nq + 7].copy_from_slice(&dq[r]);
+                cv[(3 + r) * nv + 3..(3 + r) * nv + 6].copy_from_slice(&dw[r]);
+            }
+        }
+    }
+}
+
 /// At the stage point `w.xs` with `qdd = w.ks[stage][nq..]` (already computed by the f64 forward
 /// dynamics, which left the kinematics of the point in `w.f64w.data`): writes
 /// `K = J(xs) [T; E_u]` (nx x nz) to `w.k`, where `T = w.t` is the tangent of the point (when
@@ -848,27 +883,8 @@ fn stage_tangent_impl<const N: usize>(
     for (k, &j) in model.actuated_v.iter().enumerate() {
         w.g[j * nz + nx + k] -= 1.0;
     }
-    // qdot Jacobians: qdot is bilinear in (q, v) with a v-linear part independent of q
-    w.unit.fill(0.0);
     let (q, v) = w.xs.split_at(nq);
-    config_rate(model, &w.unit[..nq], v, &mut w.tmpq[..nq]);
-    w.qrate0.copy_from_slice(&w.tmpq[..nq]);
-    for c in 0..nq {
-        w.unit[c] = 1.0;
-        config_rate(model, &w.unit[..nq], v, &mut w.tmpq[..nq]);
-        w.unit[c] = 0.0;
-        for r in 0..nq {
-            w.cq[r * nq + c] = w.tmpq[r] - w.qrate0[r];
-        }
-    }
-    for c in 0..nv {
-        w.unit[c] = 1.0;
-        config_rate(model, q, &w.unit[..nv], &mut w.tmpq[..nq]);
-        w.unit[c] = 0.0;
-        for r in 0..nq {
-            w.cv[r * nv + c] = w.tmpq[r];
-        }
-    }
+    config_rate_jacobians(model, q, v, &mut w.cq, &mut w.cv);
     // K rows of q: Cq T_q + Cv T_v (T_q, T_v: rows of T)
     let (kq, kv) = w.k.split_at_mut(nq * nz);
     if identity_t {
