@@ -113,18 +113,26 @@ fn pendulum_breaks_away_with_the_coulomb_acceleration() {
                 &at(vec![theta0]),
             )
             .unwrap();
-            // 10 ms: the angle moves by about 1e-4 rad, so sin(theta) stays put to 1e-4.
-            let t = 0.01;
-            for _ in 0..(t / dt).round() as usize {
+            // Over 20 ms the angle moves by at most 1e-3 rad, so sin(theta) stays put to 1e-3.
+            // The first physics step carries the engine's transient (its joint impulses are not
+            // warm yet: up to 0.3 rad/s^2 off at 40 substeps); the acceleration is measured from
+            // 10 to 20 ms, and over the whole 20 ms more loosely.
+            let steps = (0.01 / dt).round() as usize;
+            for _ in 0..steps {
                 plant.step(&[0.0], &[]);
             }
-            let from_v = plant.v()[0] / t;
-            let from_q = 2.0 * (plant.q()[0] - theta0) / (t * t);
+            let v1 = plant.v()[0];
+            for _ in 0..steps {
+                plant.step(&[0.0], &[]);
+            }
+            let v2 = plant.v()[0];
+            let late = (v2 - v1) / 0.01;
+            let whole = v2 / 0.02;
             println!(
-                "F {f}, theta0 {theta0}, dt {dt:e} x {iterations}: acceleration {from_v:.4} (from v), {from_q:.4} (from q); closed form {expect:.4}, frictionless {free:.4}"
+                "F {f}, theta0 {theta0}, dt {dt:e} x {iterations}: acceleration {late:.4} (10-20 ms), {whole:.4} (0-20 ms); closed form {expect:.4}, frictionless {free:.4}"
             );
-            assert!((from_v - expect).abs() < 0.02 * expect.abs(), "{from_v}");
-            assert!((from_q - expect).abs() < 0.03 * expect.abs(), "{from_q}");
+            assert!((late - expect).abs() < 0.02 * expect.abs(), "{late}");
+            assert!((whole - expect).abs() < 0.1 * expect.abs(), "{whole}");
         }
     }
 }
@@ -161,16 +169,20 @@ fn swing_amplitude_decays_linearly() {
         )
         .unwrap();
         let mut amplitudes = vec![theta0];
-        let mut peak = 0.0f64;
         let mut last_v = 0.0;
+        let mut since_turn = 0;
         let steps = (12.0 / dt).round() as usize;
+        // A half swing lasts about 1 s: a turning point is a velocity sign change at least
+        // 0.2 s after the previous one.
+        let min_gap = (0.2 / dt).round() as usize;
         for _ in 0..steps {
             plant.step(&[0.0], &[]);
+            since_turn += 1;
             let (q, v) = (plant.q()[0], plant.v()[0]);
-            peak = peak.max(q.abs());
-            if v * last_v < 0.0 {
-                amplitudes.push(peak);
-                peak = 0.0;
+            // At the turning point v is about a dt: |q| there is the amplitude to a dt^2.
+            if v * last_v < 0.0 && since_turn > min_gap {
+                amplitudes.push(q.abs());
+                since_turn = 0;
             }
             if v != 0.0 {
                 last_v = v;
@@ -376,34 +388,4 @@ fn rapier_velocity_motor_does_not_hold_a_point_mass_pendulum() {
         }
     }
     assert!(probe(1e-5, 600.0, 40) > 0.5);
-}
-
-#[test]
-#[ignore]
-fn debug_probe() {
-    for f in [3.0f64, 0.0] {
-        for (dt, it) in [(1e-3, 40), (1e-3, 4)] {
-            let theta0: f64 = 0.35;
-            let mut plant = Plant::new(
-                &pendulum(f.max(0.0)),
-                &cfg(RootMode::Fixed, -G, dt, it),
-                &at(vec![theta0]),
-            )
-            .unwrap();
-            let mut last = 0.0;
-            let mut line = String::new();
-            for k in 0..30 {
-                plant.step(&[0.0], &[]);
-                let v = plant.v()[0];
-                if k < 12 || k % 5 == 0 {
-                    line += &format!(" {:.3}", (v - last) / dt);
-                }
-                last = v;
-            }
-            println!(
-                "F {f} dt {dt} x {it}: per-step accel{line}; q-q0 {:.3e}",
-                plant.q()[0] - theta0
-            );
-        }
-    }
 }
