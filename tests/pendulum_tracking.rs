@@ -45,3 +45,15 @@ fn at_0_1_s_the_two_moves_cannot_follow() {
     let e = mean_error("pendulum_tracking_0p1.toml", "ampc");
     assert!(e > 0.05, "{e}");
 }
+
+#[test]
+fn nmpc_tracks_and_is_more_robust_to_the_mismatch_than_ampc() {
+    // Paper 003, Table VI: NMPC 0.0054 / 0.0091 rad (exact / mismatched), adaptive MPC 0.003 /
+    // 0.044: the adaptive MPC degrades more under the mismatch.
+    let exact = mean_error("pendulum_tracking.toml", "nmpc");
+    assert!(exact <= 2e-3, "{exact}");
+    let nmpc = mean_error("pendulum_tracking_mismatch.toml", "nmpc");
+    let ampc = mean_error("pendulum_tracking_mismatch.toml", "ampc");
+    assert!(nmpc <= 5e-3, "{nmpc}");
+    assert!(nmpc < ampc, "nmpc {nmpc} vs ampc {ampc}");
+}
