@@ -52,6 +52,12 @@
 //!   `phi` the QP minimised; `mu` is raised (per sample, from 1) until that model predicts a
 //!   decrease of at least 10 % of `mu |c|_1` (Nocedal & Wright, eq. 18.36): no multipliers needed.
 //!
+//! Diagnostics: `iterations` = SQP iterations (QPs solved); `extra`: `kkt` (below), `qp_iterations`
+//! (interior-point iterations, summed), `cost` (the Gauss-Newton model of `J` at the returned plan,
+//! exact at convergence), `slack_max`, `fallbacks` (so far), `time_linearize`, `time_qp`,
+//! `time_line_search` (seconds this step); `predicted` = the plan's states `x_0..x_Np`
+//! (nx x (Np + 1)).
+//!
 //! KKT residual (`ctrl.kkt`): the infinity norm of the full SQP step `(dU, dx)` of the last QP
 //! solved. The QP has the exact gradient of the cost and the exact constraint values, so its step
 //! is zero exactly at a KKT point of the problem (the Gauss-Newton Hessian only changes the path);
@@ -89,10 +95,11 @@ pub enum NmpcMode {
 
 /// How the QP of an SQP iteration is posed.
 ///
-/// Measured on the planar satellite (benchmark `nmpc`, N = 6, Nc = 2, 10 states, 2 inputs; see
-/// the module's report in the benchmark file): the condensed QP has 4 variables and is solved by
-/// the dense interior point in a few microseconds; the sparse one has 64 variables and 60
-/// equality rows. Condensing is the default; use `sparse` for long horizons on open-loop
+/// Measured on the planar satellite (benchmark `nmpc`: N = 6, Nc = 2, 10 states, 2 inputs, 14
+/// tracked variables; 2-core machine at load 2.4, medians): the condensed QP (4 variables, 8
+/// bound rows, dense interior point) takes 48 us per RTI step, the sparse one (64 variables, 60
+/// equality rows, Clarabel) 928 us, for the same answer; the linearisation around them takes
+/// about 1 ms either way. Condensing is the default; use `sparse` for long horizons on open-loop
 /// unstable models, where the condensed Hessian grows like `|A^Np|^2`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Deserialize, serde::Serialize)]
 #[serde(rename_all = "snake_case")]
@@ -299,6 +306,8 @@ pub struct Nmpc {
     fallbacks: u64,
     dense_fallbacks: u64,
     polished: u64,
+    /// Seconds spent this step in linearisation, QPs and line-search simulations.
+    timing: [f64; 3],
 }
 
 fn nonneg(v: &DVector<f64>, what: &str) -> Result<(), ControlError> {
@@ -518,6 +527,7 @@ impl Nmpc {
             fallbacks: 0,
             dense_fallbacks: 0,
             polished: 0,
+            timing: [0.0; 3],
             dynamics,
         })
     }
@@ -1179,10 +1189,13 @@ impl Nmpc {
         let mut iters = 0u32;
         while iters < max_iter {
             iters += 1;
+            let t = Instant::now();
             let lin = self.linearize(&it)?;
-            let step = self
-                .solve_qp(&it, &lin, refs, u_prev)
-                .map_err(|e| format!("QP at SQP iteration {iters}: {e}"))?;
+            self.timing[0] += t.elapsed().as_secs_f64();
+            let t = Instant::now();
+            let step = self.solve_qp(&it, &lin, refs, u_prev);
+            self.timing[1] += t.elapsed().as_secs_f64();
+            let step = step.map_err(|e| format!("QP at SQP iteration {iters}: {e}"))?;
             qp_iters += step.iterations;
             kkt = step
                 .du
@@ -1218,6 +1231,7 @@ impl Nmpc {
                 it = Self::advance(&it, &step, 1.0);
                 continue;
             }
+            let t = Instant::now();
             let mut alpha = 1.0;
             let mut accepted = None;
             for _ in 0..30 {
@@ -1230,6 +1244,7 @@ impl Nmpc {
                 }
                 alpha *= 0.5;
             }
+            self.timing[2] += t.elapsed().as_secs_f64();
             match accepted {
                 Some((cand, a)) => {
                     cost = self.model_cost(&it, &lin, &step, a, refs, u_prev);
@@ -1403,6 +1418,7 @@ impl Controller for Nmpc {
         let refs = self.refs(reference)?;
         self.steps += 1;
         let u_prev = self.u_prev_or(&refs);
+        self.timing = [0.0; 3];
         let cold = self.guess.is_none();
         let guess = match self.guess.take() {
             Some(prev) => self.shifted(&prev, &x0),
@@ -1449,6 +1465,9 @@ impl Controller for Nmpc {
             ("cost", cost),
             ("slack_max", slack),
             ("fallbacks", self.fallbacks as f64),
+            ("time_linearize", self.timing[0]),
+            ("time_qp", self.timing[1]),
+            ("time_line_search", self.timing[2]),
         ];
         diag.solve_time = t0.elapsed();
         Ok(Command { u, diag })
@@ -1468,6 +1487,8 @@ impl Controller for Nmpc {
             ),
             ("steps".into(), self.steps as f64),
             ("fallback_steps".into(), self.fallbacks as f64),
+            ("polished_qps".into(), self.polished as f64),
+            ("dense_fallbacks".into(), self.dense_fallbacks as f64),
         ]
     }
 }
