@@ -51,6 +51,8 @@
 //!   exactly, `rho sum max(0, h - hi, lo - h)`), the decrease demanded from the convex model of
 //!   `phi` the QP minimised; `mu` is raised (per sample, from 1) until that model predicts a
 //!   decrease of at least 10 % of `mu |c|_1` (Nocedal & Wright, eq. 18.36): no multipliers needed.
+//!   A line search that finds no decrease ends the iterations with
+//!   [`SolveStatus::MaxIterations`] (the iterate before it is used), as does the cap.
 //!
 //! Diagnostics: `iterations` = SQP iterations (QPs solved); `extra`: `kkt` (below), `qp_iterations`
 //! (interior-point iterations, summed), `cost` (the Gauss-Newton model of `J` at the returned plan,
@@ -61,7 +63,9 @@
 //! KKT residual (`ctrl.kkt`): the infinity norm of the full SQP step `(dU, dx)` of the last QP
 //! solved. The QP has the exact gradient of the cost and the exact constraint values, so its step
 //! is zero exactly at a KKT point of the problem (the Gauss-Newton Hessian only changes the path);
-//! in `rti` it measures how far the shifted guess was from a KKT point.
+//! in `rti` it measures how far the shifted guess was from a KKT point. Reaching the default 1e-8
+//! needs exact Jacobians: with central differences (e.g. [`crate::analytic::CartPendulum`]) the
+//! step has a floor of about 1e-7 over long unstable horizons, so use 1e-6 there.
 //!
 //! Warm start: the previous solution shifted by one sample (`x_k <- x_{k+1}`,
 //! `x_Np <- F(x_Np, u_{Np-1})`, `U_j <- U_min(j+1, Nc-1)`). The first step (and the step after a
