@@ -264,7 +264,7 @@ fn plan(scenario: &Scenario, joints: &[String]) -> Result<PlannedManoeuvre, Worl
             ))
         }
     };
-    if u_max.iter().any(|v| !(*v > 0.0)) {
+    if u_max.iter().any(|v| v.is_nan() || *v <= 0.0) {
         return Err(err("plan.u_max", "bounds must be positive".into()));
     }
     let problem = PlanProblem {

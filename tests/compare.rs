@@ -37,9 +37,8 @@ fn compare_writes_its_files() {
     }
     let csv = std::fs::read_to_string(dir.path().join("compare.csv")).unwrap();
     assert_eq!(csv.lines().count(), 4, "{csv}");
-    assert!(csv.starts_with(
-        "controller,status,solve_mean_us,solve_p95_us,run_time_s,signal,error_mean"
-    ));
+    assert!(csv
+        .starts_with("controller,status,solve_mean_us,solve_p95_us,run_time_s,signal,error_mean"));
     let md = std::fs::read_to_string(dir.path().join("compare.md")).unwrap();
     assert!(md.contains("| lqr | ok |"));
     let png = std::fs::read(dir.path().join("compare.png")).unwrap();

@@ -69,7 +69,9 @@ impl Controller for FeedForward {
     fn step(&mut self, _t: f64, _obs: &Observation, r: &Preview) -> Result<Command, ControlError> {
         let u = DVector::from_iterator(
             self.channels.len(),
-            self.channels.iter().map(|c| c.map(|i| r.at(0)[i]).unwrap_or(0.0)),
+            self.channels
+                .iter()
+                .map(|c| c.map(|i| r.at(0)[i]).unwrap_or(0.0)),
         );
         Ok(Command {
             u,
