@@ -242,15 +242,19 @@ fn plan(scenario: &Scenario, joints: &[String]) -> Result<PlannedManoeuvre, Worl
     };
     // Outputs: the world's model outputs, then the terminal names that are not states.
     let mut outputs = scenario.world.model.outputs.clone();
-    let probe = model_from(scenario, robot, &[])?;
-    let states = probe.state_names();
+    let base = model_from(scenario, robot, &[])?;
+    let states = base.state_names();
     for (n, _) in &terminal {
         if !states.contains(n) && !outputs.contains(n) {
             outputs.push(n.clone());
         }
     }
-    let model = model_from(scenario, robot, &outputs)
-        .map_err(|e| scenario.error("plan.terminal", e.message))?;
+    let model = if outputs.is_empty() {
+        base
+    } else {
+        base.with_outputs(&outputs)
+            .map_err(|e| scenario.error("plan.terminal", e.to_string()))?
+    };
     let x0 = initial_state(scenario, &model.state_names())?;
     let nu = joints.len();
     let u_max = match p.u_max.len() {

@@ -18,6 +18,7 @@
 //! reference samples (preview and the previous sample), second order in the period.
 
 use crate::model::RigidBody;
+use crate::predictive::broadcast;
 use crate::seam::*;
 use nalgebra::{DMatrix, DVector};
 use std::time::Instant;
@@ -57,8 +58,8 @@ pub struct InverseDynamics {
     model: Box<dyn RigidBody>,
     frame: String,
     axes: Vec<usize>,
-    kp: Vec<f64>,
-    kd: Vec<f64>,
+    kp: DVector<f64>,
+    kd: DVector<f64>,
     damping: f64,
     /// Reference index of each axis' position and (if present) velocity channel.
     pos_ref: Vec<usize>,
@@ -68,16 +69,6 @@ pub struct InverseDynamics {
     /// Columns of `S` by actuated coordinate: effort `j` drives velocity coordinate `actuated[j]`.
     previous_ref: Option<DVector<f64>>,
     dt: f64,
-}
-
-fn broadcast(v: &[f64], n: usize, key: &str) -> Result<Vec<f64>, ControlError> {
-    match v.len() {
-        1 => Ok(vec![v[0]; n]),
-        l if l == n => Ok(v.to_vec()),
-        l => Err(ControlError::Config(format!(
-            "{key}: {l} values for {n} axes (give one or one per axis)"
-        ))),
-    }
 }
 
 impl InverseDynamics {
