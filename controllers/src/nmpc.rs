@@ -1,7 +1,9 @@
 //! `nmpc`: nonlinear MPC by multiple shooting and Gauss-Newton SQP on any [`Dynamics`].
 //!
 //! # Problem
-//! Decision variables: the free moves `U_0..U_{Nc-1}` (move blocking: `u_k = U_min(k, Nc-1)`),
+//! Decision variables: the free moves `U_0..U_{Nc-1}` (move blocking of the deviation from the
+//! feed-forward: `u_k = U_min(k, Nc-1) + u_ref,k - u_ref,min(k, Nc-1)`, so the held samples follow
+//! the feed-forward's shape; `u_k = U_min(k, Nc-1)` without feed-forward),
 //! the shooting states `x_1..x_Np` (`x_0` is the measured state) and one slack `eps_{k,s} >= 0`
 //! per soft bound `s` and sample `k = 1..Np`. With `F` the model's discrete step over the
 //! control period (`Dynamics::step`) and `z(x)` the tracked variables (model outputs
@@ -11,7 +13,7 @@
 //!       + sum_{k=0}^{Np-1} |u_k - u_ref,k|^2_R + sum_{j=0}^{Nc-1} |U_j - U_{j-1}|^2_Rdu
 //!       + rho sum eps`
 //!
-//! `s.t. x_{k+1} = F(x_k, u_k)`, `u_min <= U_j <= u_max`,
+//! `s.t. x_{k+1} = F(x_k, u_k) (+ d, see [`DisturbanceModel`])`, `u_min <= u_k <= u_max`,
 //! `lo_s - eps_{k,s} <= h_s(x_k) <= hi_s + eps_{k,s}`, `eps >= 0`,
 //!
 //! with `r_k` the reference preview at `t + k dt`, `U_{-1}` the previously applied input and
@@ -178,6 +180,32 @@ pub struct NmpcSettings {
     /// QP solver settings.
     #[serde(default)]
     pub qp: QpSettings,
+    /// Offset-free prediction (default `none`): see [`DisturbanceModel`].
+    #[serde(default)]
+    pub disturbance: DisturbanceModel,
+    /// Share of each new one-step prediction error taken into the disturbance estimate, in
+    /// `(0, 1]` (default 1: the last error).
+    #[serde(default = "one_f")]
+    pub disturbance_gain: f64,
+}
+
+/// The disturbance model of `nmpc`'s prediction.
+///
+/// `state`: an additive, constant-over-the-horizon disturbance on the discrete step,
+/// `x_{k+1} = F(x_k, u_k) + d`, estimated every sample from the model's one-step prediction error
+/// `e = x_meas - F(x_meas,prev, u_prev)` as `d <- (1 - gain) d + gain e`. A model mismatch that
+/// changes slowly over the horizon (a wrong mass, a constant force) is then predicted, so the
+/// tracking error does not carry its bias: the offset-free scheme of Pannocchia & Rawlings (2003)
+/// with a deadbeat (gain 1) or filtered estimator. For a floating root the quaternion entries of `d`
+/// leave the predicted quaternion unnormalised by at most `|d|` until the model's next step.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Deserialize, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum DisturbanceModel {
+    /// No disturbance: the model alone.
+    #[default]
+    None,
+    /// Additive state disturbance on the discrete step.
+    State,
 }
 
 fn d_np() -> usize {
@@ -188,6 +216,9 @@ fn one() -> Vec<f64> {
 }
 fn zero() -> Vec<f64> {
     vec![0.0]
+}
+fn one_f() -> f64 {
+    1.0
 }
 fn d_slack() -> f64 {
     1e4
@@ -223,6 +254,8 @@ impl Default for NmpcSettings {
             line_search: true,
             formulation: NmpcFormulation::default(),
             qp: QpSettings::default(),
+            disturbance: DisturbanceModel::None,
+            disturbance_gain: 1.0,
         }
     }
 }
@@ -312,6 +345,17 @@ pub struct Nmpc {
     polished: u64,
     /// Seconds spent this step in linearisation, QPs and line-search simulations.
     timing: [f64; 3],
+    /// `u_ref,k - u_ref,blk(k)`, k = 0..Np-1, this sample: the blocked quantity is the deviation
+    /// from the feed-forward.
+    u_off: Vec<DVector<f64>>,
+    /// Bounds of the free moves this sample (the last one's tightened by the offsets).
+    move_lo: Vec<DVector<f64>>,
+    move_hi: Vec<DVector<f64>>,
+    disturbance: DisturbanceModel,
+    disturbance_gain: f64,
+    /// Disturbance estimate `d` and the previous sample's measured state and applied input.
+    d: DVector<f64>,
+    last: Option<(DVector<f64>, DVector<f64>)>,
 }
 
 fn nonneg(v: &DVector<f64>, what: &str) -> Result<(), ControlError> {
@@ -466,6 +510,12 @@ impl Nmpc {
                 "nmpc.kkt_tolerance must be finite and > 0".into(),
             ));
         }
+        if !(s.disturbance_gain > 0.0 && s.disturbance_gain <= 1.0) {
+            return Err(ControlError::Config(format!(
+                "nmpc.disturbance_gain must be in (0, 1] (got {})",
+                s.disturbance_gain
+            )));
+        }
         if s.max_iterations == 0 {
             return Err(ControlError::Config(
                 "nmpc.max_iterations must be >= 1".into(),
@@ -516,8 +566,6 @@ impl Nmpc {
             soft_hi: DVector::from_iterator(s.soft.len(), s.soft.iter().map(|b| b.max)),
             soft,
             rho: s.slack_weight,
-            u_min,
-            u_max,
             need_outputs,
             ny: output_names.len(),
             qp: QpSolver::new(s.qp.clone())?,
@@ -532,6 +580,15 @@ impl Nmpc {
             dense_fallbacks: 0,
             polished: 0,
             timing: [0.0; 3],
+            u_off: vec![DVector::zeros(nu); np],
+            move_lo: vec![u_min.clone(); nc],
+            move_hi: vec![u_max.clone(); nc],
+            u_min,
+            u_max,
+            disturbance: s.disturbance,
+            disturbance_gain: s.disturbance_gain,
+            d: DVector::zeros(nx),
+            last: None,
             dynamics,
         })
     }
@@ -565,6 +622,56 @@ impl Nmpc {
 
     fn clamp(&self, u: &DVector<f64>) -> DVector<f64> {
         u.zip_zip_map(&self.u_min, &self.u_max, |v, lo, hi| v.clamp(lo, hi))
+    }
+
+    /// The input at sample `k` of the moves `u`: `U_blk(k) + u_off,k`.
+    fn input(&self, u: &[DVector<f64>], k: usize) -> DVector<f64> {
+        &u[self.blk(k)] + &self.u_off[k]
+    }
+
+    /// The prediction model: the model's step plus the disturbance estimate.
+    fn predict(&self, x: &DVector<f64>, u: &DVector<f64>) -> DVector<f64> {
+        let f = self.dynamics.step(x, u, self.dt);
+        if self.disturbance == DisturbanceModel::None || f.len() != self.nx {
+            f
+        } else {
+            f + &self.d
+        }
+    }
+
+    /// Offsets and move bounds of this sample from the feed-forward preview. The held samples
+    /// share the last move, so its box is the intersection of theirs (`u_min - off_k`,
+    /// `u_max - off_k`); an empty intersection is left for the QP to report as infeasible.
+    fn set_offsets(&mut self, refs: &Refs) {
+        for k in 0..self.np {
+            self.u_off[k] = &refs.u[k] - &refs.u[self.blk(k)];
+        }
+        let last = self.nc - 1;
+        for j in 0..self.nc {
+            self.move_lo[j] = self.u_min.clone();
+            self.move_hi[j] = self.u_max.clone();
+        }
+        for k in last..self.np {
+            for i in 0..self.nu {
+                let o = self.u_off[k][i];
+                self.move_lo[last][i] = self.move_lo[last][i].max(self.u_min[i] - o);
+                self.move_hi[last][i] = self.move_hi[last][i].min(self.u_max[i] - o);
+            }
+        }
+    }
+
+    /// Updates the disturbance estimate from the measured state `x0`.
+    fn estimate_disturbance(&mut self, x0: &DVector<f64>) {
+        if self.disturbance == DisturbanceModel::None {
+            return;
+        }
+        if let Some((xl, ul)) = &self.last {
+            let f = self.dynamics.step(xl, ul, self.dt);
+            if f.len() == self.nx && finite_v(&f) {
+                let g = self.disturbance_gain;
+                self.d = &self.d * (1.0 - g) + (x0 - f) * g;
+            }
+        }
     }
 
     fn refs(&self, reference: &Preview) -> Result<Refs, ControlError> {
@@ -639,7 +746,7 @@ impl Nmpc {
         x.push(x0.clone());
         for k in 0..self.np {
             let next = if finite_v(&x[k]) {
-                self.dynamics.step(&x[k], &u[self.blk(k)], self.dt)
+                self.predict(&x[k], &self.input(u, k))
             } else {
                 DVector::from_element(self.nx, f64::NAN)
             };
@@ -649,22 +756,30 @@ impl Nmpc {
     }
 
     fn cold_start(&self, x0: &DVector<f64>, refs: &Refs) -> Iterate {
-        let u: Vec<DVector<f64>> = (0..self.nc).map(|j| self.clamp(&refs.u[j])).collect();
+        let u: Vec<DVector<f64>> = (0..self.nc)
+            .map(|j| {
+                refs.u[j].zip_zip_map(&self.move_lo[j], &self.move_hi[j], |v, lo, hi| {
+                    v.max(lo).min(hi)
+                })
+            })
+            .collect();
         Iterate {
             x: self.simulate(x0, &u),
             u,
         }
     }
 
-    fn shifted(&self, prev: &Iterate, x0: &DVector<f64>) -> Iterate {
-        let np = self.np;
-        let u: Vec<DVector<f64>> = (0..self.nc)
-            .map(|j| prev.u[(j + 1).min(self.nc - 1)].clone())
+    fn shifted(&self, prev: &Iterate, x0: &DVector<f64>, refs: &Refs) -> Iterate {
+        let (np, nc) = (self.np, self.nc);
+        let mut u: Vec<DVector<f64>> = (0..nc)
+            .map(|j| prev.u[(j + 1).min(nc - 1)].clone())
             .collect();
+        // The previous plan's input one sample later on the held move: its feed-forward change.
+        if nc >= 2 {
+            u[nc - 1] += &refs.u[nc - 1] - &refs.u[nc - 2];
+        }
         let mut x: Vec<DVector<f64>> = (0..=np).map(|k| prev.x[(k + 1).min(np)].clone()).collect();
-        let last = self
-            .dynamics
-            .step(&prev.x[np], &prev.u[self.nc - 1], self.dt);
+        let last = self.predict(&prev.x[np], &self.input(&u, np - 1));
         if last.len() == self.nx && finite_v(&last) {
             x[np] = last;
         }
@@ -706,8 +821,11 @@ impl Nmpc {
             };
         let empty_c = DMatrix::zeros(0, self.nx);
         for k in 0..np {
-            let u = &it.u[self.blk(k)];
-            let l = self.dynamics.linearize(&it.x[k], u, Some(self.dt));
+            let u = self.input(&it.u, k);
+            let mut l = self.dynamics.linearize(&it.x[k], &u, Some(self.dt));
+            if self.disturbance != DisturbanceModel::None && l.f0.len() == self.nx {
+                l.f0 += &self.d;
+            }
             if !self.check_lin_dims(&l) {
                 return Err("the linearisation has the wrong dimensions".into());
             }
@@ -729,7 +847,9 @@ impl Nmpc {
             lin.b.push(l.b);
         }
         if self.need_outputs {
-            let l = self.dynamics.linearize(&it.x[np], &it.u[self.nc - 1], None);
+            let l = self
+                .dynamics
+                .linearize(&it.x[np], &self.input(&it.u, np - 1), None);
             if !self.check_lin_dims(&l) {
                 return Err("the linearisation has the wrong dimensions".into());
             }
@@ -784,7 +904,10 @@ impl Nmpc {
             for i in 0..nu {
                 let w = self.r[i];
                 h.push((j * nu + i, j * nu + i, 2.0 * w * ks.len() as f64));
-                let res: f64 = ks.iter().map(|&k| it.u[j][i] - refs.u[k][i]).sum();
+                let res: f64 = ks
+                    .iter()
+                    .map(|&k| it.u[j][i] + self.u_off[k][i] - refs.u[k][i])
+                    .sum();
                 g[j * nu + i] += 2.0 * w * res;
             }
         }
@@ -873,8 +996,8 @@ impl Nmpc {
         for j in 0..nc {
             for i in 0..nu {
                 let v = j * nu + i;
-                b.le(vec![(v, 1.0)], self.u_max[i] - it.u[j][i]);
-                b.le(vec![(v, -1.0)], it.u[j][i] - self.u_min[i]);
+                b.le(vec![(v, 1.0)], self.move_hi[j][i] - it.u[j][i]);
+                b.le(vec![(v, -1.0)], it.u[j][i] - self.move_lo[j][i]);
             }
         }
         for k in 1..=np {
@@ -982,7 +1105,11 @@ impl Nmpc {
             for i in 0..nu {
                 let mut gr = DVector::zeros(n);
                 gr[j * nu + i] = 1.0;
-                rows.push((gr, self.u_min[i] - it.u[j][i], self.u_max[i] - it.u[j][i]));
+                rows.push((
+                    gr,
+                    self.move_lo[j][i] - it.u[j][i],
+                    self.move_hi[j][i] - it.u[j][i],
+                ));
             }
         }
         for k in 1..=np {
@@ -1075,7 +1202,7 @@ impl Nmpc {
     fn input_cost(&self, u: &[DVector<f64>], refs: &Refs, u_prev: &DVector<f64>) -> f64 {
         let mut j = 0.0;
         for k in 0..self.np {
-            let d = &u[self.blk(k)] - &refs.u[k];
+            let d = self.input(u, k) - &refs.u[k];
             j += d.component_mul(&d).dot(&self.r);
         }
         if self.rdu.iter().any(|&v| v != 0.0) {
@@ -1134,7 +1261,7 @@ impl Nmpc {
         let mut j = self.input_cost(&it.u, refs, u_prev);
         let mut defect = 0.0;
         for k in 0..self.np {
-            let f = self.dynamics.step(&it.x[k], &it.u[self.blk(k)], self.dt);
+            let f = self.predict(&it.x[k], &self.input(&it.u, k));
             if f.len() != self.nx {
                 return None;
             }
@@ -1389,6 +1516,8 @@ impl Controller for Nmpc {
         self.plan.clear();
         self.plan_age = 0;
         self.u_prev = None;
+        self.d.fill(0.0);
+        self.last = None;
     }
 
     fn step(
@@ -1420,12 +1549,14 @@ impl Controller for Nmpc {
         }
         let x0 = obs.x.clone();
         let refs = self.refs(reference)?;
+        self.set_offsets(&refs);
+        self.estimate_disturbance(&x0);
         self.steps += 1;
         let u_prev = self.u_prev_or(&refs);
         self.timing = [0.0; 3];
         let cold = self.guess.is_none();
         let guess = match self.guess.take() {
-            Some(prev) => self.shifted(&prev, &x0),
+            Some(prev) => self.shifted(&prev, &x0, &refs),
             None => self.cold_start(&x0, &refs),
         };
         let mut diag = Diagnostics::default();
@@ -1439,7 +1570,7 @@ impl Controller for Nmpc {
                 diag.iterations = iters;
                 diag.status = status;
                 self.plan = (0..self.np)
-                    .map(|k| self.clamp(&it.u[self.blk(k)]))
+                    .map(|k| self.clamp(&self.input(&it.u, k)))
                     .collect();
                 self.plan_age = 0;
                 let u = self.plan[0].clone();
@@ -1463,6 +1594,7 @@ impl Controller for Nmpc {
             }
         };
         self.u_prev = Some(u.clone());
+        self.last = Some((x0, u.clone()));
         diag.extra = vec![
             ("kkt", kkt),
             ("qp_iterations", qp_iters as f64),
@@ -1472,6 +1604,7 @@ impl Controller for Nmpc {
             ("time_linearize", self.timing[0]),
             ("time_qp", self.timing[1]),
             ("time_line_search", self.timing[2]),
+            ("disturbance", inf_norm(&self.d)),
         ];
         diag.solve_time = t0.elapsed();
         Ok(Command { u, diag })

@@ -1030,3 +1030,107 @@ fn pendulum_tip_tracking_rti_and_converged() {
         .fold(0.0, f64::max);
     assert!(gap < 0.05, "RTI vs converged input gap {gap} N m");
 }
+
+#[test]
+fn held_moves_follow_the_feedforward_shape() {
+    // No tracking weight, R on u - u_ref, one free move: the held samples are the free move plus
+    // the feed-forward's change, so the whole horizon can equal u_ref (cost 0); the predicted
+    // states are the model's response to u_ref itself.
+    let settings: NmpcSettings = toml::from_str(
+        "np = 8\nnc = 1\ntrack = [\"y\"]\nq = [0]\nr = [1]\nfeedforward = [\"u_ff\"]\nmode = \"converged\"",
+    )
+    .unwrap();
+    let model = Lti::new(DT);
+    let mut c = Nmpc::new(&lti_signals(5.0), &settings, Box::new(model.clone())).unwrap();
+    let uff = |k: usize| 0.4 * (0.7 * k as f64).sin() + 0.1 * k as f64;
+    let pv = Preview {
+        dt: DT,
+        values: (0..9)
+            .map(|k| DVector::from_vec(vec![0.0, 0.0, uff(k)]))
+            .collect(),
+    };
+    let x0 = DVector::from_vec(vec![0.1, -0.2, 0.05]);
+    let cmd = c.step(0.0, &obs(&x0), &pv).unwrap();
+    assert!((cmd.u[0] - uff(0)).abs() < 1e-9, "u {}", cmd.u[0]);
+    let pred = cmd.diag.predicted.unwrap();
+    let mut x = x0.clone();
+    for k in 0..8 {
+        x = model.step(&x, &DVector::from_element(1, uff(k)), DT);
+        let e = (&x - pred.column(k + 1)).amax();
+        assert!(e < 1e-9, "sample {}: predicted state off by {e}", k + 1);
+    }
+    // The bound applies to every held sample: u_ff - u_ff(0) reaches 0.645 at k = 3; with
+    // |u| <= 0.5 the single move is lowered until that held input is 0.5.
+    let mut c = Nmpc::new(&lti_signals(0.5), &settings, Box::new(model.clone())).unwrap();
+    let cmd = c.step(0.0, &obs(&x0), &pv).unwrap();
+    assert_eq!(cmd.diag.status, SolveStatus::Solved);
+    let off_max = (0..8).map(|k| uff(k) - uff(0)).fold(f64::MIN, f64::max);
+    assert!(
+        (cmd.u[0] - (0.5 - off_max)).abs() < 1e-6,
+        "u0 {} vs {}",
+        cmd.u[0],
+        0.5 - off_max
+    );
+    // With |u| <= 0.3 no single move keeps every held sample inside (the feed-forward spans
+    // 0.645 > 0.6): the QP is infeasible and the step says so.
+    let mut c = Nmpc::new(&lti_signals(0.3), &settings, Box::new(model.clone())).unwrap();
+    let cmd = c.step(0.0, &obs(&x0), &pv).unwrap();
+    assert!(
+        matches!(cmd.diag.status, SolveStatus::Fallback(_)),
+        "{:?}",
+        cmd.diag.status
+    );
+    assert!(cmd.u[0].abs() <= 0.3);
+}
+
+#[test]
+fn state_disturbance_removes_the_offset_of_an_unmodelled_force() {
+    // The plant is the model plus a constant input force 0.3 the model does not know; y tracks a
+    // constant 1. Without a disturbance model the steady state is biased; with `state` it is not.
+    let model = Lti::new(DT);
+    let plant = |x: &DVector<f64>, u: &DVector<f64>| model.step(x, &u.add_scalar(0.3), DT);
+    let pv = Preview {
+        dt: DT,
+        values: vec![DVector::from_vec(vec![1.0, 0.0, 0.0]); 21],
+    };
+    let final_error = |extra: &str| {
+        let settings: NmpcSettings = toml::from_str(&format!(
+            "np = 20\nnc = 4\ntrack = [\"y\", \"v\"]\nq = [1, 0.1]\nr_du = [0.01]\nmode = \"converged\"\n{extra}"
+        ))
+        .unwrap();
+        let mut c = Nmpc::new(&lti_signals(10.0), &settings, Box::new(model.clone())).unwrap();
+        let mut x = DVector::zeros(3);
+        let mut d_norm = 0.0;
+        for k in 0..1000 {
+            let cmd = c.step(k as f64 * DT, &obs(&x), &pv).unwrap();
+            assert_eq!(cmd.diag.status, SolveStatus::Solved);
+            d_norm = cmd
+                .diag
+                .extra
+                .iter()
+                .find(|(n, _)| *n == "disturbance")
+                .unwrap()
+                .1;
+            x = plant(&x, &cmd.u);
+        }
+        ((&model.c * &x)[0] - 1.0, d_norm)
+    };
+    let (biased, d0) = final_error("");
+    let (free, d1) = final_error("disturbance = \"state\"");
+    let (filtered, _) = final_error("disturbance = \"state\"\ndisturbance_gain = 0.3");
+    println!("steady-state error: none {biased:.3e}, state {free:.3e}, filtered {filtered:.3e}");
+    assert!(
+        biased.abs() > 1e-2,
+        "the unmodelled force biases y: {biased}"
+    );
+    assert!(free.abs() < 1e-8, "offset-free: {free}");
+    assert!(filtered.abs() < 1e-8, "offset-free (filtered): {filtered}");
+    assert_eq!(d0, 0.0);
+    // The estimate equals the force's one-step effect B_d 0.3.
+    let want = (&model.bd * 0.3).amax();
+    assert!((d1 - want).abs() < 1e-9, "d {d1} vs {want}");
+    // A gain outside (0, 1] is refused.
+    let bad: NmpcSettings =
+        toml::from_str("np = 5\ndisturbance = \"state\"\ndisturbance_gain = 0").unwrap();
+    assert!(Nmpc::new(&lti_signals(1.0), &bad, Box::new(model.clone())).is_err());
+}
