@@ -11,7 +11,11 @@
 //! millimetres over 4 s). The report gives the terminal conditions at the knots and after this
 //! re-simulation (an independent check of a collocation plan). Reference channels: every state
 //! and model output (or the list in `plan.reference`), and `<joint>.u`, the held efforts, when
-//! `plan.feedforward` is set. `plan_knots.csv` has the optimiser's own knot values.
+//! `plan.feedforward` is set. After the plan's end the reference goes on with the model's
+//! unforced motion for `plan.coast` seconds (default the plan's duration), so a preview that
+//! reaches past the end sees a motion the robot can follow instead of a held sample that a
+//! moving end state (the rendezvous) contradicts. `plan_knots.csv` has the optimiser's own knot
+//! values.
 
 use crate::plant::Plant;
 use crate::sim::factory::{model_from, StateMap};
@@ -339,8 +343,28 @@ fn plan(scenario: &Scenario, joints: &[String]) -> Result<PlannedManoeuvre, Worl
         }
     }
     let t_end = steps as f64 * dt;
-    t_dense.push(t_end);
-    rows.push(row(&x, &held(t_end)));
+    let x_end = x.clone();
+    // Coast past the end with zero efforts (see `PlanTable::coast`).
+    let coast = p.coast.unwrap_or(p.duration);
+    if !(coast.is_finite() && coast >= 0.0) {
+        return Err(err("plan.coast", "must be a time >= 0".into()));
+    }
+    let coast_steps = (coast / dt - 1e-9).ceil().max(0.0) as usize;
+    let zero = DVector::zeros(nu);
+    for k in 0..coast_steps {
+        t_dense.push(t_end + k as f64 * dt);
+        rows.push(row(&x, &zero));
+        x = model.step(&x, &zero, dt);
+        if x.iter().any(|v| !v.is_finite()) {
+            return Err(err(
+                "plan.coast",
+                format!("the coasting motion is not finite at t = {t_end:.3} s + {k} steps"),
+            ));
+        }
+    }
+    t_dense.push(t_end + coast_steps as f64 * dt);
+    let last_u = if coast_steps > 0 { zero } else { held(t_end) };
+    rows.push(row(&x, &last_u));
     let dense = Table {
         columns: columns.clone(),
         t: t_dense,
@@ -357,7 +381,7 @@ fn plan(scenario: &Scenario, joints: &[String]) -> Result<PlannedManoeuvre, Worl
             .collect(),
     };
     let y_knot = result.y.last().cloned().unwrap_or_default();
-    let y_sim = model.output(&x);
+    let y_sim = model.output(&x_end);
     let terminal = terminal
         .iter()
         .map(|(n, v)| {
@@ -365,7 +389,10 @@ fn plan(scenario: &Scenario, joints: &[String]) -> Result<PlannedManoeuvre, Worl
             let s = names.iter().position(|o| o == n);
             let (a, b) = match (i, s) {
                 (Some(i), _) => (y_knot.get(i).copied().unwrap_or(f64::NAN), y_sim[i]),
-                (None, Some(s)) => (result.x.last().map(|x| x[s]).unwrap_or(f64::NAN), x[s]),
+                (None, Some(s)) => (
+                    result.x.last().map(|x| x[s]).unwrap_or(f64::NAN),
+                    x_end[s],
+                ),
                 _ => (f64::NAN, f64::NAN),
             };
             TerminalCheck {

@@ -88,12 +88,22 @@ fn nmpc_tracks_the_nominal_rendezvous() {
 
 #[test]
 fn nmpc_tracks_the_rendezvous_with_mismatch() {
-    // The issue's target is 2 mm (an independent implementation: 0.86 mm); ours is about 5.6 mm
-    // (no disturbance estimate: the 30 % mass error biases every prediction). Asserted: no worse
-    // than the paper's 12.6 mm.
+    // Issue target 2 mm (an independent implementation: 0.86 mm; paper 003: 12.6 mm). The
+    // world's nmpc predicts with an additive state disturbance estimated every sample; without
+    // it the 30 % mass errors bias every prediction (5.6 mm, measured).
     let sc = load("satellite_rendezvous_mismatch.toml", &[]);
     let s = run(&sc, "nmpc");
-    assert!(tip_mean(&s) <= 12.6e-3, "mean tip error {}", tip_mean(&s));
+    assert!(tip_mean(&s) <= 2e-3, "mean tip error {}", tip_mean(&s));
+    assert_eq!(s.fallback_steps, 0);
+    let plain = run(
+        &load(
+            "satellite_rendezvous_mismatch.toml",
+            &["controller.nmpc.disturbance=\"none\""],
+        ),
+        "nmpc",
+    );
+    println!("without the disturbance estimate {:.3e}", tip_mean(&plain));
+    assert!(tip_mean(&plain) > 2.0 * tip_mean(&s));
     let rti = run(
         &load(
             "satellite_rendezvous_mismatch.toml",
@@ -102,6 +112,28 @@ fn nmpc_tracks_the_rendezvous_with_mismatch() {
         "nmpc",
     );
     println!("rti mean tip error {:.3e}", tip_mean(&rti));
+}
+
+#[test]
+fn nmpc_with_the_papers_control_horizon_2_and_feedforward() {
+    // Paper 003's Nc = 2: the two free moves are deviations from the plan's efforts (the held
+    // samples follow their profile). Both worlds, same settings.
+    let set = [
+        "controller.nmpc.nc=2",
+        "controller.nmpc.feedforward=[\"joint1.u\", \"joint2.u\"]",
+    ];
+    let nominal = tip_mean(&run(&load("satellite_rendezvous.toml", &set), "nmpc"));
+    let mismatch = tip_mean(&run(&load("satellite_rendezvous_mismatch.toml", &set), "nmpc"));
+    println!("nc = 2 with feed-forward: nominal {nominal:.3e} m, mismatch {mismatch:.3e} m");
+    assert!(nominal <= 1e-3, "{nominal}");
+    assert!(mismatch <= 2e-3, "{mismatch}");
+    // Without the feed-forward the held moves cannot follow the manoeuvre.
+    let held = tip_mean(&run(
+        &load("satellite_rendezvous.toml", &["controller.nmpc.nc=2"]),
+        "nmpc",
+    ));
+    println!("nc = 2 without feed-forward: nominal {held:.3e} m");
+    assert!(held > 10.0 * nominal);
 }
 
 #[test]

@@ -99,6 +99,12 @@ pub struct PlanTable {
     /// instead of planning.
     #[serde(default)]
     pub file: Option<String>,
+    /// After the plan's end the reference goes on with the planning model's unforced motion
+    /// (zero efforts) for this long (s; default the plan's duration), so a controller that
+    /// previews past the end sees a motion the robot can follow (a rest-to-rest manoeuvre stays
+    /// at rest; a rendezvous drifts on with its final velocity). 0 = hold the last sample.
+    #[serde(default)]
+    pub coast: Option<f64>,
 }
 
 /// The robot a `[plan]` is computed on.
