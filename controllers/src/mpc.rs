@@ -324,7 +324,9 @@ enum Row {
 }
 
 /// The condensed maps `x_k = Sx_k v + fx_k`, `U_j = Su_j v + fu_j` and the fixed parts of the
-/// dense QP, for one model and terminal weight.
+/// dense QP, for one model and terminal weight; `fx`, `fu` hold the free response of the last
+/// refresh. The buffers (sized by the problem, which does not change) are reused by the next
+/// build after a model change.
 #[derive(Debug, Clone)]
 struct Condensed {
     /// Feedback of the change of variables (zero for [`Formulation::Condensed`]).
@@ -336,6 +338,10 @@ struct Condensed {
     rows: Vec<Row>,
     /// `H` and `G` fixed; `c`, `lo`, `hi` refreshed per solve.
     qp: DenseQp,
+    /// Free response `fx_k`, k = 0..=Np.
+    fx: Vec<DVector<f64>>,
+    /// Free input `fu_j`, j = 0..Nc.
+    fu: Vec<DVector<f64>>,
 }
 
 /// A linear MPC: problem structure, current model, QP solvers and caches.
@@ -354,7 +360,11 @@ pub struct LinearMpc {
     dense_solver: DenseQpSolver,
     target_pinv: DMatrix<f64>,
     condensed: Option<Condensed>,
+    /// The buffers of a condensed QP of an earlier model, reused by the next build.
+    spare: Option<Condensed>,
     weight_x: DMatrix<f64>,
+    /// `Cz' Q`.
+    cqt: DMatrix<f64>,
     last_qp: Option<Qp>,
     /// Whether `last_qp`'s matrices belong to the current model and terminal weight.
     matrices_current: bool,
@@ -373,7 +383,8 @@ impl LinearMpc {
     ) -> Result<Self, ControlError> {
         prob.validate()?;
         model.check(prob.nx(), prob.nu())?;
-        let weight_x = prob.cz.transpose() * &prob.q * &prob.cz;
+        let cqt = prob.cz.transpose() * &prob.q;
+        let weight_x = &cqt * &prob.cz;
         Ok(LinearMpc {
             dense_solver: DenseQpSolver::new(qp.clone())?,
             qp: QpSolver::new(qp)?,
@@ -381,7 +392,9 @@ impl LinearMpc {
             prob,
             model,
             condensed: None,
+            spare: None,
             weight_x,
+            cqt,
             last_qp: None,
             matrices_current: false,
             dense_fallbacks: 0,
@@ -431,7 +444,7 @@ impl LinearMpc {
         model.check(self.prob.nx(), self.prob.nu())?;
         if model.a != self.model.a || model.b != self.model.b {
             self.target_pinv = target_pinv(&self.prob, &model);
-            self.condensed = None;
+            self.retire_condensed();
             self.matrices_current = false;
         }
         self.model = model;
@@ -450,10 +463,17 @@ impl LinearMpc {
         }
         if p != self.prob.terminal {
             self.prob.terminal = p;
-            self.condensed = None;
+            self.retire_condensed();
             self.matrices_current = false;
         }
         Ok(())
+    }
+
+    /// Marks the condensed QP stale, keeping its buffers for the next build.
+    fn retire_condensed(&mut self) {
+        if let Some(c) = self.condensed.take() {
+            self.spare = Some(c);
+        }
     }
 
     /// Steady-state target `(x_T, u_T)` for the reference `r` of `z`, the offset `z_off` and an
@@ -543,18 +563,19 @@ impl LinearMpc {
     fn solve_condensed(&mut self, inp: &MpcInput) -> MpcPlan {
         if self.condensed.is_none() {
             let prestab = self.prob.formulation == Formulation::Prestabilised;
-            self.condensed = Some(build_condensed(
-                &self.prob,
-                &self.model,
-                &self.weight_x,
-                prestab,
-            ));
+            let mut c = match self.spare.take() {
+                Some(c) => c,
+                None => Condensed::new(&self.prob),
+            };
+            build_condensed(&mut c, &self.prob, &self.model, &self.weight_x, prestab);
+            self.condensed = Some(c);
             self.matrix_builds += 1;
         }
         let Some(c) = self.condensed.as_mut() else {
             unreachable!("built above")
         };
-        let (fx, fu) = refresh_condensed(c, &self.prob, &self.model, inp);
+        refresh_condensed(c, &self.prob, &self.model, &self.cqt, inp);
+        let (fx, fu) = (&c.fx, &c.fu);
         let clarabel = |qp: &mut QpSolver, last: &mut Option<Qp>, dense: &DenseQp| {
             let sparse = dense.to_sparse();
             let sol = qp.solve(&sparse);
@@ -685,11 +706,11 @@ impl LinearMpc {
             QpBuilder::new(eps0 + np * ns)
         };
         self.input_terms(&mut b, inp, true);
-        let cqt = p.cz.transpose() * &p.q;
+        let cqt = &self.cqt;
         for k in 1..=np {
             let (w, g) = match (&p.terminal, k == np) {
                 (Some(pt), true) => (pt, -(pt * &inp.x_target)),
-                _ => (&self.weight_x, &cqt * (&inp.z_off - &inp.z_ref[k - 1])),
+                _ => (&self.weight_x, cqt * (&inp.z_off - &inp.z_ref[k - 1])),
             };
             for c in 0..nx {
                 b.lin(xi(k) + c, 2.0 * g[c]);
@@ -821,216 +842,408 @@ fn prestabilising_gain(p: &MpcProblem, m: &DiscreteModel, weight_x: &DMatrix<f64
     }
 }
 
-/// The maps and fixed matrices of the condensed QP (see [`Condensed`]): decision variables
-/// `v` (`Nc nu`), then the slacks (`Np ns`).
+impl Condensed {
+    /// Zero buffers for `p`, its rows, and the parts of `H` and `G` no model changes (the slack
+    /// columns).
+    fn new(p: &MpcProblem) -> Self {
+        let (nx, nu, ns, np, nc) = (p.nx(), p.nu(), p.ns(), p.np, p.nc);
+        let nv = nc * nu;
+        let n = nv + np * ns;
+        let mut rows = Vec::new();
+        let finite = |a: f64, b: f64| a.is_finite() || b.is_finite();
+        for j in 0..nc {
+            for i in 0..nu {
+                if finite(p.u_min[i], p.u_max[i]) {
+                    rows.push(Row::U(j, i));
+                }
+            }
+            for i in 0..nu {
+                if finite(p.du_min[i], p.du_max[i]) {
+                    rows.push(Row::Du(j, i));
+                }
+            }
+        }
+        for t in 1..=np {
+            for s in 0..ns {
+                if p.soft_hi[s].is_finite() {
+                    rows.push(Row::SoftHi(t, s));
+                }
+                if p.soft_lo[s].is_finite() {
+                    rows.push(Row::SoftLo(t, s));
+                }
+            }
+        }
+        rows.extend((0..np * ns).map(Row::Slack));
+        let mut qp = DenseQp::zeros(n, rows.len());
+        for e in nv..n {
+            qp.h[(e, e)] = 2.0 * p.slack_l2;
+        }
+        for (r, row) in rows.iter().enumerate() {
+            match *row {
+                Row::SoftHi(t, s) => qp.g[(r, nv + (t - 1) * ns + s)] = -1.0,
+                Row::SoftLo(t, s) => qp.g[(r, nv + (t - 1) * ns + s)] = 1.0,
+                Row::Slack(e) => {
+                    qp.g[(r, nv + e)] = 1.0;
+                    qp.lo[r] = 0.0;
+                }
+                Row::U(..) | Row::Du(..) => {}
+            }
+        }
+        Condensed {
+            k: DMatrix::zeros(nu, nx),
+            sx: vec![DMatrix::zeros(nx, nv); np + 1],
+            su: vec![DMatrix::zeros(nu, nv); nc],
+            rows,
+            qp,
+            fx: vec![DVector::zeros(nx); np + 1],
+            fu: vec![DVector::zeros(nu); nc],
+        }
+    }
+}
+
+/// Builds the maps and the model-dependent matrices of the condensed QP (see [`Condensed`]) into
+/// `c` (buffers of [`Condensed::new`] for the same problem): decision variables `v` (`Nc nu`),
+/// then the slacks (`Np ns`).
+///
+/// With `U_t = -K x_t + v_t` (`t < Nc`) on a time-invariant model the move responses are
+/// Toeplitz: column block `s` of `Sx_t` is `W_x(t-1-s)` (`t <= Nc`) and that of `Su_t` is
+/// `W_u(t-s)`, with `[W_x(k); W_u(k)] = F^k [B; I]`, `F = [[A - BK, 0], [-K, 0]]` (the
+/// transition of `[x; U_prev]` under the moves); held moves after `Nc` give
+/// `Sx_{t+1} = A Sx_t + B Su_{Nc-1}`. The Hessian comes from [`move_hessian`].
 fn build_condensed(
+    c: &mut Condensed,
     p: &MpcProblem,
     m: &DiscreteModel,
     weight_x: &DMatrix<f64>,
     prestabilised: bool,
-) -> Condensed {
-    let (nx, nu, ns, np, nc) = (p.nx(), p.nu(), p.ns(), p.np, p.nc);
+) {
+    let (nx, nu, np, nc) = (p.nx(), p.nu(), p.np, p.nc);
     let nv = nc * nu;
-    let n = nv + np * ns;
-    let k = if prestabilised {
+    c.k = if prestabilised {
         prestabilising_gain(p, m, weight_x)
     } else {
         DMatrix::zeros(nu, nx)
     };
-    let acl = &m.a - &m.b * &k;
-    let mut sx = Vec::with_capacity(np + 1);
-    sx.push(DMatrix::<f64>::zeros(nx, nv));
-    let mut su: Vec<DMatrix<f64>> = Vec::with_capacity(nc);
-    for t in 0..np {
-        let next = if t < nc {
-            // U_t = -K x_t + v_t: x_{t+1} = (A - B K) x_t + B v_t.
-            let mut s = -(&k * &sx[t]);
-            for i in 0..nu {
-                s[(i, t * nu + i)] += 1.0;
-            }
-            su.push(s);
-            let mut next = &acl * &sx[t];
-            let mut blk = next.view_mut((0, t * nu), (nx, nu));
-            blk += &m.b;
-            next
-        } else {
-            &m.a * &sx[t] + &m.b * &su[nc - 1]
-        };
-        sx.push(next);
+    let acl = &m.a - &m.b * &c.k;
+    // W_x(k), W_u(k), k = 0..Nc, as column blocks k.
+    let mut wx = DMatrix::<f64>::zeros(nx, nv);
+    let mut wu = DMatrix::<f64>::zeros(nu, nv);
+    wx.columns_mut(0, nu).copy_from(&m.b);
+    wu.columns_mut(0, nu).fill_with_identity();
+    for k in 1..nc {
+        let (prev, mut next) =
+            wx.columns_range_pair_mut((k - 1) * nu..k * nu, k * nu..(k + 1) * nu);
+        next.gemm(1.0, &acl, &prev, 0.0);
+        wu.columns_mut(k * nu, nu).gemm(-1.0, &c.k, &prev, 0.0);
     }
-    // Hessian (factor 2 for 1/2 z'Hz): H_v = 2 S' Y with S the stacked maps Sx_t, Su_j, D_j
-    // and Y the same blocks times their weights, one blocked product.
-    let has_rdu = p.r_du.iter().any(|&v| v != 0.0);
-    let rows_s = np * nx + nc * nu * if has_rdu { 2 } else { 1 };
-    let mut st = DMatrix::<f64>::zeros(rows_s, nv);
-    let mut yt = DMatrix::<f64>::zeros(rows_s, nv);
-    let mut o = 0;
-    let mut put = |s: &DMatrix<f64>, w: &DMatrix<f64>, scale: f64| {
-        let r = s.nrows();
-        st.view_mut((o, 0), (r, nv)).copy_from(s);
-        yt.view_mut((o, 0), (r, nv)).copy_from(&(w * s * scale));
-        o += r;
-    };
-    for (t, sxt) in sx.iter().enumerate().skip(1) {
-        let w = match (&p.terminal, t == np) {
-            (Some(pt), true) => pt,
-            _ => weight_x,
-        };
-        put(sxt, w, 1.0);
-    }
-    for j in 0..nc {
-        let mult = if j + 1 == nc {
-            (np - nc + 1) as f64
-        } else {
-            1.0
-        };
-        put(&su[j], &p.r, mult);
-        if has_rdu {
-            let d = if j == 0 {
-                su[0].clone()
-            } else {
-                &su[j] - &su[j - 1]
-            };
-            put(&d, &p.r_du, 1.0);
+    // Column-major storage: column block s of an r-row matrix is the slice [s r nu, (s + 1) r nu).
+    let (bx, bu) = (nx * nu, nu * nu);
+    let (wxs, wus) = (wx.as_slice(), wu.as_slice());
+    c.sx[0].fill(0.0);
+    for t in 1..=np.min(nc) {
+        let d = c.sx[t].as_mut_slice();
+        for s in 0..t {
+            let k = t - 1 - s;
+            d[s * bx..(s + 1) * bx].copy_from_slice(&wxs[k * bx..(k + 1) * bx]);
         }
+        d[t * bx..].fill(0.0);
     }
-    let mut h = DMatrix::<f64>::zeros(n, n);
-    h.view_mut((0, 0), (nv, nv))
-        .gemm(2.0, &st.transpose(), &yt, 0.0);
-    for e in nv..n {
-        h[(e, e)] = 2.0 * p.slack_l2;
-    }
-    for c in 0..n {
-        for r in 0..c {
-            let v = 0.5 * (h[(r, c)] + h[(c, r)]);
-            h[(r, c)] = v;
-            h[(c, r)] = v;
+    for (t, sut) in c.su.iter_mut().enumerate() {
+        let d = sut.as_mut_slice();
+        for s in 0..=t {
+            let k = t - s;
+            d[s * bu..(s + 1) * bu].copy_from_slice(&wus[k * bu..(k + 1) * bu]);
         }
+        d[(t + 1) * bu..].fill(0.0);
     }
-    // Rows.
-    let mut rows = Vec::new();
-    let finite = |a: f64, b: f64| a.is_finite() || b.is_finite();
-    for j in 0..nc {
-        for i in 0..nu {
-            if finite(p.u_min[i], p.u_max[i]) {
-                rows.push(Row::U(j, i));
-            }
-        }
-        for i in 0..nu {
-            if finite(p.du_min[i], p.du_max[i]) {
-                rows.push(Row::Du(j, i));
-            }
-        }
+    for t in nc..np {
+        let (head, tail) = c.sx.split_at_mut(t + 1);
+        tail[0].gemm(1.0, &m.a, &head[t], 0.0);
+        tail[0].gemm(1.0, &m.b, &c.su[nc - 1], 1.0);
     }
-    for t in 1..=np {
-        for s in 0..ns {
-            if p.soft_hi[s].is_finite() {
-                rows.push(Row::SoftHi(t, s));
-            }
-            if p.soft_lo[s].is_finite() {
-                rows.push(Row::SoftLo(t, s));
-            }
-        }
-    }
-    rows.extend((0..np * ns).map(Row::Slack));
-    let mut qp = DenseQp::zeros(n, rows.len());
-    qp.h = h;
-    let csx: Vec<DMatrix<f64>> = if ns > 0 {
-        sx.iter().map(|s| &p.soft_c * s).collect()
-    } else {
-        Vec::new()
-    };
-    for (r, row) in rows.iter().enumerate() {
+    move_hessian(p, m, &c.k, &acl, weight_x, &wx, &wu, &mut c.qp.h);
+    // Rows (the slack columns were set by `Condensed::new`).
+    let (sx, su) = (&c.sx, &c.su);
+    let mrows = c.rows.len();
+    let g = c.qp.g.as_mut_slice();
+    for (r, row) in c.rows.iter().enumerate() {
         match *row {
-            Row::U(j, i) => qp.g.view_mut((r, 0), (1, nv)).copy_from(&su[j].row(i)),
+            Row::U(j, i) => {
+                let sj = su[j].as_slice();
+                for col in 0..nv {
+                    g[col * mrows + r] = sj[col * nu + i];
+                }
+            }
             Row::Du(j, i) => {
-                let mut g = qp.g.view_mut((r, 0), (1, nv));
-                g.copy_from(&su[j].row(i));
+                let sj = su[j].as_slice();
+                for col in 0..nv {
+                    g[col * mrows + r] = sj[col * nu + i];
+                }
                 if j > 0 {
-                    g -= su[j - 1].row(i);
+                    let sp = su[j - 1].as_slice();
+                    for col in 0..nv {
+                        g[col * mrows + r] -= sp[col * nu + i];
+                    }
                 }
             }
             Row::SoftHi(t, s) | Row::SoftLo(t, s) => {
-                qp.g.view_mut((r, 0), (1, nv)).copy_from(&csx[t].row(s));
-                let sign = if matches!(row, Row::SoftHi(..)) {
-                    -1.0
-                } else {
-                    1.0
-                };
-                qp.g[(r, nv + (t - 1) * ns + s)] = sign;
+                // Row s of Cs Sx_t.
+                let st = sx[t].as_slice();
+                for col in 0..nv {
+                    let mut v = 0.0;
+                    for l in 0..nx {
+                        v += p.soft_c[(s, l)] * st[col * nx + l];
+                    }
+                    g[col * mrows + r] = v;
+                }
             }
-            Row::Slack(e) => {
-                qp.g[(r, nv + e)] = 1.0;
-                qp.lo[r] = 0.0;
+            Row::Slack(_) => {}
+        }
+    }
+}
+
+/// `H_v`, the moves' block of the condensed Hessian (`1/2 v'Hv`), by a backward recursion over
+/// the horizon instead of the dense product `2 S'WS` of the stacked maps.
+///
+/// On `xi_t = [x_t; U_{t-1}]` (zero at `t = 0` for the quadratic part) the moves give
+/// `xi_{t+1} = F xi_t + G v_t` (`t < Nc`, `F = [[A - BK, 0], [-K, 0]]`, `G = [B; I]`) and the
+/// held inputs `xi_{t+1} = F_h xi_t` (`F_h = [[A, B], [0, I]]`). The cost of a move stage is
+/// `xi'Q xi + 2 v'S xi + v'(R + R_du) v` with `U_t = L xi + v`, `U_t - U_{t-1} = D xi + v`
+/// (`L = [-K, 0]`, `D = [-K, -I]`: `Q = diag(W, 0) + L'RL + D'R_du D`, `S = RL + R_du D`), of a
+/// held stage `diag(W, 0) + diag(0, R)`, of `Np` `diag(P or W, 0)`. With the cost-to-go
+/// `P_t = Q_t + F_t' P_{t+1} F_t`: `H_rr / 2 = R + R_du + G'P_{r+1}G` and, for `s < r`,
+/// `H_rs / 2 = (S + G'P_{r+1}F) F^{r-s-1} G`, where `F^k G = [W_x(k); W_u(k)]` (the maps' blocks).
+/// Cost `O(Np (nx + nu)^3 + Nc^2 (nx + nu) nu^2)` against `O(Np nx Nc^2 nu^2)` for the product.
+#[allow(clippy::too_many_arguments)]
+fn move_hessian(
+    p: &MpcProblem,
+    m: &DiscreteModel,
+    k: &DMatrix<f64>,
+    acl: &DMatrix<f64>,
+    weight_x: &DMatrix<f64>,
+    wx: &DMatrix<f64>,
+    wu: &DMatrix<f64>,
+    h: &mut DMatrix<f64>,
+) {
+    let (nx, nu, np, nc) = (p.nx(), p.nu(), p.np, p.nc);
+    let na = nx + nu;
+    let mut f = DMatrix::<f64>::zeros(na, na);
+    f.view_mut((0, 0), (nx, nx)).copy_from(acl);
+    f.view_mut((nx, 0), (nu, nx)).copy_from(&(-k));
+    let mut fh = DMatrix::<f64>::zeros(na, na);
+    fh.view_mut((0, 0), (nx, nx)).copy_from(&m.a);
+    fh.view_mut((0, nx), (nx, nu)).copy_from(&m.b);
+    fh.view_mut((nx, nx), (nu, nu)).fill_with_identity();
+    let mut g = DMatrix::<f64>::zeros(na, nu);
+    g.view_mut((0, 0), (nx, nu)).copy_from(&m.b);
+    g.view_mut((nx, 0), (nu, nu)).fill_with_identity();
+    let mut l = DMatrix::<f64>::zeros(nu, na);
+    l.view_mut((0, 0), (nu, nx)).copy_from(&(-k));
+    let mut d = l.clone();
+    for i in 0..nu {
+        d[(i, nx + i)] = -1.0;
+    }
+    let embed = |w: &DMatrix<f64>| {
+        let mut e = DMatrix::<f64>::zeros(na, na);
+        e.view_mut((0, 0), (nx, nx)).copy_from(w);
+        e
+    };
+    let q_move = embed(weight_x) + l.tr_mul(&(&p.r * &l)) + d.tr_mul(&(&p.r_du * &d));
+    let mut q_held = embed(weight_x);
+    {
+        let mut blk = q_held.view_mut((nx, nx), (nu, nu));
+        blk += &p.r;
+    }
+    let s_move = &p.r * &l + &p.r_du * &d;
+    let r_move = &p.r + &p.r_du;
+    let mut pk = embed(p.terminal.as_ref().unwrap_or(weight_x));
+    // Column-major slices from here on (small matrices: plain loops on contiguous columns beat
+    // the generic products).
+    let n = h.nrows();
+    let h = h.as_mut_slice();
+    let (f, fh, g) = (f.as_slice(), fh.as_slice(), g.as_slice());
+    let (q_move, q_held) = (q_move.as_slice(), q_held.as_slice());
+    let (s_move, r_move) = (s_move.as_slice(), r_move.as_slice());
+    // Columns of F^k G = [W_x(k); W_u(k)], contiguous.
+    let mut ws = vec![0.0; na * nc * nu];
+    for (c, col) in ws.chunks_exact_mut(na).enumerate() {
+        col[..nx].copy_from_slice(&wx.as_slice()[c * nx..(c + 1) * nx]);
+        col[nx..].copy_from_slice(&wu.as_slice()[c * nu..(c + 1) * nu]);
+    }
+    let pk = pk.as_mut_slice();
+    let mut pf = vec![0.0; na * na];
+    let mut pg = vec![0.0; na * nu];
+    // (S + G'P F)', na x nu.
+    let mut mt = vec![0.0; na * nu];
+    // out = a b (a: na x na, b: na x cols, column-major).
+    let mul = |out: &mut [f64], a: &[f64], b: &[f64]| {
+        for (oc, bc) in out.chunks_exact_mut(na).zip(b.chunks_exact(na)) {
+            oc.fill(0.0);
+            for (ac, &bv) in a.chunks_exact(na).zip(bc) {
+                for (o, &av) in oc.iter_mut().zip(ac) {
+                    *o += av * bv;
+                }
+            }
+        }
+    };
+    let dot = |x: &[f64], y: &[f64]| x.iter().zip(y).map(|(a, b)| a * b).sum::<f64>();
+    for t in (1..=np).rev() {
+        // Here pk = P_t.
+        if t <= nc {
+            let r = t - 1;
+            mul(&mut pg, pk, g);
+            // Diagonal block R + R_du + G'P G (symmetrised; lower triangle mirrored).
+            for j in 0..nu {
+                for i in j..nu {
+                    let gi = &g[i * na..(i + 1) * na];
+                    let gj = &g[j * na..(j + 1) * na];
+                    let pgi = &pg[i * na..(i + 1) * na];
+                    let pgj = &pg[j * na..(j + 1) * na];
+                    let v =
+                        (r_move[j * nu + i] + r_move[i * nu + j]) + (dot(gi, pgj) + dot(gj, pgi));
+                    h[(r * nu + j) * n + r * nu + i] = v;
+                    h[(r * nu + i) * n + r * nu + j] = v;
+                }
+            }
+            if r > 0 {
+                // mt = (S + (P G)' F)' = S' + F' P G (P symmetric).
+                for i in 0..nu {
+                    let pgi = &pg[i * na..(i + 1) * na];
+                    for (a, fa) in f.chunks_exact(na).enumerate() {
+                        mt[i * na + a] = s_move[a * nu + i] + dot(fa, pgi);
+                    }
+                }
+                for s in 0..r {
+                    let kk = (r - s - 1) * nu;
+                    for j in 0..nu {
+                        let wcol = &ws[(kk + j) * na..(kk + j + 1) * na];
+                        for i in 0..nu {
+                            let v = 2.0 * dot(&mt[i * na..(i + 1) * na], wcol);
+                            let (row, col) = (r * nu + i, s * nu + j);
+                            h[col * n + row] = v;
+                            h[row * n + col] = v;
+                        }
+                    }
+                }
+            }
+        }
+        if t > 1 {
+            // P_{t-1} = Q + F' P_t F (lower triangle computed, mirrored).
+            let (q, ft) = if t - 1 < nc {
+                (q_move, f)
+            } else {
+                (q_held, fh)
+            };
+            mul(&mut pf, pk, ft);
+            for (j, pfj) in pf.chunks_exact(na).enumerate() {
+                for (i, fi) in ft.chunks_exact(na).enumerate().skip(j) {
+                    let v = q[j * na + i] + dot(fi, pfj);
+                    pk[j * na + i] = v;
+                    pk[i * na + j] = v;
+                }
             }
         }
     }
-    Condensed {
+}
+
+/// Free response `fx_k` (k = 0..=Np), `fu_j` (j < Nc) of the input into `c.fx`, `c.fu`, and
+/// the linear term and row bounds of the condensed QP from them.
+fn refresh_condensed(
+    c: &mut Condensed,
+    p: &MpcProblem,
+    m: &DiscreteModel,
+    cqt: &DMatrix<f64>,
+    inp: &MpcInput,
+) {
+    let (nx, nu, nz, ns, np, nc) = (p.nx(), p.nu(), p.nz(), p.ns(), p.np, p.nc);
+    let nv = nc * nu;
+    let Condensed {
         k,
         sx,
         su,
         rows,
         qp,
-    }
-}
-
-/// Free response `fx_k` (k = 0..=Np), `fu_j` (j < Nc) of the input, and the linear term and
-/// row bounds of the condensed QP from them.
-fn refresh_condensed(
-    c: &mut Condensed,
-    p: &MpcProblem,
-    m: &DiscreteModel,
-    inp: &MpcInput,
-) -> (Vec<DVector<f64>>, Vec<DVector<f64>>) {
-    let (nu, ns, np, nc) = (p.nu(), p.ns(), p.np, p.nc);
-    let nv = nc * nu;
-    let mut fx = Vec::with_capacity(np + 1);
-    let mut fu: Vec<DVector<f64>> = Vec::with_capacity(nc);
-    fx.push(inp.x0.clone());
+        fx,
+        fu,
+    } = c;
+    let mut dx = DVector::<f64>::zeros(nx);
+    let mut du = DVector::<f64>::zeros(nu);
+    fx[0].copy_from(&inp.x0);
     for t in 0..np {
         if t < nc {
-            fu.push(&inp.u_target - &c.k * (&fx[t] - &inp.x_target));
+            // fu_t = u_T - K (fx_t - x_T).
+            dx.copy_from(&fx[t]);
+            dx -= &inp.x_target;
+            du.gemv(1.0, k, &dx, 0.0);
+            fu[t].copy_from(&inp.u_target);
+            fu[t] -= &du;
         }
-        let next = &m.a * &fx[t] + &m.b * &fu[t.min(nc - 1)] + &m.e;
-        fx.push(next);
+        let (head, tail) = fx.split_at_mut(t + 1);
+        let next = &mut tail[0];
+        next.gemv(1.0, &m.a, &head[t], 0.0);
+        next.gemv(1.0, &m.b, &fu[t.min(nc - 1)], 1.0);
+        *next += &m.e;
     }
     // Linear term (factor 2).
-    let cqt = p.cz.transpose() * &p.q;
-    let mut g = DVector::<f64>::zeros(nv);
+    let g = &mut qp.c;
+    g.rows_mut(0, nv).fill(0.0);
+    let mut grad = DVector::<f64>::zeros(nx);
+    let mut z = DVector::<f64>::zeros(nz);
     for (t, f) in fx.iter().enumerate().skip(1) {
-        let grad = match (&p.terminal, t == np) {
-            (Some(pt), true) => pt * (f - &inp.x_target),
-            _ => &cqt * (&p.cz * f + &inp.z_off - &inp.z_ref[t - 1]),
-        };
-        g.gemv_tr(1.0, &c.sx[t], &grad, 1.0);
+        match (&p.terminal, t == np) {
+            (Some(pt), true) => {
+                dx.copy_from(f);
+                dx -= &inp.x_target;
+                grad.gemv(1.0, pt, &dx, 0.0);
+            }
+            _ => {
+                z.gemv(1.0, &p.cz, f, 0.0);
+                z += &inp.z_off;
+                z -= &inp.z_ref[t - 1];
+                grad.gemv(1.0, cqt, &z, 0.0);
+            }
+        }
+        // Sx_t is zero beyond its first min(t, Nc) blocks.
+        let cols = t.min(nc) * nu;
+        g.rows_mut(0, cols)
+            .gemv_tr(1.0, &sx[t].columns(0, cols), &grad, 1.0);
     }
     let has_rdu = p.r_du.iter().any(|&v| v != 0.0);
+    let mut w = DVector::<f64>::zeros(nu);
     for j in 0..nc {
         let mult = if j + 1 == nc {
             (np - nc + 1) as f64
         } else {
             1.0
         };
-        g.gemv_tr(mult, &c.su[j], &(&p.r * (&fu[j] - &inp.u_target)), 1.0);
+        let cols = (j + 1) * nu;
+        du.copy_from(&fu[j]);
+        du -= &inp.u_target;
+        w.gemv(1.0, &p.r, &du, 0.0);
+        g.rows_mut(0, cols)
+            .gemv_tr(mult, &su[j].columns(0, cols), &w, 1.0);
         if has_rdu {
-            let prev = if j == 0 { &inp.u_prev } else { &fu[j - 1] };
-            let w = &p.r_du * (&fu[j] - prev);
-            g.gemv_tr(1.0, &c.su[j], &w, 1.0);
+            du.copy_from(&fu[j]);
+            du -= if j == 0 { &inp.u_prev } else { &fu[j - 1] };
+            w.gemv(1.0, &p.r_du, &du, 0.0);
+            g.rows_mut(0, cols)
+                .gemv_tr(1.0, &su[j].columns(0, cols), &w, 1.0);
             if j > 0 {
-                g.gemv_tr(-1.0, &c.su[j - 1], &w, 1.0);
+                g.rows_mut(0, j * nu)
+                    .gemv_tr(-1.0, &su[j - 1].columns(0, j * nu), &w, 1.0);
             }
         }
     }
-    c.qp.c.rows_mut(0, nv).copy_from(&(g * 2.0));
+    g.rows_mut(0, nv).scale_mut(2.0);
     for e in nv..nv + np * ns {
-        c.qp.c[e] = p.slack_l1;
+        g[e] = p.slack_l1;
     }
     let sval: Vec<DVector<f64>> = if ns > 0 {
         fx.iter().map(|x| &p.soft_c * x + &inp.soft_off).collect()
     } else {
         Vec::new()
     };
-    for (r, row) in c.rows.iter().enumerate() {
+    for (r, row) in rows.iter().enumerate() {
         let (lo, hi) = match *row {
             Row::U(j, i) => (p.u_min[i] - fu[j][i], p.u_max[i] - fu[j][i]),
             Row::Du(j, i) => {
@@ -1041,10 +1254,9 @@ fn refresh_condensed(
             Row::SoftLo(t, s) => (p.soft_lo[s] - sval[t][s], f64::INFINITY),
             Row::Slack(_) => (0.0, f64::INFINITY),
         };
-        c.qp.lo[r] = lo;
-        c.qp.hi[r] = hi;
+        qp.lo[r] = lo;
+        qp.hi[r] = hi;
     }
-    (fx, fu)
 }
 
 #[cfg(test)]
@@ -1303,6 +1515,133 @@ mod tests {
                 .map(|k| (p1.u[k][0] - p2.u[k][0]).abs())
                 .fold(0.0, f64::max);
             assert!(diff < 1e-7, "{form:?}: {diff:e}");
+        }
+    }
+
+    /// The Hessian as the dense product `2 S'WS` of the stacked maps `Sx_t`, `Su_j`,
+    /// `Su_j - Su_{j-1}` (the construction [`move_hessian`] replaced).
+    fn hessian_by_product(p: &MpcProblem, c: &Condensed, weight_x: &DMatrix<f64>) -> DMatrix<f64> {
+        let nv = p.nc * p.nu();
+        let mut h = DMatrix::<f64>::zeros(nv, nv);
+        for (t, sxt) in c.sx.iter().enumerate().skip(1) {
+            let w = match (&p.terminal, t == p.np) {
+                (Some(pt), true) => pt,
+                _ => weight_x,
+            };
+            h += sxt.transpose() * w * sxt * 2.0;
+        }
+        for j in 0..p.nc {
+            let mult = if j + 1 == p.nc {
+                (p.np - p.nc + 1) as f64
+            } else {
+                1.0
+            };
+            h += c.su[j].transpose() * &p.r * &c.su[j] * (2.0 * mult);
+            let d = if j == 0 {
+                c.su[0].clone()
+            } else {
+                &c.su[j] - &c.su[j - 1]
+            };
+            h += d.transpose() * &p.r_du * &d * 2.0;
+        }
+        h
+    }
+
+    /// The recursion's Hessian equals the dense product of the maps to round-off, and the maps
+    /// propagate the model: blocking, rates, a terminal weight, two inputs, both condensed
+    /// formulations; a model change reuses the buffers and gives the fresh build's matrices.
+    #[test]
+    fn recursive_hessian_equals_the_product_of_the_maps() {
+        let (a, b1) = paper000_discrete(0.05);
+        let b2 = DMatrix::from_fn(4, 2, |i, j| {
+            if j == 0 {
+                b1[i]
+            } else {
+                0.01 * (i as f64 + 1.0)
+            }
+        });
+        let (k, pq) = lqr(
+            &a,
+            &b1,
+            &DMatrix::identity(4, 4),
+            &(DMatrix::identity(1, 1) * 0.1),
+        )
+        .unwrap();
+        let _ = k;
+        for (nu, nc, np, terminal, form) in [
+            (1, 30, 30, true, Formulation::Prestabilised),
+            (1, 8, 30, true, Formulation::Prestabilised),
+            (1, 8, 12, false, Formulation::Condensed),
+            (2, 5, 9, false, Formulation::Prestabilised),
+            (2, 9, 9, false, Formulation::Condensed),
+            (1, 1, 6, false, Formulation::Prestabilised),
+        ] {
+            let b = if nu == 1 { b1.clone() } else { b2.clone() };
+            let mut prob = MpcProblem::unconstrained(
+                np,
+                DMatrix::from_row_slice(2, 4, &[1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0]),
+                DMatrix::from_diagonal(&DVector::from_vec(vec![5.0, 1.0])),
+                DMatrix::identity(nu, nu) * 0.05,
+            );
+            prob.nc = nc;
+            prob.formulation = form;
+            prob.r_du = DMatrix::from_fn(nu, nu, |i, j| if i == j { 0.2 } else { 0.05 });
+            prob.u_min.fill(-1.5);
+            prob.u_max.fill(1.5);
+            prob.du_max.fill(0.4);
+            prob.soft_c = DMatrix::from_row_slice(1, 4, &[0.0, 0.0, 1.0, 0.0]);
+            prob.soft_lo = DVector::from_element(1, -0.08);
+            prob.soft_hi = DVector::from_element(1, 0.08);
+            prob.slack_l2 = 1.0;
+            if terminal {
+                prob.terminal = Some(pq.clone());
+            }
+            let model = DiscreteModel {
+                e: DVector::from_vec(vec![0.0, 0.001, 0.0, -0.002]),
+                ..DiscreteModel::linear(a.clone(), b.clone())
+            };
+            let mut mpc =
+                LinearMpc::new(prob.clone(), model.clone(), QpSettings::default()).unwrap();
+            let mut inp = input(DVector::from_vec(vec![0.2, 0.0, 0.05, 0.0]), np, 2);
+            inp.u_prev = DVector::from_element(nu, 0.1);
+            inp.u_target = DVector::zeros(nu);
+            inp.soft_off = DVector::zeros(1);
+            let check = |mpc: &LinearMpc, model: &DiscreteModel| {
+                let c = mpc.condensed.as_ref().unwrap();
+                let want = hessian_by_product(&prob, c, &mpc.weight_x);
+                let nv = nc * nu;
+                let got = c.qp.h.view((0, 0), (nv, nv)).into_owned();
+                let err = (&got - &want).abs().max() / want.abs().max();
+                assert!(err < 1e-12, "{form:?} nu {nu} nc {nc} np {np}: {err:e}");
+                assert_eq!(got, got.transpose());
+                // x_{t+1} = A x_t + B U_t along a random v.
+                let v = DVector::from_fn(nv, |i, _| ((i * 7 % 5) as f64 - 2.0) * 0.1);
+                let u = |j: usize| &c.su[j.min(nc - 1)] * &v;
+                for t in 0..np {
+                    let x1 = &c.sx[t + 1] * &v;
+                    let x1_want = &model.a * (&c.sx[t] * &v) + &model.b * u(t);
+                    assert!((x1 - x1_want).norm() < 1e-12, "{form:?} t {t}");
+                    if t < nc {
+                        let u_want = -(&c.k * (&c.sx[t] * &v)) + v.rows(t * nu, nu);
+                        assert!((u(t) - u_want).norm() < 1e-12);
+                    }
+                }
+            };
+            mpc.solve(&inp).unwrap();
+            check(&mpc, &model);
+            // A new model: the kept buffers give what a fresh build gives.
+            let model2 = DiscreteModel {
+                a: &a * 1.001,
+                ..model.clone()
+            };
+            mpc.set_model(model2.clone()).unwrap();
+            let p1 = mpc.solve(&inp).unwrap();
+            check(&mpc, &model2);
+            let mut fresh =
+                LinearMpc::new(prob.clone(), model2.clone(), QpSettings::default()).unwrap();
+            let p2 = fresh.solve(&inp).unwrap();
+            assert_eq!(mpc.last_dense_qp(), fresh.last_dense_qp());
+            assert_eq!(p1.u, p2.u);
         }
     }
 
