@@ -1064,22 +1064,33 @@ fn move_hessian(
     let (f, fh, g) = (f.as_slice(), fh.as_slice(), g.as_slice());
     let (q_move, q_held) = (q_move.as_slice(), q_held.as_slice());
     let (s_move, r_move) = (s_move.as_slice(), r_move.as_slice());
-    // Columns of F^k G = [W_x(k); W_u(k)], contiguous.
-    let mut ws = vec![0.0; na * nc * nu];
-    for (c, col) in ws.chunks_exact_mut(na).enumerate() {
-        col[..nx].copy_from_slice(&wx.as_slice()[c * nx..(c + 1) * nx]);
-        col[nx..].copy_from_slice(&wu.as_slice()[c * nu..(c + 1) * nu]);
+    // Rows of [W_x; W_u] (the blocks F^k G side by side), contiguous: wrow[a nv + c] = W[a, c].
+    let nv = nc * nu;
+    let mut wrow = vec![0.0; na * nv];
+    for c in 0..nv {
+        for a in 0..nx {
+            wrow[a * nv + c] = wx[(a, c)];
+        }
+        for a in 0..nu {
+            wrow[(nx + a) * nv + c] = wu[(a, c)];
+        }
     }
     let pk = pk.as_mut_slice();
     let mut pf = vec![0.0; na * na];
     let mut pg = vec![0.0; na * nu];
     // (S + G'P F)', na x nu.
     let mut mt = vec![0.0; na * nu];
+    let mut y = vec![0.0; nv];
     // out = a b (a: na x na, b: na x cols, column-major).
     let mul = |out: &mut [f64], a: &[f64], b: &[f64]| {
         for (oc, bc) in out.chunks_exact_mut(na).zip(b.chunks_exact(na)) {
-            oc.fill(0.0);
-            for (ac, &bv) in a.chunks_exact(na).zip(bc) {
+            let mut cols = a.chunks_exact(na).zip(bc);
+            if let Some((ac, &bv)) = cols.next() {
+                for (o, &av) in oc.iter_mut().zip(ac) {
+                    *o = av * bv;
+                }
+            }
+            for (ac, &bv) in cols {
                 for (o, &av) in oc.iter_mut().zip(ac) {
                     *o += av * bv;
                 }
@@ -1113,12 +1124,22 @@ fn move_hessian(
                         mt[i * na + a] = s_move[a * nu + i] + dot(fa, pgi);
                     }
                 }
-                for s in 0..r {
-                    let kk = (r - s - 1) * nu;
-                    for j in 0..nu {
-                        let wcol = &ws[(kk + j) * na..(kk + j + 1) * na];
-                        for i in 0..nu {
-                            let v = 2.0 * dot(&mt[i * na..(i + 1) * na], wcol);
+                // Row i of H_rs / 2 for all s < r at once: y = mt_i' [W(0) .. W(r-1)].
+                let len = r * nu;
+                for i in 0..nu {
+                    let m_i = &mt[i * na..(i + 1) * na];
+                    let y = &mut y[..len];
+                    for (yc, &wv) in y.iter_mut().zip(&wrow[..len]) {
+                        *yc = m_i[0] * wv;
+                    }
+                    for (a, &ma) in m_i.iter().enumerate().skip(1) {
+                        for (yc, &wv) in y.iter_mut().zip(&wrow[a * nv..a * nv + len]) {
+                            *yc += ma * wv;
+                        }
+                    }
+                    for s in 0..r {
+                        for j in 0..nu {
+                            let v = 2.0 * y[(r - s - 1) * nu + j];
                             let (row, col) = (r * nu + i, s * nu + j);
                             h[col * n + row] = v;
                             h[row * n + col] = v;
@@ -1128,15 +1149,17 @@ fn move_hessian(
             }
         }
         if t > 1 {
-            // P_{t-1} = Q + F' P_t F (lower triangle computed, mirrored).
-            let (q, ft) = if t - 1 < nc {
-                (q_move, f)
+            // P_{t-1} = Q + F' P_t F (lower triangle computed, mirrored). The moves' F has zero
+            // columns for U_prev: F'PF lives in the leading nx x nx block.
+            let (q, ft, cols) = if t - 1 < nc {
+                (q_move, f, nx)
             } else {
-                (q_held, fh)
+                (q_held, fh, na)
             };
-            mul(&mut pf, pk, ft);
-            for (j, pfj) in pf.chunks_exact(na).enumerate() {
-                for (i, fi) in ft.chunks_exact(na).enumerate().skip(j) {
+            mul(&mut pf[..na * cols], pk, &ft[..na * cols]);
+            pk.copy_from_slice(q);
+            for (j, pfj) in pf[..na * cols].chunks_exact(na).enumerate() {
+                for (i, fi) in ft[..na * cols].chunks_exact(na).enumerate().skip(j) {
                     let v = q[j * na + i] + dot(fi, pfj);
                     pk[j * na + i] = v;
                     pk[i * na + j] = v;
