@@ -35,6 +35,7 @@
 
 mod algorithms;
 mod build;
+mod derivatives;
 mod report;
 pub mod spatial;
 mod state;
@@ -44,7 +45,8 @@ pub use algorithms::*;
 pub use build::*;
 pub use report::{dynamics_report, report_for_model};
 pub use state::*;
-pub use tangent::{rnea_fast_f64, DualN};
+pub use derivatives::{rnea_derivatives, RneaPartials};
+pub use tangent::{rnea_derivatives_dual, rnea_fast_f64, DualN};
 
 use num_dual::{Dual64, DualSVec64};
 

@@ -21,12 +21,12 @@
 //! The result is the derivative of the same function as the dual-number path
 //! ([`step_jacobians_dual`](super::step_jacobians_dual)); tests check both agree to 1e-9.
 
-use super::algorithms::{crba_inner, forward_dynamics_scratch};
+use super::algorithms::forward_dynamics_scratch;
 use super::build::{BodyJoint, Model, RootJoint};
+use super::derivatives::{RneaDerivWork, RneaPartials};
 use super::state::config_rate;
-use super::{ModelError, StateWork};
-use nalgebra::DMatrix;
-use std::any::Any;
+use super::{check_len, ModelError, StateWork};
+use nalgebra::{DMatrix, DVector};
 use std::cell::RefCell;
 use std::ops::{Add, Div, Mul, Neg, Sub};
 
@@ -639,19 +639,18 @@ fn q_dirs(model: &Model) -> std::ops::Range<usize> {
     start..model.nq
 }
 
-/// Number of dual directions the fast path needs.
-pub(crate) fn n_dirs(model: &Model) -> usize {
+/// Number of dual directions the reference pass needs.
+fn n_dirs(model: &Model) -> usize {
     q_dirs(model).len() + model.nv
 }
 
 /// Workspace of the fast Jacobians (cached per thread, rebuilt when the model's sizes change).
-struct Work<const N: usize> {
+struct Work {
     model_id: u64,
     nb: usize,
     f64w: StateWork<f64>,
-    dual: RneaBuf<DualN<N>>,
-    mass: DMatrix<f64>,
-    /// Cholesky factor of M (row-major, lower).
+    deriv: RneaDerivWork,
+    /// M, then its Cholesky factor (row-major, lower).
     chol: Vec<f64>,
     /// dRNEA/d(x, u) of a stage plus the damping and actuation terms: nv x nz (row-major).
     g: Vec<f64>,
@@ -670,7 +669,7 @@ struct Work<const N: usize> {
     tau: Vec<f64>,
 }
 
-impl<const N: usize> Work<N> {
+impl Work {
     fn new(model: &Model) -> Self {
         let (nq, nv, nu) = (model.nq, model.nv, model.nu);
         let nx = nq + nv;
@@ -679,8 +678,7 @@ impl<const N: usize> Work<N> {
             model_id: model.id,
             nb: model.bodies.len(),
             f64w: StateWork::new(model),
-            dual: RneaBuf::new(model),
-            mass: DMatrix::zeros(nv, nv),
+            deriv: RneaDerivWork::new(model),
             chol: vec![0.0; nv * nv],
             g: vec![0.0; nv * nz],
             cq: vec![0.0; nq * nq],
@@ -700,30 +698,29 @@ impl<const N: usize> Work<N> {
             && self.nb == model.bodies.len()
             && self.x.len() == model.nq + model.nv
             && self.g.len() == model.nv * (model.nq + model.nv + model.nu)
+            && self.deriv.fits(model)
     }
 }
 
 thread_local! {
-    static CACHE: RefCell<Vec<Box<dyn Any>>> = const { RefCell::new(Vec::new()) };
+    static CACHE: RefCell<Vec<Work>> = const { RefCell::new(Vec::new()) };
 }
 
 /// Runs `f` on this thread's cached workspace for `model`.
-fn with_work<const N: usize, R>(model: &Model, f: impl FnOnce(&mut Work<N>) -> R) -> R {
+fn with_work<R>(model: &Model, f: impl FnOnce(&mut Work) -> R) -> R {
     let taken = CACHE.with(|c| {
         let mut c = c.borrow_mut();
-        let pos = c
-            .iter()
-            .position(|w| w.downcast_ref::<Work<N>>().is_some_and(|w| w.fits(model)));
+        let pos = c.iter().position(|w| w.fits(model));
         pos.map(|i| c.swap_remove(i))
     });
-    let mut boxed: Box<dyn Any> = taken.unwrap_or_else(|| Box::new(Work::<N>::new(model)));
-    let r = f(boxed.downcast_mut::<Work<N>>().expect("type checked"));
+    let mut work = taken.unwrap_or_else(|| Work::new(model));
+    let r = f(&mut work);
     CACHE.with(|c| {
         let mut c = c.borrow_mut();
         if c.len() >= 8 {
             c.remove(0);
         }
-        c.push(boxed);
+        c.push(work);
     });
     r
 }
@@ -833,52 +830,41 @@ fn config_rate_jacobians(model: &Model, q: &[f64], v: &[f64], cq: &mut [f64], cv
 /// `K = J(xs) [T; E_u]` (nx x nz) to `w.k`, where `T = w.t` is the tangent of the point (when
 /// `identity_t`, `T = [I 0]` and `K` is the Jacobian `[A B]` itself).
 #[inline(always)]
-fn stage_tangent_impl<const N: usize>(
+fn stage_tangent_impl(
     model: &Model,
-    w: &mut Work<N>,
+    w: &mut Work,
     stage: usize,
     identity_t: bool,
 ) -> Result<(), ModelError> {
     let (nq, nv, nu) = (model.nq, model.nv, model.nu);
     let nx = nq + nv;
     let nz = nx + nu;
-    // M(q) from CRBA (the f64 kinematics of the point are in data)
-    crba_inner(model, &mut w.f64w.data, &mut w.mass);
-    for r in 0..nv {
-        for c in 0..nv {
-            w.chol[r * nv + c] = w.mass[(r, c)];
-        }
-    }
+    // dRNEA/dq, dRNEA/dv at fixed a = qdd and M(q): one analytical pass over the f64 kinematics
+    // of the point (left in data by the forward dynamics)
+    let qdd = &w.ks[stage][nq..];
+    let (q, v) = w.xs.split_at(nq);
+    w.deriv.compute(
+        model,
+        &w.f64w.data,
+        q,
+        v,
+        qdd,
+        &mut w.g,
+        nz,
+        nq,
+        Some(&mut w.chol),
+        None,
+    );
     if !cholesky(&mut w.chol, nv) {
         return Err(ModelError::Singular(
             "the mass matrix is not positive definite".into(),
         ));
     }
-    // dRNEA/dq, dRNEA/dv at fixed a = qdd: one dual pass
-    let qd = q_dirs(model);
-    let nqd = qd.len();
-    for i in 0..nq {
-        w.dual.q[i] = if qd.contains(&i) {
-            DualN::var(w.xs[i], i - qd.start)
-        } else {
-            DualN::cst(w.xs[i])
-        };
-    }
-    for i in 0..nv {
-        w.dual.v[i] = DualN::var(w.xs[nq + i], nqd + i);
-    }
-    let qdd = &w.ks[stage][nq..];
-    rnea_kernel(model, &mut w.dual, qdd);
     // G = [dRNEA/dq, dRNEA/dv + D, -S] (nv x nz)
-    w.g.fill(0.0);
     for r in 0..nv {
-        let eps = &w.dual.tau[r].eps;
         let row = &mut w.g[r * nz..(r + 1) * nz];
-        for (k, c) in qd.clone().enumerate() {
-            row[c] = eps[k];
-        }
-        row[nq..nq + nv].copy_from_slice(&eps[nqd..nqd + nv]);
         row[nq + r] += model.damping[r];
+        row[nx..].fill(0.0);
     }
     for (k, &j) in model.actuated_v.iter().enumerate() {
         w.g[j * nz + nx + k] -= 1.0;
@@ -945,9 +931,9 @@ fn stage_tangent_impl<const N: usize>(
 
 /// [`stage_tangent_impl`], compiled for AVX2 + FMA when the CPU has them (the same operations in
 /// the same order: results are identical, only the vector width changes).
-fn stage_tangent<const N: usize>(
+fn stage_tangent(
     model: &Model,
-    w: &mut Work<N>,
+    w: &mut Work,
     stage: usize,
     identity_t: bool,
 ) -> Result<(), ModelError> {
@@ -964,9 +950,9 @@ fn stage_tangent<const N: usize>(
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
-unsafe fn stage_tangent_avx2<const N: usize>(
+unsafe fn stage_tangent_avx2(
     model: &Model,
-    w: &mut Work<N>,
+    w: &mut Work,
     stage: usize,
     identity_t: bool,
 ) -> Result<(), ModelError> {
@@ -992,12 +978,7 @@ fn normalize_quaternion_tangent(model: &Model, x: &mut [f64], p: &mut [f64], nz:
     }
 }
 
-fn f_point<const N: usize>(
-    model: &Model,
-    w: &mut Work<N>,
-    u: &[f64],
-    stage: usize,
-) -> Result<(), ModelError> {
+fn f_point(model: &Model, w: &mut Work, u: &[f64], stage: usize) -> Result<(), ModelError> {
     let nq = model.nq;
     let (q, v) = w.xs.split_at(nq);
     let k = &mut w.ks[stage];
@@ -1007,14 +988,14 @@ fn f_point<const N: usize>(
 }
 
 /// `[A B]` (row-major nx x nz) and `f(x, u)` of the continuous dynamics.
-fn continuous_n<const N: usize>(
+fn continuous_n(
     model: &Model,
     x: &[f64],
     u: &[f64],
     value: &mut [f64],
     jac: &mut DMatrix<f64>,
 ) -> Result<(), ModelError> {
-    with_work::<N, _>(model, |w| {
+    with_work(model, |w| {
         let nz = model.nq + model.nv + model.nu;
         w.xs.copy_from_slice(x);
         f_point(model, w, u, 0)?;
@@ -1030,7 +1011,7 @@ fn continuous_n<const N: usize>(
 }
 
 /// The RK4 step over `dt` in `substeps` substeps, its value and `[A B]`.
-fn rk4_n<const N: usize>(
+fn rk4_n(
     model: &Model,
     x: &[f64],
     u: &[f64],
@@ -1039,7 +1020,7 @@ fn rk4_n<const N: usize>(
     value: &mut [f64],
     jac: &mut DMatrix<f64>,
 ) -> Result<(), ModelError> {
-    with_work::<N, _>(model, |w| {
+    with_work(model, |w| {
         let nx = model.nq + model.nv;
         let nz = nx + model.nu;
         let h = dt / substeps as f64;
@@ -1093,24 +1074,7 @@ fn rk4_n<const N: usize>(
     })
 }
 
-macro_rules! dispatch {
-    ($model:expr, $f:ident ( $($arg:expr),* )) => {{
-        match n_dirs($model) {
-            0..=4 => Some($f::<4>($model, $($arg),*)),
-            5..=8 => Some($f::<8>($model, $($arg),*)),
-            9..=10 => Some($f::<10>($model, $($arg),*)),
-            11..=12 => Some($f::<12>($model, $($arg),*)),
-            13..=14 => Some($f::<14>($model, $($arg),*)),
-            15..=16 => Some($f::<16>($model, $($arg),*)),
-            17..=20 => Some($f::<20>($model, $($arg),*)),
-            21..=24 => Some($f::<24>($model, $($arg),*)),
-            25..=32 => Some($f::<32>($model, $($arg),*)),
-            _ => None,
-        }
-    }};
-}
-
-/// Fast continuous Jacobian; `None` when the model is too large for the inline dual sizes.
+/// Fast continuous Jacobian (always available: the analytical pass has no size limit).
 pub(crate) fn fast_continuous(
     model: &Model,
     x: &[f64],
@@ -1118,10 +1082,10 @@ pub(crate) fn fast_continuous(
     value: &mut [f64],
     jac: &mut DMatrix<f64>,
 ) -> Option<Result<(), ModelError>> {
-    dispatch!(model, continuous_n(x, u, value, jac))
+    Some(continuous_n(model, x, u, value, jac))
 }
 
-/// Fast RK4 step Jacobian; `None` when the model is too large for the inline dual sizes.
+/// Fast RK4 step Jacobian (always available).
 pub(crate) fn fast_rk4(
     model: &Model,
     x: &[f64],
@@ -1131,7 +1095,7 @@ pub(crate) fn fast_rk4(
     value: &mut [f64],
     jac: &mut DMatrix<f64>,
 ) -> Option<Result<(), ModelError>> {
-    dispatch!(model, rk4_n(x, u, dt, substeps, value, jac))
+    Some(rk4_n(model, x, u, dt, substeps, value, jac))
 }
 
 /// The tangent RNEA in f64 (for tests: it must equal [`rnea`](super::rnea)).
@@ -1141,4 +1105,66 @@ pub fn rnea_fast_f64(model: &Model, q: &[f64], v: &[f64], a: &[f64], tau: &mut [
     buf.v.copy_from_slice(v);
     rnea_kernel(model, &mut buf, a);
     tau.copy_from_slice(&buf.tau);
+}
+
+fn rnea_dual_n<const N: usize>(
+    model: &Model,
+    q: &[f64],
+    v: &[f64],
+    a: &[f64],
+) -> Result<RneaPartials, ModelError> {
+    let (nq, nv) = (model.nq, model.nv);
+    let qd = q_dirs(model);
+    let nqd = qd.len();
+    let mut buf = RneaBuf::<DualN<N>>::new(model);
+    for i in 0..nq {
+        buf.q[i] = if qd.contains(&i) {
+            DualN::var(q[i], i - qd.start)
+        } else {
+            DualN::cst(q[i])
+        };
+    }
+    for i in 0..nv {
+        buf.v[i] = DualN::var(v[i], nqd + i);
+    }
+    rnea_kernel(model, &mut buf, a);
+    let mut data = super::Data::<f64>::new(model);
+    let mut mass = DMatrix::zeros(nv, nv);
+    super::crba(model, &mut data, q, &mut mass)?;
+    Ok(RneaPartials {
+        tau: DVector::from_fn(nv, |r, _| buf.tau[r].re),
+        dq: DMatrix::from_fn(nv, nq, |r, c| {
+            if qd.contains(&c) {
+                buf.tau[r].eps[c - qd.start]
+            } else {
+                0.0
+            }
+        }),
+        dv: DMatrix::from_fn(nv, nv, |r, c| buf.tau[r].eps[nqd + c]),
+        mass,
+    })
+}
+
+/// The reference for [`rnea_derivatives`](super::rnea_derivatives): one forward-mode pass of the
+/// inverse dynamics over [`DualN`] seeding every `q` entry the dynamics can depend on (all but the
+/// root's translation) and every `v` entry; the mass matrix from [`crba`](super::crba). Models
+/// needing more than 64 directions are refused ([`ModelError::Invalid`]).
+pub fn rnea_derivatives_dual(
+    model: &Model,
+    q: &[f64],
+    v: &[f64],
+    a: &[f64],
+) -> Result<RneaPartials, ModelError> {
+    check_len("q", model.nq, q.len())?;
+    check_len("v", model.nv, v.len())?;
+    check_len("a", model.nv, a.len())?;
+    match n_dirs(model) {
+        0..=8 => rnea_dual_n::<8>(model, q, v, a),
+        9..=16 => rnea_dual_n::<16>(model, q, v, a),
+        17..=32 => rnea_dual_n::<32>(model, q, v, a),
+        33..=64 => rnea_dual_n::<64>(model, q, v, a),
+        n => Err(ModelError::Invalid(format!(
+            "rnea_derivatives_dual: {n} directions (at most 64)"
+        ))),
+    }
 }

@@ -1,0 +1,752 @@
+//! Analytical derivatives of the inverse dynamics in f64 (Carpentier & Mansard, "Analytical
+//! derivatives of rigid body dynamics algorithms", RSS 2018; Pinocchio's
+//! `computeRNEADerivatives`), with the mass matrix from the same composite inertias.
+//!
+//! Everything is expressed in the root body's frame at the instant (frame `r`, taken as inertial
+//! for the derivation): the joint coordinates move no frame above the root, so for a 1-DOF joint
+//! `j` with motion column `S_j` (frame `r`) and a body `i` below it
+//! - `dV_i/dq_j = V_p x S_j - V_i x S_j`, `dA_i/dq_j = dAdq_j - A_i x S_j - V_i x (V_p x S_j)`,
+//!   with `p` the parent of `j` and `dAdq_j = A_p x S_j + V_p x (V_p x S_j)`;
+//! - `dV_i/dv_j = S_j`, `dA_i/dv_j = 2 V_p x S_j - V_i x S_j`;
+//! and with the body inertia `I_i`, its momentum `h_i = I_i V_i`, its force
+//! `f_i = I_i A_i + V_i x* h_i` and `B_i X = V_i x* (I_i X) - I_i (V_i x X) + X x* h_i`, the
+//! subtree sums `Ic_k`, `Bc_k`, `Fc_k` give
+//! - rows `k` below `j` (or `k = j`): `dtau_k = (Ic_k S_k) . alpha + (Bc_k^T S_k) . beta`,
+//! - rows `k` above `j`: `dtau_k = S_k . (Ic_j alpha + Bc_j beta [+ S_j x* Fc_j for q])`,
+//!
+//! for `(alpha, beta) = (dAdq_j, V_p x S_j)` (column `q_j`) and `(2 V_p x S_j, S_j)` (column
+//! `v_j`). `B_i` is the inertia's rate `V x* I - I V x` (a rigid-body inertia with zero mass: first
+//! moment rate `m v + w x h`, rotational rate `[w] I - I [w] + 2 (h.v) 1 - v h^T - h v^T`) plus the
+//! cross-product matrix of the momentum, so its subtree sum is a sum of these.
+//!
+//! The root joint's velocity columns are the same with `beta = S_0 e_m` and
+//! `alpha = dc_0 + V_0 x beta` (`c_0 = (0, -w x v)` the root's velocity-product acceleration in its
+//! own frame). The root position does not enter. Its orientation enters only through `S_0`, so a
+//! world rotation `delta` of the root at fixed world-frame `v`, `a` and gravity acts like the
+//! velocity change `v x delta`, the acceleration change `(a - g) x delta` and the output rotation
+//! `delta x tau` (on the root rows): three more root-type columns, mapped to the quaternion
+//! coordinates by `delta = 2 Im(dq q*) / |q|^2` (a planar root: one column about z).
+//!
+//! The mass matrix is `M_kj = (Ic_k S_k) . S_j` for `j` at or above `k` (root block `S_0^T Ic_0
+//! S_0`). Verified against a dual-number pass of the inverse dynamics
+//! ([`rnea_derivatives_dual`](super::rnea_derivatives_dual)) on every asset and root joint.
+
+use super::build::{BodyJoint, Model, RootJoint};
+use super::{check_len, rnea, Data, ModelError};
+use nalgebra::{DMatrix, DVector};
+
+type V3 = [f64; 3];
+/// Row-major 3x3.
+type M3 = [[f64; 3]; 3];
+
+#[inline(always)]
+fn add(a: &V3, b: &V3) -> V3 {
+    [a[0] + b[0], a[1] + b[1], a[2] + b[2]]
+}
+#[inline(always)]
+fn sub(a: &V3, b: &V3) -> V3 {
+    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
+}
+#[inline(always)]
+fn scale(a: &V3, s: f64) -> V3 {
+    [a[0] * s, a[1] * s, a[2] * s]
+}
+#[inline(always)]
+fn cross(a: &V3, b: &V3) -> V3 {
+    [
+        a[1] * b[2] - a[2] * b[1],
+        a[2] * b[0] - a[0] * b[2],
+        a[0] * b[1] - a[1] * b[0],
+    ]
+}
+#[inline(always)]
+fn dot(a: &V3, b: &V3) -> f64 {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}
+#[inline(always)]
+fn mv(m: &M3, v: &V3) -> V3 {
+    [dot(&m[0], v), dot(&m[1], v), dot(&m[2], v)]
+}
+#[inline(always)]
+fn mtv(m: &M3, v: &V3) -> V3 {
+    [
+        m[0][0] * v[0] + m[1][0] * v[1] + m[2][0] * v[2],
+        m[0][1] * v[0] + m[1][1] * v[1] + m[2][1] * v[2],
+        m[0][2] * v[0] + m[1][2] * v[1] + m[2][2] * v[2],
+    ]
+}
+#[inline(always)]
+fn mm(a: &M3, b: &M3) -> M3 {
+    let mut o = [[0.0; 3]; 3];
+    for r in 0..3 {
+        for c in 0..3 {
+            o[r][c] = a[r][0] * b[0][c] + a[r][1] * b[1][c] + a[r][2] * b[2][c];
+        }
+    }
+    o
+}
+fn m3f(m: &nalgebra::Matrix3<f64>) -> M3 {
+    [
+        [m[(0, 0)], m[(0, 1)], m[(0, 2)]],
+        [m[(1, 0)], m[(1, 1)], m[(1, 2)]],
+        [m[(2, 0)], m[(2, 1)], m[(2, 2)]],
+    ]
+}
+fn v3f(v: &nalgebra::Vector3<f64>) -> V3 {
+    [v.x, v.y, v.z]
+}
+
+/// A motion vector `(w, v)`.
+#[derive(Clone, Copy, Default, Debug)]
+struct Mo {
+    w: V3,
+    v: V3,
+}
+
+/// A force vector `(n, f)`.
+#[derive(Clone, Copy, Default, Debug)]
+struct Fo {
+    n: V3,
+    f: V3,
+}
+
+impl Mo {
+    #[inline(always)]
+    fn add(&self, o: &Mo) -> Mo {
+        Mo {
+            w: add(&self.w, &o.w),
+            v: add(&self.v, &o.v),
+        }
+    }
+    #[inline(always)]
+    fn scale(&self, s: f64) -> Mo {
+        Mo {
+            w: scale(&self.w, s),
+            v: scale(&self.v, s),
+        }
+    }
+    /// `self x m`.
+    #[inline(always)]
+    fn cross(&self, m: &Mo) -> Mo {
+        Mo {
+            w: cross(&self.w, &m.w),
+            v: add(&cross(&self.w, &m.v), &cross(&self.v, &m.w)),
+        }
+    }
+    /// `self x* f`.
+    #[inline(always)]
+    fn cross_force(&self, f: &Fo) -> Fo {
+        Fo {
+            n: add(&cross(&self.w, &f.n), &cross(&self.v, &f.f)),
+            f: cross(&self.w, &f.f),
+        }
+    }
+    /// `self . f`.
+    #[inline(always)]
+    fn dot(&self, f: &Fo) -> f64 {
+        dot(&self.w, &f.n) + dot(&self.v, &f.f)
+    }
+}
+
+impl Fo {
+    #[inline(always)]
+    fn add(&self, o: &Fo) -> Fo {
+        Fo {
+            n: add(&self.n, &o.n),
+            f: add(&self.f, &o.f),
+        }
+    }
+}
+
+/// A rigid-body inertia about the frame origin: mass, first moment `h = m c`, rotational inertia
+/// about the origin (symmetric).
+#[derive(Clone, Copy, Default, Debug)]
+struct Oi {
+    m: f64,
+    h: V3,
+    i: M3,
+}
+
+impl Oi {
+    /// In the parent frame, `(rot, t)` being the pose of this frame in the parent.
+    #[inline(always)]
+    fn act(&self, rot: &M3, t: &V3) -> Oi {
+        let y = mv(rot, &self.h);
+        let ri = mm(rot, &self.i);
+        let m = self.m;
+        let diag = 2.0 * dot(t, &y) + m * dot(t, t);
+        let mut i = [[0.0; 3]; 3];
+        for r in 0..3 {
+            for c in r..3 {
+                let x = ri[r][0] * rot[c][0] + ri[r][1] * rot[c][1] + ri[r][2] * rot[c][2]
+                    - (t[r] * y[c] + y[r] * t[c] + m * t[r] * t[c]);
+                i[r][c] = x;
+                i[c][r] = x;
+            }
+            i[r][r] += diag;
+        }
+        Oi {
+            m,
+            h: add(&y, &scale(t, m)),
+            i,
+        }
+    }
+    /// `I x = (I_o w + h x v, m v - h x w)`.
+    #[inline(always)]
+    fn mul(&self, x: &Mo) -> Fo {
+        Fo {
+            n: add(&mv(&self.i, &x.w), &cross(&self.h, &x.v)),
+            f: sub(&scale(&x.v, self.m), &cross(&self.h, &x.w)),
+        }
+    }
+    #[inline(always)]
+    fn add_assign(&mut self, o: &Oi) {
+        self.m += o.m;
+        self.h = add(&self.h, &o.h);
+        for r in 0..3 {
+            self.i[r] = add(&self.i[r], &o.i[r]);
+        }
+    }
+}
+
+/// `B = Idot + [x -> x x* mom]` of a body or a subtree: the inertia's rate along the body's motion
+/// (`dh`, `di`; zero mass rate) and the momentum `mom`.
+#[derive(Clone, Copy, Default, Debug)]
+struct Bm {
+    dh: V3,
+    di: M3,
+    mom: Fo,
+}
+
+impl Bm {
+    /// Of a body with inertia `y` moving with `vel` (momentum `mom = y vel`).
+    #[inline(always)]
+    fn of(y: &Oi, vel: &Mo, mom: &Fo) -> Bm {
+        let (w, v) = (&vel.w, &vel.v);
+        let dh = add(&scale(v, y.m), &cross(w, &y.h));
+        // [w] I - I [w]: (w x I_c) - (I_c' ...); with I symmetric, ([w] I)^T = -I [w]
+        let mut wi = [[0.0; 3]; 3];
+        for c in 0..3 {
+            let col = [y.i[0][c], y.i[1][c], y.i[2][c]];
+            let x = cross(w, &col);
+            for r in 0..3 {
+                wi[r][c] = x[r];
+            }
+        }
+        let hv2 = 2.0 * dot(&y.h, v);
+        let mut di = [[0.0; 3]; 3];
+        for r in 0..3 {
+            for c in r..3 {
+                let x = wi[r][c] + wi[c][r] - v[r] * y.h[c] - y.h[r] * v[c];
+                di[r][c] = x;
+                di[c][r] = x;
+            }
+            di[r][r] += hv2;
+        }
+        Bm { dh, di, mom: *mom }
+    }
+    #[inline(always)]
+    fn add_assign(&mut self, o: &Bm) {
+        self.dh = add(&self.dh, &o.dh);
+        for r in 0..3 {
+            self.di[r] = add(&self.di[r], &o.di[r]);
+        }
+        self.mom = self.mom.add(&o.mom);
+    }
+    /// `B x = (di xw + dh x xv + xw x n + xv x f, xw x f - dh x xw)`.
+    #[inline(always)]
+    fn mul(&self, x: &Mo) -> Fo {
+        let (n, f) = (&self.mom.n, &self.mom.f);
+        Fo {
+            n: add(
+                &add(&mv(&self.di, &x.w), &cross(&self.dh, &x.v)),
+                &add(&cross(&x.w, n), &cross(&x.v, f)),
+            ),
+            f: sub(&cross(&x.w, f), &cross(&self.dh, &x.w)),
+        }
+    }
+    /// `B^T s = (di sw + n x sw + (dh + f) x sv, (f - dh) x sw)` (paired with a motion).
+    #[inline(always)]
+    fn tmul(&self, s: &Mo) -> Fo {
+        let (n, f) = (&self.mom.n, &self.mom.f);
+        Fo {
+            n: add(
+                &add(&mv(&self.di, &s.w), &cross(n, &s.w)),
+                &cross(&add(&self.dh, f), &s.v),
+            ),
+            f: cross(&sub(f, &self.dh), &s.w),
+        }
+    }
+}
+
+/// Workspace of the analytical derivatives for one model (no allocation once built).
+#[derive(Clone, Debug)]
+pub(crate) struct RneaDerivWork {
+    model_id: u64,
+    nb: usize,
+    parent: Vec<usize>,
+    iq: Vec<usize>,
+    iv: Vec<usize>,
+    /// Joint motion column in the body frame.
+    local_s: Vec<Mo>,
+    /// Body inertias about the body frame origin, body axes.
+    local_i: Vec<Oi>,
+    /// `anc[j * nb + k]`: body `j` is body `k` or one of its ancestors.
+    anc: Vec<bool>,
+    rot: Vec<M3>,
+    trans: Vec<V3>,
+    s: Vec<Mo>,
+    vel: Vec<Mo>,
+    acc: Vec<Mo>,
+    dvdq: Vec<Mo>,
+    dadq: Vec<Mo>,
+    ic: Vec<Oi>,
+    bc: Vec<Bm>,
+    fc: Vec<Fo>,
+    /// `Ic_k S_k` and `Bc_k^T S_k`.
+    is: Vec<Fo>,
+    bs: Vec<Fo>,
+    col: Vec<f64>,
+    rcol: Vec<[f64; 3]>,
+}
+
+impl RneaDerivWork {
+    pub(crate) fn new(model: &Model) -> Self {
+        let nb = model.bodies.len();
+        let mut anc = vec![false; nb * nb];
+        for k in 0..nb {
+            let mut j = k;
+            loop {
+                anc[j * nb + k] = true;
+                match model.bodies[j].parent {
+                    Some(p) => j = p,
+                    None => break,
+                }
+            }
+        }
+        let local_s = model
+            .bodies
+            .iter()
+            .map(|b| match b.joint {
+                BodyJoint::Revolute { axis } => Mo {
+                    w: v3f(&axis),
+                    v: [0.0; 3],
+                },
+                BodyJoint::Prismatic { axis } => Mo {
+                    w: [0.0; 3],
+                    v: v3f(&axis),
+                },
+                BodyJoint::Root(_) => Mo::default(),
+            })
+            .collect();
+        let local_i = model
+            .bodies
+            .iter()
+            .map(|b| {
+                let x = &b.inertia;
+                let c = v3f(&x.com);
+                let ic = m3f(&x.i_com);
+                let mut i = ic;
+                // I_o = I_c + m (|c|^2 1 - c c^T)
+                let cc = dot(&c, &c);
+                for r in 0..3 {
+                    for k in 0..3 {
+                        i[r][k] -= x.mass * c[r] * c[k];
+                    }
+                    i[r][r] += x.mass * cc;
+                }
+                Oi {
+                    m: x.mass,
+                    h: scale(&c, x.mass),
+                    i,
+                }
+            })
+            .collect();
+        let z = Mo::default();
+        RneaDerivWork {
+            model_id: model.id,
+            nb,
+            parent: model.bodies.iter().map(|b| b.parent.unwrap_or(0)).collect(),
+            iq: model.bodies.iter().map(|b| b.iq).collect(),
+            iv: model.bodies.iter().map(|b| b.iv).collect(),
+            local_s,
+            local_i,
+            anc,
+            rot: vec![[[0.0; 3]; 3]; nb],
+            trans: vec![[0.0; 3]; nb],
+            s: vec![z; nb],
+            vel: vec![z; nb],
+            acc: vec![z; nb],
+            dvdq: vec![z; nb],
+            dadq: vec![z; nb],
+            ic: vec![Oi::default(); nb],
+            bc: vec![Bm::default(); nb],
+            fc: vec![Fo::default(); nb],
+            is: vec![Fo::default(); nb],
+            bs: vec![Fo::default(); nb],
+            col: vec![0.0; model.nv],
+            rcol: vec![[0.0; 3]; model.nv],
+        }
+    }
+
+    pub(crate) fn fits(&self, model: &Model) -> bool {
+        self.model_id == model.id && self.nb == model.bodies.len() && self.col.len() == model.nv
+    }
+
+    #[inline(always)]
+    fn anc(&self, j: usize, k: usize) -> bool {
+        self.anc[j * self.nb + k]
+    }
+
+    /// The root's motion columns applied to root velocity coordinates `x` (world frame).
+    #[inline(always)]
+    fn root_s(&self, model: &Model, x: &[f64]) -> Mo {
+        let r = &self.rot[0];
+        match model.root {
+            RootJoint::Fixed => Mo::default(),
+            RootJoint::Floating => Mo {
+                w: mtv(r, &[x[3], x[4], x[5]]),
+                v: mtv(r, &[x[0], x[1], x[2]]),
+            },
+            RootJoint::Planar => Mo {
+                w: [0.0, 0.0, x[2]],
+                v: mtv(r, &[x[0], x[1], 0.0]),
+            },
+        }
+    }
+
+    /// `S_0^T f` (the root rows), written to `out[..root.nv()]`.
+    #[inline(always)]
+    fn root_st(&self, model: &Model, f: &Fo, out: &mut [f64]) {
+        let r = &self.rot[0];
+        match model.root {
+            RootJoint::Fixed => {}
+            RootJoint::Floating => {
+                out[..3].copy_from_slice(&mv(r, &f.f));
+                out[3..6].copy_from_slice(&mv(r, &f.n));
+            }
+            RootJoint::Planar => {
+                let ff = mv(r, &f.f);
+                out[0] = ff[0];
+                out[1] = ff[1];
+                out[2] = f.n[2];
+            }
+        }
+    }
+
+    /// The column of a root-type perturbation `(alpha, beta)` into `self.col` (all nv rows).
+    #[inline(always)]
+    fn root_type_column(&mut self, model: &Model, alpha: &Mo, beta: &Mo) {
+        let fd = self.ic[0].mul(alpha).add(&self.bc[0].mul(beta));
+        let mut col = std::mem::take(&mut self.col);
+        self.root_st(model, &fd, &mut col);
+        for k in 1..self.nb {
+            col[self.iv[k]] = alpha.dot(&self.is[k]) + beta.dot(&self.bs[k]);
+        }
+        self.col = col;
+    }
+
+    /// The kinematic and composite passes, from the poses in `data.li_m_i` and the root's twist
+    /// and acceleration (offset by `-g`) in `data.v[0]`, `data.a[0]`, all for `(q, v, a)`.
+    #[inline(always)]
+    fn passes(&mut self, data: &Data<f64>, v: &[f64], a: &[f64]) {
+        let nb = self.nb;
+        self.rot[0] = m3f(&data.li_m_i[0].rot);
+        self.trans[0] = [0.0; 3];
+        let v0 = &data.v[0];
+        let a0 = &data.a[0];
+        self.vel[0] = Mo {
+            w: v3f(&v0.w),
+            v: v3f(&v0.v),
+        };
+        self.acc[0] = Mo {
+            w: v3f(&a0.w),
+            v: v3f(&a0.v),
+        };
+        for i in 0..nb {
+            let yi = if i == 0 {
+                self.local_i[0]
+            } else {
+                let p = self.parent[i];
+                let x = &data.li_m_i[i];
+                let (xr, xt) = (m3f(&x.rot), v3f(&x.trans));
+                // pose in the root frame: (R_p, t_p) (xr, xt); the root's own is the identity
+                let (rot, trans) = if p == 0 {
+                    (xr, xt)
+                } else {
+                    let rp = &self.rot[p];
+                    (mm(rp, &xr), add(&mv(rp, &xt), &self.trans[p]))
+                };
+                let ls = &self.local_s[i];
+                let sw = mv(&rot, &ls.w);
+                let s = Mo {
+                    w: sw,
+                    v: add(&mv(&rot, &ls.v), &cross(&trans, &sw)),
+                };
+                let (vp, ap) = (self.vel[p], self.acc[p]);
+                let (qd, qdd) = (v[self.iv[i]], a[self.iv[i]]);
+                let vel = vp.add(&s.scale(qd));
+                let dvdq = vp.cross(&s);
+                self.acc[i] = ap.add(&s.scale(qdd)).add(&dvdq.scale(qd));
+                self.dadq[i] = ap.cross(&s).add(&vp.cross(&dvdq));
+                self.dvdq[i] = dvdq;
+                self.vel[i] = vel;
+                self.s[i] = s;
+                let yi = self.local_i[i].act(&rot, &trans);
+                self.rot[i] = rot;
+                self.trans[i] = trans;
+                yi
+            };
+            let vel = self.vel[i];
+            let mom = yi.mul(&vel);
+            self.fc[i] = yi.mul(&self.acc[i]).add(&vel.cross_force(&mom));
+            self.bc[i] = Bm::of(&yi, &vel, &mom);
+            self.ic[i] = yi;
+        }
+        for i in (1..nb).rev() {
+            let p = self.parent[i];
+            let (y, b, f) = (self.ic[i], self.bc[i], self.fc[i]);
+            self.ic[p].add_assign(&y);
+            self.bc[p].add_assign(&b);
+            self.fc[p] = self.fc[p].add(&f);
+        }
+        for k in 1..nb {
+            self.is[k] = self.ic[k].mul(&self.s[k]);
+            self.bs[k] = self.bc[k].tmul(&self.s[k]);
+        }
+    }
+
+    /// `dRNEA/dq` (nv x nq) and `dRNEA/dv` (nv x nv) at `(q, v, a)` into `g` (row-major with
+    /// stride `stride`, columns `0..nq` and `off_v..off_v + nv`), and, if given, the mass matrix
+    /// (nv x nv row-major) and `RNEA(q, v, a)` (without damping). The kinematics of `(q, v, a)` must
+    /// be in `data` (`li_m_i`, root twist `v[0]`, root acceleration `a[0]` offset by `-g`), as
+    /// [`rnea`] or the forward dynamics leave them (the latter with `a = qdd`).
+    #[allow(clippy::too_many_arguments)]
+    pub(crate) fn compute(
+        &mut self,
+        model: &Model,
+        data: &Data<f64>,
+        q: &[f64],
+        v: &[f64],
+        a: &[f64],
+        g: &mut [f64],
+        stride: usize,
+        off_v: usize,
+        mass: Option<&mut [f64]>,
+        tau: Option<&mut [f64]>,
+    ) {
+        let (nq, nv, nb) = (model.nq, model.nv, self.nb);
+        let k0 = model.root.nv();
+        self.passes(data, v, a);
+        for r in 0..nv {
+            g[r * stride..r * stride + nq].fill(0.0);
+            g[r * stride + off_v..r * stride + off_v + nv].fill(0.0);
+        }
+        // joint columns
+        for j in 1..nb {
+            let (cq, cv) = (self.iq[j], off_v + self.iv[j]);
+            let sj = self.s[j];
+            let (ic, bc) = (self.ic[j], self.bc[j]);
+            for pass in 0..2 {
+                let (alpha, beta, col) = if pass == 0 {
+                    (self.dadq[j], self.dvdq[j], cq)
+                } else {
+                    (self.dvdq[j].scale(2.0), sj, cv)
+                };
+                let mut fd = ic.mul(&alpha).add(&bc.mul(&beta));
+                if pass == 0 {
+                    fd = fd.add(&sj.cross_force(&self.fc[j]));
+                }
+                for k in 1..nb {
+                    let val = if self.anc(j, k) {
+                        alpha.dot(&self.is[k]) + beta.dot(&self.bs[k])
+                    } else if self.anc(k, j) {
+                        self.s[k].dot(&fd)
+                    } else {
+                        continue;
+                    };
+                    g[self.iv[k] * stride + col] = val;
+                }
+                let mut root = [0.0; 6];
+                self.root_st(model, &fd, &mut root);
+                for r in 0..k0 {
+                    g[r * stride + col] = root[r];
+                }
+            }
+        }
+        // root velocity columns
+        let (w0, v0) = (self.vel[0].w, self.vel[0].v);
+        let dadv0 = |beta: &Mo| Mo {
+            w: cross(&w0, &beta.w),
+            v: scale(&cross(&v0, &beta.w), 2.0),
+        };
+        for m in 0..k0 {
+            let mut e = [0.0; 6];
+            e[m] = 1.0;
+            let beta = self.root_s(model, &e);
+            let alpha = dadv0(&beta);
+            self.root_type_column(model, &alpha, &beta);
+            for r in 0..nv {
+                g[r * stride + off_v + m] = self.col[r];
+            }
+        }
+        // RNEA's value: S^T Fc
+        let mut tau0 = [0.0; 6];
+        self.root_st(model, &self.fc[0], &mut tau0);
+        // root orientation: a world rotation delta = v x delta, (a - g) x delta, delta x tau
+        let gr = v3f(&model.gravity);
+        match model.root {
+            RootJoint::Fixed => {}
+            RootJoint::Floating => {
+                let (vl, w) = ([v[0], v[1], v[2]], [v[3], v[4], v[5]]);
+                let al = sub(&[a[0], a[1], a[2]], &gr);
+                let aw = [a[3], a[4], a[5]];
+                let (tf, tn) = ([tau0[0], tau0[1], tau0[2]], [tau0[3], tau0[4], tau0[5]]);
+                for m in 0..3 {
+                    let mut e = [0.0; 3];
+                    e[m] = 1.0;
+                    let (dvl, dw) = (cross(&vl, &e), cross(&w, &e));
+                    let (dal, daw) = (cross(&al, &e), cross(&aw, &e));
+                    let beta = self.root_s(model, &[dvl[0], dvl[1], dvl[2], dw[0], dw[1], dw[2]]);
+                    let alpha = dadv0(&beta).add(
+                        &self.root_s(model, &[dal[0], dal[1], dal[2], daw[0], daw[1], daw[2]]),
+                    );
+                    self.root_type_column(model, &alpha, &beta);
+                    let (df, dn) = (cross(&tf, &e), cross(&tn, &e));
+                    for r in 0..3 {
+                        self.col[r] -= df[r];
+                        self.col[3 + r] -= dn[r];
+                    }
+                    for r in 0..nv {
+                        self.rcol[r][m] = self.col[r];
+                    }
+                }
+                // delta = 2 / |q|^2 (w u - a r + r x u) for dq = (a, u), q = (w, r)
+                let (qw, rv) = (q[3], [q[4], q[5], q[6]]);
+                let s = 2.0 / (qw * qw + dot(&rv, &rv));
+                let mut dd = [[0.0; 4]; 3];
+                for m in 0..3 {
+                    dd[m][0] = -rv[m] * s;
+                    let mut e = [0.0; 3];
+                    e[m] = 1.0;
+                    let c = cross(&rv, &e);
+                    for r in 0..3 {
+                        dd[r][1 + m] = (if r == m { qw } else { 0.0 } + c[r]) * s;
+                    }
+                }
+                for r in 0..nv {
+                    let x = &self.rcol[r];
+                    for c in 0..4 {
+                        g[r * stride + 3 + c] = x[0] * dd[0][c] + x[1] * dd[1][c] + x[2] * dd[2][c];
+                    }
+                }
+            }
+            RootJoint::Planar => {
+                let (al0, al1) = (a[0] - gr[0], a[1] - gr[1]);
+                let beta = self.root_s(model, &[v[1], -v[0], 0.0]);
+                let alpha = dadv0(&beta).add(&self.root_s(model, &[al1, -al0, 0.0]));
+                self.root_type_column(model, &alpha, &beta);
+                // delta x tau = (-tau_y, tau_x) on the force rows
+                self.col[0] -= tau0[1];
+                self.col[1] += tau0[0];
+                for r in 0..nv {
+                    g[r * stride + 2] = self.col[r];
+                }
+            }
+        }
+        if let Some(m) = mass {
+            for k in 1..nb {
+                let ck = self.iv[k];
+                let isk = self.is[k];
+                let mut j = k;
+                loop {
+                    if j == 0 {
+                        for c in 0..k0 {
+                            let mut e = [0.0; 6];
+                            e[c] = 1.0;
+                            let x = self.root_s(model, &e).dot(&isk);
+                            m[ck * nv + c] = x;
+                            m[c * nv + ck] = x;
+                        }
+                        break;
+                    }
+                    let x = self.s[j].dot(&isk);
+                    let cj = self.iv[j];
+                    m[ck * nv + cj] = x;
+                    m[cj * nv + ck] = x;
+                    j = self.parent[j];
+                }
+            }
+            for c in 0..k0 {
+                let mut e = [0.0; 6];
+                e[c] = 1.0;
+                let f = self.ic[0].mul(&self.root_s(model, &e));
+                let mut col = [0.0; 6];
+                self.root_st(model, &f, &mut col);
+                for r in 0..k0 {
+                    m[r * nv + c] = col[r];
+                }
+            }
+        }
+        if let Some(t) = tau {
+            t[..k0].copy_from_slice(&tau0[..k0]);
+            for k in 1..nb {
+                t[self.iv[k]] = self.s[k].dot(&self.fc[k]);
+            }
+        }
+    }
+}
+
+/// The partial derivatives of the inverse dynamics at a point.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RneaPartials {
+    /// `RNEA(q, v, a)` (nv), without damping or external forces.
+    pub tau: DVector<f64>,
+    /// `dtau/dq` (nv x nq), in the raw coordinates (quaternion entries included: the rotation is
+    /// that of the normalised quaternion).
+    pub dq: DMatrix<f64>,
+    /// `dtau/dv` (nv x nv).
+    pub dv: DMatrix<f64>,
+    /// `dtau/da = M(q)` (nv x nv).
+    pub mass: DMatrix<f64>,
+}
+
+/// The partial derivatives of [`rnea`] (no external forces) at `(q, v, a)` by the analytical
+/// algorithm (see the module docs), with the mass matrix from the same pass. `q`: nq, `v`, `a`: nv.
+/// Allocates its workspace (the RK4 Jacobians use the same pass without allocating).
+pub fn rnea_derivatives(
+    model: &Model,
+    q: &[f64],
+    v: &[f64],
+    a: &[f64],
+) -> Result<RneaPartials, ModelError> {
+    let (nq, nv) = (model.nq, model.nv);
+    check_len("q", nq, q.len())?;
+    check_len("v", nv, v.len())?;
+    check_len("a", nv, a.len())?;
+    let mut data = Data::<f64>::new(model);
+    let mut tau = vec![0.0; nv];
+    rnea(model, &mut data, q, v, a, None, &mut tau)?;
+    let mut w = RneaDerivWork::new(model);
+    let nz = nq + nv;
+    let mut g = vec![0.0; nv * nz];
+    let mut m = vec![0.0; nv * nv];
+    w.compute(
+        model,
+        &data,
+        q,
+        v,
+        a,
+        &mut g,
+        nz,
+        nq,
+        Some(&mut m),
+        Some(&mut tau),
+    );
+    Ok(RneaPartials {
+        tau: DVector::from_vec(tau),
+        dq: DMatrix::from_fn(nv, nq, |r, c| g[r * nz + c]),
+        dv: DMatrix::from_fn(nv, nv, |r, c| g[r * nz + nq + c]),
+        mass: DMatrix::from_row_slice(nv, nv, &m),
+    })
+}
