@@ -38,6 +38,16 @@ pub trait Dynamics {
     fn step(&self, x: &DVector<f64>, u: &DVector<f64>, dt: f64) -> DVector<f64>;
     /// Linearization of `f` (when `dt` is `None`) or of the discrete step over `dt`.
     fn linearize(&self, x: &DVector<f64>, u: &DVector<f64>, dt: Option<f64>) -> Linearization;
+    /// [`Dynamics::linearize`] for callers that need only `a`, `b`, `f0`: a model may skip the
+    /// outputs (`c`, `d`, `y0` then have no rows). Default: `linearize`.
+    fn linearize_state(
+        &self,
+        x: &DVector<f64>,
+        u: &DVector<f64>,
+        dt: Option<f64>,
+    ) -> Linearization {
+        self.linearize(x, u, dt)
+    }
     /// Names of the state entries (e.g. `pole.q`, `pole.v`), used to match measured signals.
     fn state_names(&self) -> Vec<String>;
     /// Names of the outputs `y = g(x)` (default: the state names, `y = x`).

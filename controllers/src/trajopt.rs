@@ -585,19 +585,12 @@ trait Transcription {
     fn boxes(&self) -> &[(usize, f64, f64)];
     fn residuals(&self, z: &[f64]) -> Option<Residuals>;
     fn linearize(&self, z: &[f64]) -> Option<(Residuals, Jacobian)>;
-    /// Upper-triangle entries (fixed pattern, duplicates add up) of a positive semidefinite
-    /// approximation of the constraint part `∇²(λᵀ c)` of the Lagrangian Hessian: the exact
-    /// second derivative of each element (collocation knot / interval, terminal state, shooting
-    /// inputs) by forward differences of its exact gradient `Jᵀ λ`, symmetrised and projected onto
-    /// the PSD cone (negative eigenvalues clipped). `None` for the multipliers gives the pattern
-    /// with zero values. Without `project` the element Hessians are left indefinite (the caller
-    /// convexifies the sum).
-    fn hessian(
-        &self,
-        z: &[f64],
-        lam: Option<(&[f64], &[f64])>,
-        project: bool,
-    ) -> Vec<(usize, usize, f64)>;
+    /// The constraint part `∇²(λᵀ c)` of the Lagrangian Hessian as element blocks (variable
+    /// indices, symmetric block): the exact second derivative of each element (collocation knot /
+    /// interval, terminal state, shooting inputs) by forward differences of its exact gradient
+    /// `Jᵀ λ`, symmetrised, possibly indefinite ([`block_entries`] projects). A block is `None`
+    /// without multipliers (the pattern with zero values).
+    fn hessian_blocks(&self, z: &[f64], lam: Option<(&[f64], &[f64])>) -> Vec<HessBlock>;
     fn assemble(&self, z: &[f64]) -> Plan;
     /// Whether the curvature comes from damped BFGS instead of [`Transcription::hessian`]
     /// (shooting: a finite-difference Hessian would cost one adjoint sweep per input).
@@ -606,13 +599,11 @@ trait Transcription {
     }
 }
 
-/// Forward-difference Jacobian of `grad` at `v`, symmetrised; projected onto the PSD cone
-/// (negative eigenvalues clipped) when `project`.
-fn fd_hessian(
-    v: &[f64],
-    grad: &dyn Fn(&[f64]) -> Option<DVector<f64>>,
-    project: bool,
-) -> Option<DMatrix<f64>> {
+/// An element block of the constraint Hessian: its variable indices and values.
+type HessBlock = (Vec<usize>, Option<DMatrix<f64>>);
+
+/// Forward-difference Jacobian of `grad` at `v`, symmetrised.
+fn fd_hessian(v: &[f64], grad: &dyn Fn(&[f64]) -> Option<DVector<f64>>) -> Option<DMatrix<f64>> {
     let n = v.len();
     let g0 = grad(v)?;
     let mut h = DMatrix::zeros(n, n);
@@ -627,27 +618,75 @@ fn fd_hessian(
         }
     }
     let h = (&h + h.transpose()) * 0.5;
-    if !finite(h.as_slice()) {
-        return None;
-    }
-    if !project {
-        return Some(h);
-    }
-    let eig = h.symmetric_eigen();
-    let d = eig.eigenvalues.map(|e| e.max(0.0));
-    Some(&eig.eigenvectors * DMatrix::from_diagonal(&d) * eig.eigenvectors.transpose())
+    finite(h.as_slice()).then_some(h)
 }
 
-/// Pushes the upper triangle of `h` (rows/columns `idx`) as triplets; zeros when `h` is None.
-fn push_block(idx: &[usize], h: Option<&DMatrix<f64>>, out: &mut Vec<(usize, usize, f64)>) {
-    for a in 0..idx.len() {
-        for b in 0..idx.len() {
-            let (i, j) = (idx[a], idx[b]);
-            if i <= j {
-                out.push((i, j, h.map_or(0.0, |h| h[(a, b)])));
+/// The PSD projection of a symmetric matrix (negative eigenvalues clipped).
+fn project_psd(h: &DMatrix<f64>) -> DMatrix<f64> {
+    let eig = h.clone().symmetric_eigen();
+    let d = eig.eigenvalues.map(|e| e.max(0.0));
+    &eig.eigenvectors * DMatrix::from_diagonal(&d) * eig.eigenvectors.transpose()
+}
+
+/// Upper-triangle triplets of the blocks (fixed pattern, duplicates add up; zeros for a `None`
+/// block), each block projected onto the PSD cone when `project`.
+fn block_entries(blocks: &[HessBlock], project: bool) -> Vec<(usize, usize, f64)> {
+    let mut out = Vec::new();
+    for (idx, h) in blocks {
+        let h = h
+            .as_ref()
+            .map(|h| if project { project_psd(h) } else { h.clone() });
+        for a in 0..idx.len() {
+            for b in 0..idx.len() {
+                let (i, j) = (idx[a], idx[b]);
+                if i <= j {
+                    out.push((i, j, h.as_ref().map_or(0.0, |h| h[(a, b)])));
+                }
             }
         }
     }
+    out
+}
+
+/// Whether the symmetric `a + rho g` is positive definite, by a Cholesky factorisation inside its
+/// envelope (row `i` from its first nonzero column: no fill outside it, so a banded collocation
+/// Hessian costs `n b^2`, not `n^3 / 3`). `work` is scratch of `n * n`.
+fn positive_definite(
+    a: &DMatrix<f64>,
+    g: Option<(&DMatrix<f64>, f64)>,
+    first: &[usize],
+    work: &mut [f64],
+) -> bool {
+    let n = a.nrows();
+    let at = |i: usize, j: usize| a[(i, j)] + g.map_or(0.0, |(g, r)| r * g[(i, j)]);
+    for i in 0..n {
+        for j in first[i]..=i {
+            let k0 = first[i].max(first[j]);
+            let mut s = at(i, j);
+            for k in k0..j {
+                s -= work[i * n + k] * work[j * n + k];
+            }
+            if j < i {
+                work[i * n + j] = s / work[j * n + j];
+            } else if s > 0.0 && s.is_finite() {
+                work[i * n + i] = s.sqrt();
+            } else {
+                return false;
+            }
+        }
+    }
+    true
+}
+
+/// First nonzero column of each row (lower triangle) of the symmetric patterns `mats`.
+fn envelope(n: usize, mats: &[&DMatrix<f64>]) -> Vec<usize> {
+    (0..n)
+        .map(|i| {
+            (0..=i)
+                .find(|&j| mats.iter().any(|m| m[(i, j)] != 0.0))
+                .unwrap_or(i)
+        })
+        .collect()
 }
 
 /// Signed terminal multipliers `ν_i = λ⁺_i - λ⁻_i` (rows `y - t - tol <= 0`, `t - y - tol <= 0`).
@@ -770,7 +809,7 @@ impl Collocation<'_> {
         match um {
             Some(um) => {
                 let xm = (&l0.x0 + &l1.x0) * 0.5 + (&l0.f0 - &l1.f0) * (h / 8.0);
-                let lm = self.c.dyn_.linearize(&xm, um, None);
+                let lm = self.c.dyn_.linearize_state(&xm, um, None);
                 let def = &l1.x0 - &l0.x0 - (&l0.f0 + &lm.f0 * 4.0 + &l1.f0) * (h / 6.0);
                 let am4 = &lm.a * 4.0;
                 let jx0 = -&eye - (&l0.a + &am4 * (&eye * 0.5 + &l0.a * (h / 8.0))) * (h / 6.0);
@@ -854,7 +893,14 @@ impl Transcription for ColTr<'_> {
             jeq.push(vec![(s.xi(0) + i, 1.0)]);
         }
         let lins: Vec<_> = (0..c.knots)
-            .map(|k| d.linearize(&s.x(z, k), &s.u(z, k), None))
+            .map(|k| {
+                // Outputs only at the last knot (the terminal rows).
+                if k + 1 == c.knots {
+                    d.linearize(&s.x(z, k), &s.u(z, k), None)
+                } else {
+                    d.linearize_state(&s.x(z, k), &s.u(z, k), None)
+                }
+            })
             .collect();
         for k in 0..c.knots - 1 {
             let (l0, l1) = (&lins[k], &lins[k + 1]);
@@ -888,12 +934,7 @@ impl Transcription for ColTr<'_> {
         ok.then_some((Residuals { eq, ineq }, Jacobian { eq: jeq, ineq: jin }))
     }
 
-    fn hessian(
-        &self,
-        z: &[f64],
-        lam: Option<(&[f64], &[f64])>,
-        project: bool,
-    ) -> Vec<(usize, usize, f64)> {
+    fn hessian_blocks(&self, z: &[f64], lam: Option<(&[f64], &[f64])>) -> Vec<HessBlock> {
         let s = &self.col;
         let c = &s.c;
         let d = c.dyn_;
@@ -927,11 +968,15 @@ impl Transcription for ColTr<'_> {
                     let nu_t = nu_t.clone();
                     let v: Vec<f64> = idx.iter().map(|&i| z[i]).collect();
                     let grad = |v: &[f64]| -> Option<DVector<f64>> {
-                        let l = d.linearize(
-                            &DVector::from_column_slice(&v[..nx]),
-                            &DVector::from_column_slice(&v[nx..]),
-                            None,
+                        let (x, u) = (
+                            DVector::from_column_slice(&v[..nx]),
+                            DVector::from_column_slice(&v[nx..]),
                         );
+                        let l = if last {
+                            d.linearize(&x, &u, None)
+                        } else {
+                            d.linearize_state(&x, &u, None)
+                        };
                         let mut g = DVector::zeros(nx + nu);
                         g.rows_mut(0, nx).copy_from(&(l.a.transpose() * &sigma));
                         g.rows_mut(nx, nu).copy_from(&(l.b.transpose() * &sigma));
@@ -945,9 +990,9 @@ impl Transcription for ColTr<'_> {
                         }
                         Some(g)
                     };
-                    fd_hessian(&v, &grad, project)
+                    fd_hessian(&v, &grad)
                 });
-                push_block(&idx, blk.as_ref(), &mut out);
+                out.push((idx, blk));
             }
             return out;
         }
@@ -962,12 +1007,12 @@ impl Transcription for ColTr<'_> {
                 let v: Vec<f64> = idx.iter().map(|&i| z[i]).collect();
                 let grad = |v: &[f64]| -> Option<DVector<f64>> {
                     let b = nx + nu;
-                    let l0 = d.linearize(
+                    let l0 = d.linearize_state(
                         &DVector::from_column_slice(&v[..nx]),
                         &DVector::from_column_slice(&v[nx..b]),
                         None,
                     );
-                    let l1 = d.linearize(
+                    let l1 = d.linearize_state(
                         &DVector::from_column_slice(&v[b..b + nx]),
                         &DVector::from_column_slice(&v[b + nx..2 * b]),
                         None,
@@ -982,9 +1027,9 @@ impl Transcription for ColTr<'_> {
                     g.rows_mut(2 * b, nu).copy_from(&(jum?.transpose() * &lk));
                     Some(g)
                 };
-                fd_hessian(&v, &grad, project)
+                fd_hessian(&v, &grad)
             });
-            push_block(&idx, blk.as_ref(), &mut out);
+            out.push((idx, blk));
         }
         if !rows.is_empty() {
             let idx: Vec<usize> = (s.xi(nk - 1)..s.xi(nk - 1) + nx).collect();
@@ -1001,9 +1046,9 @@ impl Transcription for ColTr<'_> {
                     }
                     Some(g)
                 };
-                fd_hessian(&v, &grad, project)
+                fd_hessian(&v, &grad)
             });
-            push_block(&idx, blk.as_ref(), &mut out);
+            out.push((idx, blk));
         }
         out
     }
@@ -1078,7 +1123,7 @@ impl<'a> Shooting<'a> {
         for k in 0..c.knots - 1 {
             let u = self.u(z, k);
             for _ in 0..c.substeps {
-                let l = c.dyn_.linearize(&x, &u, Some(dt));
+                let l = c.dyn_.linearize_state(&x, &u, Some(dt));
                 x = l.f0;
                 lins.push((l.a, l.b));
             }
@@ -1154,7 +1199,7 @@ impl Transcription for ShootTr<'_> {
         for k in 0..c.knots - 1 {
             let u = self.s.u(z, k);
             for _ in 0..c.substeps {
-                let l = c.dyn_.linearize(&x, &u, Some(dt));
+                let l = c.dyn_.linearize_state(&x, &u, Some(dt));
                 x = l.f0;
                 lins.push((l.a, l.b));
             }
@@ -1202,21 +1247,14 @@ impl Transcription for ShootTr<'_> {
     fn quasi_newton(&self) -> bool {
         true
     }
-    fn hessian(
-        &self,
-        z: &[f64],
-        lam: Option<(&[f64], &[f64])>,
-        project: bool,
-    ) -> Vec<(usize, usize, f64)> {
+    fn hessian_blocks(&self, z: &[f64], lam: Option<(&[f64], &[f64])>) -> Vec<HessBlock> {
         let idx: Vec<usize> = (0..self.s.n()).collect();
-        let mut out = Vec::new();
         let blk = lam.and_then(|(_, li)| {
             let nu_t = DVector::from_vec(terminal_nu(li));
             let grad = |v: &[f64]| self.s.weighted_gradient(v, &nu_t);
-            fd_hessian(z, &grad, project)
+            fd_hessian(z, &grad)
         });
-        push_block(&idx, blk.as_ref(), &mut out);
-        out
+        vec![(idx, blk)]
     }
     fn assemble(&self, z: &[f64]) -> Plan {
         let c = &self.s.c;
@@ -1358,11 +1396,12 @@ fn curvature(
     rho_hint: &mut f64,
 ) -> (Vec<(usize, usize, f64)>, &'static str) {
     let Some((le, li)) = lam else {
-        return (tr.hessian(z, None, true), "gn");
+        return (block_entries(&tr.hessian_blocks(z, None), false), "gn");
     };
     let n = z.len();
     let w = tr.weights();
-    let hx = tr.hessian(z, lam, false);
+    let blocks = tr.hessian_blocks(z, lam);
+    let hx = block_entries(&blocks, false);
     let mut hd = DMatrix::<f64>::zeros(n, n);
     for i in 0..n {
         hd[(i, i)] = 2.0 * w[i] + PROX;
@@ -1374,9 +1413,10 @@ fn curvature(
         }
     }
     if !finite(hd.as_slice()) {
-        return (tr.hessian(z, lam, true), "projected");
+        return (block_entries(&blocks, true), "projected");
     }
-    if hd.clone().cholesky().is_some() {
+    let mut work = vec![0.0; n * n];
+    if positive_definite(&hd, None, &envelope(n, &[&hd]), &mut work) {
         return (hx, "exact");
     }
     let lmax = le.iter().chain(li).fold(0.0f64, |m, v| m.max(v.abs()));
@@ -1398,6 +1438,7 @@ fn curvature(
     let dmax = (0..n).fold(0.0f64, |m, i| m.max(hd[(i, i)].abs()));
     let gmax = (0..n).fold(0.0f64, |m, i| m.max(g[(i, i)]));
     if gmax > 0.0 {
+        let first = envelope(n, &[&hd, &g]);
         let s0 = dmax.max(1e-12) / gmax;
         // Start just below the last penalty that worked (the augmentation changes slowly).
         let mut rho = if *rho_hint > 0.0 {
@@ -1406,7 +1447,7 @@ fn curvature(
             1e-2 * s0
         };
         while rho <= 1e8 * s0 {
-            if (&hd + &g * rho).cholesky().is_some() {
+            if positive_definite(&hd, Some((&g, rho)), &first, &mut work) {
                 *rho_hint = rho;
                 let mut out = hx;
                 for j in 0..n {
@@ -1421,7 +1462,7 @@ fn curvature(
             rho *= 10.0;
         }
     }
-    (tr.hessian(z, lam, true), "projected")
+    (block_entries(&blocks, true), "projected")
 }
 
 fn sqp(tr: &dyn Transcription, mut z: Vec<f64>, max_iter: usize, tol: f64) -> SqpOutcome {
@@ -1711,5 +1752,59 @@ fn sqp(tr: &dyn Transcription, mut z: Vec<f64>, max_iter: usize, tol: f64) -> Sq
         converged,
         violation,
         status,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The envelope Cholesky test agrees with nalgebra's dense Cholesky on banded, arrow-shaped
+    /// and dense symmetric matrices, definite and indefinite, with and without `rho g`.
+    #[test]
+    fn envelope_cholesky_agrees_with_the_dense_one() {
+        let mut seed = 7u64;
+        let mut rnd = || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        let n = 30;
+        let mut agreed = [0usize; 2];
+        for case in 0..60 {
+            let band = [2, 5, n][case % 3];
+            let arrow = case % 4 == 0;
+            let mut a = DMatrix::<f64>::zeros(n, n);
+            let mut g = DMatrix::<f64>::zeros(n, n);
+            for i in 0..n {
+                for j in 0..=i {
+                    if i - j <= band || (arrow && i >= n - 3) {
+                        let v = rnd();
+                        a[(i, j)] = v;
+                        a[(j, i)] = v;
+                        if i - j <= band / 2 {
+                            g[(i, j)] = rnd();
+                        }
+                    }
+                }
+            }
+            // Shift the diagonal around the definiteness boundary.
+            let shift = (case % 5) as f64 * 0.6;
+            for i in 0..n {
+                a[(i, i)] += shift;
+            }
+            // g g' keeps the band of g (lower, half the width).
+            let gg = &g * g.transpose();
+            let rho = 0.1 * (case % 3) as f64;
+            let dense = (&a + &gg * rho).cholesky().is_some();
+            let first = envelope(n, &[&a, &gg]);
+            let mut work = vec![0.0; n * n];
+            let env = positive_definite(&a, Some((&gg, rho)), &first, &mut work);
+            assert_eq!(env, dense, "case {case}");
+            agreed[dense as usize] += 1;
+        }
+        // Both verdicts occurred.
+        assert!(agreed[0] > 5 && agreed[1] > 5, "{agreed:?}");
     }
 }

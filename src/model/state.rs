@@ -704,6 +704,30 @@ impl RigidBodyModel {
         })
     }
 
+    /// [`RigidBodyModel::try_linearize`] without the outputs (`c`, `d`, `y0` have no rows).
+    pub fn try_linearize_state(
+        &self,
+        x: &[f64],
+        u: &[f64],
+        dt: Option<f64>,
+    ) -> Result<Linearization, ModelError> {
+        let StateJacobians { value: f0, a, b } = match dt {
+            None => continuous_jacobians(&self.model, x, u)?,
+            Some(dt) => step_jacobians(&self.model, x, u, dt, self.settings)?,
+        };
+        let nx = self.model.nq + self.model.nv;
+        Ok(Linearization {
+            a,
+            b,
+            c: DMatrix::zeros(0, nx),
+            d: DMatrix::zeros(0, self.model.nu),
+            x0: DVector::from_column_slice(x),
+            u0: DVector::from_column_slice(u),
+            f0,
+            y0: DVector::zeros(0),
+        })
+    }
+
     /// `M(q)` (nv x nv).
     pub fn try_mass_matrix(&self, q: &[f64]) -> Result<DMatrix<f64>, ModelError> {
         let mut m = DMatrix::zeros(self.model.nv, self.model.nv);
@@ -881,6 +905,17 @@ impl Dynamics for RigidBodyModel {
     fn linearize(&self, x: &DVector<f64>, u: &DVector<f64>, dt: Option<f64>) -> Linearization {
         expect(
             self.try_linearize(x.as_slice(), u.as_slice(), dt),
+            "linearize",
+        )
+    }
+    fn linearize_state(
+        &self,
+        x: &DVector<f64>,
+        u: &DVector<f64>,
+        dt: Option<f64>,
+    ) -> Linearization {
+        expect(
+            self.try_linearize_state(x.as_slice(), u.as_slice(), dt),
             "linearize",
         )
     }
