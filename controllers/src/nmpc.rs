@@ -787,12 +787,12 @@ impl Nmpc {
         Iterate { x, u }
     }
 
-    fn check_lin_dims(&self, l: &crate::model::Linearization) -> bool {
+    fn check_lin_dims(&self, l: &crate::model::Linearization, outputs: bool) -> bool {
         let (nx, nu) = (self.nx, self.nu);
         l.a.shape() == (nx, nx)
             && l.b.shape() == (nx, nu)
             && l.f0.len() == nx
-            && (!self.need_outputs || (l.c.shape() == (self.ny, nx) && l.y0.len() == self.ny))
+            && (!outputs || (l.c.shape() == (self.ny, nx) && l.y0.len() == self.ny))
     }
 
     /// Linearises dynamics, tracked and soft-bounded variables at the iterate.
@@ -822,11 +822,17 @@ impl Nmpc {
         let empty_c = DMatrix::zeros(0, self.nx);
         for k in 0..np {
             let u = self.input(&it.u, k);
-            let mut l = self.dynamics.linearize(&it.x[k], &u, Some(self.dt));
+            // The outputs of x_0 (the measurement) are not in the cost.
+            let outputs = self.need_outputs && k > 0;
+            let mut l = if outputs {
+                self.dynamics.linearize(&it.x[k], &u, Some(self.dt))
+            } else {
+                self.dynamics.linearize_state(&it.x[k], &u, Some(self.dt))
+            };
             if self.disturbance != DisturbanceModel::None && l.f0.len() == self.nx {
                 l.f0 += &self.d;
             }
-            if !self.check_lin_dims(&l) {
+            if !self.check_lin_dims(&l, outputs) {
                 return Err("the linearisation has the wrong dimensions".into());
             }
             if !(finite_m(&l.a) && finite_m(&l.b) && finite_v(&l.f0)) {
@@ -850,7 +856,7 @@ impl Nmpc {
             let l = self
                 .dynamics
                 .linearize(&it.x[np], &self.input(&it.u, np - 1), None);
-            if !self.check_lin_dims(&l) {
+            if !self.check_lin_dims(&l, true) {
                 return Err("the linearisation has the wrong dimensions".into());
             }
             push_vars(&mut lin, &it.x[np], Some(&l.y0), &l.c);
