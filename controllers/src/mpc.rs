@@ -789,6 +789,13 @@ fn failed_plan(sol: &QpSolution, solver: &'static str) -> MpcPlan {
 }
 
 /// Pseudo-inverse of the steady-target system `[[w (A - I), w B], [Cz, 0]]`.
+///
+/// nalgebra's default SVD (convergence tolerance at machine epsilon) can stop on a wrong
+/// decomposition (nalgebra issues 1072, 1172): for the exact discrete linearisation of the
+/// cart-pendulum upright (the integrator columns of `A - I` exactly zero) its pseudo-inverse has
+/// `|M M+ M - M| / |M| = 9e-4` and the target input was off by 4e-4 N. The result is checked;
+/// when wrong, the SVD is redone with the tolerance 1e-12 (7e-13 there), and the better of the
+/// two kept.
 fn target_pinv(p: &MpcProblem, m: &DiscreteModel) -> DMatrix<f64> {
     let (nx, nu, nz) = (p.nx(), p.nu(), p.nz());
     let mut mt = DMatrix::<f64>::zeros(nx + nz, nx + nu);
@@ -797,8 +804,23 @@ fn target_pinv(p: &MpcProblem, m: &DiscreteModel) -> DMatrix<f64> {
     mt.view_mut((0, nx), (nx, nu))
         .copy_from(&(&m.b * TARGET_DYN_WEIGHT));
     mt.view_mut((nx, 0), (nz, nx)).copy_from(&p.cz);
-    mt.pseudo_inverse(1e-9)
-        .unwrap_or_else(|_| DMatrix::zeros(nx + nu, nx + nz))
+    let residual = |pi: &DMatrix<f64>| (&mt * pi * &mt - &mt).norm() / (1.0 + mt.norm());
+    let first = mt
+        .clone()
+        .pseudo_inverse(1e-9)
+        .unwrap_or_else(|_| DMatrix::zeros(nx + nu, nx + nz));
+    let r1 = residual(&first);
+    if r1 <= 1e-10 {
+        return first;
+    }
+    match mt
+        .clone()
+        .try_svd(true, true, 1e-12, 10_000)
+        .and_then(|svd| svd.pseudo_inverse(1e-9).ok())
+    {
+        Some(second) if residual(&second) < r1 => second,
+        _ => first,
+    }
 }
 
 /// The gain `K` of [`Formulation::Prestabilised`] (rules in [`LinearMpc`]'s doc).
@@ -1666,6 +1688,30 @@ mod tests {
             assert_eq!(mpc.last_dense_qp(), fresh.last_dense_qp());
             assert_eq!(p1.u, p2.u);
         }
+    }
+
+    /// The exact upright linearisation of the cart-pendulum (integrator columns of `A - I`
+    /// exactly zero) trips nalgebra's default SVD; the checked pseudo-inverse still gives the
+    /// exact steady state `x_T = [r, 0, 0, 0]`, `u_T = -d` for `e = B d`.
+    #[test]
+    fn steady_target_survives_an_inaccurate_svd() {
+        use crate::model::Dynamics;
+        let cp = crate::analytic::CartPendulum::default();
+        let lin = cp.linearize(&DVector::zeros(4), &DVector::zeros(1), Some(0.05));
+        let d = 0.2;
+        let model = DiscreteModel {
+            e: lin.b.column(0) * d,
+            ..DiscreteModel::linear(lin.a.clone(), lin.b.clone())
+        };
+        let cz = DMatrix::from_row_slice(2, 4, &[1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0]);
+        let prob =
+            MpcProblem::unconstrained(10, cz, DMatrix::identity(2, 2), DMatrix::identity(1, 1));
+        let mpc = LinearMpc::new(prob, model, QpSettings::default()).unwrap();
+        let r = DVector::from_vec(vec![1.0, 0.0]);
+        let (x_t, u_t) = mpc.target(&r, &DVector::zeros(2), &DVector::zeros(4));
+        let want = DVector::from_vec(vec![1.0, 0.0, 0.0, 0.0]);
+        assert!((&x_t - want).norm() < 1e-9, "{x_t}");
+        assert!((u_t[0] + d).abs() < 1e-9, "{u_t}");
     }
 
     #[test]
