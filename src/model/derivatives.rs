@@ -306,8 +306,7 @@ pub(crate) struct RneaDerivWork {
     /// `Ic_k S_k` and `Bc_k^T S_k`.
     is: Vec<Fo>,
     bs: Vec<Fo>,
-    col: Vec<f64>,
-    rcol: Vec<[f64; 3]>,
+    nv: usize,
 }
 
 impl RneaDerivWork {
@@ -384,13 +383,12 @@ impl RneaDerivWork {
             fc: vec![Fo::default(); nb],
             is: vec![Fo::default(); nb],
             bs: vec![Fo::default(); nb],
-            col: vec![0.0; model.nv],
-            rcol: vec![[0.0; 3]; model.nv],
+            nv: model.nv,
         }
     }
 
     pub(crate) fn fits(&self, model: &Model) -> bool {
-        self.model_id == model.id && self.nb == model.bodies.len() && self.col.len() == model.nv
+        self.model_id == model.id && self.nb == model.bodies.len() && self.nv == model.nv
     }
 
     #[inline(always)]
@@ -434,16 +432,88 @@ impl RneaDerivWork {
         }
     }
 
-    /// The column of a root-type perturbation `(alpha, beta)` into `self.col` (all nv rows).
+    /// The floating root's 6x6 blocks of `dRNEA/dv` and `M` in closed form. In the root frame,
+    /// with `Ic_0 = (m, h, I)`, `Bc_0 = (dh, di, (n, f))` and the root twist `(w, v)`: the linear
+    /// columns give `((dh - f) x xv, 0)` and the mass `(h x xv, m xv)`; the angular columns
+    /// `(I [w] + 2 [h][v] + di - [n], 2 m [v] - [h][w] - [f] - [dh]) xw` and the mass
+    /// `(I xw, -h x xw)`; the world-frame coordinates rotate each 3x3 block by `R . R^T`.
     #[inline(always)]
-    fn root_type_column(&mut self, model: &Model, alpha: &Mo, beta: &Mo) {
-        let fd = self.ic[0].mul(alpha).add(&self.bc[0].mul(beta));
-        let mut col = std::mem::take(&mut self.col);
-        self.root_st(model, &fd, &mut col);
-        for k in 1..self.nb {
-            col[self.iv[k]] = alpha.dot(&self.is[k]) + beta.dot(&self.bs[k]);
+    fn floating_root_block(
+        &self,
+        g: &mut [f64],
+        stride: usize,
+        off_v: usize,
+        mass: &mut [f64],
+        nv: usize,
+    ) {
+        let r = &self.rot[0];
+        let (w, v) = (&self.vel[0].w, &self.vel[0].v);
+        let y = &self.ic[0];
+        let b = &self.bc[0];
+        let skew = |x: &V3| [[0.0, -x[2], x[1]], [x[2], 0.0, -x[0]], [-x[1], x[0], 0.0]];
+        // [a][b] = b a^T - (a . b) 1
+        let skew2 = |a: &V3, c: &V3| {
+            let d = dot(a, c);
+            let mut o = [[0.0; 3]; 3];
+            for i in 0..3 {
+                for j in 0..3 {
+                    o[i][j] = c[i] * a[j];
+                }
+                o[i][i] -= d;
+            }
+            o
+        };
+        // R Y R^T
+        let rot = |m: &M3| {
+            let rm = mm(r, m);
+            let mut o = [[0.0; 3]; 3];
+            for i in 0..3 {
+                for j in 0..3 {
+                    o[i][j] = rm[i][0] * r[j][0] + rm[i][1] * r[j][1] + rm[i][2] * r[j][2];
+                }
+            }
+            o
+        };
+        let (sw, sn, sf, sdh) = (skew(w), skew(&b.mom.n), skew(&b.mom.f), skew(&b.dh));
+        let iw = mm(&y.i, &sw);
+        let hv = skew2(&y.h, v);
+        let hw = skew2(&y.h, w);
+        let mut ynw = [[0.0; 3]; 3];
+        let mut yfw = [[0.0; 3]; 3];
+        for i in 0..3 {
+            for j in 0..3 {
+                ynw[i][j] = iw[i][j] + 2.0 * hv[i][j] + b.di[i][j] - sn[i][j];
+            }
+            yfw[i] = [
+                -hw[i][0] - sf[i][0] - sdh[i][0],
+                -hw[i][1] - sf[i][1] - sdh[i][1],
+                -hw[i][2] - sf[i][2] - sdh[i][2],
+            ];
         }
-        self.col = col;
+        let mv2 = 2.0 * y.m;
+        yfw[0][1] -= mv2 * v[2];
+        yfw[0][2] += mv2 * v[1];
+        yfw[1][0] += mv2 * v[2];
+        yfw[1][2] -= mv2 * v[0];
+        yfw[2][0] -= mv2 * v[1];
+        yfw[2][1] += mv2 * v[0];
+        let (gnw, gfw) = (rot(&ynw), rot(&yfw));
+        let gnv = skew(&mv(r, &sub(&b.dh, &b.mom.f)));
+        let mh = skew(&mv(r, &y.h));
+        let mi = rot(&y.i);
+        for i in 0..3 {
+            for j in 0..3 {
+                // rows: force (0..3), moment (3..6); columns: linear (0..3), angular (3..6)
+                g[i * stride + off_v + j] = 0.0;
+                g[i * stride + off_v + 3 + j] = gfw[i][j];
+                g[(3 + i) * stride + off_v + j] = gnv[i][j];
+                g[(3 + i) * stride + off_v + 3 + j] = gnw[i][j];
+                mass[i * nv + j] = if i == j { y.m } else { 0.0 };
+                mass[i * nv + 3 + j] = -mh[i][j];
+                mass[(3 + i) * nv + j] = mh[i][j];
+                mass[(3 + i) * nv + 3 + j] = mi[i][j];
+            }
+        }
     }
 
     /// The kinematic and composite passes, from the poses in `data.li_m_i` and the root's twist
@@ -478,10 +548,18 @@ impl RneaDerivWork {
                     (mm(rp, &xr), add(&mv(rp, &xt), &self.trans[p]))
                 };
                 let ls = &self.local_s[i];
-                let sw = mv(&rot, &ls.w);
-                let s = Mo {
-                    w: sw,
-                    v: add(&mv(&rot, &ls.v), &cross(&trans, &sw)),
+                // revolute (axis, 0) -> (R axis, t x R axis); prismatic (0, axis) -> (0, R axis)
+                let s = if ls.w == [0.0; 3] {
+                    Mo {
+                        w: [0.0; 3],
+                        v: mv(&rot, &ls.v),
+                    }
+                } else {
+                    let sw = mv(&rot, &ls.w);
+                    Mo {
+                        w: sw,
+                        v: cross(&trans, &sw),
+                    }
                 };
                 let (vp, ap) = (self.vel[p], self.acc[p]);
                 let (qd, qdd) = (v[self.iv[i]], a[self.iv[i]]);
@@ -517,10 +595,11 @@ impl RneaDerivWork {
     }
 
     /// `dRNEA/dq` (nv x nq) and `dRNEA/dv` (nv x nv) at `(q, v, a)` into `g` (row-major with
-    /// stride `stride`, columns `0..nq` and `off_v..off_v + nv`), and, if given, the mass matrix
-    /// (nv x nv row-major) and `RNEA(q, v, a)` (without damping). The kinematics of `(q, v, a)` must
-    /// be in `data` (`li_m_i`, root twist `v[0]`, root acceleration `a[0]` offset by `-g`), as
-    /// [`rnea`] or the forward dynamics leave them (the latter with `a = qdd`).
+    /// stride `stride`, columns `0..nq` and `off_v..off_v + nv`), the mass matrix into `mass`
+    /// (nv x nv row-major) and, if given, `RNEA(q, v, a)` (without damping) into `tau`. The
+    /// kinematics of `(q, v, a)` must be in `data` (`li_m_i`, root twist `v[0]`, root acceleration
+    /// `a[0]` offset by `-g`), as [`rnea`] or the forward dynamics leave them (the latter with
+    /// `a = qdd`).
     #[allow(clippy::too_many_arguments)]
     pub(crate) fn compute(
         &mut self,
@@ -532,7 +611,7 @@ impl RneaDerivWork {
         g: &mut [f64],
         stride: usize,
         off_v: usize,
-        mass: Option<&mut [f64]>,
+        mass: &mut [f64],
         tau: Option<&mut [f64]>,
     ) {
         let (nq, nv, nb) = (model.nq, model.nv, self.nb);
@@ -542,6 +621,7 @@ impl RneaDerivWork {
             g[r * stride..r * stride + nq].fill(0.0);
             g[r * stride + off_v..r * stride + off_v + nv].fill(0.0);
         }
+        let mut root = [0.0; 6];
         // joint columns
         for j in 1..nb {
             let (cq, cv) = (self.iq[j], off_v + self.iv[j]);
@@ -567,60 +647,93 @@ impl RneaDerivWork {
                     };
                     g[self.iv[k] * stride + col] = val;
                 }
-                let mut root = [0.0; 6];
                 self.root_st(model, &fd, &mut root);
                 for r in 0..k0 {
                     g[r * stride + col] = root[r];
                 }
             }
         }
-        // root velocity columns
-        let (w0, v0) = (self.vel[0].w, self.vel[0].v);
-        let dadv0 = |beta: &Mo| Mo {
-            w: cross(&w0, &beta.w),
-            v: scale(&cross(&v0, &beta.w), 2.0),
-        };
-        for m in 0..k0 {
-            let mut e = [0.0; 6];
-            e[m] = 1.0;
-            let beta = self.root_s(model, &e);
-            let alpha = dadv0(&beta);
-            self.root_type_column(model, &alpha, &beta);
-            for r in 0..nv {
-                g[r * stride + off_v + m] = self.col[r];
+        // the mass matrix: M_kj = (Ic_k S_k) . S_j for j at or above k
+        for k in 1..nb {
+            let ck = self.iv[k];
+            let isk = self.is[k];
+            let mut j = k;
+            while j != 0 {
+                let x = self.s[j].dot(&isk);
+                let cj = self.iv[j];
+                mass[ck * nv + cj] = x;
+                mass[cj * nv + ck] = x;
+                j = self.parent[j];
             }
+            self.root_st(model, &isk, &mut root);
+            for c in 0..k0 {
+                mass[ck * nv + c] = root[c];
+                mass[c * nv + ck] = root[c];
+            }
+        }
+        // root columns of the velocity and the mass matrix: beta = S_0 e_m, alpha = D beta with
+        // D x = (w0 x x.w, 2 v0 x x.w)
+        let (w0, v0) = (self.vel[0].w, self.vel[0].v);
+        if model.root == RootJoint::Floating {
+            self.floating_root_block(g, stride, off_v, mass, nv);
+        } else {
+            for m in 0..k0 {
+                let mut e = [0.0; 6];
+                e[m] = 1.0;
+                let beta = self.root_s(model, &e);
+                let mut fd = self.bc[0].mul(&beta);
+                if beta.w != [0.0; 3] {
+                    let alpha = Mo {
+                        w: cross(&w0, &beta.w),
+                        v: scale(&cross(&v0, &beta.w), 2.0),
+                    };
+                    fd = fd.add(&self.ic[0].mul(&alpha));
+                }
+                self.root_st(model, &fd, &mut root);
+                for r in 0..k0 {
+                    g[r * stride + off_v + m] = root[r];
+                }
+                let fm = self.ic[0].mul(&beta);
+                self.root_st(model, &fm, &mut root);
+                for r in 0..k0 {
+                    mass[r * nv + m] = root[r];
+                }
+            }
+        }
+        // joint rows: alpha . is_k + beta . bs_k = S_0^T (D^T is_k + bs_k), with
+        // D^T f = (f.n x w0 + 2 f.f x v0, 0)
+        for k in 1..nb {
+            let (isk, bsk) = (self.is[k], self.bs[k]);
+            let f = Fo {
+                n: add(
+                    &bsk.n,
+                    &add(&cross(&isk.n, &w0), &scale(&cross(&isk.f, &v0), 2.0)),
+                ),
+                f: bsk.f,
+            };
+            self.root_st(model, &f, &mut root);
+            let row = self.iv[k] * stride + off_v;
+            g[row..row + k0].copy_from_slice(&root[..k0]);
         }
         // RNEA's value: S^T Fc
         let mut tau0 = [0.0; 6];
         self.root_st(model, &self.fc[0], &mut tau0);
-        // root orientation: a world rotation delta = v x delta, (a - g) x delta, delta x tau
+        // root orientation: a world rotation delta acts as the velocity change v x delta, the
+        // acceleration change (a - g) x delta (through dtau/dv and M) and delta x tau on the root
+        // rows
         let gr = v3f(&model.gravity);
         match model.root {
             RootJoint::Fixed => {}
             RootJoint::Floating => {
-                let (vl, w) = ([v[0], v[1], v[2]], [v[3], v[4], v[5]]);
+                let vl = [v[0], v[1], v[2]];
+                let w = [v[3], v[4], v[5]];
                 let al = sub(&[a[0], a[1], a[2]], &gr);
                 let aw = [a[3], a[4], a[5]];
                 let (tf, tn) = ([tau0[0], tau0[1], tau0[2]], [tau0[3], tau0[4], tau0[5]]);
-                for m in 0..3 {
-                    let mut e = [0.0; 3];
-                    e[m] = 1.0;
-                    let (dvl, dw) = (cross(&vl, &e), cross(&w, &e));
-                    let (dal, daw) = (cross(&al, &e), cross(&aw, &e));
-                    let beta = self.root_s(model, &[dvl[0], dvl[1], dvl[2], dw[0], dw[1], dw[2]]);
-                    let alpha = dadv0(&beta).add(
-                        &self.root_s(model, &[dal[0], dal[1], dal[2], daw[0], daw[1], daw[2]]),
-                    );
-                    self.root_type_column(model, &alpha, &beta);
-                    let (df, dn) = (cross(&tf, &e), cross(&tn, &e));
-                    for r in 0..3 {
-                        self.col[r] -= df[r];
-                        self.col[3 + r] -= dn[r];
-                    }
-                    for r in 0..nv {
-                        self.rcol[r][m] = self.col[r];
-                    }
-                }
+                // x x e_m, m = 0, 1, 2, as the columns of a 3x3 (row c, column m)
+                let cx = |x: &V3| [[0.0, -x[2], x[1]], [x[2], 0.0, -x[0]], [-x[1], x[0], 0.0]];
+                let (cvl, cw, cal, caw) = (cx(&vl), cx(&w), cx(&al), cx(&aw));
+                let (ctf, ctn) = (cx(&tf), cx(&tn));
                 // delta = 2 / |q|^2 (w u - a r + r x u) for dq = (a, u), q = (w, r)
                 let (qw, rv) = (q[3], [q[4], q[5], q[6]]);
                 let s = 2.0 / (qw * qw + dot(&rv, &rv));
@@ -635,7 +748,24 @@ impl RneaDerivWork {
                     }
                 }
                 for r in 0..nv {
-                    let x = &self.rcol[r];
+                    let dv = &g[r * stride + off_v..r * stride + off_v + 6];
+                    let mr = &mass[r * nv..r * nv + 6];
+                    let mut x = [0.0; 3];
+                    for m in 0..3 {
+                        let mut acc = 0.0;
+                        for c in 0..3 {
+                            acc += dv[c] * cvl[c][m]
+                                + dv[3 + c] * cw[c][m]
+                                + mr[c] * cal[c][m]
+                                + mr[3 + c] * caw[c][m];
+                        }
+                        if r < 3 {
+                            acc -= ctf[r][m];
+                        } else if r < 6 {
+                            acc -= ctn[r - 3][m];
+                        }
+                        x[m] = acc;
+                    }
                     for c in 0..4 {
                         g[r * stride + 3 + c] = x[0] * dd[0][c] + x[1] * dd[1][c] + x[2] * dd[2][c];
                     }
@@ -643,48 +773,17 @@ impl RneaDerivWork {
             }
             RootJoint::Planar => {
                 let (al0, al1) = (a[0] - gr[0], a[1] - gr[1]);
-                let beta = self.root_s(model, &[v[1], -v[0], 0.0]);
-                let alpha = dadv0(&beta).add(&self.root_s(model, &[al1, -al0, 0.0]));
-                self.root_type_column(model, &alpha, &beta);
-                // delta x tau = (-tau_y, tau_x) on the force rows
-                self.col[0] -= tau0[1];
-                self.col[1] += tau0[0];
                 for r in 0..nv {
-                    g[r * stride + 2] = self.col[r];
-                }
-            }
-        }
-        if let Some(m) = mass {
-            for k in 1..nb {
-                let ck = self.iv[k];
-                let isk = self.is[k];
-                let mut j = k;
-                loop {
-                    if j == 0 {
-                        for c in 0..k0 {
-                            let mut e = [0.0; 6];
-                            e[c] = 1.0;
-                            let x = self.root_s(model, &e).dot(&isk);
-                            m[ck * nv + c] = x;
-                            m[c * nv + ck] = x;
-                        }
-                        break;
+                    let dv = &g[r * stride + off_v..r * stride + off_v + 2];
+                    let mr = &mass[r * nv..r * nv + 2];
+                    let mut x = dv[0] * v[1] - dv[1] * v[0] + mr[0] * al1 - mr[1] * al0;
+                    // delta x tau = (-tau_y, tau_x) on the force rows
+                    if r == 0 {
+                        x -= tau0[1];
+                    } else if r == 1 {
+                        x += tau0[0];
                     }
-                    let x = self.s[j].dot(&isk);
-                    let cj = self.iv[j];
-                    m[ck * nv + cj] = x;
-                    m[cj * nv + ck] = x;
-                    j = self.parent[j];
-                }
-            }
-            for c in 0..k0 {
-                let mut e = [0.0; 6];
-                e[c] = 1.0;
-                let f = self.ic[0].mul(&self.root_s(model, &e));
-                let mut col = [0.0; 6];
-                self.root_st(model, &f, &mut col);
-                for r in 0..k0 {
-                    m[r * nv + c] = col[r];
+                    g[r * stride + 2] = x;
                 }
             }
         }
@@ -740,7 +839,7 @@ pub fn rnea_derivatives(
         &mut g,
         nz,
         nq,
-        Some(&mut m),
+        &mut m,
         Some(&mut tau),
     );
     Ok(RneaPartials {

@@ -27,6 +27,7 @@ use super::derivatives::{RneaDerivWork, RneaPartials};
 use super::state::config_rate;
 use super::{check_len, ModelError, StateWork};
 use nalgebra::{DMatrix, DVector};
+use std::any::Any;
 use std::cell::RefCell;
 use std::ops::{Add, Div, Mul, Neg, Sub};
 
@@ -644,24 +645,52 @@ fn n_dirs(model: &Model) -> usize {
     q_dirs(model).len() + model.nv
 }
 
+/// A row of a tangent matrix: `4 C` entries (the columns `x, u` padded with zeros), in `C`
+/// chunks of 4 so that row combinations stay in vector registers.
+type Row<const C: usize> = [[f64; 4]; C];
+
+#[inline(always)]
+fn zero_row<const C: usize>() -> Row<C> {
+    [[0.0; 4]; C]
+}
+
+/// `acc += a x`.
+#[inline(always)]
+fn axpy<const C: usize>(acc: &mut Row<C>, a: f64, x: &Row<C>) {
+    for k in 0..C {
+        for l in 0..4 {
+            acc[k][l] += a * x[k][l];
+        }
+    }
+}
+
+/// `x * a`.
+#[inline(always)]
+fn scaled<const C: usize>(x: &Row<C>, a: f64) -> Row<C> {
+    let mut o = *x;
+    for k in 0..C {
+        for l in 0..4 {
+            o[k][l] *= a;
+        }
+    }
+    o
+}
+
 /// Workspace of the fast Jacobians (cached per thread, rebuilt when the model's sizes change).
-struct Work {
+struct Work<const C: usize> {
     model_id: u64,
     nb: usize,
     f64w: StateWork<f64>,
     deriv: RneaDerivWork,
     /// M, then its Cholesky factor (row-major, lower).
     chol: Vec<f64>,
-    /// dRNEA/d(x, u) of a stage plus the damping and actuation terms: nv x nz (row-major).
+    /// `[dRNEA/dq, dRNEA/dv + D, -S]` of a stage: nv x nz (row-major).
     g: Vec<f64>,
-    /// qdot Jacobians (nq x nq and nq x nv, row-major).
-    cq: Vec<f64>,
-    cv: Vec<f64>,
-    /// Stage tangent of the point (nx x nz), its derivative, the running tangent, sum of stages.
-    t: Vec<f64>,
-    k: Vec<f64>,
-    p: Vec<f64>,
-    acc: Vec<f64>,
+    /// Tangent of the stage point (nx rows), its rate `K`, the running tangent, sum of stages.
+    t: Vec<Row<C>>,
+    k: Vec<Row<C>>,
+    p: Vec<Row<C>>,
+    acc: Vec<Row<C>>,
     /// f64 vectors: stage point, stage rates k1..k4, scratch.
     x: Vec<f64>,
     xs: Vec<f64>,
@@ -669,11 +698,12 @@ struct Work {
     tau: Vec<f64>,
 }
 
-impl Work {
+impl<const C: usize> Work<C> {
     fn new(model: &Model) -> Self {
         let (nq, nv, nu) = (model.nq, model.nv, model.nu);
         let nx = nq + nv;
         let nz = nx + nu;
+        let rows = || vec![zero_row::<C>(); nx];
         Work {
             model_id: model.id,
             nb: model.bodies.len(),
@@ -681,12 +711,10 @@ impl Work {
             deriv: RneaDerivWork::new(model),
             chol: vec![0.0; nv * nv],
             g: vec![0.0; nv * nz],
-            cq: vec![0.0; nq * nq],
-            cv: vec![0.0; nq * nv],
-            t: vec![0.0; nx * nz],
-            k: vec![0.0; nx * nz],
-            p: vec![0.0; nx * nz],
-            acc: vec![0.0; nx * nz],
+            t: rows(),
+            k: rows(),
+            p: rows(),
+            acc: rows(),
             x: vec![0.0; nx],
             xs: vec![0.0; nx],
             ks: [vec![0.0; nx], vec![0.0; nx], vec![0.0; nx], vec![0.0; nx]],
@@ -703,24 +731,26 @@ impl Work {
 }
 
 thread_local! {
-    static CACHE: RefCell<Vec<Work>> = const { RefCell::new(Vec::new()) };
+    static CACHE: RefCell<Vec<Box<dyn Any>>> = const { RefCell::new(Vec::new()) };
 }
 
 /// Runs `f` on this thread's cached workspace for `model`.
-fn with_work<R>(model: &Model, f: impl FnOnce(&mut Work) -> R) -> R {
+fn with_work<const C: usize, R>(model: &Model, f: impl FnOnce(&mut Work<C>) -> R) -> R {
     let taken = CACHE.with(|c| {
         let mut c = c.borrow_mut();
-        let pos = c.iter().position(|w| w.fits(model));
+        let pos = c
+            .iter()
+            .position(|w| w.downcast_ref::<Work<C>>().is_some_and(|w| w.fits(model)));
         pos.map(|i| c.swap_remove(i))
     });
-    let mut work = taken.unwrap_or_else(|| Work::new(model));
-    let r = f(&mut work);
+    let mut boxed: Box<dyn Any> = taken.unwrap_or_else(|| Box::new(Work::<C>::new(model)));
+    let r = f(boxed.downcast_mut::<Work<C>>().expect("type checked"));
     CACHE.with(|c| {
         let mut c = c.borrow_mut();
         if c.len() >= 8 {
             c.remove(0);
         }
-        c.push(work);
+        c.push(boxed);
     });
     r
 }
@@ -748,64 +778,67 @@ fn cholesky(a: &mut [f64], n: usize) -> bool {
     true
 }
 
-/// Solves `L L^T X = B` in place for `B` (n x m, row-major).
+/// Solves `L L^T X = B` in place for the rows `B` (n rows).
 #[inline(always)]
-fn cholesky_solve_rows(l: &[f64], n: usize, b: &mut [f64], m: usize) {
+fn cholesky_solve_rows<const C: usize>(l: &[f64], n: usize, b: &mut [Row<C>]) {
     for i in 0..n {
+        let mut x = b[i];
         for p in 0..i {
             let lip = l[i * n + p];
             if lip != 0.0 {
-                let (head, tail) = b.split_at_mut(i * m);
-                let src = &head[p * m..p * m + m];
-                for (x, s) in tail[..m].iter_mut().zip(src) {
-                    *x -= lip * s;
-                }
+                axpy(&mut x, -lip, &b[p]);
             }
         }
-        let inv = 1.0 / l[i * n + i];
-        for x in &mut b[i * m..i * m + m] {
-            *x *= inv;
-        }
+        b[i] = scaled(&x, 1.0 / l[i * n + i]);
     }
     for i in (0..n).rev() {
+        let mut x = b[i];
         for p in i + 1..n {
             let lpi = l[p * n + i];
             if lpi != 0.0 {
-                let (head, tail) = b.split_at_mut(p * m);
-                for (x, s) in head[i * m..i * m + m].iter_mut().zip(&tail[..m]) {
-                    *x -= lpi * s;
-                }
+                axpy(&mut x, -lpi, &b[p]);
             }
         }
-        let inv = 1.0 / l[i * n + i];
-        for x in &mut b[i * m..i * m + m] {
-            *x *= inv;
-        }
+        b[i] = scaled(&x, 1.0 / l[i * n + i]);
     }
 }
 
-/// The Jacobians of `qdot(q, v)` ([`config_rate`]): `cq = dqdot/dq` (nq x nq) and
-/// `cv = dqdot/dv` (nq x nv), row-major. Joint and root position rates are `v` (identity blocks);
-/// a floating root's quaternion rate `1/2 (0, w) * q` is bilinear, so its blocks are the
-/// quaternion-product matrices `1/2 Omega(w)` and `1/2 Q(q)`.
-fn config_rate_jacobians(model: &Model, q: &[f64], v: &[f64], cq: &mut [f64], cv: &mut [f64]) {
-    let (nq, nv) = (model.nq, model.nv);
-    let (kq, kv) = (model.root.nq(), model.root.nv());
-    cq.fill(0.0);
-    cv.fill(0.0);
-    for j in 0..nv - kv {
-        cv[(kq + j) * nv + kv + j] = 1.0;
+/// The `q` rows of `K = J(xs) T`: the rate `qdot(q, v)` ([`config_rate`]) is `v` for the joints
+/// and a root's position (rows of `T`), and for a floating root's quaternion `1/2 (0, w) * q`,
+/// bilinear: `dqdot = 1/2 Omega(w) dq + 1/2 Q(q) dw`. With `t = None`, `T = [I 0]`.
+#[inline(always)]
+fn q_rows<const C: usize>(
+    model: &Model,
+    q: &[f64],
+    v: &[f64],
+    t: Option<&[Row<C>]>,
+    kq: &mut [Row<C>],
+) {
+    let nq = model.nq;
+    let (rq, rv) = (model.root.nq(), model.root.nv());
+    let unit = |c: usize| {
+        let mut o = zero_row::<C>();
+        o[c / 4][c % 4] = 1.0;
+        o
+    };
+    let trow = |c: usize| match t {
+        Some(t) => t[c],
+        None => unit(c),
+    };
+    // joints: qdot = v
+    for j in 0..model.nv - rv {
+        kq[rq + j] = trow(nq + rv + j);
     }
     match model.root {
         RootJoint::Fixed => {}
         RootJoint::Planar => {
             for j in 0..3 {
-                cv[j * nv + j] = 1.0;
+                kq[j] = trow(nq + j);
             }
         }
         RootJoint::Floating => {
             for j in 0..3 {
-                cv[j * nv + j] = 1.0;
+                kq[j] = trow(nq + j);
             }
             let h = 0.5;
             let (ox, oy, oz) = (v[3] * h, v[4] * h, v[5] * h);
@@ -818,27 +851,57 @@ fn config_rate_jacobians(model: &Model, q: &[f64], v: &[f64], cq: &mut [f64], cv
             let (qw, qx, qy, qz) = (q[3] * h, q[4] * h, q[5] * h, q[6] * h);
             let dw = [[-qx, -qy, -qz], [qw, qz, -qy], [-qz, qw, qx], [qy, -qx, qw]];
             for r in 0..4 {
-                cq[(3 + r) * nq + 3..(3 + r) * nq + 7].copy_from_slice(&dq[r]);
-                cv[(3 + r) * nv + 3..(3 + r) * nv + 6].copy_from_slice(&dw[r]);
+                kq[3 + r] = match t {
+                    Some(t) => {
+                        let mut o = zero_row::<C>();
+                        for c in 0..4 {
+                            if dq[r][c] != 0.0 {
+                                axpy(&mut o, dq[r][c], &t[3 + c]);
+                            }
+                        }
+                        for c in 0..3 {
+                            axpy(&mut o, dw[r][c], &t[nq + 3 + c]);
+                        }
+                        o
+                    }
+                    None => {
+                        let mut o = zero_row::<C>();
+                        for c in 0..4 {
+                            o[(3 + c) / 4][(3 + c) % 4] = dq[r][c];
+                        }
+                        for c in 0..3 {
+                            o[(nq + 3 + c) / 4][(nq + 3 + c) % 4] = dw[r][c];
+                        }
+                        o
+                    }
+                };
             }
         }
     }
 }
 
+/// Where the tangent `T` of a stage point is: `[I 0]`, `w.t` or `w.p`.
+#[derive(Clone, Copy, PartialEq)]
+enum TSrc {
+    Identity,
+    T,
+    P,
+}
+
 /// At the stage point `w.xs` with `qdd = w.ks[stage][nq..]` (already computed by the f64 forward
 /// dynamics, which left the kinematics of the point in `w.f64w.data`): writes
-/// `K = J(xs) [T; E_u]` (nx x nz) to `w.k`, where `T = w.t` is the tangent of the point (when
-/// `identity_t`, `T = [I 0]` and `K` is the Jacobian `[A B]` itself).
+/// `K = J(xs) [T; E_u]` (nx rows) to `w.k`, where `T` is the tangent of the point (`src`; with
+/// `T = [I 0]`, `K` is the Jacobian `[A B]` itself).
 #[inline(always)]
-fn stage_tangent_impl(
+fn stage_tangent<const C: usize>(
     model: &Model,
-    w: &mut Work,
+    w: &mut Work<C>,
     stage: usize,
-    identity_t: bool,
+    src: TSrc,
 ) -> Result<(), ModelError> {
-    let (nq, nv, nu) = (model.nq, model.nv, model.nu);
+    let (nq, nv) = (model.nq, model.nv);
     let nx = nq + nv;
-    let nz = nx + nu;
+    let nz = nx + model.nu;
     // dRNEA/dq, dRNEA/dv at fixed a = qdd and M(q): one analytical pass over the f64 kinematics
     // of the point (left in data by the forward dynamics)
     let qdd = &w.ks[stage][nq..];
@@ -852,7 +915,7 @@ fn stage_tangent_impl(
         &mut w.g,
         nz,
         nq,
-        Some(&mut w.chol),
+        &mut w.chol,
         None,
     );
     if !cholesky(&mut w.chol, nv) {
@@ -869,116 +932,65 @@ fn stage_tangent_impl(
     for (k, &j) in model.actuated_v.iter().enumerate() {
         w.g[j * nz + nx + k] -= 1.0;
     }
-    let (q, v) = w.xs.split_at(nq);
-    config_rate_jacobians(model, q, v, &mut w.cq, &mut w.cv);
-    // K rows of q: Cq T_q + Cv T_v (T_q, T_v: rows of T)
-    let (kq, kv) = w.k.split_at_mut(nq * nz);
-    if identity_t {
-        for r in 0..nq {
-            let row = &mut kq[r * nz..(r + 1) * nz];
-            row[..nq].copy_from_slice(&w.cq[r * nq..(r + 1) * nq]);
-            row[nq..nx].copy_from_slice(&w.cv[r * nv..(r + 1) * nv]);
-            row[nx..].fill(0.0);
+    let t: Option<&[Row<C>]> = match src {
+        TSrc::Identity => None,
+        TSrc::T => Some(&w.t),
+        TSrc::P => Some(&w.p),
+    };
+    let (kq, kv) = w.k.split_at_mut(nq);
+    q_rows(model, q, v, t, kq);
+    // v rows: -M^-1 (G_x T + G_u E_u) (the accumulator is only indexed by constants, so that it
+    // stays in registers)
+    for r in 0..nv {
+        let grow = &w.g[r * nz..(r + 1) * nz];
+        let mut gz = zero_row::<C>();
+        let first = if t.is_some() { nx } else { 0 };
+        for c in first..nz {
+            gz[c / 4][c % 4] = grow[c];
         }
-    } else {
-        kq.fill(0.0);
-        for r in 0..nq {
-            let row = &mut kq[r * nz..(r + 1) * nz];
-            for c in 0..nq {
-                let a = w.cq[r * nq + c];
-                if a != 0.0 {
-                    for (x, t) in row.iter_mut().zip(&w.t[c * nz..(c + 1) * nz]) {
-                        *x += a * t;
-                    }
-                }
-            }
-            for c in 0..nv {
-                let a = w.cv[r * nv + c];
-                if a != 0.0 {
-                    for (x, t) in row.iter_mut().zip(&w.t[(nq + c) * nz..(nq + c + 1) * nz]) {
-                        *x += a * t;
-                    }
-                }
-            }
-        }
-    }
-    // K rows of v: -M^-1 (G_x T + G_u E_u)
-    if identity_t {
-        for (x, g) in kv.iter_mut().zip(&w.g) {
-            *x = -g;
-        }
-    } else {
-        for r in 0..nv {
-            let grow = &w.g[r * nz..(r + 1) * nz];
-            let row = &mut kv[r * nz..(r + 1) * nz];
-            row.fill(0.0);
+        let mut o = zero_row::<C>();
+        if let Some(t) = t {
             for c in 0..nx {
                 let a = grow[c];
                 if a != 0.0 {
-                    for (x, t) in row.iter_mut().zip(&w.t[c * nz..(c + 1) * nz]) {
-                        *x -= a * t;
-                    }
+                    axpy(&mut o, a, &t[c]);
                 }
             }
-            for k in 0..nu {
-                row[nx + k] -= grow[nx + k];
-            }
         }
+        axpy(&mut o, 1.0, &gz);
+        kv[r] = scaled(&o, -1.0);
     }
-    cholesky_solve_rows(&w.chol, nv, kv, nz);
+    cholesky_solve_rows(&w.chol, nv, kv);
     Ok(())
 }
 
-/// [`stage_tangent_impl`], compiled for AVX2 + FMA when the CPU has them (the same operations in
-/// the same order: results are identical, only the vector width changes).
-fn stage_tangent(
-    model: &Model,
-    w: &mut Work,
-    stage: usize,
-    identity_t: bool,
-) -> Result<(), ModelError> {
-    #[cfg(target_arch = "x86_64")]
-    {
-        if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
-        {
-            // SAFETY: the CPU supports the features the function is compiled for.
-            return unsafe { stage_tangent_avx2(model, w, stage, identity_t) };
-        }
-    }
-    stage_tangent_impl(model, w, stage, identity_t)
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,fma")]
-unsafe fn stage_tangent_avx2(
-    model: &Model,
-    w: &mut Work,
-    stage: usize,
-    identity_t: bool,
-) -> Result<(), ModelError> {
-    stage_tangent_impl(model, w, stage, identity_t)
-}
-
-fn normalize_quaternion_tangent(model: &Model, x: &mut [f64], p: &mut [f64], nz: usize) {
+fn normalize_quaternion_tangent<const C: usize>(model: &Model, x: &mut [f64], p: &mut [Row<C>]) {
     if model.root != RootJoint::Floating {
         return;
     }
     let n = (x[3] * x[3] + x[4] * x[4] + x[5] * x[5] + x[6] * x[6]).sqrt();
     let qn = [x[3] / n, x[4] / n, x[5] / n, x[6] / n];
     // d(q/|q|) = (dq - qn (qn . dq)) / |q|
-    for c in 0..nz {
-        let d = [p[3 * nz + c], p[4 * nz + c], p[5 * nz + c], p[6 * nz + c]];
-        let s = qn[0] * d[0] + qn[1] * d[1] + qn[2] * d[2] + qn[3] * d[3];
-        for k in 0..4 {
-            p[(3 + k) * nz + c] = (d[k] - qn[k] * s) / n;
-        }
+    let mut s = zero_row::<C>();
+    for k in 0..4 {
+        axpy(&mut s, qn[k], &p[3 + k]);
+    }
+    for k in 0..4 {
+        let mut d = p[3 + k];
+        axpy(&mut d, -qn[k], &s);
+        p[3 + k] = scaled(&d, 1.0 / n);
     }
     for qi in &mut x[3..7] {
         *qi /= n;
     }
 }
 
-fn f_point(model: &Model, w: &mut Work, u: &[f64], stage: usize) -> Result<(), ModelError> {
+fn f_point<const C: usize>(
+    model: &Model,
+    w: &mut Work<C>,
+    u: &[f64],
+    stage: usize,
+) -> Result<(), ModelError> {
     let nq = model.nq;
     let (q, v) = w.xs.split_at(nq);
     let k = &mut w.ks[stage];
@@ -987,31 +999,139 @@ fn f_point(model: &Model, w: &mut Work, u: &[f64], stage: usize) -> Result<(), M
     forward_dynamics_scratch(model, &mut w.f64w.data, q, v, u, &mut w.tau, vd)
 }
 
-/// `[A B]` (row-major nx x nz) and `f(x, u)` of the continuous dynamics.
-fn continuous_n(
+/// Copies the first `jac.ncols()` columns of the rows into `jac` (column-major).
+#[inline(always)]
+fn rows_to_matrix<const C: usize>(rows: &[Row<C>], jac: &mut DMatrix<f64>) {
+    let (nr, nc) = jac.shape();
+    let out = jac.as_mut_slice();
+    for (r, row) in rows.iter().enumerate().take(nr) {
+        for c in 0..nc {
+            out[c * nr + r] = row[c / 4][c % 4];
+        }
+    }
+}
+
+/// `[A B]` (nx x nz) and `f(x, u)` of the continuous dynamics.
+#[inline(always)]
+fn continuous_impl<const C: usize>(
+    model: &Model,
+    w: &mut Work<C>,
+    x: &[f64],
+    u: &[f64],
+    value: &mut [f64],
+    jac: &mut DMatrix<f64>,
+) -> Result<(), ModelError> {
+    w.xs.copy_from_slice(x);
+    f_point(model, w, u, 0)?;
+    stage_tangent(model, w, 0, TSrc::Identity)?;
+    value.copy_from_slice(&w.ks[0]);
+    rows_to_matrix(&w.k, jac);
+    Ok(())
+}
+
+/// The RK4 step over `dt` in `substeps` substeps, its value and `[A B]`.
+///
+/// The tangent `P` of the step starts at `[I 0]`; stage `s` has the tangent `T_s = P + c_s K_{s-1}`
+/// and the rate `K_s = J(x_s) T_s`, and `P += h/6 (K_1 + 2 K_2 + 2 K_3 + K_4)`, then the quaternion
+/// normalisation's derivative.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn rk4_impl<const C: usize>(
+    model: &Model,
+    w: &mut Work<C>,
+    x: &[f64],
+    u: &[f64],
+    dt: f64,
+    substeps: usize,
+    value: &mut [f64],
+    jac: &mut DMatrix<f64>,
+) -> Result<(), ModelError> {
+    let nx = model.nq + model.nv;
+    let h = dt / substeps as f64;
+    w.x.copy_from_slice(x);
+    for i in 0..nx {
+        let mut o = zero_row::<C>();
+        o[i / 4][i % 4] = 1.0;
+        w.p[i] = o;
+    }
+    let coef = [0.5 * h, 0.5 * h, h];
+    for s in 0..substeps {
+        for stage in 0..4 {
+            if stage == 0 {
+                w.xs.copy_from_slice(&w.x);
+            } else {
+                let c = coef[stage - 1];
+                for i in 0..nx {
+                    w.xs[i] = w.x[i] + w.ks[stage - 1][i] * c;
+                }
+            }
+            f_point(model, w, u, stage)?;
+            let src = match (s, stage) {
+                (0, 0) => TSrc::Identity,
+                (_, 0) => TSrc::P,
+                _ => TSrc::T,
+            };
+            stage_tangent(model, w, stage, src)?;
+            // the sum of the stages and the next stage's tangent, in one pass over K
+            let wgt = if stage == 1 || stage == 2 { 2.0 } else { 1.0 };
+            let next = if stage < 3 { coef[stage] } else { 0.0 };
+            for i in 0..nx {
+                let k = w.k[i];
+                if stage == 0 {
+                    w.acc[i] = k;
+                } else {
+                    axpy(&mut w.acc[i], wgt, &k);
+                }
+                if stage < 3 {
+                    let mut t = w.p[i];
+                    axpy(&mut t, next, &k);
+                    w.t[i] = t;
+                }
+            }
+        }
+        let [k1, k2, k3, k4] = &w.ks;
+        for i in 0..nx {
+            w.x[i] += (k1[i] + (k2[i] + k3[i]) * 2.0 + k4[i]) * (h / 6.0);
+        }
+        for (p, a) in w.p.iter_mut().zip(&w.acc) {
+            axpy(p, h / 6.0, a);
+        }
+        normalize_quaternion_tangent(model, &mut w.x, &mut w.p);
+    }
+    value.copy_from_slice(&w.x);
+    rows_to_matrix(&w.p, jac);
+    Ok(())
+}
+
+fn avx2_fma() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
+
+fn continuous_n<const C: usize>(
     model: &Model,
     x: &[f64],
     u: &[f64],
     value: &mut [f64],
     jac: &mut DMatrix<f64>,
 ) -> Result<(), ModelError> {
-    with_work(model, |w| {
-        let nz = model.nq + model.nv + model.nu;
-        w.xs.copy_from_slice(x);
-        f_point(model, w, u, 0)?;
-        stage_tangent(model, w, 0, true)?;
-        value.copy_from_slice(&w.ks[0]);
-        for r in 0..value.len() {
-            for c in 0..nz {
-                jac[(r, c)] = w.k[r * nz + c];
-            }
+    with_work::<C, _>(model, |w| {
+        #[cfg(target_arch = "x86_64")]
+        if avx2_fma() {
+            // SAFETY: the CPU supports the features the function is compiled for.
+            return unsafe { continuous_avx2::<C>(model, w, x, u, value, jac) };
         }
-        Ok(())
+        continuous_impl::<C>(model, w, x, u, value, jac)
     })
 }
 
-/// The RK4 step over `dt` in `substeps` substeps, its value and `[A B]`.
-fn rk4_n(
+fn rk4_n<const C: usize>(
     model: &Model,
     x: &[f64],
     u: &[f64],
@@ -1020,61 +1140,69 @@ fn rk4_n(
     value: &mut [f64],
     jac: &mut DMatrix<f64>,
 ) -> Result<(), ModelError> {
-    with_work(model, |w| {
-        let nx = model.nq + model.nv;
-        let nz = nx + model.nu;
-        let h = dt / substeps as f64;
-        w.x.copy_from_slice(x);
-        w.p.fill(0.0);
-        for i in 0..nx {
-            w.p[i * nz + i] = 1.0;
+    with_work::<C, _>(model, |w| {
+        #[cfg(target_arch = "x86_64")]
+        if avx2_fma() {
+            // SAFETY: the CPU supports the features the function is compiled for.
+            return unsafe { rk4_avx2::<C>(model, w, x, u, dt, substeps, value, jac) };
         }
-        for s in 0..substeps {
-            let coef = [0.5 * h, 0.5 * h, h];
-            for stage in 0..4 {
-                if stage == 0 {
-                    w.xs.copy_from_slice(&w.x);
-                    w.t.copy_from_slice(&w.p);
-                } else {
-                    let c = coef[stage - 1];
-                    for i in 0..nx {
-                        w.xs[i] = w.x[i] + w.ks[stage - 1][i] * c;
-                    }
-                    for (t, (p, k)) in w.t.iter_mut().zip(w.p.iter().zip(&w.k)) {
-                        *t = p + k * c;
-                    }
-                }
-                f_point(model, w, u, stage)?;
-                stage_tangent(model, w, stage, s == 0 && stage == 0)?;
-                let wgt = if stage == 1 || stage == 2 { 2.0 } else { 1.0 };
-                if stage == 0 {
-                    w.acc.copy_from_slice(&w.k);
-                } else {
-                    for (a, k) in w.acc.iter_mut().zip(&w.k) {
-                        *a += k * wgt;
-                    }
-                }
-            }
-            let [k1, k2, k3, k4] = &w.ks;
-            for i in 0..nx {
-                w.x[i] += (k1[i] + (k2[i] + k3[i]) * 2.0 + k4[i]) * (h / 6.0);
-            }
-            for (p, a) in w.p.iter_mut().zip(&w.acc) {
-                *p += a * (h / 6.0);
-            }
-            normalize_quaternion_tangent(model, &mut w.x, &mut w.p, nz);
-        }
-        value.copy_from_slice(&w.x);
-        for r in 0..nx {
-            for c in 0..nz {
-                jac[(r, c)] = w.p[r * nz + c];
-            }
-        }
-        Ok(())
+        rk4_impl::<C>(model, w, x, u, dt, substeps, value, jac)
     })
 }
 
-/// Fast continuous Jacobian (always available: the analytical pass has no size limit).
+/// [`continuous_impl`] compiled for AVX2 + FMA (the same operations in the same order: no
+/// contraction into fused multiply-adds, so the results are identical; only the vector width
+/// of the tangent rows changes).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn continuous_avx2<const C: usize>(
+    model: &Model,
+    w: &mut Work<C>,
+    x: &[f64],
+    u: &[f64],
+    value: &mut [f64],
+    jac: &mut DMatrix<f64>,
+) -> Result<(), ModelError> {
+    continuous_impl::<C>(model, w, x, u, value, jac)
+}
+
+/// [`rk4_impl`] compiled for AVX2 + FMA (identical results, as [`continuous_avx2`]).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+#[allow(clippy::too_many_arguments)]
+unsafe fn rk4_avx2<const C: usize>(
+    model: &Model,
+    w: &mut Work<C>,
+    x: &[f64],
+    u: &[f64],
+    dt: f64,
+    substeps: usize,
+    value: &mut [f64],
+    jac: &mut DMatrix<f64>,
+) -> Result<(), ModelError> {
+    rk4_impl::<C>(model, w, x, u, dt, substeps, value, jac)
+}
+
+/// Calls `$f::<C>` with the chunk count `C` of the tangent rows (`4 C >= nz`); `None` beyond
+/// 64 columns.
+macro_rules! dispatch {
+    ($model:expr, $f:ident ( $($arg:expr),* )) => {{
+        match ($model.nq + $model.nv + $model.nu).div_ceil(4) {
+            0..=1 => Some($f::<1>($model, $($arg),*)),
+            2 => Some($f::<2>($model, $($arg),*)),
+            3 => Some($f::<3>($model, $($arg),*)),
+            4 => Some($f::<4>($model, $($arg),*)),
+            5 => Some($f::<5>($model, $($arg),*)),
+            6 => Some($f::<6>($model, $($arg),*)),
+            7..=8 => Some($f::<8>($model, $($arg),*)),
+            9..=12 => Some($f::<12>($model, $($arg),*)),
+            13..=16 => Some($f::<16>($model, $($arg),*)),
+            _ => None,
+        }
+    }};
+}
+
+/// Fast continuous Jacobian; `None` beyond 64 columns `(x, u)`.
 pub(crate) fn fast_continuous(
     model: &Model,
     x: &[f64],
@@ -1082,10 +1210,10 @@ pub(crate) fn fast_continuous(
     value: &mut [f64],
     jac: &mut DMatrix<f64>,
 ) -> Option<Result<(), ModelError>> {
-    Some(continuous_n(model, x, u, value, jac))
+    dispatch!(model, continuous_n(x, u, value, jac))
 }
 
-/// Fast RK4 step Jacobian (always available).
+/// Fast RK4 step Jacobian; `None` beyond 64 columns `(x, u)`.
 pub(crate) fn fast_rk4(
     model: &Model,
     x: &[f64],
@@ -1095,7 +1223,7 @@ pub(crate) fn fast_rk4(
     value: &mut [f64],
     jac: &mut DMatrix<f64>,
 ) -> Option<Result<(), ModelError>> {
-    Some(rk4_n(model, x, u, dt, substeps, value, jac))
+    dispatch!(model, rk4_n(x, u, dt, substeps, value, jac))
 }
 
 /// The tangent RNEA in f64 (for tests: it must equal [`rnea`](super::rnea)).
