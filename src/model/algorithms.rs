@@ -46,6 +46,10 @@ pub struct Data<T: Scalar> {
     root_s: Matrix6<T>,
     /// Mass matrix scratch (nv x nv).
     mass: DMatrix<T>,
+    /// Per revolute joint, `P K` and `P K^2` with `P` the joint placement's rotation and `K` the
+    /// axis' skew matrix: the joint rotation is `P (I + s K + (1 - c) K^2)`.
+    pk: Vec<Matrix3<T>>,
+    pk2: Vec<Matrix3<T>>,
 }
 
 impl<T: Scalar> Data<T> {
@@ -98,6 +102,19 @@ impl<T: Scalar> Data<T> {
             uu: vec![T::zero(); nb],
             root_s: Matrix6::zeros(),
             mass: DMatrix::zeros(model.nv, model.nv),
+            pk: model
+                .bodies
+                .iter()
+                .map(|b| m3(&(b.placement.rot * skew(&axis_of(b)))))
+                .collect(),
+            pk2: model
+                .bodies
+                .iter()
+                .map(|b| {
+                    let k = skew(&axis_of(b));
+                    m3(&(b.placement.rot * (k * k)))
+                })
+                .collect(),
         }
     }
 
@@ -111,11 +128,12 @@ impl<T: Scalar> Data<T> {
     }
 }
 
-/// Rotation about the unit `axis` by `angle` (Rodrigues).
-fn axis_angle<T: Scalar>(axis: &Vector3<T>, angle: T) -> Matrix3<T> {
-    let (s, c) = (angle.sin(), angle.cos());
-    let k = skew(axis);
-    Matrix3::identity() + k * s + mm3(&k, &k) * (T::one() - c)
+/// The joint axis of a body (zero for the root).
+fn axis_of(b: &super::build::Body) -> Vector3<f64> {
+    match b.joint {
+        BodyJoint::Revolute { axis } | BodyJoint::Prismatic { axis } => axis,
+        BodyJoint::Root(_) => Vector3::zeros(),
+    }
 }
 
 /// Rotation matrix of the quaternion `(w, x, y, z)` after normalisation.
@@ -174,7 +192,7 @@ fn kinematics_pos<T: Scalar>(model: &Model, data: &mut Data<T>, q: &[T]) {
             }
         }
         RootJoint::Planar => {
-            let (s, c) = (q[2].sin(), q[2].cos());
+            let (s, c) = q[2].sin_cos();
             Se3 {
                 rot: Matrix3::new(c, -s, z, s, c, z, z, z, one),
                 trans: Vector3::new(q[0], q[1], z),
@@ -207,10 +225,18 @@ fn kinematics_pos<T: Scalar>(model: &Model, data: &mut Data<T>, q: &[T]) {
         let qi = q[b.iq];
         let p = &data.placement[i];
         let m = match b.joint {
-            BodyJoint::Revolute { .. } => Se3 {
-                rot: mm3(&p.rot, &axis_angle(&data.axis[i], qi)),
-                trans: p.trans,
-            },
+            BodyJoint::Revolute { .. } => {
+                // P R(axis, q) = P + s P K + (1 - c) P K^2 (Rodrigues)
+                let (s, c) = qi.sin_cos();
+                let omc = T::one() - c;
+                let (pk, pk2) = (&data.pk[i], &data.pk2[i]);
+                Se3 {
+                    rot: Matrix3::from_fn(|r, k| {
+                        p.rot[(r, k)] + pk[(r, k)] * s + pk2[(r, k)] * omc
+                    }),
+                    trans: p.trans,
+                }
+            }
             BodyJoint::Prismatic { .. } => Se3 {
                 rot: p.rot,
                 trans: p.trans + mv3(&p.rot, &(data.axis[i] * qi)),
@@ -618,10 +644,33 @@ fn aba_backward_joint<T: Scalar>(
     Ok(())
 }
 
+/// The inverse of a symmetric positive definite 3x3 `a` (by cofactors), `None` if a leading
+/// principal minor is not positive.
+#[inline]
+fn spd3_inverse<T: Scalar>(a: &Matrix3<T>) -> Option<Matrix3<T>> {
+    let c00 = a[(1, 1)] * a[(2, 2)] - a[(1, 2)] * a[(1, 2)];
+    let c01 = a[(0, 2)] * a[(1, 2)] - a[(0, 1)] * a[(2, 2)];
+    let c02 = a[(0, 1)] * a[(1, 2)] - a[(0, 2)] * a[(1, 1)];
+    let c11 = a[(0, 0)] * a[(2, 2)] - a[(0, 2)] * a[(0, 2)];
+    let c12 = a[(0, 1)] * a[(0, 2)] - a[(0, 0)] * a[(1, 2)];
+    let c22 = a[(0, 0)] * a[(1, 1)] - a[(0, 1)] * a[(0, 1)];
+    let det = a[(0, 0)] * c00 + a[(0, 1)] * c01 + a[(0, 2)] * c02;
+    let pd = |x: T| !x.re().is_nan() && x.re() > 0.0;
+    if !(pd(a[(0, 0)]) && pd(c22) && pd(det)) {
+        return None;
+    }
+    let inv = T::one() / det;
+    let (i00, i01, i02) = (c00 * inv, c01 * inv, c02 * inv);
+    let (i11, i12, i22) = (c11 * inv, c12 * inv, c22 * inv);
+    Some(Matrix3::new(i00, i01, i02, i01, i11, i12, i02, i12, i22))
+}
+
 /// The floating root's solve. Its motion subspace `S` (body frame, world-frame coordinates) is
 /// square and orthogonal (`S^-1 = S^T`), so ABA's root equation `I_a (a0 + S qdd0) + p_a = S tau0`
-/// is solved for the body acceleration `a = I_a^-1 (S tau0 - p_a)` by one 6x6 Cholesky, and
-/// `qdd0 = S^T (a - a0)`. `a0` is the acceleration at `qdd0 = 0`. Returns `a`.
+/// is solved for the body acceleration `a = I_a^-1 (S tau0 - p_a)` and `qdd0 = S^T (a - a0)`.
+/// `a0` is the acceleration at `qdd0 = 0`. With `I_a = [[A, B], [B^T, C]]` the solve is by blocks:
+/// `a.v = C^-1 (r.f - B^T a.w)`, `(A - B C^-1 B^T) a.w = r.n - B C^-1 r.f` (two 3x3 inverses, no
+/// square roots). Returns `a`.
 fn aba_root_floating<T: Scalar>(
     data: &Data<T>,
     tau: &[T],
@@ -633,15 +682,23 @@ fn aba_root_floating<T: Scalar>(
         n: mtv3(r, &Vector3::new(tau[3], tau[4], tau[5])),
         f: mtv3(r, &Vector3::new(tau[0], tau[1], tau[2])),
     };
-    let mut l = data.ia[0];
-    if !cholesky(&mut l, 6) {
-        return Err(ModelError::Singular(
-            "the root body's articulated inertia is not positive definite".into(),
-        ));
-    }
-    let mut x = (s_tau - data.pa[0]).to_vector();
-    cholesky_solve(&l, 6, &mut x);
-    let a = Motion::from_vector(&x);
+    let rhs = s_tau - data.pa[0];
+    let ia = &data.ia[0];
+    let blk = |r0: usize, c0: usize| Matrix3::from_fn(|i, j| ia[(r0 + i, c0 + j)]);
+    let (ba, bb, bc) = (blk(0, 0), blk(0, 3), blk(3, 3));
+    let singular = || {
+        ModelError::Singular("the root body's articulated inertia is not positive definite".into())
+    };
+    let ci = spd3_inverse(&bc).ok_or_else(singular)?;
+    let e = mm3(&bb, &ci);
+    // Schur complement A - E B^T (symmetric)
+    let schur = Matrix3::from_fn(|i, j| {
+        ba[(i, j)] - (e[(i, 0)] * bb[(j, 0)] + e[(i, 1)] * bb[(j, 1)] + e[(i, 2)] * bb[(j, 2)])
+    });
+    let si = spd3_inverse(&schur).ok_or_else(singular)?;
+    let aw = mv3(&si, &(rhs.n - mv3(&e, &rhs.f)));
+    let av = mv3(&ci, &(rhs.f - mtv3(&bb, &aw)));
+    let a = Motion { w: aw, v: av };
     let da = a - a0;
     let lin = mv3(r, &da.v);
     let ang = mv3(r, &da.w);
@@ -651,7 +708,8 @@ fn aba_root_floating<T: Scalar>(
 }
 
 /// The root solve for a root joint with `k < 6` columns `S` (planar): `U = I_a S`,
-/// `D = S^T U` (Cholesky), `qdd0 = D^-1 (tau0 - S^T p_a - U^T a0)`. Returns `a0 + S qdd0`.
+/// `D = S^T U` (3x3 inverse; Cholesky for other sizes), `qdd0 = D^-1 (tau0 - S^T p_a - U^T a0)`.
+/// Returns `a0 + S qdd0`.
 fn aba_root_general<T: Scalar>(
     model: &Model,
     data: &Data<T>,
@@ -672,16 +730,26 @@ fn aba_root_general<T: Scalar>(
             d[(c, r)] = v;
         }
     }
-    if !cholesky(&mut d, k) {
-        return Err(ModelError::Singular(
-            "the root body's articulated inertia is not positive definite".into(),
-        ));
-    }
+    let singular = || {
+        ModelError::Singular("the root body's articulated inertia is not positive definite".into())
+    };
     let mut rhs = Vector6::zeros();
     for j in 0..k {
         rhs[j] = tau[j] - root_col(data, j).dot(&data.pa[0]) - a0.dot(&u[j]);
     }
-    cholesky_solve(&d, k, &mut rhs);
+    if k == 3 {
+        // the planar root: one 3x3 inverse (no square roots)
+        let di = spd3_inverse(&Matrix3::from_fn(|r, c| d[(r, c)])).ok_or_else(singular)?;
+        let x = mv3(&di, &Vector3::new(rhs[0], rhs[1], rhs[2]));
+        rhs[0] = x.x;
+        rhs[1] = x.y;
+        rhs[2] = x.z;
+    } else {
+        if !cholesky(&mut d, k) {
+            return Err(singular());
+        }
+        cholesky_solve(&d, k, &mut rhs);
+    }
     let mut a = a0;
     for j in 0..k {
         qdd[j] = rhs[j];

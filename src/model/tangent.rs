@@ -682,8 +682,9 @@ struct Work<const C: usize> {
     nb: usize,
     f64w: StateWork<f64>,
     deriv: RneaDerivWork,
-    /// M, then its Cholesky factor (row-major, lower).
+    /// M, then its Cholesky factor (row-major, lower), and the reciprocals of its diagonal.
     chol: Vec<f64>,
+    dinv: Vec<f64>,
     /// `[dRNEA/dq, dRNEA/dv + D, -S]` of a stage: nv x nz (row-major).
     g: Vec<f64>,
     /// Tangent of the stage point (nx rows), its rate `K`, the running tangent, sum of stages.
@@ -710,6 +711,7 @@ impl<const C: usize> Work<C> {
             f64w: StateWork::new(model),
             deriv: RneaDerivWork::new(model),
             chol: vec![0.0; nv * nv],
+            dinv: vec![0.0; nv],
             g: vec![0.0; nv * nz],
             t: rows(),
             k: rows(),
@@ -755,32 +757,40 @@ fn with_work<const C: usize, R>(model: &Model, f: impl FnOnce(&mut Work<C>) -> R
     r
 }
 
-/// In-place Cholesky (row-major n x n, lower); `false` if not positive definite.
-fn cholesky(a: &mut [f64], n: usize) -> bool {
+/// In-place Cholesky (row-major n x n, lower) with the reciprocals of the diagonal in `dinv`;
+/// `false` if not positive definite.
+fn cholesky(a: &mut [f64], n: usize, dinv: &mut [f64]) -> bool {
+    let a = &mut a[..n * n];
     for j in 0..n {
-        let mut d = a[j * n + j];
+        let (head, tail) = a.split_at_mut(j * n + n);
+        let rj = &mut head[j * n..];
+        let mut d = rj[j];
         for p in 0..j {
-            d -= a[j * n + p] * a[j * n + p];
+            d -= rj[p] * rj[p];
         }
         if d.is_nan() || d <= 0.0 {
             return false;
         }
         let d = d.sqrt();
-        a[j * n + j] = d;
-        for i in j + 1..n {
-            let mut s = a[i * n + j];
-            for p in 0..j {
-                s -= a[i * n + p] * a[j * n + p];
+        let inv = 1.0 / d;
+        rj[j] = d;
+        dinv[j] = inv;
+        let rj = &rj[..j];
+        for ri in tail.chunks_exact_mut(n) {
+            let mut s = ri[j];
+            for (x, y) in ri[..j].iter().zip(rj) {
+                s -= x * y;
             }
-            a[i * n + j] = s / d;
+            ri[j] = s * inv;
         }
     }
     true
 }
 
-/// Solves `L L^T X = B` in place for the rows `B` (n rows).
+/// Solves `L L^T X = B` in place for the rows `B` (n rows); `dinv`: the reciprocals of `L`'s
+/// diagonal.
 #[inline(always)]
-fn cholesky_solve_rows<const C: usize>(l: &[f64], n: usize, b: &mut [Row<C>]) {
+fn cholesky_solve_rows<const C: usize>(l: &[f64], dinv: &[f64], n: usize, b: &mut [Row<C>]) {
     for i in 0..n {
         let mut x = b[i];
         for p in 0..i {
@@ -789,7 +799,7 @@ fn cholesky_solve_rows<const C: usize>(l: &[f64], n: usize, b: &mut [Row<C>]) {
                 axpy(&mut x, -lip, &b[p]);
             }
         }
-        b[i] = scaled(&x, 1.0 / l[i * n + i]);
+        b[i] = scaled(&x, dinv[i]);
     }
     for i in (0..n).rev() {
         let mut x = b[i];
@@ -799,7 +809,7 @@ fn cholesky_solve_rows<const C: usize>(l: &[f64], n: usize, b: &mut [Row<C>]) {
                 axpy(&mut x, -lpi, &b[p]);
             }
         }
-        b[i] = scaled(&x, 1.0 / l[i * n + i]);
+        b[i] = scaled(&x, dinv[i]);
     }
 }
 
@@ -918,7 +928,7 @@ fn stage_tangent<const C: usize>(
         &mut w.chol,
         None,
     );
-    if !cholesky(&mut w.chol, nv) {
+    if !cholesky(&mut w.chol, nv, &mut w.dinv) {
         return Err(ModelError::Singular(
             "the mass matrix is not positive definite".into(),
         ));
@@ -960,7 +970,7 @@ fn stage_tangent<const C: usize>(
         axpy(&mut o, 1.0, &gz);
         kv[r] = scaled(&o, -1.0);
     }
-    cholesky_solve_rows(&w.chol, nv, kv);
+    cholesky_solve_rows(&w.chol, &w.dinv, nv, kv);
     Ok(())
 }
 
