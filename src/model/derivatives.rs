@@ -8,6 +8,7 @@
 //! - `dV_i/dq_j = V_p x S_j - V_i x S_j`, `dA_i/dq_j = dAdq_j - A_i x S_j - V_i x (V_p x S_j)`,
 //!   with `p` the parent of `j` and `dAdq_j = A_p x S_j + V_p x (V_p x S_j)`;
 //! - `dV_i/dv_j = S_j`, `dA_i/dv_j = 2 V_p x S_j - V_i x S_j`;
+//!
 //! and with the body inertia `I_i`, its momentum `h_i = I_i V_i`, its force
 //! `f_i = I_i A_i + V_i x* h_i` and `B_i X = V_i x* (I_i X) - I_i (V_i x X) + X x* h_i`, the
 //! subtree sums `Ic_k`, `Bc_k`, `Fc_k` give

@@ -877,7 +877,7 @@ fn q_rows<const C: usize>(
                     None => {
                         let mut o = zero_row::<C>();
                         for c in 0..4 {
-                            o[(3 + c) / 4][(3 + c) % 4] = dq[r][c];
+                            o[c.div_ceil(4)][(3 + c) % 4] = dq[r][c];
                         }
                         for c in 0..3 {
                             o[(nq + 3 + c) / 4][(nq + 3 + c) % 4] = dw[r][c];
