@@ -602,6 +602,7 @@ impl RneaDerivWork {
     /// `a[0]` offset by `-g`), as [`rnea`] or the forward dynamics leave them (the latter with
     /// `a = qdd`).
     #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
     pub(crate) fn compute(
         &mut self,
         model: &Model,

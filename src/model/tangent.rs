@@ -654,12 +654,17 @@ fn zero_row<const C: usize>() -> Row<C> {
     [[0.0; 4]; C]
 }
 
-/// `acc += a x`.
+/// `acc += a x`; with `F`, by fused multiply-adds (the AVX2 + FMA path: the tangent only, never
+/// the value of the step, goes through these).
 #[inline(always)]
-fn axpy<const C: usize>(acc: &mut Row<C>, a: f64, x: &Row<C>) {
+fn axpy<const C: usize, const F: bool>(acc: &mut Row<C>, a: f64, x: &Row<C>) {
     for k in 0..C {
         for l in 0..4 {
-            acc[k][l] += a * x[k][l];
+            acc[k][l] = if F {
+                a.mul_add(x[k][l], acc[k][l])
+            } else {
+                acc[k][l] + a * x[k][l]
+            };
         }
     }
 }
@@ -682,8 +687,10 @@ struct Work<const C: usize> {
     nb: usize,
     f64w: StateWork<f64>,
     deriv: RneaDerivWork,
-    /// M, then its Cholesky factor (row-major, lower), and the reciprocals of its diagonal.
+    /// M, then its `L D L^T` factors (row-major, unit lower `L` below the diagonal), the pivots
+    /// `D` and their reciprocals.
     chol: Vec<f64>,
+    d: Vec<f64>,
     dinv: Vec<f64>,
     /// `[dRNEA/dq, dRNEA/dv + D, -S]` of a stage: nv x nz (row-major).
     g: Vec<f64>,
@@ -711,6 +718,7 @@ impl<const C: usize> Work<C> {
             f64w: StateWork::new(model),
             deriv: RneaDerivWork::new(model),
             chol: vec![0.0; nv * nv],
+            d: vec![0.0; nv],
             dinv: vec![0.0; nv],
             g: vec![0.0; nv * nz],
             t: rows(),
@@ -757,28 +765,30 @@ fn with_work<const C: usize, R>(model: &Model, f: impl FnOnce(&mut Work<C>) -> R
     r
 }
 
-/// In-place Cholesky (row-major n x n, lower) with the reciprocals of the diagonal in `dinv`;
-/// `false` if not positive definite.
-fn cholesky(a: &mut [f64], n: usize, dinv: &mut [f64]) -> bool {
+/// In-place `L D L^T` factorisation (row-major n x n): the strictly lower part of `a` gets the unit
+/// lower factor `L`, `d` the pivots and `dinv` their reciprocals (`t`: scratch of n); `false` if
+/// not positive definite (a pivot not positive).
+fn ldlt(a: &mut [f64], n: usize, d: &mut [f64], dinv: &mut [f64], t: &mut [f64]) -> bool {
     let a = &mut a[..n * n];
+    let (d, dinv, t) = (&mut d[..n], &mut dinv[..n], &mut t[..n]);
     for j in 0..n {
         let (head, tail) = a.split_at_mut(j * n + n);
-        let rj = &mut head[j * n..];
-        let mut d = rj[j];
+        let rj = &head[j * n..];
+        let mut dj = rj[j];
         for p in 0..j {
-            d -= rj[p] * rj[p];
+            t[p] = rj[p] * d[p];
+            dj -= rj[p] * t[p];
         }
-        if d.is_nan() || d <= 0.0 {
+        if dj.is_nan() || dj <= 0.0 {
             return false;
         }
-        let d = d.sqrt();
-        let inv = 1.0 / d;
-        rj[j] = d;
+        let inv = 1.0 / dj;
+        d[j] = dj;
         dinv[j] = inv;
-        let rj = &rj[..j];
+        let tj = &t[..j];
         for ri in tail.chunks_exact_mut(n) {
             let mut s = ri[j];
-            for (x, y) in ri[..j].iter().zip(rj) {
+            for (x, y) in ri[..j].iter().zip(tj) {
                 s -= x * y;
             }
             ri[j] = s * inv;
@@ -787,29 +797,33 @@ fn cholesky(a: &mut [f64], n: usize, dinv: &mut [f64]) -> bool {
     true
 }
 
-/// Solves `L L^T X = B` in place for the rows `B` (n rows); `dinv`: the reciprocals of `L`'s
-/// diagonal.
+/// Solves `L D L^T X = B` in place for the rows `B` (n rows), after [`ldlt`].
 #[inline(always)]
-fn cholesky_solve_rows<const C: usize>(l: &[f64], dinv: &[f64], n: usize, b: &mut [Row<C>]) {
-    for i in 0..n {
+fn ldlt_solve_rows<const C: usize, const F: bool>(
+    l: &[f64],
+    dinv: &[f64],
+    n: usize,
+    b: &mut [Row<C>],
+) {
+    for i in 1..n {
         let mut x = b[i];
         for p in 0..i {
             let lip = l[i * n + p];
             if lip != 0.0 {
-                axpy(&mut x, -lip, &b[p]);
+                axpy::<C, F>(&mut x, -lip, &b[p]);
             }
         }
-        b[i] = scaled(&x, dinv[i]);
+        b[i] = x;
     }
     for i in (0..n).rev() {
-        let mut x = b[i];
+        let mut x = scaled(&b[i], dinv[i]);
         for p in i + 1..n {
             let lpi = l[p * n + i];
             if lpi != 0.0 {
-                axpy(&mut x, -lpi, &b[p]);
+                axpy::<C, F>(&mut x, -lpi, &b[p]);
             }
         }
-        b[i] = scaled(&x, dinv[i]);
+        b[i] = x;
     }
 }
 
@@ -817,7 +831,7 @@ fn cholesky_solve_rows<const C: usize>(l: &[f64], dinv: &[f64], n: usize, b: &mu
 /// and a root's position (rows of `T`), and for a floating root's quaternion `1/2 (0, w) * q`,
 /// bilinear: `dqdot = 1/2 Omega(w) dq + 1/2 Q(q) dw`. With `t = None`, `T = [I 0]`.
 #[inline(always)]
-fn q_rows<const C: usize>(
+fn q_rows<const C: usize, const F: bool>(
     model: &Model,
     q: &[f64],
     v: &[f64],
@@ -866,11 +880,11 @@ fn q_rows<const C: usize>(
                         let mut o = zero_row::<C>();
                         for c in 0..4 {
                             if dq[r][c] != 0.0 {
-                                axpy(&mut o, dq[r][c], &t[3 + c]);
+                                axpy::<C, F>(&mut o, dq[r][c], &t[3 + c]);
                             }
                         }
                         for c in 0..3 {
-                            axpy(&mut o, dw[r][c], &t[nq + 3 + c]);
+                            axpy::<C, F>(&mut o, dw[r][c], &t[nq + 3 + c]);
                         }
                         o
                     }
@@ -903,7 +917,7 @@ enum TSrc {
 /// `K = J(xs) [T; E_u]` (nx rows) to `w.k`, where `T` is the tangent of the point (`src`; with
 /// `T = [I 0]`, `K` is the Jacobian `[A B]` itself).
 #[inline(always)]
-fn stage_tangent<const C: usize>(
+fn stage_tangent<const C: usize, const F: bool>(
     model: &Model,
     w: &mut Work<C>,
     stage: usize,
@@ -928,7 +942,7 @@ fn stage_tangent<const C: usize>(
         &mut w.chol,
         None,
     );
-    if !cholesky(&mut w.chol, nv, &mut w.dinv) {
+    if !ldlt(&mut w.chol, nv, &mut w.d, &mut w.dinv, &mut w.tau) {
         return Err(ModelError::Singular(
             "the mass matrix is not positive definite".into(),
         ));
@@ -948,7 +962,7 @@ fn stage_tangent<const C: usize>(
         TSrc::P => Some(&w.p),
     };
     let (kq, kv) = w.k.split_at_mut(nq);
-    q_rows(model, q, v, t, kq);
+    q_rows::<C, F>(model, q, v, t, kq);
     // v rows: -M^-1 (G_x T + G_u E_u) (the accumulator is only indexed by constants, so that it
     // stays in registers)
     for r in 0..nv {
@@ -963,18 +977,22 @@ fn stage_tangent<const C: usize>(
             for c in 0..nx {
                 let a = grow[c];
                 if a != 0.0 {
-                    axpy(&mut o, a, &t[c]);
+                    axpy::<C, F>(&mut o, a, &t[c]);
                 }
             }
         }
-        axpy(&mut o, 1.0, &gz);
+        axpy::<C, F>(&mut o, 1.0, &gz);
         kv[r] = scaled(&o, -1.0);
     }
-    cholesky_solve_rows(&w.chol, &w.dinv, nv, kv);
+    ldlt_solve_rows::<C, F>(&w.chol, &w.dinv, nv, kv);
     Ok(())
 }
 
-fn normalize_quaternion_tangent<const C: usize>(model: &Model, x: &mut [f64], p: &mut [Row<C>]) {
+fn normalize_quaternion_tangent<const C: usize, const F: bool>(
+    model: &Model,
+    x: &mut [f64],
+    p: &mut [Row<C>],
+) {
     if model.root != RootJoint::Floating {
         return;
     }
@@ -983,11 +1001,11 @@ fn normalize_quaternion_tangent<const C: usize>(model: &Model, x: &mut [f64], p:
     // d(q/|q|) = (dq - qn (qn . dq)) / |q|
     let mut s = zero_row::<C>();
     for k in 0..4 {
-        axpy(&mut s, qn[k], &p[3 + k]);
+        axpy::<C, F>(&mut s, qn[k], &p[3 + k]);
     }
     for k in 0..4 {
         let mut d = p[3 + k];
-        axpy(&mut d, -qn[k], &s);
+        axpy::<C, F>(&mut d, -qn[k], &s);
         p[3 + k] = scaled(&d, 1.0 / n);
     }
     for qi in &mut x[3..7] {
@@ -1023,7 +1041,7 @@ fn rows_to_matrix<const C: usize>(rows: &[Row<C>], jac: &mut DMatrix<f64>) {
 
 /// `[A B]` (nx x nz) and `f(x, u)` of the continuous dynamics.
 #[inline(always)]
-fn continuous_impl<const C: usize>(
+fn continuous_impl<const C: usize, const F: bool>(
     model: &Model,
     w: &mut Work<C>,
     x: &[f64],
@@ -1033,7 +1051,7 @@ fn continuous_impl<const C: usize>(
 ) -> Result<(), ModelError> {
     w.xs.copy_from_slice(x);
     f_point(model, w, u, 0)?;
-    stage_tangent(model, w, 0, TSrc::Identity)?;
+    stage_tangent::<C, F>(model, w, 0, TSrc::Identity)?;
     value.copy_from_slice(&w.ks[0]);
     rows_to_matrix(&w.k, jac);
     Ok(())
@@ -1046,7 +1064,7 @@ fn continuous_impl<const C: usize>(
 /// normalisation's derivative.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
-fn rk4_impl<const C: usize>(
+fn rk4_impl<const C: usize, const F: bool>(
     model: &Model,
     w: &mut Work<C>,
     x: &[f64],
@@ -1081,7 +1099,7 @@ fn rk4_impl<const C: usize>(
                 (_, 0) => TSrc::P,
                 _ => TSrc::T,
             };
-            stage_tangent(model, w, stage, src)?;
+            stage_tangent::<C, F>(model, w, stage, src)?;
             // the sum of the stages and the next stage's tangent, in one pass over K
             let wgt = if stage == 1 || stage == 2 { 2.0 } else { 1.0 };
             let next = if stage < 3 { coef[stage] } else { 0.0 };
@@ -1090,11 +1108,11 @@ fn rk4_impl<const C: usize>(
                 if stage == 0 {
                     w.acc[i] = k;
                 } else {
-                    axpy(&mut w.acc[i], wgt, &k);
+                    axpy::<C, F>(&mut w.acc[i], wgt, &k);
                 }
                 if stage < 3 {
                     let mut t = w.p[i];
-                    axpy(&mut t, next, &k);
+                    axpy::<C, F>(&mut t, next, &k);
                     w.t[i] = t;
                 }
             }
@@ -1104,9 +1122,9 @@ fn rk4_impl<const C: usize>(
             w.x[i] += (k1[i] + (k2[i] + k3[i]) * 2.0 + k4[i]) * (h / 6.0);
         }
         for (p, a) in w.p.iter_mut().zip(&w.acc) {
-            axpy(p, h / 6.0, a);
+            axpy::<C, F>(p, h / 6.0, a);
         }
-        normalize_quaternion_tangent(model, &mut w.x, &mut w.p);
+        normalize_quaternion_tangent::<C, F>(model, &mut w.x, &mut w.p);
     }
     value.copy_from_slice(&w.x);
     rows_to_matrix(&w.p, jac);
@@ -1137,7 +1155,7 @@ fn continuous_n<const C: usize>(
             // SAFETY: the CPU supports the features the function is compiled for.
             return unsafe { continuous_avx2::<C>(model, w, x, u, value, jac) };
         }
-        continuous_impl::<C>(model, w, x, u, value, jac)
+        continuous_impl::<C, false>(model, w, x, u, value, jac)
     })
 }
 
@@ -1156,13 +1174,13 @@ fn rk4_n<const C: usize>(
             // SAFETY: the CPU supports the features the function is compiled for.
             return unsafe { rk4_avx2::<C>(model, w, x, u, dt, substeps, value, jac) };
         }
-        rk4_impl::<C>(model, w, x, u, dt, substeps, value, jac)
+        rk4_impl::<C, false>(model, w, x, u, dt, substeps, value, jac)
     })
 }
 
-/// [`continuous_impl`] compiled for AVX2 + FMA (the same operations in the same order: no
-/// contraction into fused multiply-adds, so the results are identical; only the vector width
-/// of the tangent rows changes).
+/// [`continuous_impl`] compiled for AVX2 + FMA: the value's operations are the same in the same
+/// order (no contraction into fused multiply-adds: identical results); the tangent rows use
+/// 4-wide vectors and fused multiply-adds.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
 unsafe fn continuous_avx2<const C: usize>(
@@ -1173,10 +1191,10 @@ unsafe fn continuous_avx2<const C: usize>(
     value: &mut [f64],
     jac: &mut DMatrix<f64>,
 ) -> Result<(), ModelError> {
-    continuous_impl::<C>(model, w, x, u, value, jac)
+    continuous_impl::<C, true>(model, w, x, u, value, jac)
 }
 
-/// [`rk4_impl`] compiled for AVX2 + FMA (identical results, as [`continuous_avx2`]).
+/// [`rk4_impl`] compiled for AVX2 + FMA (the value identical, as [`continuous_avx2`]).
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
 #[allow(clippy::too_many_arguments)]
@@ -1190,7 +1208,7 @@ unsafe fn rk4_avx2<const C: usize>(
     value: &mut [f64],
     jac: &mut DMatrix<f64>,
 ) -> Result<(), ModelError> {
-    rk4_impl::<C>(model, w, x, u, dt, substeps, value, jac)
+    rk4_impl::<C, true>(model, w, x, u, dt, substeps, value, jac)
 }
 
 /// Calls `$f::<C>` with the chunk count `C` of the tangent rows (`4 C >= nz`); `None` beyond
