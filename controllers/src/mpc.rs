@@ -599,17 +599,34 @@ impl LinearMpc {
         };
         let p = &self.prob;
         let nv = p.nc * p.nu();
-        let v = DVector::from_row_slice(&sol.x[..nv]);
+        let v = &sol.x[..nv];
+        let nu = p.nu();
+        // Su_j and Sx_k are zero beyond their first j + 1 and min(k, Nc) blocks.
         let ublocks: Vec<DVector<f64>> = (0..p.nc)
             .map(|j| {
-                let u = &c.su[j] * &v + &fu[j];
+                let mut u = DVector::zeros(nu);
+                gemv_cm(
+                    u.as_mut_slice(),
+                    c.su[j].as_slice(),
+                    &v[..(j + 1) * nu],
+                    false,
+                );
+                u += &fu[j];
                 u.zip_zip_map(&p.u_min, &p.u_max, |u, lo, hi| u.clamp(lo, hi))
             })
             .collect();
         plan.u = (0..p.np)
             .map(|k| ublocks[k.min(p.nc - 1)].clone())
             .collect();
-        plan.x = (0..=p.np).map(|k| &c.sx[k] * &v + &fx[k]).collect();
+        plan.x = (0..=p.np)
+            .map(|k| {
+                let mut x = DVector::zeros(p.nx());
+                let cols = k.min(p.nc) * nu;
+                gemv_cm(x.as_mut_slice(), c.sx[k].as_slice(), &v[..cols], false);
+                x += &fx[k];
+                x
+            })
+            .collect();
         plan.slack_max = sol.x[nv..].iter().fold(0.0_f64, |m, &v| m.max(v));
         plan
     }
@@ -788,6 +805,26 @@ fn failed_plan(sol: &QpSolution, solver: &'static str) -> MpcPlan {
     }
 }
 
+/// `y = A x` (or `y += A x`) for a column-major `A` with `y.len()` rows; `A`'s first `x.len()`
+/// columns are used.
+fn gemv_cm(y: &mut [f64], a: &[f64], x: &[f64], accumulate: bool) {
+    if !accumulate {
+        y.fill(0.0);
+    }
+    for (col, &xv) in a.chunks_exact(y.len()).zip(x) {
+        for (yv, &av) in y.iter_mut().zip(col) {
+            *yv += av * xv;
+        }
+    }
+}
+
+/// `y += alpha A' x` for a column-major `A` with `x.len()` rows; `A`'s first `y.len()` columns.
+fn gemv_t_cm(y: &mut [f64], a: &[f64], x: &[f64], alpha: f64) {
+    for (yv, col) in y.iter_mut().zip(a.chunks_exact(x.len())) {
+        *yv += alpha * col.iter().zip(x).map(|(c, v)| c * v).sum::<f64>();
+    }
+}
+
 /// Pseudo-inverse of the steady-target system `[[w (A - I), w B], [Cz, 0]]`.
 ///
 /// nalgebra's default SVD (convergence tolerance at machine epsilon) can stop on a wrong
@@ -952,11 +989,19 @@ fn build_condensed(
     let mut wu = DMatrix::<f64>::zeros(nu, nv);
     wx.columns_mut(0, nu).copy_from(&m.b);
     wu.columns_mut(0, nu).fill_with_identity();
-    for k in 1..nc {
-        let (prev, mut next) =
-            wx.columns_range_pair_mut((k - 1) * nu..k * nu, k * nu..(k + 1) * nu);
-        next.gemm(1.0, &acl, &prev, 0.0);
-        wu.columns_mut(k * nu, nu).gemm(-1.0, &c.k, &prev, 0.0);
+    {
+        let (wxs, wus) = (wx.as_mut_slice(), wu.as_mut_slice());
+        for k in 1..nc {
+            for j in 0..nu {
+                // Column k nu + j from column (k - 1) nu + j.
+                let (done, rest) = wxs.split_at_mut((k * nu + j) * nx);
+                let prev = &done[((k - 1) * nu + j) * nx..((k - 1) * nu + j + 1) * nx];
+                gemv_cm(&mut rest[..nx], acl.as_slice(), prev, false);
+                let ucol = &mut wus[(k * nu + j) * nu..(k * nu + j + 1) * nu];
+                gemv_cm(ucol, c.k.as_slice(), prev, false);
+                ucol.iter_mut().for_each(|v| *v = -*v);
+            }
+        }
     }
     // Column-major storage: column block s of an r-row matrix is the slice [s r nu, (s + 1) r nu).
     let (bx, bu) = (nx * nu, nu * nu);
@@ -1211,50 +1256,58 @@ fn refresh_condensed(
         fx,
         fu,
     } = c;
-    let mut dx = DVector::<f64>::zeros(nx);
-    let mut du = DVector::<f64>::zeros(nu);
+    let (a, b, e, ks) = (m.a.as_slice(), m.b.as_slice(), m.e.as_slice(), k.as_slice());
+    let sub = |out: &mut [f64], x: &[f64], y: &[f64]| {
+        for (o, (xv, yv)) in out.iter_mut().zip(x.iter().zip(y)) {
+            *o = xv - yv;
+        }
+    };
+    let mut dx = vec![0.0; nx];
+    let mut du = vec![0.0; nu];
     fx[0].copy_from(&inp.x0);
     for t in 0..np {
         if t < nc {
             // fu_t = u_T - K (fx_t - x_T).
-            dx.copy_from(&fx[t]);
-            dx -= &inp.x_target;
-            du.gemv(1.0, k, &dx, 0.0);
-            fu[t].copy_from(&inp.u_target);
-            fu[t] -= &du;
+            sub(&mut dx, fx[t].as_slice(), inp.x_target.as_slice());
+            gemv_cm(&mut du, ks, &dx, false);
+            sub(fu[t].as_mut_slice(), inp.u_target.as_slice(), &du);
         }
         let (head, tail) = fx.split_at_mut(t + 1);
-        let next = &mut tail[0];
-        next.gemv(1.0, &m.a, &head[t], 0.0);
-        next.gemv(1.0, &m.b, &fu[t.min(nc - 1)], 1.0);
-        *next += &m.e;
+        let next = tail[0].as_mut_slice();
+        gemv_cm(next, a, head[t].as_slice(), false);
+        gemv_cm(next, b, fu[t.min(nc - 1)].as_slice(), true);
+        for (nv, ev) in next.iter_mut().zip(e) {
+            *nv += ev;
+        }
     }
     // Linear term (factor 2).
-    let g = &mut qp.c;
-    g.rows_mut(0, nv).fill(0.0);
-    let mut grad = DVector::<f64>::zeros(nx);
-    let mut z = DVector::<f64>::zeros(nz);
+    let g = qp.c.as_mut_slice();
+    g[..nv].fill(0.0);
+    let mut grad = vec![0.0; nx];
+    let mut z = vec![0.0; nz];
     for (t, f) in fx.iter().enumerate().skip(1) {
         match (&p.terminal, t == np) {
             (Some(pt), true) => {
-                dx.copy_from(f);
-                dx -= &inp.x_target;
-                grad.gemv(1.0, pt, &dx, 0.0);
+                sub(&mut dx, f.as_slice(), inp.x_target.as_slice());
+                gemv_cm(&mut grad, pt.as_slice(), &dx, false);
             }
             _ => {
-                z.gemv(1.0, &p.cz, f, 0.0);
-                z += &inp.z_off;
-                z -= &inp.z_ref[t - 1];
-                grad.gemv(1.0, cqt, &z, 0.0);
+                gemv_cm(&mut z, p.cz.as_slice(), f.as_slice(), false);
+                for (zv, (o, r)) in z
+                    .iter_mut()
+                    .zip(inp.z_off.iter().zip(inp.z_ref[t - 1].iter()))
+                {
+                    *zv = *zv + o - r;
+                }
+                gemv_cm(&mut grad, cqt.as_slice(), &z, false);
             }
         }
         // Sx_t is zero beyond its first min(t, Nc) blocks.
         let cols = t.min(nc) * nu;
-        g.rows_mut(0, cols)
-            .gemv_tr(1.0, &sx[t].columns(0, cols), &grad, 1.0);
+        gemv_t_cm(&mut g[..cols], sx[t].as_slice(), &grad, 1.0);
     }
     let has_rdu = p.r_du.iter().any(|&v| v != 0.0);
-    let mut w = DVector::<f64>::zeros(nu);
+    let mut w = vec![0.0; nu];
     for j in 0..nc {
         let mult = if j + 1 == nc {
             (np - nc + 1) as f64
@@ -1262,26 +1315,22 @@ fn refresh_condensed(
             1.0
         };
         let cols = (j + 1) * nu;
-        du.copy_from(&fu[j]);
-        du -= &inp.u_target;
-        w.gemv(1.0, &p.r, &du, 0.0);
-        g.rows_mut(0, cols)
-            .gemv_tr(mult, &su[j].columns(0, cols), &w, 1.0);
+        sub(&mut du, fu[j].as_slice(), inp.u_target.as_slice());
+        gemv_cm(&mut w, p.r.as_slice(), &du, false);
+        gemv_t_cm(&mut g[..cols], su[j].as_slice(), &w, mult);
         if has_rdu {
-            du.copy_from(&fu[j]);
-            du -= if j == 0 { &inp.u_prev } else { &fu[j - 1] };
-            w.gemv(1.0, &p.r_du, &du, 0.0);
-            g.rows_mut(0, cols)
-                .gemv_tr(1.0, &su[j].columns(0, cols), &w, 1.0);
+            let prev = if j == 0 { &inp.u_prev } else { &fu[j - 1] };
+            sub(&mut du, fu[j].as_slice(), prev.as_slice());
+            gemv_cm(&mut w, p.r_du.as_slice(), &du, false);
+            gemv_t_cm(&mut g[..cols], su[j].as_slice(), &w, 1.0);
             if j > 0 {
-                g.rows_mut(0, j * nu)
-                    .gemv_tr(-1.0, &su[j - 1].columns(0, j * nu), &w, 1.0);
+                gemv_t_cm(&mut g[..j * nu], su[j - 1].as_slice(), &w, -1.0);
             }
         }
     }
-    g.rows_mut(0, nv).scale_mut(2.0);
-    for e in nv..nv + np * ns {
-        g[e] = p.slack_l1;
+    g[..nv].iter_mut().for_each(|v| *v *= 2.0);
+    for v in &mut g[nv..nv + np * ns] {
+        *v = p.slack_l1;
     }
     let sval: Vec<DVector<f64>> = if ns > 0 {
         fx.iter().map(|x| &p.soft_c * x + &inp.soft_off).collect()

@@ -573,6 +573,10 @@ pub struct Mpc {
     cd_m: DMatrix<f64>,
     kf: Option<LinearKalman>,
     kf_cov: (DMatrix<f64>, DMatrix<f64>, f64),
+    /// The estimator's measurement map `[C_m, C_d]` on the augmented state (model-independent).
+    c_aug: DMatrix<f64>,
+    /// The reference of the last step (buffer).
+    z_ref_buf: Vec<DVector<f64>>,
     // Tracking.
     ref_idx: Vec<Option<usize>>,
     z_default: DVector<f64>,
@@ -855,6 +859,8 @@ impl Mpc {
             cd_m,
             kf: None,
             kf_cov,
+            c_aug: DMatrix::zeros(0, 0),
+            z_ref_buf: Vec::new(),
             ref_idx,
             z_default,
             dare_weights,
@@ -873,6 +879,7 @@ impl Mpc {
             steps: 0,
             base,
         };
+        me.c_aug = me.augmented(&me.base.model).3;
         me.check_estimator()?;
         Ok(me)
     }
@@ -1069,20 +1076,14 @@ impl Controller for Mpc {
                 y
             }
         };
-        // Correction with the model of the previous step (stored in the core).
-        let prev_model = self.core.model().clone();
-        let mut prev_model_nod = prev_model.clone();
-        if self.disturbance == Disturbance::Input {
-            // The core's e carries B d; the filter's augmented model adds it itself.
-            let d = self.disturbance_estimate();
-            prev_model_nod.e -= &self.bd * d;
-        }
-        let (_, _, _, c) = self.augmented(&prev_model_nod);
+        // Correction (the measurement map does not depend on the model). The prior disturbance
+        // estimate is kept for the fallback model.
+        let d_prior = (self.disturbance == Disturbance::Input).then(|| self.disturbance_estimate());
         let (xh, dh) = match self.kf.as_mut() {
             None => (x_meas.clone(), DVector::zeros(0)),
             Some(kf) => {
                 let nm = y_m.len();
-                kf.correct(&c, &y_m, &DVector::zeros(nm));
+                kf.correct(&self.c_aug, &y_m, &DVector::zeros(nm));
                 let s = kf.state();
                 (
                     s.rows(0, self.nx).into_owned(),
@@ -1097,7 +1098,13 @@ impl Controller for Mpc {
             Ok(m) => m,
             Err(e) => {
                 fallback_reason = Some(e);
-                prev_model_nod.clone()
+                // The model of the previous step (stored in the core); its e carries B d, which
+                // the filter's augmented model adds itself.
+                let mut m = self.core.model().clone();
+                if let Some(d) = &d_prior {
+                    m.e -= &self.bd * d;
+                }
+                m
             }
         };
         if self.disturbance == Disturbance::Input {
@@ -1108,30 +1115,30 @@ impl Controller for Mpc {
             pred_model.e += &self.bd * &dh;
         }
         if fallback_reason.is_none() {
-            if let Err(e) = self.core.set_model(pred_model.clone()) {
+            if let Err(e) = self.core.set_model(pred_model) {
                 fallback_reason = Some(e.to_string());
             } else if self.adapt != Adapt::None {
                 if let Some((qx, rr)) = &self.dare_weights {
                     // Keep the previous terminal weight when the new model has no DARE solution.
-                    if let Ok(p) = dare(&pred_model.a, &pred_model.b, qx, rr) {
+                    let m = self.core.model();
+                    if let Ok(p) = dare(&m.a, &m.b, qx, rr) {
                         let _ = self.core.set_terminal(Some(p));
                     }
                 }
             }
         }
         let np = self.core.problem().np;
-        let z_ref: Vec<DVector<f64>> = (1..=np)
-            .map(|k| {
-                let r = reference.at(k);
-                DVector::from_iterator(
-                    self.ref_idx.len(),
-                    self.ref_idx.iter().enumerate().map(|(i, j)| {
-                        j.and_then(|j| r.get(j).copied())
-                            .unwrap_or(self.z_default[i])
-                    }),
-                )
-            })
-            .collect();
+        // The reference buffer is reused across steps.
+        let mut z_ref = std::mem::take(&mut self.z_ref_buf);
+        z_ref.resize(np, DVector::zeros(self.ref_idx.len()));
+        for (k, zk) in z_ref.iter_mut().enumerate() {
+            let r = reference.at(k + 1);
+            for (i, j) in self.ref_idx.iter().enumerate() {
+                zk[i] = j
+                    .and_then(|j| r.get(j).copied())
+                    .unwrap_or(self.z_default[i]);
+            }
+        }
         let z_off = &self.cd_z * &dh;
         let soft_off = &self.cd_s * &dh;
         let mut diag = Diagnostics::default();
@@ -1141,7 +1148,7 @@ impl Controller for Mpc {
                 .core
                 .target(&z_ref[np - 1], &z_off, &DVector::zeros(self.nx));
             let inp = MpcInput {
-                x0: xh.clone(),
+                x0: xh,
                 u_prev: self.u_prev.clone(),
                 z_ref,
                 z_off,
@@ -1149,7 +1156,9 @@ impl Controller for Mpc {
                 x_target: x_t,
                 u_target: u_t,
             };
-            let plan = self.core.solve(&inp)?;
+            let solved = self.core.solve(&inp);
+            self.z_ref_buf = inp.z_ref;
+            let plan = solved?;
             diag.iterations = plan.iterations;
             if plan.status.is_ok() {
                 slack = plan.slack_max;
@@ -1158,9 +1167,10 @@ impl Controller for Mpc {
                     pred.set_column(k, x);
                 }
                 diag.predicted = Some(pred);
-                self.plan = plan.u.clone();
+                let u0 = plan.u[0].clone();
+                self.plan = plan.u;
                 self.plan_age = 0;
-                plan.u[0].clone()
+                u0
             } else {
                 fallback_reason = Some(plan.status.describe());
                 DVector::zeros(0)

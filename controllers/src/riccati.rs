@@ -65,18 +65,47 @@ pub fn dare(
     let mut gk = b * chol.solve(&b.transpose());
     let mut hk = (q + q.transpose()) * 0.5;
     let eye = DMatrix::<f64>::identity(n, n);
+    // Work matrices, kept across the iterations.
+    let z = || DMatrix::<f64>::zeros(n, n);
+    let (mut w, mut w_a, mut w_g, mut akt, mut t, mut next, mut a_next) =
+        (z(), z(), z(), z(), z(), z(), z());
+    let sym = |out: &mut DMatrix<f64>, m: &DMatrix<f64>| {
+        for j in 0..n {
+            for i in 0..n {
+                out[(i, j)] = (m[(i, j)] + m[(j, i)]) * 0.5;
+            }
+        }
+    };
     let mut converged = false;
     for _ in 0..80 {
-        let w = (&eye + &gk * &hk).lu();
-        let w_a = w.solve(&ak).ok_or(RiccatiError::Singular("I + GH"))?;
-        let w_g = w.solve(&gk).ok_or(RiccatiError::Singular("I + GH"))?;
-        let a_next = &ak * &w_a;
-        let g_next = &gk + &ak * w_g * ak.transpose();
-        let h_next = &hk + ak.transpose() * &hk * &w_a;
-        let change = (&h_next - &hk).norm();
-        ak = a_next;
-        gk = (&g_next + g_next.transpose()) * 0.5;
-        hk = (&h_next + h_next.transpose()) * 0.5;
+        // W = I + G H; W_a = W^-1 A, W_g = W^-1 G.
+        w.copy_from(&eye);
+        w.gemm(1.0, &gk, &hk, 1.0);
+        let lu = w.clone().lu();
+        w_a.copy_from(&ak);
+        w_g.copy_from(&gk);
+        if !(lu.solve_mut(&mut w_a) && lu.solve_mut(&mut w_g)) {
+            return Err(RiccatiError::Singular("I + GH"));
+        }
+        ak.transpose_to(&mut akt);
+        a_next.gemm(1.0, &ak, &w_a, 0.0);
+        // G+ = G + A W_g A'.
+        t.gemm(1.0, &ak, &w_g, 0.0);
+        next.copy_from(&gk);
+        next.gemm(1.0, &t, &akt, 1.0);
+        sym(&mut gk, &next);
+        // H+ = H + A' H W_a.
+        t.gemm(1.0, &akt, &hk, 0.0);
+        next.copy_from(&hk);
+        next.gemm(1.0, &t, &w_a, 1.0);
+        let change = next
+            .iter()
+            .zip(hk.iter())
+            .map(|(x, y)| (x - y) * (x - y))
+            .sum::<f64>()
+            .sqrt();
+        sym(&mut hk, &next);
+        std::mem::swap(&mut ak, &mut a_next);
         if !hk.iter().all(|v| v.is_finite()) {
             return Err(RiccatiError::NoConvergence(f64::INFINITY));
         }
