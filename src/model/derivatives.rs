@@ -732,44 +732,33 @@ impl RneaDerivWork {
                 let al = sub(&[a[0], a[1], a[2]], &gr);
                 let aw = [a[3], a[4], a[5]];
                 let (tf, tn) = ([tau0[0], tau0[1], tau0[2]], [tau0[3], tau0[4], tau0[5]]);
-                // x x e_m, m = 0, 1, 2, as the columns of a 3x3 (row c, column m)
-                let cx = |x: &V3| [[0.0, -x[2], x[1]], [x[2], 0.0, -x[0]], [-x[1], x[0], 0.0]];
-                let (cvl, cw, cal, caw) = (cx(&vl), cx(&w), cx(&al), cx(&aw));
-                let (ctf, ctn) = (cx(&tf), cx(&tn));
-                // delta = 2 / |q|^2 (w u - a r + r x u) for dq = (a, u), q = (w, r)
                 let (qw, rv) = (q[3], [q[4], q[5], q[6]]);
                 let s = 2.0 / (qw * qw + dot(&rv, &rv));
-                let mut dd = [[0.0; 4]; 3];
-                for m in 0..3 {
-                    dd[m][0] = -rv[m] * s;
-                    let mut e = [0.0; 3];
-                    e[m] = 1.0;
-                    let c = cross(&rv, &e);
-                    for r in 0..3 {
-                        dd[r][1 + m] = (if r == m { qw } else { 0.0 } + c[r]) * s;
-                    }
-                }
                 for r in 0..nv {
                     let dv = &g[r * stride + off_v..r * stride + off_v + 6];
                     let mr = &mass[r * nv..r * nv + 6];
-                    let mut x = [0.0; 3];
-                    for m in 0..3 {
-                        let mut acc = 0.0;
-                        for c in 0..3 {
-                            acc += dv[c] * cvl[c][m]
-                                + dv[3 + c] * cw[c][m]
-                                + mr[c] * cal[c][m]
-                                + mr[3 + c] * caw[c][m];
-                        }
-                        if r < 3 {
-                            acc -= ctf[r][m];
-                        } else if r < 6 {
-                            acc -= ctn[r - 3][m];
-                        }
-                        x[m] = acc;
+                    // dtau_r/ddelta = sum_c dtau_r/dv_c (v x e_m)_c + M_rc ((a - g) x e_m)_c
+                    //               = dv x v + M x (a - g) (per 3-part), less (tau x e_m)_r
+                    let (dl, da) = ([dv[0], dv[1], dv[2]], [dv[3], dv[4], dv[5]]);
+                    let (ml, ma) = ([mr[0], mr[1], mr[2]], [mr[3], mr[4], mr[5]]);
+                    let mut x = add(
+                        &add(&cross(&dl, &vl), &cross(&da, &w)),
+                        &add(&cross(&ml, &al), &cross(&ma, &aw)),
+                    );
+                    if r < 6 {
+                        // e_r . (tau x e_m) = (e_r x tau)_m
+                        let t = if r < 3 { &tf } else { &tn };
+                        let mut e = [0.0; 3];
+                        e[r % 3] = 1.0;
+                        x = sub(&x, &cross(&e, t));
                     }
-                    for c in 0..4 {
-                        g[r * stride + 3 + c] = x[0] * dd[0][c] + x[1] * dd[1][c] + x[2] * dd[2][c];
+                    // delta = 2 / |q|^2 (w u - a r + r x u) for dq = (a, u), q = (w, r): the
+                    // quaternion columns are s (-x . r, w x + x x r)
+                    let xr = cross(&x, &rv);
+                    let row = &mut g[r * stride + 3..r * stride + 7];
+                    row[0] = -s * dot(&x, &rv);
+                    for c in 0..3 {
+                        row[1 + c] = s * (qw * x[c] + xr[c]);
                     }
                 }
             }

@@ -768,6 +768,7 @@ fn with_work<const C: usize, R>(model: &Model, f: impl FnOnce(&mut Work<C>) -> R
 /// In-place `L D L^T` factorisation (row-major n x n): the strictly lower part of `a` gets the unit
 /// lower factor `L`, `d` the pivots and `dinv` their reciprocals (`t`: scratch of n); `false` if
 /// not positive definite (a pivot not positive).
+#[inline(always)]
 fn ldlt(a: &mut [f64], n: usize, d: &mut [f64], dinv: &mut [f64], t: &mut [f64]) -> bool {
     let a = &mut a[..n * n];
     let (d, dinv, t) = (&mut d[..n], &mut dinv[..n], &mut t[..n]);
@@ -890,7 +891,7 @@ fn q_rows<const C: usize, const F: bool>(
                     }
                     None => {
                         let mut o = zero_row::<C>();
-                        for c in 0..4 {
+                        for c in 0..4usize {
                             o[c.div_ceil(4)][(3 + c) % 4] = dq[r][c];
                         }
                         for c in 0..3 {
