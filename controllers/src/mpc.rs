@@ -601,23 +601,26 @@ impl LinearMpc {
         let nv = p.nc * p.nu();
         let v = &sol.x[..nv];
         let nu = p.nu();
-        // Su_j and Sx_k are zero beyond their first j + 1 and min(k, Nc) blocks.
-        let ublocks: Vec<DVector<f64>> = (0..p.nc)
-            .map(|j| {
-                let mut u = DVector::zeros(nu);
-                gemv_cm(
-                    u.as_mut_slice(),
-                    c.su[j].as_slice(),
-                    &v[..(j + 1) * nu],
-                    false,
-                );
-                u += &fu[j];
-                u.zip_zip_map(&p.u_min, &p.u_max, |u, lo, hi| u.clamp(lo, hi))
-            })
-            .collect();
-        plan.u = (0..p.np)
-            .map(|k| ublocks[k.min(p.nc - 1)].clone())
-            .collect();
+        // Su_j and Sx_k are zero beyond their first j + 1 and min(k, Nc) blocks; moves after Nc
+        // repeat the last.
+        plan.u = Vec::with_capacity(p.np);
+        for j in 0..p.nc {
+            let mut u = DVector::zeros(nu);
+            gemv_cm(
+                u.as_mut_slice(),
+                c.su[j].as_slice(),
+                &v[..(j + 1) * nu],
+                false,
+            );
+            u += &fu[j];
+            for (ui, (lo, hi)) in u.iter_mut().zip(p.u_min.iter().zip(p.u_max.iter())) {
+                *ui = ui.clamp(*lo, *hi);
+            }
+            plan.u.push(u);
+        }
+        for _ in p.nc..p.np {
+            plan.u.push(plan.u[p.nc - 1].clone());
+        }
         plan.x = (0..=p.np)
             .map(|k| {
                 let mut x = DVector::zeros(p.nx());
@@ -811,7 +814,26 @@ fn gemv_cm(y: &mut [f64], a: &[f64], x: &[f64], accumulate: bool) {
     if !accumulate {
         y.fill(0.0);
     }
-    for (col, &xv) in a.chunks_exact(y.len()).zip(x) {
+    // Short columns get loops of a fixed length (unrolled by the compiler).
+    match y.len() {
+        1 => gemv_fixed::<1>(y, a, x),
+        2 => gemv_fixed::<2>(y, a, x),
+        3 => gemv_fixed::<3>(y, a, x),
+        4 => gemv_fixed::<4>(y, a, x),
+        6 => gemv_fixed::<6>(y, a, x),
+        rows => {
+            for (col, &xv) in a.chunks_exact(rows).zip(x) {
+                for (yv, &av) in y.iter_mut().zip(col) {
+                    *yv += av * xv;
+                }
+            }
+        }
+    }
+}
+
+fn gemv_fixed<const R: usize>(y: &mut [f64], a: &[f64], x: &[f64]) {
+    let y: &mut [f64; R] = y.try_into().expect("y has R entries");
+    for (col, &xv) in a.chunks_exact(R).zip(x) {
         for (yv, &av) in y.iter_mut().zip(col) {
             *yv += av * xv;
         }
@@ -820,8 +842,29 @@ fn gemv_cm(y: &mut [f64], a: &[f64], x: &[f64], accumulate: bool) {
 
 /// `y += alpha A' x` for a column-major `A` with `x.len()` rows; `A`'s first `y.len()` columns.
 fn gemv_t_cm(y: &mut [f64], a: &[f64], x: &[f64], alpha: f64) {
-    for (yv, col) in y.iter_mut().zip(a.chunks_exact(x.len())) {
-        *yv += alpha * col.iter().zip(x).map(|(c, v)| c * v).sum::<f64>();
+    // Short columns get loops of a fixed length (unrolled by the compiler).
+    match x.len() {
+        1 => gemv_t_fixed::<1>(y, a, x, alpha),
+        2 => gemv_t_fixed::<2>(y, a, x, alpha),
+        3 => gemv_t_fixed::<3>(y, a, x, alpha),
+        4 => gemv_t_fixed::<4>(y, a, x, alpha),
+        6 => gemv_t_fixed::<6>(y, a, x, alpha),
+        _ => {
+            for (yv, col) in y.iter_mut().zip(a.chunks_exact(x.len())) {
+                *yv += alpha * col.iter().zip(x).map(|(c, v)| c * v).sum::<f64>();
+            }
+        }
+    }
+}
+
+fn gemv_t_fixed<const R: usize>(y: &mut [f64], a: &[f64], x: &[f64], alpha: f64) {
+    let x: &[f64; R] = x.try_into().expect("x has R entries");
+    for (yv, col) in y.iter_mut().zip(a.chunks_exact(R)) {
+        let mut v = 0.0;
+        for (c, xv) in col.iter().zip(x) {
+            v += c * xv;
+        }
+        *yv += alpha * v;
     }
 }
 
@@ -1142,7 +1185,68 @@ fn move_hessian(
             wrow[(nx + a) * nv + c] = wu[(a, c)];
         }
     }
+    let parts = HessianParts {
+        nx,
+        nu,
+        np,
+        nc,
+        f,
+        fh,
+        g,
+        q_move,
+        q_held,
+        s_move,
+        r_move,
+        wrow: &wrow,
+    };
+    // Small fixed sizes get their own copy of the loops (unrolled by the compiler).
     let pk = pk.as_mut_slice();
+    match na {
+        2 => hessian_sweep::<2>(&parts, pk, h, n),
+        3 => hessian_sweep::<3>(&parts, pk, h, n),
+        4 => hessian_sweep::<4>(&parts, pk, h, n),
+        5 => hessian_sweep::<5>(&parts, pk, h, n),
+        6 => hessian_sweep::<6>(&parts, pk, h, n),
+        _ => hessian_sweep::<0>(&parts, pk, h, n),
+    }
+}
+
+/// The fixed data of [`move_hessian`]'s sweep (column-major slices).
+struct HessianParts<'a> {
+    nx: usize,
+    nu: usize,
+    np: usize,
+    nc: usize,
+    f: &'a [f64],
+    fh: &'a [f64],
+    g: &'a [f64],
+    q_move: &'a [f64],
+    q_held: &'a [f64],
+    s_move: &'a [f64],
+    r_move: &'a [f64],
+    wrow: &'a [f64],
+}
+
+/// The backward sweep of [`move_hessian`] from `pk = P_Np` (overwritten), writing `h` (`n x n`).
+/// `NA` is `nx + nu` when known at compile time, 0 otherwise.
+fn hessian_sweep<const NA: usize>(hp: &HessianParts, pk: &mut [f64], h: &mut [f64], n: usize) {
+    let HessianParts {
+        nx,
+        nu,
+        np,
+        nc,
+        f,
+        fh,
+        g,
+        q_move,
+        q_held,
+        s_move,
+        r_move,
+        wrow,
+    } = *hp;
+    let na = if NA == 0 { nx + nu } else { NA };
+    debug_assert_eq!(na, nx + nu);
+    let nv = nc * nu;
     let mut pf = vec![0.0; na * na];
     let mut pg = vec![0.0; na * nu];
     // (S + G'P F)', na x nu.
@@ -1669,8 +1773,20 @@ mod tests {
             (2, 5, 9, false, Formulation::Prestabilised),
             (2, 9, 9, false, Formulation::Condensed),
             (1, 1, 6, false, Formulation::Prestabilised),
+            // nx + nu = 7: the sweep without compile-time sizes.
+            (3, 4, 7, false, Formulation::Prestabilised),
         ] {
-            let b = if nu == 1 { b1.clone() } else { b2.clone() };
+            let b = match nu {
+                1 => b1.clone(),
+                2 => b2.clone(),
+                _ => DMatrix::from_fn(4, nu, |i, j| {
+                    if j == 0 {
+                        b1[i]
+                    } else {
+                        0.01 * ((i + j) as f64)
+                    }
+                }),
+            };
             let mut prob = MpcProblem::unconstrained(
                 np,
                 DMatrix::from_row_slice(2, 4, &[1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0]),
