@@ -401,12 +401,17 @@ pub fn continuous_jacobians(
     check_len("u", model.nu, u.len())?;
     let nx = model.nq + model.nv;
     let mut value = vec![0.0; nx];
-    let mut jac = DMatrix::zeros(nx, nx + model.nu);
-    match super::tangent::fast_continuous(model, x, u, &mut value, &mut jac) {
+    let mut a = DMatrix::zeros(nx, nx);
+    let mut b = DMatrix::zeros(nx, model.nu);
+    match super::tangent::fast_continuous(model, x, u, &mut value, &mut a, &mut b) {
         Some(r) => r?,
         None => return continuous_jacobians_dual(model, x, u),
     }
-    Ok(split_jacobian(model, value, jac))
+    Ok(StateJacobians {
+        value: DVector::from_vec(value),
+        a,
+        b,
+    })
 }
 
 /// [`continuous_jacobians`] by dual numbers through the forward dynamics (ABA) itself: the
@@ -440,12 +445,18 @@ pub fn step_jacobians(
     check_len("u", model.nu, u.len())?;
     let nx = model.nq + model.nv;
     let mut value = vec![0.0; nx];
-    let mut jac = DMatrix::zeros(nx, nx + model.nu);
-    match super::tangent::fast_rk4(model, x, u, dt, settings.substeps, &mut value, &mut jac) {
+    let mut a = DMatrix::zeros(nx, nx);
+    let mut b = DMatrix::zeros(nx, model.nu);
+    let substeps = settings.substeps;
+    match super::tangent::fast_rk4(model, x, u, dt, substeps, &mut value, &mut a, &mut b) {
         Some(r) => r?,
         None => return step_jacobians_dual(model, x, u, dt, settings),
     }
-    Ok(split_jacobian(model, value, jac))
+    Ok(StateJacobians {
+        value: DVector::from_vec(value),
+        a,
+        b,
+    })
 }
 
 /// [`step_jacobians`] by dual numbers (num-dual) through the whole integrator: the reference
@@ -458,15 +469,6 @@ pub fn step_jacobians_dual(
     settings: StepSettings,
 ) -> Result<StateJacobians, ModelError> {
     jacobians_of(model, &StepEval { dt, settings }, x, u)
-}
-
-fn split_jacobian(model: &Model, value: Vec<f64>, jac: DMatrix<f64>) -> StateJacobians {
-    let nx = model.nq + model.nv;
-    StateJacobians {
-        value: DVector::from_vec(value),
-        a: jac.columns(0, nx).into_owned(),
-        b: jac.columns(nx, model.nu).into_owned(),
-    }
 }
 
 fn jacobians_of<E: DualEval>(

@@ -645,6 +645,15 @@ fn n_dirs(model: &Model) -> usize {
     q_dirs(model).len() + model.nv
 }
 
+/// The leading columns `(x, u)` the tangent rows leave out: the root's translation coordinates.
+/// Nothing depends on them (see [`q_dirs`]), so their columns are `[I; 0]` in the tangent of a
+/// stage point and of the step (the translation moves itself only) and zero in every rate `K`.
+/// Row column `j` is the column `j + implicit_cols` of `(x, u)`.
+#[inline(always)]
+fn implicit_cols(model: &Model) -> usize {
+    q_dirs(model).start
+}
+
 /// A row of a tangent matrix: `4 C` entries (the columns `x, u` padded with zeros), in `C`
 /// chunks of 4 so that row combinations stay in vector registers.
 type Row<const C: usize> = [[f64; 4]; C];
@@ -840,10 +849,11 @@ fn q_rows<const C: usize, const F: bool>(
     kq: &mut [Row<C>],
 ) {
     let nq = model.nq;
+    let c0 = implicit_cols(model);
     let (rq, rv) = (model.root.nq(), model.root.nv());
     let unit = |c: usize| {
         let mut o = zero_row::<C>();
-        o[c / 4][c % 4] = 1.0;
+        o[(c - c0) / 4][(c - c0) % 4] = 1.0;
         o
     };
     let trow = |c: usize| match t {
@@ -891,11 +901,11 @@ fn q_rows<const C: usize, const F: bool>(
                     }
                     None => {
                         let mut o = zero_row::<C>();
-                        for c in 0..4usize {
-                            o[c.div_ceil(4)][(3 + c) % 4] = dq[r][c];
+                        for c in 0..4 {
+                            o[(3 + c - c0) / 4][(3 + c - c0) % 4] = dq[r][c];
                         }
                         for c in 0..3 {
-                            o[(nq + 3 + c) / 4][(nq + 3 + c) % 4] = dw[r][c];
+                            o[(nq + 3 + c - c0) / 4][(nq + 3 + c - c0) % 4] = dw[r][c];
                         }
                         o
                     }
@@ -948,14 +958,9 @@ fn stage_tangent<const C: usize, const F: bool>(
             "the mass matrix is not positive definite".into(),
         ));
     }
-    // G = [dRNEA/dq, dRNEA/dv + D, -S] (nv x nz)
+    // G_x = [dRNEA/dq, dRNEA/dv + D] (nv x nx, stride nz); G_u = -S is applied below
     for r in 0..nv {
-        let row = &mut w.g[r * nz..(r + 1) * nz];
-        row[nq + r] += model.damping[r];
-        row[nx..].fill(0.0);
-    }
-    for (k, &j) in model.actuated_v.iter().enumerate() {
-        w.g[j * nz + nx + k] -= 1.0;
+        w.g[r * nz + nq + r] += model.damping[r];
     }
     let t: Option<&[Row<C>]> = match src {
         TSrc::Identity => None,
@@ -965,25 +970,32 @@ fn stage_tangent<const C: usize, const F: bool>(
     let (kq, kv) = w.k.split_at_mut(nq);
     q_rows::<C, F>(model, q, v, t, kq);
     // v rows: -M^-1 (G_x T + G_u E_u) (the accumulator is only indexed by constants, so that it
-    // stays in registers)
+    // stays in registers); G_x has zero columns on the implicit ones
+    let c0 = implicit_cols(model);
     for r in 0..nv {
-        let grow = &w.g[r * nz..(r + 1) * nz];
-        let mut gz = zero_row::<C>();
-        let first = if t.is_some() { nx } else { 0 };
-        for c in first..nz {
-            gz[c / 4][c % 4] = grow[c];
-        }
+        let grow = &w.g[r * nz..r * nz + nx];
         let mut o = zero_row::<C>();
-        if let Some(t) = t {
-            for c in 0..nx {
-                let a = grow[c];
-                if a != 0.0 {
-                    axpy::<C, F>(&mut o, a, &t[c]);
+        match t {
+            Some(t) => {
+                for c in c0..nx {
+                    let a = grow[c];
+                    if a != 0.0 {
+                        axpy::<C, F>(&mut o, -a, &t[c]);
+                    }
+                }
+            }
+            None => {
+                for c in c0..nx {
+                    o[(c - c0) / 4][(c - c0) % 4] = -grow[c];
                 }
             }
         }
-        axpy::<C, F>(&mut o, 1.0, &gz);
-        kv[r] = scaled(&o, -1.0);
+        kv[r] = o;
+    }
+    // -G_u E_u = S: +1 on the actuated rows, input columns
+    for (k, &j) in model.actuated_v.iter().enumerate() {
+        let c = nx + k - c0;
+        kv[j][c / 4][c % 4] += 1.0;
     }
     ldlt_solve_rows::<C, F>(&w.chol, &w.dinv, nv, kv);
     Ok(())
@@ -1028,14 +1040,34 @@ fn f_point<const C: usize>(
     forward_dynamics_scratch(model, &mut w.f64w.data, q, v, u, &mut w.tau, vd)
 }
 
-/// Copies the first `jac.ncols()` columns of the rows into `jac` (column-major).
+/// Writes the rows into `a` (the `x` columns) and `b` (the `u` columns), the implicit columns
+/// ([`implicit_cols`]) being `[I; 0]` (`ident`) or zero.
 #[inline(always)]
-fn rows_to_matrix<const C: usize>(rows: &[Row<C>], jac: &mut DMatrix<f64>) {
-    let (nr, nc) = jac.shape();
-    let out = jac.as_mut_slice();
+fn rows_to_ab<const C: usize>(
+    model: &Model,
+    rows: &[Row<C>],
+    ident: bool,
+    a: &mut DMatrix<f64>,
+    b: &mut DMatrix<f64>,
+) {
+    let c0 = implicit_cols(model);
+    let nr = a.nrows();
+    let nx = a.ncols();
+    let nu = b.ncols();
+    let (oa, ob) = (a.as_mut_slice(), b.as_mut_slice());
+    for c in 0..c0 {
+        oa[c * nr..(c + 1) * nr].fill(0.0);
+        if ident {
+            oa[c * nr + c] = 1.0;
+        }
+    }
     for (r, row) in rows.iter().enumerate().take(nr) {
-        for c in 0..nc {
-            out[c * nr + r] = row[c / 4][c % 4];
+        let flat = row.as_flattened();
+        for (c, &x) in flat[..nx - c0].iter().enumerate() {
+            oa[(c0 + c) * nr + r] = x;
+        }
+        for (c, &x) in flat[nx - c0..nx - c0 + nu].iter().enumerate() {
+            ob[c * nr + r] = x;
         }
     }
 }
@@ -1048,13 +1080,14 @@ fn continuous_impl<const C: usize, const F: bool>(
     x: &[f64],
     u: &[f64],
     value: &mut [f64],
-    jac: &mut DMatrix<f64>,
+    a: &mut DMatrix<f64>,
+    b: &mut DMatrix<f64>,
 ) -> Result<(), ModelError> {
     w.xs.copy_from_slice(x);
     f_point(model, w, u, 0)?;
     stage_tangent::<C, F>(model, w, 0, TSrc::Identity)?;
     value.copy_from_slice(&w.ks[0]);
-    rows_to_matrix(&w.k, jac);
+    rows_to_ab(model, &w.k, false, a, b);
     Ok(())
 }
 
@@ -1073,14 +1106,18 @@ fn rk4_impl<const C: usize, const F: bool>(
     dt: f64,
     substeps: usize,
     value: &mut [f64],
-    jac: &mut DMatrix<f64>,
+    a: &mut DMatrix<f64>,
+    b: &mut DMatrix<f64>,
 ) -> Result<(), ModelError> {
     let nx = model.nq + model.nv;
+    let c0 = implicit_cols(model);
     let h = dt / substeps as f64;
     w.x.copy_from_slice(x);
     for i in 0..nx {
         let mut o = zero_row::<C>();
-        o[i / 4][i % 4] = 1.0;
+        if i >= c0 {
+            o[(i - c0) / 4][(i - c0) % 4] = 1.0;
+        }
         w.p[i] = o;
     }
     let coef = [0.5 * h, 0.5 * h, h];
@@ -1128,7 +1165,7 @@ fn rk4_impl<const C: usize, const F: bool>(
         normalize_quaternion_tangent::<C, F>(model, &mut w.x, &mut w.p);
     }
     value.copy_from_slice(&w.x);
-    rows_to_matrix(&w.p, jac);
+    rows_to_ab(model, &w.p, true, a, b);
     Ok(())
 }
 
@@ -1148,18 +1185,20 @@ fn continuous_n<const C: usize>(
     x: &[f64],
     u: &[f64],
     value: &mut [f64],
-    jac: &mut DMatrix<f64>,
+    a: &mut DMatrix<f64>,
+    b: &mut DMatrix<f64>,
 ) -> Result<(), ModelError> {
     with_work::<C, _>(model, |w| {
         #[cfg(target_arch = "x86_64")]
         if avx2_fma() {
             // SAFETY: the CPU supports the features the function is compiled for.
-            return unsafe { continuous_avx2::<C>(model, w, x, u, value, jac) };
+            return unsafe { continuous_avx2::<C>(model, w, x, u, value, a, b) };
         }
-        continuous_impl::<C, false>(model, w, x, u, value, jac)
+        continuous_impl::<C, false>(model, w, x, u, value, a, b)
     })
 }
 
+#[allow(clippy::too_many_arguments)]
 fn rk4_n<const C: usize>(
     model: &Model,
     x: &[f64],
@@ -1167,15 +1206,16 @@ fn rk4_n<const C: usize>(
     dt: f64,
     substeps: usize,
     value: &mut [f64],
-    jac: &mut DMatrix<f64>,
+    a: &mut DMatrix<f64>,
+    b: &mut DMatrix<f64>,
 ) -> Result<(), ModelError> {
     with_work::<C, _>(model, |w| {
         #[cfg(target_arch = "x86_64")]
         if avx2_fma() {
             // SAFETY: the CPU supports the features the function is compiled for.
-            return unsafe { rk4_avx2::<C>(model, w, x, u, dt, substeps, value, jac) };
+            return unsafe { rk4_avx2::<C>(model, w, x, u, dt, substeps, value, a, b) };
         }
-        rk4_impl::<C, false>(model, w, x, u, dt, substeps, value, jac)
+        rk4_impl::<C, false>(model, w, x, u, dt, substeps, value, a, b)
     })
 }
 
@@ -1190,9 +1230,10 @@ unsafe fn continuous_avx2<const C: usize>(
     x: &[f64],
     u: &[f64],
     value: &mut [f64],
-    jac: &mut DMatrix<f64>,
+    a: &mut DMatrix<f64>,
+    b: &mut DMatrix<f64>,
 ) -> Result<(), ModelError> {
-    continuous_impl::<C, true>(model, w, x, u, value, jac)
+    continuous_impl::<C, true>(model, w, x, u, value, a, b)
 }
 
 /// [`rk4_impl`] compiled for AVX2 + FMA (the value identical, as [`continuous_avx2`]).
@@ -1207,16 +1248,17 @@ unsafe fn rk4_avx2<const C: usize>(
     dt: f64,
     substeps: usize,
     value: &mut [f64],
-    jac: &mut DMatrix<f64>,
+    a: &mut DMatrix<f64>,
+    b: &mut DMatrix<f64>,
 ) -> Result<(), ModelError> {
-    rk4_impl::<C, true>(model, w, x, u, dt, substeps, value, jac)
+    rk4_impl::<C, true>(model, w, x, u, dt, substeps, value, a, b)
 }
 
-/// Calls `$f::<C>` with the chunk count `C` of the tangent rows (`4 C >= nz`); `None` beyond
-/// 64 columns.
+/// Calls `$f::<C>` with the chunk count `C` of the tangent rows (`4 C >= nz` less the implicit
+/// columns); `None` beyond 64 columns.
 macro_rules! dispatch {
     ($model:expr, $f:ident ( $($arg:expr),* )) => {{
-        match ($model.nq + $model.nv + $model.nu).div_ceil(4) {
+        match ($model.nq + $model.nv + $model.nu - implicit_cols($model)).div_ceil(4) {
             0..=1 => Some($f::<1>($model, $($arg),*)),
             2 => Some($f::<2>($model, $($arg),*)),
             3 => Some($f::<3>($model, $($arg),*)),
@@ -1231,18 +1273,20 @@ macro_rules! dispatch {
     }};
 }
 
-/// Fast continuous Jacobian; `None` beyond 64 columns `(x, u)`.
+/// Fast continuous Jacobian; `None` beyond 64 columns `(x, u)` besides the root's translation.
 pub(crate) fn fast_continuous(
     model: &Model,
     x: &[f64],
     u: &[f64],
     value: &mut [f64],
-    jac: &mut DMatrix<f64>,
+    a: &mut DMatrix<f64>,
+    b: &mut DMatrix<f64>,
 ) -> Option<Result<(), ModelError>> {
-    dispatch!(model, continuous_n(x, u, value, jac))
+    dispatch!(model, continuous_n(x, u, value, a, b))
 }
 
-/// Fast RK4 step Jacobian; `None` beyond 64 columns `(x, u)`.
+/// Fast RK4 step Jacobian; `None` beyond 64 columns `(x, u)` besides the root's translation.
+#[allow(clippy::too_many_arguments)]
 pub(crate) fn fast_rk4(
     model: &Model,
     x: &[f64],
@@ -1250,9 +1294,10 @@ pub(crate) fn fast_rk4(
     dt: f64,
     substeps: usize,
     value: &mut [f64],
-    jac: &mut DMatrix<f64>,
+    a: &mut DMatrix<f64>,
+    b: &mut DMatrix<f64>,
 ) -> Option<Result<(), ModelError>> {
-    dispatch!(model, rk4_n(x, u, dt, substeps, value, jac))
+    dispatch!(model, rk4_n(x, u, dt, substeps, value, a, b))
 }
 
 /// The tangent RNEA in f64 (for tests: it must equal [`rnea`](super::rnea)).
