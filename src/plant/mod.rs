@@ -143,6 +143,9 @@ pub struct Plant {
     warnings: Vec<String>,
     /// Coulomb joint friction (`None` when no joint has any).
     friction: Option<Friction>,
+    /// Yaw of the base link frame, continuous (unwrapped every physics step, like the joint
+    /// angles): a base that turns past +-pi keeps counting.
+    yaw: f64,
 }
 
 /// Rotation taking the x axis to `axis` (both unit).
@@ -349,6 +352,7 @@ impl Plant {
             time: 0.0,
             warnings,
             friction,
+            yaw: 0.0,
         };
         plant.set_state(init)?;
         Ok(plant)
@@ -401,6 +405,7 @@ impl Plant {
         if let Some(f) = &mut self.friction {
             f.reset();
         }
+        self.yaw = init.base_pose.rotation.euler_angles().2;
         // Bodies reached through floating/planar joints start at zero relative motion.
         for j in self.desc.joints_topological() {
             let jt = &self.desc.joints[j];
@@ -478,6 +483,8 @@ impl Plant {
                 _ => j.q + wrap(raw - j.q),
             };
         }
+        let raw = self.link_pose(self.desc.root).rotation.euler_angles().2;
+        self.yaw += wrap(raw - self.yaw);
         saturated
     }
 
@@ -644,6 +651,12 @@ impl Plant {
         (0..self.joints.len())
             .map(|k| self.joint_velocity(k))
             .collect()
+    }
+
+    /// Yaw of the base link frame (rotation about the world z axis, the planar root's angle),
+    /// continuous across +-pi: unwrapped at every physics step from its start value.
+    pub fn base_yaw(&self) -> f64 {
+        self.yaw
     }
 
     /// World pose of a link frame.

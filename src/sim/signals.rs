@@ -3,8 +3,8 @@
 //! Names: `<joint>.q`, `<joint>.v` for every moving joint; for a floating or planar root
 //! `base.x|y|z|qw|qx|qy|qz` (pose of the base link frame, world) and `base.vx|vy|vz|wx|wy|wz`
 //! (world-frame velocity of the base frame origin and angular velocity), plus `base.yaw` for a
-//! planar root; for every extra frame `<frame>.x|y|z|vx|vy|vz`; for every link listed in
-//! `[sensors] links`, `<link>.x|y|z|qw|qx|qy|qz`.
+//! planar root (continuous across +-pi, like the joint angles); for every extra frame
+//! `<frame>.x|y|z|vx|vy|vz`; for every link listed in `[sensors] links`, `<link>.x|y|z|qw|qx|qy|qz`.
 
 use crate::plant::{Plant, RootMode};
 use nalgebra::DVector;
@@ -16,7 +16,8 @@ enum Source {
     Orientation(usize, usize),
     Linear(usize, usize),
     Angular(usize, usize),
-    Yaw(usize),
+    /// The base's continuous yaw ([`Plant::base_yaw`]).
+    Yaw,
 }
 
 /// The layout of signals and how to read each one.
@@ -57,7 +58,7 @@ impl SignalLayout {
                 add(format!("base.{c}"), Source::Angular(r, i));
             }
             if plant.root() == RootMode::Planar {
-                add("base.yaw".into(), Source::Yaw(r));
+                add("base.yaw".into(), Source::Yaw);
             }
         }
         for f in desc.frames() {
@@ -103,7 +104,7 @@ impl SignalLayout {
                 }
                 Source::Linear(l, i) => plant.link_twist(l).0[i],
                 Source::Angular(l, i) => plant.link_twist(l).1[i],
-                Source::Yaw(l) => plant.link_pose(l).rotation.euler_angles().2,
+                Source::Yaw => plant.base_yaw(),
             }),
         )
     }
