@@ -815,25 +815,26 @@ fn ldlt_solve_rows<const C: usize, const F: bool>(
     n: usize,
     b: &mut [Row<C>],
 ) {
+    let (l, dinv, b) = (&l[..n * n], &dinv[..n], &mut b[..n]);
     for i in 1..n {
-        let mut x = b[i];
-        for p in 0..i {
-            let lip = l[i * n + p];
+        let (head, tail) = b.split_at_mut(i);
+        let mut x = tail[0];
+        for (bp, &lip) in head.iter().zip(&l[i * n..i * n + i]) {
             if lip != 0.0 {
-                axpy::<C, F>(&mut x, -lip, &b[p]);
+                axpy::<C, F>(&mut x, -lip, bp);
             }
         }
-        b[i] = x;
+        tail[0] = x;
     }
     for i in (0..n).rev() {
-        let mut x = scaled(&b[i], dinv[i]);
-        for p in i + 1..n {
-            let lpi = l[p * n + i];
+        let (head, tail) = b.split_at_mut(i + 1);
+        let mut x = scaled(&head[i], dinv[i]);
+        for (bp, &lpi) in tail.iter().zip(l[i..].iter().step_by(n).skip(i + 1)) {
             if lpi != 0.0 {
-                axpy::<C, F>(&mut x, -lpi, &b[p]);
+                axpy::<C, F>(&mut x, -lpi, bp);
             }
         }
-        b[i] = x;
+        head[i] = x;
     }
 }
 
@@ -977,10 +978,9 @@ fn stage_tangent<const C: usize, const F: bool>(
         let mut o = zero_row::<C>();
         match t {
             Some(t) => {
-                for c in c0..nx {
-                    let a = grow[c];
+                for (&a, tc) in grow[c0..].iter().zip(&t[c0..nx]) {
                     if a != 0.0 {
-                        axpy::<C, F>(&mut o, -a, &t[c]);
+                        axpy::<C, F>(&mut o, -a, tc);
                     }
                 }
             }
@@ -1141,17 +1141,17 @@ fn rk4_impl<const C: usize, const F: bool>(
             // the sum of the stages and the next stage's tangent, in one pass over K
             let wgt = if stage == 1 || stage == 2 { 2.0 } else { 1.0 };
             let next = if stage < 3 { coef[stage] } else { 0.0 };
-            for i in 0..nx {
-                let k = w.k[i];
+            let rows = w.k[..nx].iter().zip(&mut w.acc[..nx]);
+            for ((k, acc), (p, t)) in rows.zip(w.p[..nx].iter().zip(&mut w.t[..nx])) {
                 if stage == 0 {
-                    w.acc[i] = k;
+                    *acc = *k;
                 } else {
-                    axpy::<C, F>(&mut w.acc[i], wgt, &k);
+                    axpy::<C, F>(acc, wgt, k);
                 }
                 if stage < 3 {
-                    let mut t = w.p[i];
-                    axpy::<C, F>(&mut t, next, &k);
-                    w.t[i] = t;
+                    let mut x = *p;
+                    axpy::<C, F>(&mut x, next, k);
+                    *t = x;
                 }
             }
         }
