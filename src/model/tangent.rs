@@ -17,6 +17,16 @@
 //!   Jacobian at the stage point applied to the stage point's tangent, and the quaternion
 //!   normalisation is differentiated in closed form. The values are the very f64 operations of
 //!   [`discrete_step`](super::discrete_step), so `value` equals the step bit for bit.
+//! - The tangent rows leave out the root's translation columns ([`implicit_cols`]): nothing
+//!   depends on the root position, so these columns are `[I; 0]` in the step's tangent and zero in
+//!   every rate; they are written straight into `A` when the rows are copied out (the floating
+//!   satellite's 19 columns become 16, four 4-wide chunks instead of five).
+//!
+//! Figures (`cargo bench --bench model -- rk4_step_with_exact_ab`, criterion median, 2-core VM
+//! with heavy hypervisor steal and another build running; the previous version measured back to
+//! back on the same load): satellite_floating 16.2 us (was 18.8 us; 23-27 us under heavier
+//! load), satellite_planar 11.6 us (was 12.3 us). Per call (valgrind cachegrind, the VM has no
+//! hardware counters): 89.8k instructions floating (was 105.6k), 62.7k planar (was 68.2k).
 //!
 //! The result is the derivative of the same function as the dual-number path
 //! ([`step_jacobians_dual`](super::step_jacobians_dual)); tests check both agree to 1e-9.
