@@ -62,7 +62,12 @@ fn bench(c: &mut Criterion) {
         b.iter(|| load("satellite_rendezvous.toml", &[]))
     });
     g.bench_function("rendezvous/trapezoidal", |b| {
-        b.iter(|| load("satellite_rendezvous.toml", &["plan.method=\"trapezoidal\""]))
+        b.iter(|| {
+            load(
+                "satellite_rendezvous.toml",
+                &["plan.method=\"trapezoidal\""],
+            )
+        })
     });
     g.finish();
 }

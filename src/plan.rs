@@ -389,10 +389,7 @@ fn plan(scenario: &Scenario, joints: &[String]) -> Result<PlannedManoeuvre, Worl
             let s = names.iter().position(|o| o == n);
             let (a, b) = match (i, s) {
                 (Some(i), _) => (y_knot.get(i).copied().unwrap_or(f64::NAN), y_sim[i]),
-                (None, Some(s)) => (
-                    result.x.last().map(|x| x[s]).unwrap_or(f64::NAN),
-                    x_end[s],
-                ),
+                (None, Some(s)) => (result.x.last().map(|x| x[s]).unwrap_or(f64::NAN), x_end[s]),
                 _ => (f64::NAN, f64::NAN),
             };
             TerminalCheck {

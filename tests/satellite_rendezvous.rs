@@ -123,7 +123,10 @@ fn nmpc_with_the_papers_control_horizon_2_and_feedforward() {
         "controller.nmpc.feedforward=[\"joint1.u\", \"joint2.u\"]",
     ];
     let nominal = tip_mean(&run(&load("satellite_rendezvous.toml", &set), "nmpc"));
-    let mismatch = tip_mean(&run(&load("satellite_rendezvous_mismatch.toml", &set), "nmpc"));
+    let mismatch = tip_mean(&run(
+        &load("satellite_rendezvous_mismatch.toml", &set),
+        "nmpc",
+    ));
     println!("nc = 2 with feed-forward: nominal {nominal:.3e} m, mismatch {mismatch:.3e} m");
     assert!(nominal <= 1e-3, "{nominal}");
     assert!(mismatch <= 2e-3, "{mismatch}");

@@ -43,9 +43,9 @@ mod tangent;
 
 pub use algorithms::*;
 pub use build::*;
+pub use derivatives::{rnea_derivatives, RneaPartials};
 pub use report::{dynamics_report, report_for_model};
 pub use state::*;
-pub use derivatives::{rnea_derivatives, RneaPartials};
 pub use tangent::{rnea_derivatives_dual, rnea_fast_f64, DualN};
 
 use num_dual::{Dual64, DualSVec64};
