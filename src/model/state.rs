@@ -688,22 +688,10 @@ impl RigidBodyModel {
         u: &[f64],
         dt: Option<f64>,
     ) -> Result<Linearization, ModelError> {
-        let StateJacobians { value: f0, a, b } = match dt {
-            None => continuous_jacobians(&self.model, x, u)?,
-            Some(dt) => step_jacobians(&self.model, x, u, dt, self.settings)?,
-        };
-        let (y0, c) = output_jacobian(&self.model, x, &self.outputs)?;
-        let d = DMatrix::zeros(self.outputs.len(), self.model.nu);
-        Ok(Linearization {
-            a,
-            b,
-            c,
-            d,
-            x0: DVector::from_column_slice(x),
-            u0: DVector::from_column_slice(u),
-            f0,
-            y0,
-        })
+        let mut lin = self.try_linearize_state(x, u, dt)?;
+        (lin.y0, lin.c) = output_jacobian(&self.model, x, &self.outputs)?;
+        lin.d = DMatrix::zeros(self.outputs.len(), self.model.nu);
+        Ok(lin)
     }
 
     /// [`RigidBodyModel::try_linearize`] without the outputs (`c`, `d`, `y0` have no rows).
