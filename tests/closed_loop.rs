@@ -183,3 +183,71 @@ fn lqr_on_the_urdf_model_balances_the_rapier_cart_pendulum() {
         cart.last().unwrap()
     );
 }
+
+/// A delay of k samples on a channel: the measured column is the true one k samples late, and
+/// the controller's response to a kick starts k samples later with the same first command.
+#[test]
+fn a_sensor_delay_of_k_samples_shifts_the_response_by_k_samples() {
+    // The cart-pendulum at rest upright, kicked at 0.5 s; the PID loops read pole.q and cart.q.
+    let text = std::fs::read_to_string(world("cart_pendulum_pid.toml")).unwrap()
+        + "\n[[disturbance]]\nkind = \"impulse\"\nlink = \"pole\"\ntime = 0.5\nimpulse = [0.02, 0.0, 0.0]\npoint = [0.0, 0.0, 0.4]\n";
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("kicked.toml");
+    std::fs::write(
+        &file,
+        text.replace(
+            "../assets/",
+            &format!("{}/assets/", env!("CARGO_MANIFEST_DIR")),
+        ),
+    )
+    .unwrap();
+    let run_with = |k: usize| {
+        let set = [
+            "robot.initial.q.pole=0.0".to_string(),
+            "sim.duration=1.5".to_string(),
+            format!("sensors.delay.pole.q={k}"),
+            format!("sensors.delay.cart.q={k}"),
+        ];
+        let log = run(&Scenario::load(&file, &set).unwrap(), "pid").unwrap();
+        assert_eq!(log.status, RunStatus::Ok, "delay {k}");
+        log
+    };
+    // First sample whose command responds to the kick.
+    let onset = |log: &mpc_testbed::sim::RunLog| {
+        log.records
+            .iter()
+            .position(|r| r.u[0].abs() > 1e-6)
+            .unwrap()
+    };
+    let base = run_with(0);
+    let j0 = onset(&base);
+    assert_eq!(
+        j0, 51,
+        "the kick at 0.5 s is first measured at the sample after it"
+    );
+    for k in [1, 2, 5] {
+        let log = run_with(k);
+        for name in ["pole.q", "cart.q"] {
+            let (y, x) = (measured_col(&log, name), col(&log, name));
+            for j in 0..y.len() {
+                assert_eq!(
+                    y[j],
+                    x[j.saturating_sub(k)],
+                    "delay {k}: y.{name} at sample {j}"
+                );
+            }
+        }
+        let jk = onset(&log);
+        assert_eq!(jk, j0 + k, "delay {k}: response starts at sample {jk}");
+        let (a, b) = (base.records[j0].u[0], log.records[jk].u[0]);
+        assert!(
+            (a - b).abs() <= 1e-12 * a.abs(),
+            "delay {k}: first response {b} vs {a} without delay"
+        );
+    }
+}
+
+fn measured_col(log: &mpc_testbed::sim::RunLog, name: &str) -> Vec<f64> {
+    let i = log.signals.iter().position(|s| s == name).unwrap();
+    log.records.iter().map(|r| r.measured[i]).collect()
+}

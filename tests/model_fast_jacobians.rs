@@ -111,7 +111,7 @@ fn fast_jacobians_equal_the_dual_number_path() {
 }
 
 #[test]
-fn fast_path_keeps_errors_and_other_integrators() {
+fn fast_path_keeps_dimension_errors() {
     let model = model("planar_satellite.urdf", RootJoint::Floating);
     let nx = model.nq + model.nv;
     let x = vec![0.0; nx + 1];
@@ -123,14 +123,42 @@ fn fast_path_keeps_errors_and_other_integrators() {
         continuous_jacobians(&model, &x[..nx], &[0.0; 3]),
         Err(ModelError::Dimension { .. })
     ));
-    // semi-implicit Euler goes through the dual-number path
-    let mut x: Vec<f64> = model.neutral().iter().copied().collect();
-    x.extend(std::iter::repeat_n(0.1, model.nv));
-    let s = StepSettings {
-        integrator: Integrator::SemiImplicitEuler,
-        substeps: 2,
-    };
-    let a = step_jacobians(&model, &x, &[0.3, -0.2], 0.01, s).unwrap();
-    let b = step_jacobians_dual(&model, &x, &[0.3, -0.2], 0.01, s).unwrap();
-    assert_eq!(a.a, b.a);
+}
+
+/// Semi-implicit Euler has no fast path: its exact Jacobians (dual numbers through the
+/// integrator) against central differences of `discrete_step`, on every asset and root.
+#[test]
+fn semi_implicit_euler_jacobians_match_central_differences() {
+    let mut rng = Lcg::new(41);
+    let mut worst: f64 = 0.0;
+    for (name, model) in models() {
+        let nx = model.nq + model.nv;
+        for substeps in [1, 2] {
+            let s = StepSettings {
+                integrator: Integrator::SemiImplicitEuler,
+                substeps,
+            };
+            let q = random_q(&model, &mut rng);
+            let v = rng.vector(model.nv, 1.0);
+            let x: Vec<f64> = q.iter().chain(v.iter()).copied().collect();
+            let u: Vec<f64> = rng.vector(model.nu, 2.0).iter().copied().collect();
+            let dt = 0.01;
+            let exact = step_jacobians(&model, &x, &u, dt, s).unwrap();
+            let z: Vec<f64> = x.iter().chain(&u).copied().collect();
+            let mut work = StateWork::<f64>::new(&model);
+            let fd = finite_difference_jacobian(&z, nx, 1e-6, |z, out| {
+                discrete_step(&model, &mut work, &z[..nx], &z[nx..], dt, s, out)
+            })
+            .unwrap();
+            let e = rel_err(&exact.a, &fd.columns(0, nx).into_owned())
+                .max(rel_err(&exact.b, &fd.columns(nx, model.nu).into_owned()));
+            worst = worst.max(e);
+            assert!(
+                e < 1e-7,
+                "{name}: semi-implicit Euler A/B vs differences {e:e}"
+            );
+        }
+    }
+    // Measured 3.4e-10 (round-off and truncation of the differences at h = 1e-6).
+    println!("semi-implicit Euler: worst relative difference to central differences {worst:e}");
 }

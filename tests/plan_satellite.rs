@@ -146,7 +146,10 @@ struct Checked {
     sim: DVector<f64>,
 }
 
-fn check(m: &RigidBodyModel, case: &Case, method: Method, label: &str) -> Checked {
+/// Plans `case` by `method` and checks the plan; `resim` is the measured distance (m) between
+/// the plan's final tip and the tip its input law reaches in an independent forward simulation
+/// (RK4 at 1 ms), asserted at twice that.
+fn check(m: &RigidBodyModel, case: &Case, method: Method, label: &str, resim: f64) -> Checked {
     let p = plan(m, &problem(m, case, method)).unwrap();
     assert!(p.converged, "{label} {method}: {}", p.status);
     assert!(p.constraint_violation <= 1e-8, "{label} {method}");
@@ -174,6 +177,17 @@ fn check(m: &RigidBodyModel, case: &Case, method: Method, label: &str) -> Checke
     let worst_box = (0..4)
         .map(|i| (sim[i] - targets[i]).abs())
         .fold(0.0, f64::max);
+    assert!(
+        pos_plan <= 2.0 * resim,
+        "{label} {method}: forward simulation {pos_plan:e} m from the plan's tip (measured {resim:e})"
+    );
+    if method == Method::Shooting {
+        // Shooting simulates its own input law: the forward simulation meets the conditions.
+        assert!(
+            worst_box <= TOL + 1e-6,
+            "{label} {method}: forward simulation {worst_box:e} off a target"
+        );
+    }
     let xf = &p.x[KNOTS - 1];
     println!(
         "{label} {method:>15}: J = {:.5} N²m²s, {} SQP it, {:.1?}, max|u| {umax}, final tip ({:.4}, {:.4}) m, v ({:.4}, {:.4}) m/s, final yaw {:.3} q1 {:.3} q2 {:.3} rad\n\
@@ -234,9 +248,12 @@ fn start_of_point_to_point_needs_a_turned_base() {
 fn point_to_point_shooting_and_collocation_agree() {
     let m = satellite();
     let case = p2p_case(&m, ELBOW_P2P);
-    let sh = check(&m, &case, Method::Shooting, "p2p");
-    let tr = check(&m, &case, Method::Trapezoidal, "p2p");
-    let hs = check(&m, &case, Method::HermiteSimpson, "p2p");
+    // Measured distances of the forward simulation from the plans' final tips: shooting 2.4e-8 m
+    // (its own 10 ms RK4 against 1 ms), trapezoidal 2.3e-2 m (its O(h^2) defect error over 21
+    // knots: more than twice the 0.01 tolerance), Hermite-Simpson 8.8e-5 m.
+    let sh = check(&m, &case, Method::Shooting, "p2p", 2.44e-8);
+    let tr = check(&m, &case, Method::Trapezoidal, "p2p", 2.26e-2);
+    let hs = check(&m, &case, Method::HermiteSimpson, "p2p", 8.75e-5);
     let yf = |c: &Checked| c.plan.y[KNOTS - 1].clone();
     for (other, name) in [(&tr, "trapezoidal"), (&hs, "hermite_simpson")] {
         let rel = (other.plan.objective - sh.plan.objective).abs() / sh.plan.objective;
@@ -250,15 +267,9 @@ fn point_to_point_shooting_and_collocation_agree() {
         assert!(rel < 0.05, "{name}: objectives {rel}");
         assert!(mid < 0.3, "{name}: inputs {mid}");
     }
-    // Independent check of the transcriptions: their input law through a 1 ms RK4 simulation.
-    // Shooting simulated its own inputs (10 ms RK4), so it lands on its plan; trapezoidal carries
-    // its O(h²) defect error.
-    let d_sh = (&sh.sim - yf(&sh)).rows(0, 2).amax();
-    let d_tr = (&tr.sim - yf(&tr)).rows(0, 2).amax();
-    let d_hs = (&hs.sim - yf(&hs)).rows(0, 2).amax();
-    assert!(d_sh < 1e-5, "{d_sh}");
-    assert!(d_hs < 2e-3, "{d_hs}");
-    assert!(d_tr < 0.05, "{d_tr}");
+    // The transcriptions' accuracy orders: shooting, Hermite-Simpson, trapezoidal.
+    let d = |c: &Checked| (&c.sim - yf(c)).rows(0, 2).norm();
+    assert!(d(&sh) < d(&hs) && d(&hs) < d(&tr));
 }
 
 #[test]
@@ -298,8 +309,9 @@ fn rendezvous_plan() {
         tip: (1.00, 0.53),
         vel: (-0.110, -0.022),
     };
-    let tr = check(&m, &case, Method::Trapezoidal, "rdv");
-    let sh = check(&m, &case, Method::Shooting, "rdv");
+    // Forward simulation from the plans' final tips: trapezoidal 1.4e-3 m, shooting 1.3e-9 m.
+    let tr = check(&m, &case, Method::Trapezoidal, "rdv", 1.39e-3);
+    let sh = check(&m, &case, Method::Shooting, "rdv", 1.29e-9);
     let rel = (tr.plan.objective - sh.plan.objective).abs() / sh.plan.objective;
     let (fine, mid) = input_gap(&sh.plan, &tr.plan);
     println!(

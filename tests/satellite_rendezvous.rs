@@ -1,117 +1,132 @@
 //! The free-floating satellite studies of paper 003 against the rapier plant
-//! (worlds/satellite_*.toml): the planned rendezvous tracked by nmpc, ampc and inverse dynamics,
-//! with and without the model mismatch; the plant's momentum stays zero in every controlled run
-//! (no base actuation); the inverse-dynamics paths. Figures are printed for the issue note.
+//! (worlds/satellite_*.toml): the planned rendezvous tracked by nmpc, ampc, inverse dynamics and
+//! the plan's feed-forward, with and without the model mismatch; the square and acute-angle paths
+//! of inverse dynamics; the plant's momentum in every controlled run (no base actuation).
+//!
+//! Every figure docs/worlds.md quotes is asserted at about twice its measured value (the
+//! measured value stands beside each bound), so a threefold regression fails; the degradation
+//! under the mismatch (mismatch error / nominal error) is asserted per controller, with the
+//! ordering paper 003's Table XI reports.
 
-use mpc_testbed::report::{summarize, Summary};
-use mpc_testbed::sim;
+mod common;
+
+use common::{at_least, at_most, load, run_ok, tip_mean};
+use mpc_testbed::report::Summary;
 use mpc_testbed::world::Scenario;
-use std::path::Path;
 
-fn load(world: &str, set: &[&str]) -> Scenario {
-    let path = Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("worlds")
-        .join(world);
-    let set: Vec<String> = set.iter().map(|s| s.to_string()).collect();
-    Scenario::load(&path, &set).unwrap_or_else(|e| panic!("{e}"))
-}
+const NOMINAL: &str = "satellite_rendezvous.toml";
+const MISMATCH: &str = "satellite_rendezvous_mismatch.toml";
 
+/// Runs `kind`, checks the plant's momentum, returns the summary.
+///
+/// Free floating, no base actuation, zero initial momentum: the engine keeps it. The summary's
+/// drift is the largest deviation over the run: linear 3.0e-12 to 5.1e-12 kg m/s (round-off),
+/// angular 6.5e-7 to 4.0e-6 kg m^2/s over every controlled run here (rapier's error, first order
+/// in its substep; tests/plant_physics.rs).
 fn run(scenario: &Scenario, kind: &str) -> Summary {
-    let log = sim::run(scenario, kind).unwrap_or_else(|e| panic!("{e}"));
-    assert_eq!(log.status, sim::RunStatus::Ok, "{kind}: {:?}", log.status);
-    let s = summarize(scenario, &log);
-    let tip = &s.tracking_error.positions["tip_position"];
-    println!(
-        "{} {kind}: tip error mean {:.3e} m, max {:.3e} m; run {:.3} s; solve mean {:.0} us p95 {:.0} us; fallbacks {}; momentum drift linear {:.2e} angular {:.2e}",
-        s.world,
-        tip.mean_norm,
-        tip.max_norm,
-        s.run_time_s,
-        s.solve_time_s.mean * 1e6,
-        s.solve_time_s.p95 * 1e6,
-        s.fallback_steps,
+    let (_, s) = run_ok(scenario, kind);
+    let label = format!("{} {kind}", s.world);
+    at_most(
+        &format!("{label}: linear momentum drift"),
         s.momentum_drift.linear,
-        s.momentum_drift.angular
+        5.1e-12,
+        1e-11,
     );
-    // Free floating, no base actuation, zero initial momentum: the engine keeps it (rapier's
-    // angular momentum error is first order in its substep and grows with the efforts: 1.5e-3
-    // kg m^2/s for inverse dynamics under the mismatch, whose efforts reach tens of N m; below
-    // 1e-6 for the others; tests/plant_physics.rs).
-    assert!(
-        s.momentum_drift.linear < 1e-9,
-        "{kind}: linear momentum drift"
-    );
-    assert!(
-        s.momentum_drift.angular < 5e-3,
-        "{kind}: angular momentum drift"
+    at_most(
+        &format!("{label}: angular momentum drift"),
+        s.momentum_drift.angular,
+        4.0e-6,
+        8e-6,
     );
     s
 }
 
-fn tip_mean(s: &Summary) -> f64 {
-    s.tracking_error.positions["tip_position"].mean_norm
+fn tip(world: &str, set: &[&str], kind: &str) -> f64 {
+    let s = run(&load(world, set), kind);
+    assert_eq!(s.fallback_steps, 0, "{world} {kind} {set:?}");
+    tip_mean(&s)
 }
 
 #[test]
 fn plan_meets_the_rendezvous_conditions() {
-    let sc = load("satellite_rendezvous.toml", &[]);
-    let r = sc.plan.as_ref().and_then(|p| p.report.as_ref()).unwrap();
-    println!("{r:?}");
-    assert!(r.constraint_violation < 1e-6, "{r:?}");
-    for t in &r.terminal {
-        assert!(
-            (t.at_knots - t.target).abs() <= t.tolerance + 1e-6,
-            "{}: {} vs {}",
-            t.output,
-            t.at_knots,
-            t.target
+    for world in [NOMINAL, MISMATCH] {
+        let sc = load(world, &[]);
+        let r = sc.plan.as_ref().and_then(|p| p.report.as_ref()).unwrap();
+        assert!(r.converged, "{world}: {}", r.status);
+        at_most(
+            &format!("{world}: plan constraint violation"),
+            r.constraint_violation,
+            4.2e-10,
+            1e-9,
         );
+        assert!(r.max_abs_u <= 5.0 + 1e-9, "{world}: {}", r.max_abs_u);
+        for t in &r.terminal {
+            // At the knots and after the re-simulation the tracked reference comes from.
+            for (at, v) in [("knots", t.at_knots), ("re-simulated", t.resimulated)] {
+                assert!(
+                    (v - t.target).abs() <= t.tolerance + 1e-6,
+                    "{world} {} {at}: {v} vs {} +- {}",
+                    t.output,
+                    t.target,
+                    t.tolerance
+                );
+            }
+            at_most(
+                &format!("{world} {}: re-simulated minus knots", t.output),
+                (t.resimulated - t.at_knots).abs(),
+                1.07e-10,
+                2.5e-10,
+            );
+        }
     }
-    assert!(r.max_abs_u <= 5.0 + 1e-9);
 }
 
 #[test]
 fn nmpc_tracks_the_nominal_rendezvous() {
-    let sc = load("satellite_rendezvous.toml", &[]);
-    let s = run(&sc, "nmpc");
-    assert!(tip_mean(&s) <= 1e-3, "mean tip error {}", tip_mean(&s));
-    assert_eq!(s.fallback_steps, 0);
-    let rti = run(
-        &load(
-            "satellite_rendezvous.toml",
-            &["controller.nmpc.mode=\"rti\""],
-        ),
-        "nmpc",
+    // Paper 003, Table XI: 10.1 mm.
+    let e = tip(NOMINAL, &[], "nmpc");
+    at_most(
+        "nominal nmpc converged: mean tip error (m)",
+        e,
+        1.72e-6,
+        3.5e-6,
     );
-    println!("rti mean tip error {:.3e}", tip_mean(&rti));
+    let rti = tip(NOMINAL, &["controller.nmpc.mode=\"rti\""], "nmpc");
+    at_most("nominal nmpc rti: mean tip error (m)", rti, 1.72e-6, 3.5e-6);
 }
 
 #[test]
 fn nmpc_tracks_the_rendezvous_with_mismatch() {
-    // Issue target 2 mm (an independent implementation: 0.86 mm; paper 003: 12.6 mm). The
-    // world's nmpc predicts with an additive state disturbance estimated every sample; without
-    // it the 30 % mass errors bias every prediction (5.6 mm, measured).
-    let sc = load("satellite_rendezvous_mismatch.toml", &[]);
-    let s = run(&sc, "nmpc");
-    assert!(tip_mean(&s) <= 2e-3, "mean tip error {}", tip_mean(&s));
-    assert_eq!(s.fallback_steps, 0);
-    let plain = run(
-        &load(
-            "satellite_rendezvous_mismatch.toml",
-            &["controller.nmpc.disturbance=\"none\""],
-        ),
-        "nmpc",
+    // Paper 003, Table XI: 12.6 mm (an independent implementation: 0.86 mm). The world's nmpc
+    // predicts with an additive state disturbance estimated every sample; without it the 30 %
+    // mass errors bias every prediction.
+    let e = tip(MISMATCH, &[], "nmpc");
+    at_most(
+        "mismatch nmpc converged: mean tip error (m)",
+        e,
+        1.44e-3,
+        2.9e-3,
     );
-    println!("without the disturbance estimate {:.3e}", tip_mean(&plain));
-    assert!(tip_mean(&plain) > 2.0 * tip_mean(&s));
-    let rti = run(
-        &load(
-            "satellite_rendezvous_mismatch.toml",
-            &["controller.nmpc.mode=\"rti\""],
-        ),
-        "nmpc",
+    let plain = tip(MISMATCH, &["controller.nmpc.disturbance=\"none\""], "nmpc");
+    at_most(
+        "mismatch nmpc without the disturbance estimate: mean tip error (m)",
+        plain,
+        5.58e-3,
+        1.1e-2,
     );
-    println!("rti mean tip error {:.3e}", tip_mean(&rti));
+    at_least(
+        "mismatch nmpc: error without the estimate / with it",
+        plain / e,
+        3.87,
+        2.0,
+    );
+    let rti = tip(MISMATCH, &["controller.nmpc.mode=\"rti\""], "nmpc");
+    at_most(
+        "mismatch nmpc rti: mean tip error (m)",
+        rti,
+        1.43e-3,
+        2.9e-3,
+    );
 }
 
 #[test]
@@ -122,65 +137,95 @@ fn nmpc_with_the_papers_control_horizon_2_and_feedforward() {
         "controller.nmpc.nc=2",
         "controller.nmpc.feedforward=[\"joint1.u\", \"joint2.u\"]",
     ];
-    let nominal = tip_mean(&run(&load("satellite_rendezvous.toml", &set), "nmpc"));
-    let mismatch = tip_mean(&run(
-        &load("satellite_rendezvous_mismatch.toml", &set),
-        "nmpc",
-    ));
-    println!("nc = 2 with feed-forward: nominal {nominal:.3e} m, mismatch {mismatch:.3e} m");
-    assert!(nominal <= 1e-3, "{nominal}");
-    assert!(mismatch <= 2e-3, "{mismatch}");
+    let nominal = tip(NOMINAL, &set, "nmpc");
+    at_most("nc 2 + feed-forward, nominal (m)", nominal, 1.76e-6, 3.5e-6);
+    let mismatch = tip(MISMATCH, &set, "nmpc");
+    at_most(
+        "nc 2 + feed-forward, mismatch (m)",
+        mismatch,
+        1.76e-3,
+        3.5e-3,
+    );
     // Without the feed-forward the held moves cannot follow the manoeuvre.
-    let held = tip_mean(&run(
-        &load("satellite_rendezvous.toml", &["controller.nmpc.nc=2"]),
-        "nmpc",
-    ));
-    println!("nc = 2 without feed-forward: nominal {held:.3e} m");
-    assert!(held > 10.0 * nominal);
+    let held = tip(NOMINAL, &["controller.nmpc.nc=2"], "nmpc");
+    at_most(
+        "nc 2 without feed-forward, nominal (m)",
+        held,
+        4.71e-3,
+        9.4e-3,
+    );
+    at_least(
+        "nc 2: error without feed-forward / with it",
+        held / nominal,
+        2670.0,
+        100.0,
+    );
 }
 
 #[test]
-fn ampc_and_inverse_dynamics_on_both_rendezvous_worlds() {
-    for world in [
-        "satellite_rendezvous.toml",
-        "satellite_rendezvous_mismatch.toml",
-    ] {
-        let sc = load(world, &[]);
-        for kind in ["ampc", "inverse_dynamics", "feedforward"] {
-            let s = run(&sc, kind);
-            assert!(tip_mean(&s).is_finite());
-        }
+fn ampc_inverse_dynamics_and_feedforward_on_both_rendezvous_worlds() {
+    // (world, controller, measured mean tip error, bound); paper 003 Table XI: ampc 9.0 / 59 mm.
+    let cases = [
+        (NOMINAL, "ampc", 1.386e-4, 2.8e-4),
+        (NOMINAL, "inverse_dynamics", 3.496e-3, 7.0e-3),
+        (NOMINAL, "feedforward", 1.899e-5, 3.8e-5),
+        (MISMATCH, "ampc", 1.207e-2, 2.4e-2),
+        (MISMATCH, "inverse_dynamics", 1.715e-2, 3.4e-2),
+        // The plan's efforts replayed: the model mismatch does not reach them (same plant).
+        (MISMATCH, "feedforward", 1.899e-5, 3.8e-5),
+    ];
+    for (world, kind, measured, bound) in cases {
+        let e = tip(world, &[], kind);
+        at_most(
+            &format!("{world} {kind}: mean tip error (m)"),
+            e,
+            measured,
+            bound,
+        );
     }
 }
 
 #[test]
 fn inverse_dynamics_follows_the_square_and_the_acute_angle_on_rapier() {
-    for world in ["satellite_square.toml", "satellite_acute.toml"] {
-        let sc = load(world, &[]);
-        let s = run(&sc, "inverse_dynamics");
-        // On the rapier plant (not the model): the engine's fidelity sets the floor.
-        assert!(tip_mean(&s) < 1e-3, "{world}: {}", tip_mean(&s));
+    // On the rapier plant (not the model): the engine's fidelity sets the floor.
+    for (world, measured, bound) in [
+        ("satellite_square.toml", 7.07e-6, 1.4e-5),
+        ("satellite_acute.toml", 1.96e-6, 4.0e-6),
+    ] {
+        let s = run(&load(world, &[]), "inverse_dynamics");
+        at_most(
+            &format!("{world}: mean tip error (m)"),
+            tip_mean(&s),
+            measured,
+            bound,
+        );
         assert_eq!(s.effort.saturated_steps, 0);
     }
 }
 
 #[test]
-fn ampc_degrades_more_than_nmpc_under_the_mismatch() {
-    // Paper 003, Table XI: NMPC 10.1 -> 12.6 mm, adaptive MPC 9.0 -> 59 mm with the mismatch.
-    let nominal = load("satellite_rendezvous.toml", &[]);
-    let mismatch = load("satellite_rendezvous_mismatch.toml", &[]);
-    let (n0, n1) = (
-        tip_mean(&run(&nominal, "nmpc")),
-        tip_mean(&run(&mismatch, "nmpc")),
-    );
-    let (a0, a1) = (
-        tip_mean(&run(&nominal, "ampc")),
-        tip_mean(&run(&mismatch, "ampc")),
-    );
+fn degradation_under_the_mismatch_follows_table_xi() {
+    // Paper 003, Table XI: NMPC 10.1 -> 12.6 mm (x1.25), adaptive MPC 9.0 -> 59 mm (x6.6). Ours:
+    // nmpc 1.72e-6 -> 1.44e-3 m (x838), ampc 1.39e-4 -> 1.21e-2 m (x87). The paper's finding
+    // holds in what the mismatch costs (ampc loses 10.7 mm, nmpc 1.4 mm) and where each ends
+    // (ampc 8.4x worse), not in the ratio: nmpc's nominal error sits at the plant's fidelity
+    // floor (micrometres), so its ratio measures that floor rather than robustness.
+    let (n0, n1) = (tip(NOMINAL, &[], "nmpc"), tip(MISMATCH, &[], "nmpc"));
+    let (a0, a1) = (tip(NOMINAL, &[], "ampc"), tip(MISMATCH, &[], "ampc"));
     println!("nmpc {n0:.3e} -> {n1:.3e} m; ampc {a0:.3e} -> {a1:.3e} m");
-    assert!(
-        a1 > n1,
-        "with the mismatch ampc {a1} should be worse than nmpc {n1}"
+    at_least("mismatch: ampc error / nmpc error", a1 / n1, 8.38, 4.0);
+    at_least("ampc degradation (mismatch / nominal)", a1 / a0, 87.1, 40.0);
+    at_most(
+        "ampc degradation (mismatch / nominal)",
+        a1 / a0,
+        87.1,
+        180.0,
     );
-    assert!(a1 - a0 > n1 - n0);
+    at_most(
+        "nmpc degradation (mismatch / nominal)",
+        n1 / n0,
+        838.0,
+        1700.0,
+    );
+    assert!(a1 - a0 > n1 - n0, "ampc loses more than nmpc");
 }

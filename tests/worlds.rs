@@ -2,6 +2,8 @@
 //! controller to the end; the point-to-point satellite manoeuvre is tracked by each of its
 //! controllers while the base turns past +-pi; the plant's base yaw is continuous.
 
+mod common;
+
 use mpc_testbed::plant::{InitialState, Plant, PlantConfig, RootMode};
 use mpc_testbed::report::summarize;
 use mpc_testbed::sim::{run, RunLog, RunStatus};
@@ -34,6 +36,19 @@ fn every_world_loads_and_runs_its_default_controller() {
         let s = Scenario::load(file, &[]).unwrap_or_else(|e| panic!("{}: {e}", file.display()));
         if let Some(r) = s.plan.as_ref().and_then(|p| p.report.as_ref()) {
             assert!(r.converged, "{}: {}", file.display(), r.status);
+            // The reference a run tracks is the plan re-simulated under held efforts: it must
+            // meet the plan's terminal conditions too, not only the optimiser's knots.
+            for t in &r.terminal {
+                assert!(
+                    (t.resimulated - t.target).abs() <= t.tolerance + 1e-6,
+                    "{}: plan {} re-simulated {} vs {} +- {}",
+                    file.display(),
+                    t.output,
+                    t.resimulated,
+                    t.target,
+                    t.tolerance
+                );
+            }
         }
         let kind = s.world.controller.kind.clone();
         let log = run(&s, &kind).unwrap_or_else(|e| panic!("{}: {e}", file.display()));
@@ -73,12 +88,12 @@ fn point_to_point_is_tracked_through_the_base_turn() {
     let k_end = plan.dense.t.iter().position(|&t| t >= 2.0 - 1e-9).unwrap();
     let yaw_end = plan.dense.rows[k_end][c];
     assert!(yaw_end > 4.0, "planned yaw at 2 s {yaw_end}");
-    // (controller, bound on the mean tip error, bound on the base yaw's distance from the plan's:
-    // inverse dynamics controls the tip only)
-    for (kind, bound, yaw_bound) in [
-        ("feedforward", 1e-4, 1e-3),
-        ("nmpc", 1e-4, 1e-3),
-        ("inverse_dynamics", 2e-3, 0.05),
+    // (controller, measured mean tip error, measured largest distance of the base yaw from the
+    // plan's; inverse dynamics controls the tip only): each asserted at twice its value.
+    for (kind, tip_measured, yaw_measured) in [
+        ("feedforward", 1.285e-5, 1.026e-4),
+        ("nmpc", 3.787e-6, 6.32e-5),
+        ("inverse_dynamics", 6.074e-4, 2.286e-2),
     ] {
         let log = run(&s, kind).unwrap();
         assert_eq!(log.status, RunStatus::Ok, "{kind}");
@@ -96,7 +111,12 @@ fn point_to_point_is_tracked_through_the_base_turn() {
             yaw[0],
             yaw.last().unwrap()
         );
-        assert!(tip.mean_norm < bound, "{kind}: {}", tip.mean_norm);
+        common::at_most(
+            &format!("p2p {kind}: mean tip error (m)"),
+            tip.mean_norm,
+            tip_measured,
+            2.0 * tip_measured,
+        );
         assert!(jump < 0.1, "{kind}: yaw jumps by {jump}");
         // The logged base yaw against the plan's at the same instants.
         let r = log.reference.iter().position(|n| n == "base.yaw").unwrap();
@@ -106,7 +126,12 @@ fn point_to_point_is_tracked_through_the_base_turn() {
             .zip(&yaw)
             .map(|(rec, y)| (rec.reference[r] - y).abs())
             .fold(0.0, f64::max);
-        assert!(off < yaw_bound, "{kind}: base yaw {off} rad off the plan");
+        common::at_most(
+            &format!("p2p {kind}: base yaw off the plan (rad)"),
+            off,
+            yaw_measured,
+            2.0 * yaw_measured,
+        );
     }
 }
 

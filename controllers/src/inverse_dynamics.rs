@@ -340,8 +340,8 @@ impl Controller for InverseDynamics {
                 solve_time: start.elapsed(),
                 iterations: 0,
                 status,
-                predicted: None,
                 extra: vec![("task_error", err)],
+                ..Default::default()
             },
         })
     }

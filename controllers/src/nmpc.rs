@@ -1578,6 +1578,7 @@ impl Controller for Nmpc {
                 self.plan = (0..self.np)
                     .map(|k| self.clamp(&self.input(&it.u, k)))
                     .collect();
+                diag.planned_inputs = Some(DMatrix::from_columns(&self.plan));
                 self.plan_age = 0;
                 let u = self.plan[0].clone();
                 self.guess = Some(it);

@@ -128,6 +128,9 @@ pub struct Diagnostics {
     pub status: SolveStatus,
     /// Predicted trajectory (one column a future sample), when the controller has one.
     pub predicted: Option<DMatrix<f64>>,
+    /// Planned inputs (one column a sample from now, as they would be applied), when the
+    /// controller has a plan.
+    pub planned_inputs: Option<DMatrix<f64>>,
     /// Further named values logged as `ctrl.<name>` (fixed names, in a fixed order per controller).
     pub extra: Vec<(&'static str, f64)>,
 }

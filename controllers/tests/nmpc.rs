@@ -706,12 +706,17 @@ fn a_nan_model_gives_fallbacks_not_panics() {
         let mut x = DVector::from_vec(vec![0.0, 0.0, 0.1, 0.0]);
         let good = c.step(0.0, &obs(&x), &pv).unwrap();
         assert_eq!(good.diag.status, SolveStatus::Solved);
-        // The plan the fallback walks along: the predicted inputs of that solve.
+        // The plan the fallback walks along: the planned inputs of that solve.
         let pred = good.diag.predicted.clone().unwrap();
         assert_eq!(pred.shape(), (4, 31));
+        let plan = good.diag.planned_inputs.clone().unwrap();
+        assert_eq!(plan.shape(), (1, 30));
+        assert_eq!(good.u[0], plan[(0, 0)]);
+        // The plan is the model's: its first input takes the predicted x_0 to x_1.
+        let x1 = CartPendulum::default().step(&pred.column(0).into_owned(), &good.u, 0.05);
+        assert!((x1 - pred.column(1)).amax() < 1e-6, "{mode:?}");
         x = plant.step(&x, &good.u, 0.05);
         nan.set(true);
-        let mut applied = vec![];
         for k in 1..=3 {
             let cmd = c.step(0.05 * k as f64, &obs(&x), &pv).unwrap();
             let want = format!("previous plan shifted by {k}");
@@ -720,9 +725,10 @@ fn a_nan_model_gives_fallbacks_not_panics() {
                 "{mode:?}/{form:?}: {:?}",
                 cmd.diag.status
             );
-            assert!(cmd.u[0].is_finite() && cmd.u[0].abs() <= 3.0);
-            assert!(cmd.diag.predicted.is_none());
-            applied.push(cmd.u[0]);
+            // The value applied is the previous plan's input k samples on.
+            assert_eq!(cmd.u[0], plan[(0, k)], "{mode:?}/{form:?}: step {k}");
+            assert!(cmd.u[0].abs() <= 3.0);
+            assert!(cmd.diag.predicted.is_none() && cmd.diag.planned_inputs.is_none());
             x = plant.step(&x, &cmd.u, 0.05);
         }
         assert_eq!(c.fallback_steps(), 3);

@@ -116,7 +116,8 @@ pub struct Summary {
     pub overshoot: Option<f64>,
     pub steady_state_error: Option<f64>,
     pub fallback_steps: usize,
-    /// Plant momentum change over the run (free-floating robots conserve it).
+    /// Largest deviation of the plant's momentum from its start value over the run (free-floating
+    /// robots conserve it), read at the end of every control period.
     pub momentum_drift: MomentumDrift,
     pub mismatch: MismatchSummary,
     pub controller_report: BTreeMap<String, f64>,
@@ -267,7 +268,6 @@ pub fn summarize(scenario: &Scenario, log: &RunLog) -> Summary {
     }
     let total = effort(&all);
     let first_step = steps.values().next().cloned();
-    let [(p0, l0), (p1, l1)] = log.momentum;
     Summary {
         world: log.world.clone(),
         controller: log.controller.clone(),
@@ -297,8 +297,8 @@ pub fn summarize(scenario: &Scenario, log: &RunLog) -> Summary {
         step_response: steps,
         fallback_steps: log.fallback_steps,
         momentum_drift: MomentumDrift {
-            linear: (p1 - p0).norm(),
-            angular: (l1 - l0).norm(),
+            linear: log.momentum_max_deviation.0,
+            angular: log.momentum_max_deviation.1,
         },
         mismatch: MismatchSummary {
             plant: scenario.world.plant.mismatch.clone(),

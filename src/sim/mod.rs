@@ -75,8 +75,11 @@ pub struct RunLog {
     pub controller_report: Vec<(String, f64)>,
     /// What the plant could not model as asked (e.g. joint friction).
     pub warnings: Vec<String>,
-    /// Plant total momentum (linear, angular) at the start and at the end.
+    /// Plant total momentum (linear, angular about the world origin) at the start and at the end.
     pub momentum: [(Vector3<f64>, Vector3<f64>); 2],
+    /// Largest distance of the momentum (linear, angular) from its start value, over the
+    /// momentum read at the end of every control period.
+    pub momentum_max_deviation: (f64, f64),
 }
 
 /// Runs `scenario` with the controller `kind` (a table under `[controller]`).
@@ -145,6 +148,7 @@ pub fn run(scenario: &Scenario, kind: &str) -> Result<RunLog, crate::world::Worl
         )
     };
     let momentum0 = plant.momentum();
+    let mut momentum_dev = (0.0f64, 0.0f64);
     let mut records = Vec::with_capacity(scenario.steps);
     let mut status = RunStatus::Ok;
     let mut fallback_steps = 0;
@@ -273,6 +277,9 @@ pub fn run(scenario: &Scenario, kind: &str) -> Result<RunLog, crate::world::Worl
             solve_time,
         });
         truth = layout.read(&plant);
+        let (p, l) = plant.momentum();
+        momentum_dev.0 = momentum_dev.0.max((p - momentum0.0).norm());
+        momentum_dev.1 = momentum_dev.1.max((l - momentum0.1).norm());
         if let Some(s) = non_finite(&truth, t + period) {
             status = s;
             break;
@@ -297,5 +304,6 @@ pub fn run(scenario: &Scenario, kind: &str) -> Result<RunLog, crate::world::Worl
         controller_report: controller.report(),
         warnings: plant.warnings().to_vec(),
         momentum: [momentum0, plant.momentum()],
+        momentum_max_deviation: momentum_dev,
     })
 }
