@@ -10,8 +10,10 @@
 
 pub mod adapt;
 pub mod analytic;
+pub mod control;
 pub mod dense_qp;
 pub mod inverse_dynamics;
+pub mod iomodel;
 pub mod kalman;
 pub mod lqr;
 pub mod model;

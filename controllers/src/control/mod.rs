@@ -1,0 +1,3 @@
+//! Controllers, one module per family.
+
+pub mod classic;
