@@ -150,9 +150,11 @@ impl GpcDesign {
             0 => vec![vec![1.0]; ny],
             1 => vec![s.t[0].clone(); ny],
             n if n == ny => s.t.clone(),
-            n => return Err(ControlError::Config(format!(
+            n => {
+                return Err(ControlError::Config(format!(
                 "gpc.t: {n} filters for {ny} outputs (give none, one for all, or one per output)"
-            ))),
+            )))
+            }
         };
         for (i, ti) in t.iter().enumerate() {
             check_monic(ti, &format!("gpc.t[{i}]"), "T")?;

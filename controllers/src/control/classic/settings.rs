@@ -26,10 +26,12 @@ impl PerChannel {
         let v = match self {
             PerChannel::All(v) => vec![*v; n],
             PerChannel::Each(v) if v.len() == n => v.clone(),
-            PerChannel::Each(v) => return Err(ControlError::Config(format!(
+            PerChannel::Each(v) => {
+                return Err(ControlError::Config(format!(
                 "{key}: {} values for {n} channels (give one number for all, or one per channel)",
                 v.len()
-            ))),
+            )))
+            }
         };
         if v.iter().any(|x| x.is_nan()) {
             return Err(ControlError::Config(format!("{key}: NaN is not a value")));
