@@ -208,8 +208,8 @@ fn rossiter_constrained_case_holds_every_bound() {
                 u - u_prev
             );
             du_active += ((u - u_prev).abs() > 0.5 - 1e-4) as usize;
-            u_active += (u > 3.0 - 1e-4 || u < -2.0 + 1e-4) as usize;
-            y_active += (y > 1.2 - 1e-4 || y < -0.2 + 1e-4) as usize;
+            u_active += !(-2.0 + 1e-4..=3.0 - 1e-4).contains(&u) as usize;
+            y_active += !(-0.2 + 1e-4..=1.2 - 1e-4).contains(&y) as usize;
             u_prev = u;
             plant.input(u);
             y_last = y;

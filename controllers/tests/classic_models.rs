@@ -196,12 +196,12 @@ fn rls_converges_to_the_batch_least_squares() {
         let mut rls = Rls::new(&[0.0; 4], &RlsSettings { forgetting, p0 }).unwrap();
         let mut m = DMatrix::<f64>::identity(4, 4) / p0;
         let mut v = DVector::<f64>::zeros(4);
-        for t in 3..2000 {
+        for (t, &yt) in y.iter().enumerate().skip(3) {
             let p = phi(t);
-            rls.update(&p, y[t]);
+            rls.update(&p, yt);
             let pv = DVector::from_vec(p);
             m = m * forgetting + &pv * pv.transpose();
-            v = v * forgetting + &pv * y[t];
+            v = v * forgetting + &pv * yt;
         }
         let batch = m.lu().solve(&v).unwrap();
         let d = max_diff(rls.theta(), batch.as_slice());
@@ -215,8 +215,8 @@ fn rls_converges_to_the_batch_least_squares() {
         },
     )
     .unwrap();
-    for t in 3..2000 {
-        rls.update(&phi(t), y[t]);
+    for (t, &yt) in y.iter().enumerate().skip(3) {
+        rls.update(&phi(t), yt);
     }
     let fit = fit_arx(&u, &y, 2, 2, DELAY).unwrap();
     assert!(max_diff(rls.theta(), &fit.theta) < 1e-6);

@@ -307,7 +307,8 @@ fn epsac_vs_gpc(c: &[f64], d: &[f64], t: &[f64], nu: usize, lambda: f64) -> (Vec
 #[test]
 fn epsac_equals_gpc_where_the_disturbance_models_agree() {
     let ad = poly::mul(&A, &poly::DELTA);
-    let cases: [(&[f64], &[f64], &[f64], usize, f64); 3] = [
+    type Case<'a> = (&'a [f64], &'a [f64], &'a [f64], usize, f64);
+    let cases: [Case; 3] = [
         (&[1.0], &poly::DELTA, &A, 1, 0.0),
         (&[1.0], &ad, &[1.0], 1, 0.0),
         (&[1.0, -0.5], &ad, &[1.0, -0.5], 3, 0.5),
@@ -336,7 +337,13 @@ fn epsac_rls_learns_the_plant_on_line() {
     });
     let mut epsac = Epsac::new(&siso_signals(), &s).unwrap();
     let mut plant = TfPlant::siso(&a, &b, 1);
-    let r = |t: usize| vec![if (t / 30) % 2 == 0 { 1.0 } else { -1.0 }];
+    let r = |t: usize| {
+        vec![if (t / 30).is_multiple_of(2) {
+            1.0
+        } else {
+            -1.0
+        }]
+    };
     let mut y_end = 0.0;
     for t in 0..300 {
         let y = plant.output()[0];

@@ -86,11 +86,11 @@ pub fn fit_arx(
     // Normal equations: lower triangle accumulated in one pass.
     let mut m = DMatrix::<f64>::zeros(p, p);
     let mut v = DVector::<f64>::zeros(p);
-    for t in first..n {
+    for (t, &yt) in y.iter().enumerate().skip(first) {
         fill(t, &mut phi);
         for i in 0..p {
             let pi = phi[i];
-            v[i] += pi * y[t];
+            v[i] += pi * yt;
             for j in 0..=i {
                 m[(i, j)] += pi * phi[j];
             }
@@ -117,9 +117,9 @@ pub fn fit_arx(
         .sqrt();
     let mut residual = Vec::with_capacity(n - first);
     let mut sse = 0.0;
-    for t in first..n {
+    for (t, &yt) in y.iter().enumerate().skip(first) {
         fill(t, &mut phi);
-        let e = y[t] - phi.iter().zip(&theta).map(|(a, b)| a * b).sum::<f64>();
+        let e = yt - phi.iter().zip(&theta).map(|(a, b)| a * b).sum::<f64>();
         sse += e * e;
         residual.push(e);
     }

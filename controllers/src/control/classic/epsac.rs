@@ -338,23 +338,12 @@ impl Controller for Epsac {
         self.adapt_model()?;
         self.started = true;
         let (a, bd, c, d) = (&self.a, &self.bd, &self.c, &self.d);
-        let (na, nd, nc) = (a.len() - 1, d.len() - 1, c.len() - 1);
+        let (na, nd) = (a.len() - 1, d.len() - 1);
         // Model output now: x(t) = -sum a_i x(t-i) + sum_(k>=1) bd_k u(t-k).
-        let mut x = 0.0;
-        for i in 1..=na {
-            x -= a[i] * self.x_past[i - 1];
-        }
-        for k in 1..bd.len() {
-            x += bd[k] * self.u_past[k - 1];
-        }
+        let dot = |p: &[f64], q: &[f64]| p.iter().zip(q).map(|(a, b)| a * b).sum::<f64>();
+        let x = dot(&bd[1..], &self.u_past) - dot(&a[1..], &self.x_past);
         let n = self.y[0] - x;
-        let mut e = n;
-        for i in 1..=nd {
-            e += d[i] * self.n_past[i - 1];
-        }
-        for i in 1..=nc {
-            e -= c[i] * self.e_past[i - 1];
-        }
+        let e = n + dot(&d[1..], &self.n_past) - dot(&c[1..], &self.e_past);
         // Base response: inputs held at u(t-1), future e = 0.
         let h = self.layout.horizon;
         let n2 = h.n2;
@@ -368,11 +357,11 @@ impl Controller for Epsac {
         for j in 1..=n2 {
             let (xi, ni) = (na + j, nd + j);
             let mut xv = 0.0;
-            for i in 1..=na {
-                xv -= a[i] * self.xs[xi - i];
+            for (i, ai) in a.iter().enumerate().skip(1) {
+                xv -= ai * self.xs[xi - i];
             }
-            for k in 1..bd.len() {
-                xv += bd[k]
+            for (k, bk) in bd.iter().enumerate().skip(1) {
+                xv += bk
                     * if k <= j {
                         u_hold
                     } else {
@@ -381,12 +370,12 @@ impl Controller for Epsac {
             }
             self.xs.push(xv);
             let mut nv = 0.0;
-            for i in 1..=nd {
-                nv -= d[i] * self.ns[ni - i];
+            for (i, di) in d.iter().enumerate().skip(1) {
+                nv -= di * self.ns[ni - i];
             }
-            for i in j..=nc {
+            for (i, ci) in c.iter().enumerate().skip(j) {
                 // e(t + j - i), i >= j: e(t) for i = j, else e_past[i - j - 1].
-                nv += c[i] * if i == j { e } else { self.e_past[i - j - 1] };
+                nv += ci * if i == j { e } else { self.e_past[i - j - 1] };
             }
             self.ns.push(nv);
             if j >= h.n1 {

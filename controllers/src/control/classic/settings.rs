@@ -245,7 +245,7 @@ impl Wiring {
         for l in 0..nu {
             u_lo[l] = u_min[l].max(-lim(l)) - u0[l];
             u_hi[l] = u_max[l].min(lim(l)) - u0[l];
-            if !(u_lo[l] <= u_hi[l]) {
+            if u_lo[l].is_nan() || u_hi[l].is_nan() || u_lo[l] > u_hi[l] {
                 return Err(ControlError::Config(format!(
                     "{prefix}.constraints.u_min: input {l} has an empty range [{}, {}] (with the effort limit {})",
                     u_min[l],
@@ -275,7 +275,7 @@ impl Wiring {
             Some(p) => p.resolve(nu, &format!("{prefix}.constraints.du_max"))?,
             None => vec![f64::INFINITY; nu],
         };
-        if let Some(v) = du.iter().find(|v| !(**v >= 0.0)) {
+        if let Some(v) = du.iter().find(|v| v.is_nan() || **v < 0.0) {
             return Err(ControlError::Config(format!(
                 "{prefix}.constraints.du_max: must be >= 0, got {v}"
             )));
@@ -289,7 +289,7 @@ impl Wiring {
             None => vec![f64::INFINITY; ny],
         };
         for i in 0..ny {
-            if !(y_lo[i] <= y_hi[i]) {
+            if y_lo[i].is_nan() || y_hi[i].is_nan() || y_lo[i] > y_hi[i] {
                 return Err(ControlError::Config(format!(
                     "{prefix}.constraints.y_min: output {i} has an empty range [{}, {}]",
                     y_lo[i], y_hi[i]
