@@ -9,8 +9,11 @@
 //! - `classic_plan/{dmc,gpc}`: the same with the plan and predictions computed for the
 //!   diagnostics (`predictions = true`, the default).
 //! - `classic_constrained/{dmc,gpc}`: `N2 = 30`, `Nu = 10`, bounds on `u`, `Delta u` and `y`
-//!   (50 QP rows: 10 move, 10 input, 30 output), a square-wave setpoint that makes them active,
-//!   dense interior point.
+//!   (50 QP rows: 10 move, 10 input, 30 output), in closed loop with a square-wave setpoint that
+//!   keeps bounds active in most steps (the QP is skipped when the unconstrained moves are
+//!   feasible), dense interior point.
+//! - `classic_constrained_first/{dmc,gpc}`: the same controller reset and stepped from rest
+//!   towards the setpoint every iteration: a QP with active move bounds every time.
 //! - `arx/second_order_2000`: least-squares ARX fit (na = nb = 2) of 2000 samples.
 use criterion::{criterion_group, criterion_main, Criterion};
 use mpc_controllers::control::classic::{
@@ -165,6 +168,27 @@ fn bench(c: &mut Criterion) {
     ] {
         let mut lp = Loop::new(ctrl, [1.0, -0.5]);
         c.bench_function(name, |b| b.iter(|| black_box(lp.step())));
+    }
+    for (name, mut ctrl) in [
+        ("classic_constrained_first/dmc", dmc(false, bounds())),
+        ("classic_constrained_first/gpc", gpc(false, bounds())),
+    ] {
+        let obs = Observation {
+            y: DVector::zeros(1),
+            x: DVector::zeros(0),
+        };
+        let preview = Preview {
+            dt: 1.0,
+            values: vec![DVector::from_element(1, 1.0); ctrl.preview_len()],
+        };
+        c.bench_function(name, |b| {
+            b.iter(|| {
+                ctrl.reset(&obs);
+                let cmd = ctrl.step(0.0, black_box(&obs), &preview).unwrap();
+                assert!(cmd.diag.iterations > 0);
+                black_box(cmd.u[0])
+            })
+        });
     }
     // ARX data: A y = z^-2 B u + e.
     let n = 2000;

@@ -326,6 +326,7 @@ impl Controller for Dmc {
             ("nu".into(), self.layout.horizon.nu as f64),
             ("steps".into(), self.core.steps as f64),
             ("fallback_steps".into(), self.core.fallbacks as f64),
+            ("qp_skipped".into(), self.core.opt.qp_skipped() as f64),
         ]
     }
 }

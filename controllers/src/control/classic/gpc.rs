@@ -441,6 +441,7 @@ impl Controller for Gpc {
             ("nu".into(), h.nu as f64),
             ("steps".into(), self.core.steps as f64),
             ("fallback_steps".into(), self.core.fallbacks as f64),
+            ("qp_skipped".into(), self.core.opt.qp_skipped() as f64),
         ]
     }
 }

@@ -139,6 +139,11 @@ struct Constrained {
     /// `2 G'Q` (cols x rows).
     gtq2: DMatrix<f64>,
     e: DVector<f64>,
+    /// The unconstrained minimiser and its constraint rows.
+    x: DVector<f64>,
+    gx: DVector<f64>,
+    /// Solves skipped because the unconstrained minimiser was feasible.
+    skipped: u64,
 }
 
 /// The least-squares move problem of a predictive controller, set up once per model.
@@ -275,6 +280,7 @@ impl MoveOptimizer {
             dqp.h[(c, c)] += 2.0 * lc;
         }
         let solver = DenseQpSolver::new(qp.clone())?;
+        let m = dqp.g.nrows();
         self.constrained = Some(Box::new(Constrained {
             qp: dqp,
             solver,
@@ -282,6 +288,9 @@ impl MoveOptimizer {
             bounds,
             gtq2,
             e: DVector::zeros(rows),
+            x: DVector::zeros(cols),
+            gx: DVector::zeros(m),
+            skipped: 0,
         }));
         Ok(())
     }
@@ -316,8 +325,15 @@ impl MoveOptimizer {
         self.constrained.as_ref().map_or(0, |c| c.qp.g.nrows())
     }
 
+    /// Constrained steps whose unconstrained minimiser was feasible (no QP solved).
+    pub fn qp_skipped(&self) -> u64 {
+        self.constrained.as_ref().map_or(0, |c| c.skipped)
+    }
+
     /// The constrained moves for free response `f`, reference `w` and last applied input
     /// `u_prev` (deviation): the plan and the solver's iterations, or the reason it failed.
+    /// When the unconstrained minimiser meets every row it is the QP's solution (the problem is
+    /// strictly convex) and is returned without a solve (0 iterations).
     pub fn solve(
         &mut self,
         f: &DVector<f64>,
@@ -342,6 +358,16 @@ impl MoveOptimizer {
                     c.qp.hi[r] = c.bounds.y_hi[i] - f[row];
                 }
             }
+        }
+        c.x.gemv(1.0, &self.plan_gain, &c.e, 0.0);
+        c.gx.gemv(1.0, &c.qp.g, &c.x, 0.0);
+        let feasible =
+            c.gx.iter()
+                .zip(c.qp.lo.iter().zip(c.qp.hi.iter()))
+                .all(|(v, (lo, hi))| *v >= *lo && *v <= *hi);
+        if feasible && c.x.iter().all(|v| v.is_finite()) {
+            c.skipped += 1;
+            return Ok((c.x.clone(), 0));
         }
         let sol = c.solver.solve(&c.qp);
         if sol.status.is_ok() && sol.x.iter().all(|v| v.is_finite()) {
