@@ -5,7 +5,9 @@
 mod classic_common;
 
 use classic_common::{max_diff, siso_signals, step, CarimaPlant, Rng};
-use mpc_controllers::control::classic::{Constraints, Gpc, GpcDesign, GpcSettings, PerChannel};
+use mpc_controllers::control::classic::{
+    Constraints, Gpc, GpcDesign, GpcSettings, PerChannel, QpMethod,
+};
 use mpc_controllers::iomodel::{poly, Carima};
 use mpc_controllers::{Controller, SolveStatus};
 
@@ -187,48 +189,65 @@ fn rossiter_constrained_case_holds_every_bound() {
             y_min: Some(PerChannel::All(-0.2)),
             y_max: Some(PerChannel::All(1.2)),
         };
-        let mut gpc = Gpc::new(&siso_signals(), &s).unwrap();
-        let mut plant = CarimaPlant::new(&[1.0, -0.8], &[0.1], 1, &[1.0]);
-        let (mut u_prev, tol) = (0.0, 1e-6);
-        let (mut du_active, mut u_active, mut y_active) = (0, 0, 0);
-        let (mut y_last, mut y_min, mut y_max) = (0.0, 0.0_f64, 0.0_f64);
-        for t in 0..120 {
-            let y = plant.output(0.0);
-            assert!((-0.2 - tol..=1.2 + tol).contains(&y), "t = {t}: y = {y}");
-            if t == 69 {
-                assert!((y - 1.2).abs() < 1e-4, "y(69) = {y}");
+        let mut per_method = Vec::new();
+        for method in [QpMethod::ActiveSet, QpMethod::InteriorPoint] {
+            s.qp_method = method;
+            let mut gpc = Gpc::new(&siso_signals(), &s).unwrap();
+            let mut us = Vec::new();
+            let mut plant = CarimaPlant::new(&[1.0, -0.8], &[0.1], 1, &[1.0]);
+            let (mut u_prev, tol) = (0.0, 1e-6);
+            let (mut du_active, mut u_active, mut y_active) = (0, 0, 0);
+            let (mut y_last, mut y_min, mut y_max) = (0.0, 0.0_f64, 0.0_f64);
+            for t in 0..120 {
+                let y = plant.output(0.0);
+                assert!((-0.2 - tol..=1.2 + tol).contains(&y), "t = {t}: y = {y}");
+                if t == 69 {
+                    assert!((y - 1.2).abs() < 1e-4, "y(69) = {y}");
+                }
+                let cmd = step(&mut gpc, t, &[y], &r);
+                assert_eq!(cmd.diag.status, SolveStatus::Solved, "t = {t}");
+                let u = cmd.u[0];
+                assert!((-2.0 - tol..=3.0 + tol).contains(&u), "t = {t}: u = {u}");
+                assert!(
+                    (u - u_prev).abs() <= 0.5 + tol,
+                    "t = {t}: du = {}",
+                    u - u_prev
+                );
+                du_active += ((u - u_prev).abs() > 0.5 - 1e-4) as usize;
+                u_active += !(-2.0 + 1e-4..=3.0 - 1e-4).contains(&u) as usize;
+                y_active += !(-0.2 + 1e-4..=1.2 - 1e-4).contains(&y) as usize;
+                u_prev = u;
+                us.push(u);
+                plant.input(u);
+                y_last = y;
+                if t == 29 {
+                    // (From t = 30 the preview shows the next setpoint and the output leaves early.)
+                    assert!((y - 1.0).abs() < 1e-4, "y(29) = {y}");
+                }
+                y_min = y_min.min(y);
+                y_max = y_max.max(y);
             }
-            let cmd = step(&mut gpc, t, &[y], &r);
-            assert_eq!(cmd.diag.status, SolveStatus::Solved, "t = {t}");
-            let u = cmd.u[0];
-            assert!((-2.0 - tol..=3.0 + tol).contains(&u), "t = {t}: u = {u}");
-            assert!(
-                (u - u_prev).abs() <= 0.5 + tol,
-                "t = {t}: du = {}",
-                u - u_prev
-            );
-            du_active += ((u - u_prev).abs() > 0.5 - 1e-4) as usize;
-            u_active += !(-2.0 + 1e-4..=3.0 - 1e-4).contains(&u) as usize;
-            y_active += !(-0.2 + 1e-4..=1.2 - 1e-4).contains(&y) as usize;
-            u_prev = u;
-            plant.input(u);
-            y_last = y;
-            if t == 29 {
-                // (From t = 30 the preview shows the next setpoint and the output leaves early.)
-                assert!((y - 1.0).abs() < 1e-4, "y(29) = {y}");
-            }
-            y_min = y_min.min(y);
-            y_max = y_max.max(y);
-        }
-        eprintln!(
+            eprintln!(
             "Rossiter constrained, lambda = {lambda}: active |du| at {du_active} steps, u at {u_active}, y at {y_active}; y in [{y_min:.4}, {y_max:.4}]"
         );
-        assert!((y_last + 0.2).abs() < 1e-4, "y(119) = {y_last}");
+            assert!((y_last + 0.2).abs() < 1e-4, "y(119) = {y_last}");
+            assert!(
+                du_active >= 3 && y_active >= 40,
+                "active: du {du_active}, u {u_active}, y {y_active}"
+            );
+            assert_eq!(gpc.fallback_steps(), 0);
+            let report = gpc.report();
+            assert!(report
+                .iter()
+                .any(|(k, v)| k == "active_set_failures" && *v == 0.0));
+            per_method.push(us);
+        }
+        // The active set and the interior point find the same moves.
+        let d = max_diff(&per_method[0], &per_method[1]);
         assert!(
-            du_active >= 3 && y_active >= 40,
-            "active: du {du_active}, u {u_active}, y {y_active}"
+            d < 1e-6,
+            "lambda {lambda}: active set vs interior point {d:e}"
         );
-        assert_eq!(gpc.fallback_steps(), 0);
     }
 }
 

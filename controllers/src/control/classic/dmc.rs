@@ -19,7 +19,7 @@ use super::prediction::{
     apply_increments, dynamic_matrix, push_front, Core, Free, Horizon, Layout, MoveOptimizer,
 };
 use super::reference;
-use super::settings::{Constraints, PerChannel, ReferenceSettings, SignalMap, Wiring};
+use super::settings::{Constraints, PerChannel, QpMethod, ReferenceSettings, SignalMap, Wiring};
 use crate::iomodel::StepResponse;
 use crate::qp::QpSettings;
 use crate::{Command, ControlError, Controller, Observation, Preview, Signals};
@@ -79,9 +79,12 @@ pub struct DmcSettings {
     /// Relative tolerance of the settling check (default 0.01).
     #[serde(default = "settle_tolerance")]
     pub settle_tolerance: f64,
-    /// QP settings (when constrained).
+    /// QP settings (when constrained; the interior point's).
     #[serde(default)]
     pub qp: QpSettings,
+    /// How the constrained moves are found (default `active_set`).
+    #[serde(default)]
+    pub qp_method: QpMethod,
     /// Compute the planned inputs and predicted outputs for the diagnostics (default true; off,
     /// an unconstrained step is the gain-row dot products only).
     #[serde(default = "yes")]
@@ -103,6 +106,7 @@ impl DmcSettings {
             signals: SignalMap::default(),
             settle_tolerance: settle_tolerance(),
             qp: QpSettings::default(),
+            qp_method: QpMethod::default(),
             predictions: true,
         }
     }
@@ -219,7 +223,7 @@ impl Dmc {
         let alpha = s.reference.alpha(wiring.period, "dmc")?;
         let mut opt = d.opt;
         if !s.constraints.is_empty() {
-            opt.constrain(wiring.bounds("dmc", &s.constraints)?, &s.qp)?;
+            opt.constrain(wiring.bounds("dmc", &s.constraints)?, &s.qp, s.qp_method)?;
         }
         let hlen = d.phi.ncols();
         Ok(Dmc {
@@ -327,6 +331,10 @@ impl Controller for Dmc {
             ("steps".into(), self.core.steps as f64),
             ("fallback_steps".into(), self.core.fallbacks as f64),
             ("qp_skipped".into(), self.core.opt.qp_skipped() as f64),
+            (
+                "active_set_failures".into(),
+                self.core.opt.active_set_failures() as f64,
+            ),
         ]
     }
 }

@@ -28,7 +28,7 @@
 
 use super::prediction::{apply_increments, push_front, Core, Free, Horizon, Layout, MoveOptimizer};
 use super::reference;
-use super::settings::{Constraints, ReferenceSettings, SignalMap, Wiring};
+use super::settings::{Constraints, QpMethod, ReferenceSettings, SignalMap, Wiring};
 use crate::iomodel::{check_monic, poly, ModelError, Rls, RlsSettings, TransferFunction};
 use crate::qp::QpSettings;
 use crate::{Command, ControlError, Controller, Observation, Preview, Signals};
@@ -85,9 +85,12 @@ pub struct EpsacSettings {
     /// Hard bounds (default none).
     #[serde(default)]
     pub constraints: Constraints,
-    /// QP settings (when constrained).
+    /// QP settings (when constrained; the interior point's).
     #[serde(default)]
     pub qp: QpSettings,
+    /// How the constrained moves are found (default `active_set`).
+    #[serde(default)]
+    pub qp_method: QpMethod,
     /// Estimate the model on line by RLS (default off).
     #[serde(default)]
     pub adapt: Option<RlsSettings>,
@@ -111,6 +114,7 @@ impl EpsacSettings {
             signals: SignalMap::default(),
             constraints: Constraints::default(),
             qp: QpSettings::default(),
+            qp_method: QpMethod::default(),
             adapt: None,
             predictions: true,
         }
@@ -155,6 +159,7 @@ pub struct Epsac {
     adapt: Option<Adaptation>,
     constraints: Constraints,
     qp: QpSettings,
+    qp_method: QpMethod,
     u_prev: [f64; 1],
     applied: [f64; 1],
     y: [f64; 1],
@@ -197,7 +202,7 @@ impl Epsac {
         let mut opt = optimizer(layout, &s.model.a, &bd, s.lambda)?;
         let wiring = Wiring::new("epsac", signals, &s.signals, &s.constraints, 1, 1)?;
         if !s.constraints.is_empty() {
-            opt.constrain(wiring.bounds("epsac", &s.constraints)?, &s.qp)?;
+            opt.constrain(wiring.bounds("epsac", &s.constraints)?, &s.qp, s.qp_method)?;
         }
         let alpha = s.reference.alpha(wiring.period, "epsac")?;
         let adapt = match &s.adapt {
@@ -238,6 +243,7 @@ impl Epsac {
             adapt,
             constraints: s.constraints.clone(),
             qp: s.qp.clone(),
+            qp_method: s.qp_method,
             u_prev: [0.0],
             applied: [0.0],
             y: [0.0],
@@ -284,7 +290,11 @@ impl Epsac {
         let bd = poly::shift(&th[ad.na..], self.delay);
         let built = optimizer(self.layout, &a, &bd, self.lambda).and_then(|mut o| {
             if !self.constraints.is_empty() {
-                o.constrain(self.wiring.bounds("epsac", &self.constraints)?, &self.qp)?;
+                o.constrain(
+                    self.wiring.bounds("epsac", &self.constraints)?,
+                    &self.qp,
+                    self.qp_method,
+                )?;
             }
             Ok(o)
         });

@@ -23,7 +23,7 @@ use super::prediction::{
     apply_increments, dynamic_matrix, push_front, Core, Free, Horizon, Layout, MoveOptimizer,
 };
 use super::reference;
-use super::settings::{Constraints, PerChannel, ReferenceSettings, SignalMap, Wiring};
+use super::settings::{Constraints, PerChannel, QpMethod, ReferenceSettings, SignalMap, Wiring};
 use crate::iomodel::{check_monic, poly, Carima, Predictor};
 use crate::qp::QpSettings;
 use crate::{Command, ControlError, Controller, Observation, Preview, Signals};
@@ -80,9 +80,12 @@ pub struct GpcSettings {
     /// Signals and operating point.
     #[serde(default)]
     pub signals: SignalMap,
-    /// QP settings (when constrained).
+    /// QP settings (when constrained; the interior point's).
     #[serde(default)]
     pub qp: QpSettings,
+    /// How the constrained moves are found (default `active_set`).
+    #[serde(default)]
+    pub qp_method: QpMethod,
     /// Compute the planned inputs and predicted outputs for the diagnostics (default true).
     #[serde(default = "yes")]
     pub predictions: bool,
@@ -103,6 +106,7 @@ impl GpcSettings {
             reference: ReferenceSettings::default(),
             signals: SignalMap::default(),
             qp: QpSettings::default(),
+            qp_method: QpMethod::default(),
             predictions: true,
         }
     }
@@ -308,7 +312,7 @@ impl Gpc {
         let alpha = s.reference.alpha(wiring.period, "gpc")?;
         let mut opt = design.opt.clone();
         if !s.constraints.is_empty() {
-            opt.constrain(wiring.bounds("gpc", &s.constraints)?, &s.qp)?;
+            opt.constrain(wiring.bounds("gpc", &s.constraints)?, &s.qp, s.qp_method)?;
         }
         design.opt = opt.clone();
         let hlen = design.phi.ncols();
@@ -442,6 +446,10 @@ impl Controller for Gpc {
             ("steps".into(), self.core.steps as f64),
             ("fallback_steps".into(), self.core.fallbacks as f64),
             ("qp_skipped".into(), self.core.opt.qp_skipped() as f64),
+            (
+                "active_set_failures".into(),
+                self.core.opt.active_set_failures() as f64,
+            ),
         ]
     }
 }

@@ -5,8 +5,10 @@
 //! actuated joints; SISO one each, DMC / MAC / GPC also MIMO), read the reference preview
 //! (`preview_len()`), and return efforts `u0 + u` with the model's input `u` clamped to the input
 //! bounds (and effort limits). The clamped, applied input is what each controller remembers
-//! (anti-windup). DMC, GPC and EPSAC take hard bounds on `u`, `Delta u` and `y` through the dense
-//! QP; a failed solve holds the last applied input and is reported as
+//! (anti-windup). DMC, GPC and EPSAC take hard bounds on `u`, `Delta u` and `y` through a dense
+//! QP (the unconstrained moves when they meet every bound; else the dual active-set method of
+//! [`active_set`], or the project's dense interior point, which is also the active set's
+//! fallback); a failed solve holds the last applied input and is reported as
 //! [`crate::SolveStatus::Fallback`] and counted. Unconstrained, a step is the precomputed gain
 //! row applied to the reference and the free response ([`prediction`]).
 //!
@@ -24,6 +26,7 @@
 //! - `gpc`: CARIMA model, unstable and non-minimum-phase plants, the `T` filter for noise,
 //!   constraints, MIMO; the unconstrained law is an R-S-T controller.
 
+pub mod active_set;
 pub mod dmc;
 pub mod ehac;
 pub mod epsac;
@@ -41,4 +44,4 @@ pub use gpc::{Gpc, GpcDesign, GpcSettings, RstLaw};
 pub use mac::{Mac, MacSettings};
 pub use pfc::{Basis, Pfc, PfcModel, PfcSettings};
 pub use prediction::{dynamic_matrix, Horizon, Layout, MoveOptimizer};
-pub use settings::{Bounds, Constraints, PerChannel, ReferenceSettings, SignalMap};
+pub use settings::{Bounds, Constraints, PerChannel, QpMethod, ReferenceSettings, SignalMap};

@@ -19,7 +19,8 @@
 //! disturbance and past inputs), the unconstrained first move is the dot products
 //! `K w - (K Phi) h` with `K Phi` precomputed.
 
-use super::settings::{Bounds, Wiring};
+use super::active_set::ActiveSet;
+use super::settings::{Bounds, QpMethod, Wiring};
 use crate::dense_qp::{DenseQp, DenseQpSolver};
 use crate::qp::QpSettings;
 use crate::{ControlError, SolveStatus};
@@ -144,6 +145,9 @@ struct Constrained {
     gx: DVector<f64>,
     /// Solves skipped because the unconstrained minimiser was feasible.
     skipped: u64,
+    /// The active-set solver (when chosen) and its failures (then solved by the interior point).
+    aset: Option<ActiveSet>,
+    aset_failures: u64,
 }
 
 /// The least-squares move problem of a predictive controller, set up once per model.
@@ -212,8 +216,14 @@ impl MoveOptimizer {
         })
     }
 
-    /// Poses the constrained problem: from now on [`MoveOptimizer::solve`] is the QP.
-    pub fn constrain(&mut self, bounds: Bounds, qp: &QpSettings) -> Result<(), ControlError> {
+    /// Poses the constrained problem: from now on [`MoveOptimizer::solve`] is the QP, solved by
+    /// `method`.
+    pub fn constrain(
+        &mut self,
+        bounds: Bounds,
+        qp: &QpSettings,
+        method: QpMethod,
+    ) -> Result<(), ControlError> {
         let lay = self.layout;
         let (rows, cols, nu) = (lay.rows(), lay.cols(), lay.horizon.nu);
         if bounds.du.len() != lay.inputs
@@ -281,6 +291,12 @@ impl MoveOptimizer {
         }
         let solver = DenseQpSolver::new(qp.clone())?;
         let m = dqp.g.nrows();
+        let aset = match method {
+            QpMethod::ActiveSet => Some(ActiveSet::new(&dqp.h).ok_or_else(|| {
+                ControlError::Config("qp_method: the Hessian is not positive definite".into())
+            })?),
+            QpMethod::InteriorPoint => None,
+        };
         self.constrained = Some(Box::new(Constrained {
             qp: dqp,
             solver,
@@ -291,6 +307,8 @@ impl MoveOptimizer {
             x: DVector::zeros(cols),
             gx: DVector::zeros(m),
             skipped: 0,
+            aset,
+            aset_failures: 0,
         }));
         Ok(())
     }
@@ -330,8 +348,14 @@ impl MoveOptimizer {
         self.constrained.as_ref().map_or(0, |c| c.skipped)
     }
 
+    /// Active-set solves that failed and went to the interior point.
+    pub fn active_set_failures(&self) -> u64 {
+        self.constrained.as_ref().map_or(0, |c| c.aset_failures)
+    }
+
     /// The constrained moves for free response `f`, reference `w` and last applied input
-    /// `u_prev` (deviation): the plan and the solver's iterations, or the reason it failed.
+    /// `u_prev` (deviation): the plan and the solver's iterations (active-set changes or
+    /// interior-point iterations), or the reason it failed.
     /// When the unconstrained minimiser meets every row it is the QP's solution (the problem is
     /// strictly convex) and is returned without a solve (0 iterations).
     pub fn solve(
@@ -368,6 +392,14 @@ impl MoveOptimizer {
         if feasible && c.x.iter().all(|v| v.is_finite()) {
             c.skipped += 1;
             return Ok((c.x.clone(), 0));
+        }
+        if let Some(aset) = c.aset.as_mut() {
+            let mut x = c.x.clone();
+            let limit = 10 * (c.qp.g.nrows() + x.len()) as u32;
+            match aset.solve(&c.qp.g, &c.qp.lo, &c.qp.hi, &mut x, limit) {
+                Ok(changes) if x.iter().all(|v| v.is_finite()) => return Ok((x, changes)),
+                _ => c.aset_failures += 1,
+            }
         }
         let sol = c.solver.solve(&c.qp);
         if sol.status.is_ok() && sol.x.iter().all(|v| v.is_finite()) {

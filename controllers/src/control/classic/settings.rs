@@ -97,6 +97,18 @@ impl Constraints {
     }
 }
 
+/// How the constrained moves are found (`qp_method`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum QpMethod {
+    /// The dual active-set method on the fixed Hessian
+    /// ([`super::active_set`]), the interior point when it fails (default).
+    #[default]
+    ActiveSet,
+    /// The project's dense interior point ([`crate::dense_qp`]) every step.
+    InteriorPoint,
+}
+
 /// The first-order reference trajectory (`[controller.<kind>.reference]`).
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
