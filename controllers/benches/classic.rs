@@ -11,14 +11,14 @@
 //! - `classic_constrained/{dmc,gpc}`: `N2 = 30`, `Nu = 10`, bounds on `u`, `Delta u` and `y`
 //!   (50 QP rows: 10 move, 10 input, 30 output), in closed loop with a square-wave setpoint that
 //!   keeps bounds active in most steps (the QP is skipped when the unconstrained moves are
-//!   feasible), dense interior point.
-//! - `classic_constrained_first/{dmc,gpc}`: the same controller reset and stepped from rest
+//!   feasible); the dual active set (default), and `_ipm` with the dense interior point.
+//! - `classic_constrained_first/{dmc,gpc}[_ipm]`: the same controller reset and stepped from rest
 //!   towards the setpoint every iteration: a QP with active move bounds every time.
 //! - `arx/second_order_2000`: least-squares ARX fit (na = nb = 2) of 2000 samples.
 use criterion::{criterion_group, criterion_main, Criterion};
 use mpc_controllers::control::classic::{
     Basis, Constraints, Dmc, DmcSettings, Ehac, EhacSettings, EhacStrategy, Epsac, EpsacSettings,
-    Gpc, GpcSettings, Mac, MacSettings, PerChannel, Pfc, PfcModel, PfcSettings,
+    Gpc, GpcSettings, Mac, MacSettings, PerChannel, Pfc, PfcModel, PfcSettings, QpMethod,
 };
 use mpc_controllers::iomodel::{
     fit_arx, poly, Carima, ImpulseResponse, StepResponse, TransferFunction,
@@ -94,16 +94,21 @@ impl Loop {
 }
 
 fn bench(c: &mut Criterion) {
-    let dmc = |predictions: bool, constraints: Constraints| {
+    let dmc_with = |predictions: bool, constraints: Constraints, method: QpMethod| {
         let mut s = DmcSettings::new(StepResponse::from_carima(&model(), 60, 80).unwrap());
         (s.n2, s.nu, s.predictions, s.constraints) = (30, 10, predictions, constraints);
+        s.qp_method = method;
         Box::new(Dmc::new(&signals(), &s).unwrap()) as Box<dyn Controller>
     };
-    let gpc = |predictions: bool, constraints: Constraints| {
+    let gpc_with = |predictions: bool, constraints: Constraints, method: QpMethod| {
         let mut s = GpcSettings::new(model());
         (s.n2, s.nu, s.predictions, s.constraints) = (30, 10, predictions, constraints);
+        s.qp_method = method;
         Box::new(Gpc::new(&signals(), &s).unwrap()) as Box<dyn Controller>
     };
+    let dmc = |p: bool, c: Constraints| dmc_with(p, c, QpMethod::ActiveSet);
+    let gpc = |p: bool, c: Constraints| gpc_with(p, c, QpMethod::ActiveSet);
+    let ipm = QpMethod::InteriorPoint;
     let tf = TransferFunction::new(B.to_vec(), A.to_vec(), 1).unwrap();
     let mac = {
         let mut s = MacSettings::new(ImpulseResponse::from_carima(&model(), 60, 80).unwrap());
@@ -165,6 +170,14 @@ fn bench(c: &mut Criterion) {
     for (name, ctrl) in [
         ("classic_constrained/dmc", dmc(false, bounds())),
         ("classic_constrained/gpc", gpc(false, bounds())),
+        (
+            "classic_constrained/dmc_ipm",
+            dmc_with(false, bounds(), ipm),
+        ),
+        (
+            "classic_constrained/gpc_ipm",
+            gpc_with(false, bounds(), ipm),
+        ),
     ] {
         let mut lp = Loop::new(ctrl, [1.0, -0.5]);
         c.bench_function(name, |b| b.iter(|| black_box(lp.step())));
@@ -172,6 +185,14 @@ fn bench(c: &mut Criterion) {
     for (name, mut ctrl) in [
         ("classic_constrained_first/dmc", dmc(false, bounds())),
         ("classic_constrained_first/gpc", gpc(false, bounds())),
+        (
+            "classic_constrained_first/dmc_ipm",
+            dmc_with(false, bounds(), ipm),
+        ),
+        (
+            "classic_constrained_first/gpc_ipm",
+            gpc_with(false, bounds(), ipm),
+        ),
     ] {
         let obs = Observation {
             y: DVector::zeros(1),
