@@ -5,9 +5,9 @@
 //! The method starts at the unconstrained minimiser `x = -H^-1 c` (which the caller has already
 //! computed from the gain) and adds the most violated side one at a time, keeping the active
 //! multipliers non-negative (dropping a side when a partial step makes its multiplier zero),
-//! with `J' N_A = [R; 0]` maintained by Givens rotations. Each change costs `O(n^2 + m n)`; the
-//! number of changes is about the number of active sides, so a step with a few active bounds
-//! costs a few microseconds where an interior point pays ten factorisations.
+//! with `J' N_A = [R; 0]` maintained by Givens rotations. Each change costs `O(n^2 + m n)` and
+//! the number of changes is about the number of active sides, against an interior point's
+//! `O(m n^2)` factorisation in each of its iterations.
 //!
 //! Failure (a step without bound: infeasible or a degenerate pair of sides; the change limit)
 //! is reported as `Err` and the caller falls back to the interior point.
