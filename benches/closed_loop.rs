@@ -1,13 +1,14 @@
 //! Whole closed-loop runs of paper 003's satellite rendezvous (worlds/satellite_rendezvous*.toml):
 //! 4 s of simulated time at the control period 0.1 s, the rapier plant at 1 ms with 40 solver
-//! iterations included, the plan made once beforehand (`Scenario::load`). Paper 003 (MATLAB):
+//! iterations included, the plan made once beforehand (`Study::load`). Paper 003 (MATLAB):
 //! NMPC 493 s, 568 s with the mismatch; adaptive MPC 63 s. Also the world's own plan
-//! (`Scenario::load` of the rendezvous world: the [plan] solved from the world's start).
+//! (`Study::load` of the rendezvous world: the [plan] solved from the world's start).
 //! Run: `cargo bench --bench closed_loop -- --warm-up-time 1 --measurement-time 10`.
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use mpc_testbed::sim;
-use mpc_testbed::world::Scenario;
+use mpc_testbed::study::Study;
+use mpc_testbed::world::ControllerKind;
 use std::hint::black_box;
 use std::path::{Path, PathBuf};
 
@@ -17,43 +18,50 @@ fn world(name: &str) -> PathBuf {
         .join(name)
 }
 
-fn load(name: &str, set: &[&str]) -> Scenario {
-    let set: Vec<String> = set.iter().map(|s| s.to_string()).collect();
-    Scenario::load(&world(name), &set).unwrap_or_else(|e| panic!("{e}"))
+fn load(name: &str, set: &[&str]) -> Study {
+    Study::load(&world(name), set).unwrap_or_else(|e| panic!("{e}"))
 }
 
 fn bench(c: &mut Criterion) {
     let mut g = c.benchmark_group("closed_loop");
     g.sample_size(10);
-    let cases: [(&str, &str, &str, &[&str]); 5] = [
-        ("rendezvous/nmpc", "satellite_rendezvous.toml", "nmpc", &[]),
+    let cases: [(&str, &str, ControllerKind, &[&str]); 5] = [
+        (
+            "rendezvous/nmpc",
+            "satellite_rendezvous.toml",
+            ControllerKind::Nmpc,
+            &[],
+        ),
         (
             "rendezvous/nmpc_rti",
             "satellite_rendezvous.toml",
-            "nmpc",
+            ControllerKind::Nmpc,
             &["controller.nmpc.mode=\"rti\""],
         ),
-        ("rendezvous/ampc", "satellite_rendezvous.toml", "ampc", &[]),
+        (
+            "rendezvous/ampc",
+            "satellite_rendezvous.toml",
+            ControllerKind::Ampc,
+            &[],
+        ),
         (
             "rendezvous_mismatch/nmpc",
             "satellite_rendezvous_mismatch.toml",
-            "nmpc",
+            ControllerKind::Nmpc,
             &[],
         ),
         (
             "rendezvous/inverse_dynamics",
             "satellite_rendezvous.toml",
-            "inverse_dynamics",
+            ControllerKind::InverseDynamics,
             &[],
         ),
     ];
     for (name, file, kind, set) in cases {
-        let scenario = load(file, set);
-        let log = sim::run(&scenario, kind).unwrap();
+        let study = load(file, set);
+        let log = study.run(kind).unwrap();
         assert_eq!(log.status, sim::RunStatus::Ok, "{name}");
-        g.bench_function(name, |b| {
-            b.iter(|| sim::run(black_box(&scenario), kind).unwrap())
-        });
+        g.bench_function(name, |b| b.iter(|| black_box(&study).run(kind).unwrap()));
     }
     g.finish();
     let mut g = c.benchmark_group("plan_world");

@@ -3,19 +3,20 @@
 //! the same effective step as dt = 2.5e-5 with one) to compare cost per simulated time.
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use mpc_testbed::plant::{InitialState, Plant, PlantConfig, RootMode};
+use mpc_testbed::plant::{InitialState, Plant, PlantConfig};
+use mpc_testbed::robot::RootJoint;
 use mpc_testbed::robot::{load_urdf, LoadOptions};
 use nalgebra::Vector3;
 use std::hint::black_box;
 use std::path::Path;
 
-fn plant(urdf: &str, root: RootMode, gravity: f64, q: Vec<f64>) -> Plant {
+fn plant(urdf: &str, root: RootJoint, gravity: f64, q: Vec<f64>) -> Plant {
     plant_with(urdf, root, gravity, q, 1e-4, 1)
 }
 
 fn plant_with(
     urdf: &str,
-    root: RootMode,
+    root: RootJoint,
     gravity: f64,
     q: Vec<f64>,
     dt: f64,
@@ -50,20 +51,25 @@ fn plant_with(
 fn physics_step(c: &mut Criterion) {
     let mut sat = plant(
         "planar_satellite.urdf",
-        RootMode::Floating,
+        RootJoint::Floating,
         0.0,
         vec![0.3, -0.5],
     );
     c.bench_function("plant step: planar satellite, dt 1e-4, 1 iteration", |b| {
         b.iter(|| black_box(sat.step(black_box(&[0.5, -0.2]), &[])))
     });
-    let mut cart = plant("cart_pendulum.urdf", RootMode::Fixed, -9.81, vec![0.0, 0.1]);
+    let mut cart = plant(
+        "cart_pendulum.urdf",
+        RootJoint::Fixed,
+        -9.81,
+        vec![0.0, 0.1],
+    );
     c.bench_function("plant step: cart-pendulum, dt 1e-4, 1 iteration", |b| {
         b.iter(|| black_box(cart.step(black_box(&[0.1]), &[])))
     });
     let mut sat_default = plant_with(
         "planar_satellite.urdf",
-        RootMode::Floating,
+        RootJoint::Floating,
         0.0,
         vec![0.3, -0.5],
         1e-3,
@@ -75,7 +81,7 @@ fn physics_step(c: &mut Criterion) {
     );
     let mut sat_read = plant(
         "planar_satellite.urdf",
-        RootMode::Floating,
+        RootJoint::Floating,
         0.0,
         vec![0.3, -0.5],
     );

@@ -1,8 +1,11 @@
 //! `mpc-testbed`: run worlds, inspect robot dynamics.
 
 use clap::{Parser, Subcommand};
-use mpc_testbed::{report, sim, world::Scenario};
-use std::path::PathBuf;
+use mpc_testbed::robot::RootJoint;
+use mpc_testbed::study::Study;
+use mpc_testbed::world::{ControllerKind, Scenario};
+use mpc_testbed::{report, sim};
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 #[derive(Parser)]
@@ -26,8 +29,8 @@ enum Command {
         #[arg(long)]
         out: Option<PathBuf>,
         /// Controller to run instead of `controller.kind`.
-        #[arg(long)]
-        controller: Option<String>,
+        #[arg(long, value_enum)]
+        controller: Option<ControllerKind>,
         /// Override any world value: key.path=value (repeatable).
         #[arg(long = "set", value_name = "KEY=VALUE")]
         set: Vec<String>,
@@ -41,8 +44,8 @@ enum Command {
         /// World file (TOML).
         world: PathBuf,
         /// Controllers, comma separated (each with its [controller.<kind>] table in the world).
-        #[arg(long, value_delimiter = ',', required = true)]
-        controllers: Vec<String>,
+        #[arg(long, value_enum, value_delimiter = ',', required = true)]
+        controllers: Vec<ControllerKind>,
         /// Output folder (default runs/<world>-compare).
         #[arg(long)]
         out: Option<PathBuf>,
@@ -68,8 +71,8 @@ enum Command {
         /// URDF file.
         urdf: PathBuf,
         /// Root joint of the model.
-        #[arg(long, value_parser = ["fixed", "floating", "planar"])]
-        root: String,
+        #[arg(long, value_enum)]
+        root: RootJoint,
         /// Configuration q, comma separated (default: neutral, i.e. zeros and identity orientation).
         #[arg(long, allow_hyphen_values = true)]
         q: Option<String>,
@@ -127,6 +130,10 @@ fn main() -> ExitCode {
     }
 }
 
+fn input(e: impl std::fmt::Display) -> Failure {
+    Failure::Input(e.to_string())
+}
+
 fn execute(cmd: Command) -> Result<(), Failure> {
     match cmd {
         Command::Dynamics {
@@ -136,137 +143,134 @@ fn execute(cmd: Command) -> Result<(), Failure> {
             v,
             tau,
             world,
-        } => {
-            use mpc_testbed::model::{report_for_model, Model, RootJoint};
-            let root = match root.as_str() {
-                "fixed" => RootJoint::Fixed,
-                "floating" => RootJoint::Floating,
-                _ => RootJoint::Planar,
-            };
-            let robot = mpc_testbed::robot::load_urdf(&urdf, &Default::default())
-                .map_err(|e| Failure::Input(e.to_string()))?;
-            let (robot, gravity) = match &world {
-                Some(w) => {
-                    let scenario =
-                        Scenario::load(w, &[]).map_err(|e| Failure::Input(e.to_string()))?;
-                    let m = &scenario.world.model.mismatch;
-                    m.validate(&robot).map_err(|e| {
-                        Failure::Input(format!("{}: model.mismatch: {e}", w.display()))
-                    })?;
-                    (m.apply(&robot), scenario.plant.gravity)
-                }
-                None => (robot, nalgebra::Vector3::new(0.0, 0.0, -9.81)),
-            };
-            let model = Model::new(&robot, root)
-                .map_err(|e| Failure::Input(format!("{}: {e}", urdf.display())))?
-                .with_gravity(gravity);
-            let mut neutral = vec![0.0; model.nq];
-            if root == RootJoint::Floating {
-                neutral[3] = 1.0;
-            }
-            let q = parse_list("q", &q)?.unwrap_or(neutral);
-            let v = parse_list("v", &v)?.unwrap_or_else(|| vec![0.0; model.nv]);
-            let tau = parse_list("tau", &tau)?.unwrap_or_else(|| vec![0.0; model.nu]);
-            let json = report_for_model(&model, &q, &v, &tau)
-                .map_err(|e| Failure::Input(e.to_string()))?;
-            println!(
-                "{}",
-                serde_json::to_string_pretty(&json).unwrap_or_default()
-            );
-            Ok(())
-        }
-        Command::Plan { world, out, set } => {
-            let scenario =
-                Scenario::load(&world, &set).map_err(|e| Failure::Input(e.to_string()))?;
-            let Some(plan) = &scenario.plan else {
-                return Err(Failure::Input(format!(
-                    "{}: the world has no [plan] table",
-                    world.display()
-                )));
-            };
-            let dir = out
-                .unwrap_or_else(|| PathBuf::from("runs").join(format!("{}-plan", scenario.name)));
-            let write = |name: &str, bytes: &[u8]| {
-                report::write_atomic(&dir.join(name), bytes).map_err(|e| {
-                    Failure::Input(format!("{}: cannot write: {e}", dir.join(name).display()))
-                })
-            };
-            write("plan.csv", &plan.dense.to_csv())?;
-            if let Some(k) = &plan.knots {
-                write("plan_knots.csv", &k.to_csv())?;
-            }
-            if let Some(r) = &plan.report {
-                let json = serde_json::to_string_pretty(r).unwrap_or_default();
-                write("plan.json", json.as_bytes())?;
-                print!("{}", report::plan_table(r));
-            }
-            println!("  {:<24} {}", "written", dir.display());
-            match &plan.report {
-                Some(r) if !r.converged => Err(Failure::Run(format!(
-                    "the planner did not converge: {}",
-                    r.status
-                ))),
-                _ => Ok(()),
-            }
-        }
+        } => dynamics(&urdf, root, &q, &v, &tau, world.as_deref()),
+        Command::Plan { world, out, set } => plan(&world, out, &set),
         Command::Compare {
             world,
             controllers,
             out,
             set,
-        } => {
-            let scenario =
-                Scenario::load(&world, &set).map_err(|e| Failure::Input(e.to_string()))?;
-            let kinds: Vec<String> = controllers
-                .iter()
-                .map(|c| c.trim().to_string())
-                .filter(|c| !c.is_empty())
-                .collect();
-            let dir = out.unwrap_or_else(|| {
-                PathBuf::from("runs").join(format!("{}-compare", scenario.name))
-            });
-            let c = report::compare::compare(&scenario, &kinds, &dir).map_err(Failure::Input)?;
-            print!("{}", c.markdown);
-            println!("\nwritten {}", c.dir.display());
-            if c.all_ok {
-                Ok(())
-            } else {
-                Err(Failure::Run(
-                    "at least one controller's run did not end ok (see the table)".into(),
-                ))
-            }
-        }
+        } => compare(&world, &controllers, out, &set),
         Command::Run {
             world,
             out,
             controller,
             set,
             json,
-        } => {
-            let scenario =
-                Scenario::load(&world, &set).map_err(|e| Failure::Input(e.to_string()))?;
-            let kind = controller.unwrap_or_else(|| scenario.world.controller.kind.clone());
-            let log = sim::run(&scenario, &kind).map_err(|e| Failure::Input(e.to_string()))?;
-            let summary = report::summarize(&scenario, &log);
-            let dir = out.unwrap_or_else(|| {
-                PathBuf::from("runs").join(format!("{}-{}", scenario.name, kind))
-            });
-            report::write_run(&dir, &log, &summary).map_err(|e| {
-                Failure::Input(format!("{}: cannot write results: {e}", dir.display()))
-            })?;
-            if json {
-                println!(
-                    "{}",
-                    serde_json::to_string_pretty(&summary).unwrap_or_default()
-                );
-            } else {
-                print!("{}", report::table(&summary));
-                println!("  {:<24} {}", "written", dir.display());
-            }
-            match log.status {
-                sim::RunStatus::Ok => Ok(()),
-                ref s => Err(Failure::Run(s.text())),
-            }
+        } => run(&world, out, controller, &set, json),
+    }
+}
+
+fn dynamics(
+    urdf: &Path,
+    root: RootJoint,
+    q: &Option<String>,
+    v: &Option<String>,
+    tau: &Option<String>,
+    world: Option<&Path>,
+) -> Result<(), Failure> {
+    use mpc_testbed::model::{report_for_model, Model};
+    let robot = mpc_testbed::robot::load_urdf(urdf, &Default::default()).map_err(input)?;
+    let (robot, gravity) = match world {
+        Some(w) => {
+            let scenario = Scenario::load(w, mpc_testbed::world::NO_OVERRIDES).map_err(input)?;
+            let m = &scenario.world.model.mismatch;
+            m.validate(&robot)
+                .map_err(|e| Failure::Input(format!("{}: model.mismatch: {e}", w.display())))?;
+            (m.apply(&robot), scenario.plant.gravity)
         }
+        None => (robot, nalgebra::Vector3::new(0.0, 0.0, -9.81)),
+    };
+    let model = Model::new(&robot, root)
+        .map_err(|e| Failure::Input(format!("{}: {e}", urdf.display())))?
+        .with_gravity(gravity);
+    let q = parse_list("q", q)?.unwrap_or_else(|| model.neutral().as_slice().to_vec());
+    let v = parse_list("v", v)?.unwrap_or_else(|| vec![0.0; model.nv]);
+    let tau = parse_list("tau", tau)?.unwrap_or_else(|| vec![0.0; model.nu]);
+    let json = report_for_model(&model, &q, &v, &tau).map_err(input)?;
+    println!(
+        "{}",
+        serde_json::to_string_pretty(&json).unwrap_or_default()
+    );
+    Ok(())
+}
+
+fn plan(world: &Path, out: Option<PathBuf>, set: &[String]) -> Result<(), Failure> {
+    let study = Study::load(world, set).map_err(input)?;
+    let Some(plan) = study.plan() else {
+        return Err(Failure::Input(format!(
+            "{}: the world has no [plan] table",
+            world.display()
+        )));
+    };
+    let dir = out.unwrap_or_else(|| PathBuf::from("runs").join(format!("{}-plan", study.name())));
+    let write =
+        |name: &str, bytes: &[u8]| report::write_file(&dir.join(name), bytes).map_err(input);
+    write("plan.csv", &plan.dense.to_csv())?;
+    if let Some(k) = &plan.knots {
+        write("plan_knots.csv", &k.to_csv())?;
+    }
+    if let Some(r) = &plan.report {
+        let json = serde_json::to_string_pretty(r).unwrap_or_default();
+        write("plan.json", json.as_bytes())?;
+        print!("{}", report::plan_table(r));
+    }
+    println!("  {:<24} {}", "written", dir.display());
+    match &plan.report {
+        Some(r) if !r.converged => Err(Failure::Run(format!(
+            "the planner did not converge: {}",
+            r.status
+        ))),
+        _ => Ok(()),
+    }
+}
+
+fn compare(
+    world: &Path,
+    kinds: &[ControllerKind],
+    out: Option<PathBuf>,
+    set: &[String],
+) -> Result<(), Failure> {
+    let study = Study::load(world, set).map_err(input)?;
+    let dir =
+        out.unwrap_or_else(|| PathBuf::from("runs").join(format!("{}-compare", study.name())));
+    let c = report::compare::compare(&study, kinds, &dir).map_err(input)?;
+    print!("{}", c.markdown);
+    println!("\nwritten {}", c.dir.display());
+    if c.all_ok {
+        Ok(())
+    } else {
+        Err(Failure::Run(
+            "at least one controller's run did not end ok (see the table)".into(),
+        ))
+    }
+}
+
+fn run(
+    world: &Path,
+    out: Option<PathBuf>,
+    controller: Option<ControllerKind>,
+    set: &[String],
+    json: bool,
+) -> Result<(), Failure> {
+    let study = Study::load(world, set).map_err(input)?;
+    let kind = controller.unwrap_or(study.default_controller());
+    let log = study.run(kind).map_err(input)?;
+    let summary = report::summarize(&study, &log);
+    let dir = out.unwrap_or_else(|| PathBuf::from("runs").join(format!("{}-{kind}", study.name())));
+    report::write_run(&dir, &study, &log, &summary)
+        .map_err(|e| Failure::Input(format!("{}: cannot write results: {e}", dir.display())))?;
+    if json {
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&summary).unwrap_or_default()
+        );
+    } else {
+        print!("{}", report::table(&summary));
+        println!("  {:<24} {}", "written", dir.display());
+    }
+    match log.status {
+        sim::RunStatus::Ok => Ok(()),
+        ref s => Err(Failure::Run(s.text())),
     }
 }

@@ -1,8 +1,8 @@
 //! `[plan]`: a world's manoeuvre planned by trajectory optimisation before the run
 //! (`mpc_controllers::trajopt`), and its trajectory turned into reference channels.
 //!
-//! The planner starts from the world's initial state (read from a plant built as the run builds
-//! it), on the controller's model (`plan.robot = "model"`) or on the robot file as written
+//! The planner starts from the world's initial state (the rig's initial signals, read off a plant
+//! built as the run builds it), on the controller's model (`plan.robot = "model"`) or on the robot file as written
 //! (`"urdf"`). Its result is then re-simulated with the same model at a fine step under the
 //! efforts a sampled controller can apply: over each control period the mean of the method's input
 //! law (zero-order hold for shooting, linear or quadratic for collocation), held. So the reference
@@ -17,16 +17,15 @@
 //! moving end state (the rendezvous) contradicts. `plan_knots.csv` has the optimiser's own knot
 //! values.
 
-use crate::plant::Plant;
-use crate::sim::factory::{model_from, StateMap};
-use crate::sim::signals::SignalLayout;
-use crate::world::{flatten, PlanRobot, Scenario, WorldError};
+use crate::rig::{Rig, StateMap};
+use crate::world::{flatten, PlanRobot, PlanTable, Scenario, WorldError};
 use mpc_controllers::model::Dynamics;
+use mpc_controllers::names::{self, JointQuantity};
 use mpc_controllers::trajopt::{self, PlanProblem, Target};
 use mpc_controllers::{Interpolation, Profile};
 use nalgebra::DVector;
 use serde::Serialize;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 /// Largest re-simulation step of a plan (s); a whole fraction of the control period.
 const RESAMPLE_DT: f64 = 1e-3;
@@ -64,41 +63,45 @@ impl Table {
     }
 
     /// Reads a CSV written by [`Table::to_csv`].
-    pub fn from_csv(path: &Path) -> Result<Table, String> {
-        let mut r = csv::Reader::from_path(path).map_err(|e| format!("cannot read: {e}"))?;
+    pub fn from_csv(path: &Path) -> Result<Table, TableError> {
+        let fail = |problem: String| TableError {
+            file: path.to_path_buf(),
+            problem,
+        };
+        let mut r = csv::Reader::from_path(path).map_err(|e| fail(format!("cannot read: {e}")))?;
         let header: Vec<String> = r
             .headers()
-            .map_err(|e| e.to_string())?
+            .map_err(|e| fail(e.to_string()))?
             .iter()
             .map(str::to_string)
             .collect();
         if header.first().map(String::as_str) != Some("t") {
-            return Err("the first column must be `t`".into());
+            return Err(fail("the first column must be `t`".into()));
         }
         let mut t = Vec::new();
         let mut rows = Vec::new();
         for (i, rec) in r.records().enumerate() {
-            let rec = rec.map_err(|e| format!("row {}: {e}", i + 2))?;
+            let rec = rec.map_err(|e| fail(format!("row {}: {e}", i + 2)))?;
             let vals = rec
                 .iter()
                 .map(|v| v.trim().parse::<f64>())
                 .collect::<Result<Vec<_>, _>>()
-                .map_err(|e| format!("row {}: {e}", i + 2))?;
+                .map_err(|e| fail(format!("row {}: {e}", i + 2)))?;
             if vals.len() != header.len() || vals.iter().any(|v| !v.is_finite()) {
-                return Err(format!(
+                return Err(fail(format!(
                     "row {}: need {} finite numbers",
                     i + 2,
                     header.len()
-                ));
+                )));
             }
             if t.last().is_some_and(|&l| vals[0] <= l) {
-                return Err(format!("row {}: times must increase", i + 2));
+                return Err(fail(format!("row {}: times must increase", i + 2)));
             }
             t.push(vals[0]);
             rows.push(vals[1..].to_vec());
         }
         if t.is_empty() {
-            return Err("no rows".into());
+            return Err(fail("no rows".into()));
         }
         Ok(Table {
             columns: header[1..].to_vec(),
@@ -106,6 +109,14 @@ impl Table {
             rows,
         })
     }
+}
+
+/// A plan file that cannot be read.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("{}: {problem}", file.display())]
+pub struct TableError {
+    pub file: PathBuf,
+    pub problem: String,
 }
 
 /// A terminal condition: its target, the plan's value at the last knot and after re-simulation.
@@ -144,137 +155,117 @@ pub struct PlannedManoeuvre {
     pub knots: Option<Table>,
     /// The optimiser's figures (absent when read from a file).
     pub report: Option<PlanReport>,
+    /// The reference channels the plan gives (`plan.reference`, or every state and output; and
+    /// `<joint>.u` with `plan.feedforward`), in column order.
+    pub channels: Vec<(String, Profile)>,
 }
 
-/// Plans (or reads) the world's `[plan]` and appends its reference channels. No-op without one.
-pub fn attach(scenario: &mut Scenario) -> Result<(), WorldError> {
-    let Some(p) = scenario.world.plan.clone() else {
-        return Ok(());
+/// Plans (or reads) the world's `[plan]`; `None` for a world without one.
+pub fn plan(scenario: &Scenario, rig: &Rig) -> Result<Option<PlannedManoeuvre>, WorldError> {
+    let Some(p) = &scenario.world.plan else {
+        return Ok(None);
     };
-    let joints: Vec<String> = scenario
-        .plant_robot
-        .actuated_joints()
-        .iter()
-        .map(|&j| scenario.plant_robot.joints[j].name.clone())
-        .collect();
-    let manoeuvre = match &p.file {
+    let (dense, knots, report) = match &p.file {
         Some(f) => {
-            let path = scenario.dir().join(f);
-            let dense = Table::from_csv(&path)
-                .map_err(|e| scenario.error("plan.file", format!("{}: {e}", path.display())))?;
-            PlannedManoeuvre {
-                dense,
-                knots: None,
-                report: None,
-            }
+            let dense = Table::from_csv(&scenario.dir().join(f))
+                .map_err(|e| scenario.error("plan.file", e.to_string()))?;
+            (dense, None, None)
         }
-        None => plan(scenario, &joints)?,
+        None => {
+            let (dense, knots, report) = optimise(scenario, rig, p)?;
+            (dense, Some(knots), Some(report))
+        }
     };
-    let wanted: Vec<String> = match &p.reference {
+    let mut wanted: Vec<String> = match &p.reference {
         Some(list) => list.clone(),
-        None => manoeuvre
-            .dense
+        None => dense
             .columns
             .iter()
-            .filter(|c| !c.ends_with(".u"))
+            .filter(|c| names::effort_joint(c).is_none())
             .cloned()
             .collect(),
     };
-    let mut channels = wanted;
     if p.feedforward {
-        channels.extend(joints.iter().map(|j| format!("{j}.u")));
+        wanted.extend(
+            rig.actuated()
+                .iter()
+                .map(|j| names::joint(j, JointQuantity::Effort)),
+        );
     }
-    for name in channels {
-        let values = manoeuvre.dense.column(&name).ok_or_else(|| {
+    let mut channels = Vec::with_capacity(wanted.len());
+    for name in wanted {
+        let values = dense.column(&name).ok_or_else(|| {
             scenario.error(
                 "plan.reference",
                 format!(
                     "the plan has no column '{name}' (columns: {})",
-                    manoeuvre.dense.columns.join(", ")
+                    dense.columns.join(", ")
                 ),
             )
         })?;
-        if scenario.reference.iter().any(|(n, _)| *n == name) {
-            return Err(scenario.error(
-                &format!("reference.{name}"),
-                "this channel also comes from [plan]; give it in one place",
-            ));
-        }
-        scenario.reference.push((
+        channels.push((
             name,
             Profile::Table {
-                times: manoeuvre.dense.t.clone(),
+                times: dense.t.clone(),
                 values,
                 interpolation: Interpolation::Linear,
             },
         ));
     }
-    scenario.reference.sort_by(|a, b| a.0.cmp(&b.0));
-    scenario.plan = Some(manoeuvre);
-    Ok(())
+    Ok(Some(PlannedManoeuvre {
+        dense,
+        knots,
+        report,
+        channels,
+    }))
 }
 
-/// Runs the optimiser of the world's `[plan]` and re-simulates its result.
-fn plan(scenario: &Scenario, joints: &[String]) -> Result<PlannedManoeuvre, WorldError> {
-    let p = scenario.world.plan.as_ref().expect("attach checked");
-    let err = |key: &str, m: String| scenario.error(key, m);
-    if !(p.duration.is_finite() && p.duration > 0.0) {
-        return Err(err("plan.duration", "must be a positive time".into()));
-    }
-    if p.knots < 2 {
-        return Err(err("plan.knots", "at least 2 knots".into()));
-    }
-    if !(p.tolerance.is_finite() && p.tolerance >= 0.0) {
-        return Err(err("plan.tolerance", "must be finite and >= 0".into()));
-    }
-    if p.max_iterations == 0 || p.shooting_substeps == 0 {
-        return Err(err(
-            "plan.max_iterations",
-            "max_iterations and shooting_substeps must be at least 1".into(),
-        ));
-    }
-    let terminal = flatten(&p.terminal);
-    if terminal.is_empty() {
-        return Err(err(
-            "plan.terminal",
-            "a plan needs at least one terminal condition".into(),
-        ));
-    }
+/// The planning model: the world's model outputs, then the terminal names that are not states.
+fn planning_model(
+    scenario: &Scenario,
+    rig: &Rig,
+    p: &PlanTable,
+) -> Result<crate::model::RigidBodyModel, WorldError> {
     let robot = match p.robot {
         PlanRobot::Model => &scenario.model_robot,
         PlanRobot::Urdf => &scenario.robot,
     };
-    // Outputs: the world's model outputs, then the terminal names that are not states.
-    let mut outputs = scenario.world.model.outputs.clone();
-    let base = model_from(scenario, robot, &[])?;
+    let base = rig
+        .model_of(robot, &[])
+        .map_err(|e| scenario.error("robot.urdf", e.to_string()))?;
     let states = base.state_names();
-    for (n, _) in &terminal {
-        if !states.contains(n) && !outputs.contains(n) {
-            outputs.push(n.clone());
+    let mut outputs = scenario.world.model.outputs.clone();
+    for (n, _) in flatten(&p.terminal) {
+        if !states.contains(&n) && !outputs.contains(&n) {
+            outputs.push(n);
         }
     }
-    let model = if outputs.is_empty() {
-        base
+    if outputs.is_empty() {
+        Ok(base)
     } else {
         base.with_outputs(&outputs)
-            .map_err(|e| scenario.error("plan.terminal", e.to_string()))?
-    };
-    let x0 = initial_state(scenario, &model.state_names())?;
-    let nu = joints.len();
-    let u_max = match p.u_max.len() {
-        0 => DVector::from_column_slice(&scenario.effort_limits),
-        1 => DVector::from_element(nu, p.u_max[0]),
-        n if n == nu => DVector::from_column_slice(&p.u_max),
-        n => {
-            return Err(err(
-                "plan.u_max",
-                format!("{n} values for {nu} actuated joints (give one or one per joint)"),
-            ))
-        }
-    };
-    if u_max.iter().any(|v| v.is_nan() || *v <= 0.0) {
-        return Err(err("plan.u_max", "bounds must be positive".into()));
+            .map_err(|e| scenario.error("plan.terminal", e.to_string()))
     }
+}
+
+/// Runs the optimiser of the world's `[plan]` and re-simulates its result: the dense table,
+/// the knots and the report.
+fn optimise(
+    scenario: &Scenario,
+    rig: &Rig,
+    p: &PlanTable,
+) -> Result<(Table, Table, PlanReport), WorldError> {
+    let model = planning_model(scenario, rig, p)?;
+    let x0 = StateMap::new(&model.state_names(), rig.layout())
+        .map_err(|e| scenario.error("plan", e.to_string()))?
+        .state(rig.initial_signals());
+    let nu = rig.actuated().len();
+    let u_max = match p.u_max.len() {
+        0 => DVector::from_column_slice(rig.effort_limits()),
+        1 => DVector::from_element(nu, p.u_max[0]),
+        _ => DVector::from_column_slice(&p.u_max),
+    };
+    let terminal = flatten(&p.terminal);
     let problem = PlanProblem {
         method: p.method,
         duration: p.duration,
@@ -290,38 +281,93 @@ fn plan(scenario: &Scenario, joints: &[String]) -> Result<PlannedManoeuvre, Worl
         tolerance: 1e-8,
         shooting_substeps: p.shooting_substeps,
     };
-    let result = trajopt::plan(&model, &problem).map_err(|e| err("plan", e.to_string()))?;
-    // Re-simulate under the efforts a controller sampling at the control period can apply: over
-    // each period, the mean of the plan's input law, held (zero-order hold), at a fine step.
+    let result =
+        trajopt::plan(&model, &problem).map_err(|e| scenario.error("plan", e.to_string()))?;
+    let columns = Columns::new(&model, rig.actuated());
+    let (dense, x_end) = resimulate(scenario, p, &model, &result, &columns, x0, nu)?;
+    let knots = Table {
+        columns: columns.names.clone(),
+        t: result.t.clone(),
+        rows: result
+            .x
+            .iter()
+            .zip(&result.u)
+            .map(|(x, u)| columns.row(&model, x, u))
+            .collect(),
+    };
+    let report = report(p, &model, &result, &x_end);
+    Ok((dense, knots, report))
+}
+
+/// The columns of a plan table: the model's states, its outputs that are not states, and
+/// `<joint>.u` per actuated joint.
+struct Columns {
+    names: Vec<String>,
+    /// Indices of the outputs that are not states.
+    extra_outputs: Vec<usize>,
+}
+
+impl Columns {
+    fn new(model: &crate::model::RigidBodyModel, actuated: &[String]) -> Columns {
+        let states = model.state_names();
+        let outputs = model.output_names();
+        let mut names = states.clone();
+        names.extend(outputs.iter().filter(|n| !states.contains(n)).cloned());
+        names.extend(
+            actuated
+                .iter()
+                .map(|j| names::joint(j, JointQuantity::Effort)),
+        );
+        let extra_outputs = outputs
+            .iter()
+            .enumerate()
+            .filter(|(_, n)| !states.contains(n))
+            .map(|(i, _)| i)
+            .collect();
+        Columns {
+            names,
+            extra_outputs,
+        }
+    }
+
+    fn row(
+        &self,
+        model: &crate::model::RigidBodyModel,
+        x: &DVector<f64>,
+        u: &DVector<f64>,
+    ) -> Vec<f64> {
+        let y = model.output(x);
+        let mut r: Vec<f64> = x.iter().copied().collect();
+        r.extend(self.extra_outputs.iter().map(|&i| y[i]));
+        r.extend(u.iter().copied());
+        r
+    }
+}
+
+/// The plan re-simulated under the efforts a controller sampling at the control period can
+/// apply (over each period the mean of the plan's input law, held) at a fine step, then coasting
+/// with zero efforts (see `PlanTable::coast`). Returns the table and the state at the plan's end.
+fn resimulate(
+    scenario: &Scenario,
+    p: &PlanTable,
+    model: &crate::model::RigidBodyModel,
+    result: &trajopt::Plan,
+    columns: &Columns,
+    x0: DVector<f64>,
+    nu: usize,
+) -> Result<(Table, DVector<f64>), WorldError> {
+    let err = |key: &str, m: String| scenario.error(key, m);
     let period = scenario.period;
     let per_period = (period / RESAMPLE_DT).ceil().max(1.0) as usize;
     let dt = period / per_period as f64;
     let periods = (p.duration / period - 1e-9).ceil().max(1.0) as usize;
     let steps = per_period * periods;
-    let names = model.state_names();
-    let out_names = model.output_names();
-    let mut columns = names.clone();
-    columns.extend(out_names.iter().filter(|n| !names.contains(n)).cloned());
-    columns.extend(joints.iter().map(|j| format!("{j}.u")));
-    let extra_out: Vec<usize> = out_names
-        .iter()
-        .enumerate()
-        .filter(|(_, n)| !names.contains(n))
-        .map(|(i, _)| i)
-        .collect();
     let held = |t: f64| {
         let n = 32;
         (0..n)
             .map(|i| result.input_at(t + (i as f64 + 0.5) * period / n as f64))
             .fold(DVector::zeros(nu), |a, b| a + b)
             / n as f64
-    };
-    let row = |x: &DVector<f64>, u: &DVector<f64>| {
-        let y = model.output(x);
-        let mut r: Vec<f64> = x.iter().copied().collect();
-        r.extend(extra_out.iter().map(|&i| y[i]));
-        r.extend(u.iter().copied());
-        r
     };
     let mut x = x0;
     let mut t_dense = Vec::with_capacity(steps + 1);
@@ -333,7 +379,7 @@ fn plan(scenario: &Scenario, joints: &[String]) -> Result<PlannedManoeuvre, Worl
             u = held(t);
         }
         t_dense.push(t);
-        rows.push(row(&x, &u));
+        rows.push(columns.row(model, &x, &u));
         x = model.step(&x, &u, dt);
         if x.iter().any(|v| !v.is_finite()) {
             return Err(err(
@@ -344,16 +390,12 @@ fn plan(scenario: &Scenario, joints: &[String]) -> Result<PlannedManoeuvre, Worl
     }
     let t_end = steps as f64 * dt;
     let x_end = x.clone();
-    // Coast past the end with zero efforts (see `PlanTable::coast`).
     let coast = p.coast.unwrap_or(p.duration);
-    if !(coast.is_finite() && coast >= 0.0) {
-        return Err(err("plan.coast", "must be a time >= 0".into()));
-    }
     let coast_steps = (coast / dt - 1e-9).ceil().max(0.0) as usize;
     let zero = DVector::zeros(nu);
     for k in 0..coast_steps {
         t_dense.push(t_end + k as f64 * dt);
-        rows.push(row(&x, &zero));
+        rows.push(columns.row(model, &x, &zero));
         x = model.step(&x, &zero, dt);
         if x.iter().any(|v| !v.is_finite()) {
             return Err(err(
@@ -364,25 +406,27 @@ fn plan(scenario: &Scenario, joints: &[String]) -> Result<PlannedManoeuvre, Worl
     }
     t_dense.push(t_end + coast_steps as f64 * dt);
     let last_u = if coast_steps > 0 { zero } else { held(t_end) };
-    rows.push(row(&x, &last_u));
-    let dense = Table {
-        columns: columns.clone(),
+    rows.push(columns.row(model, &x, &last_u));
+    let table = Table {
+        columns: columns.names.clone(),
         t: t_dense,
         rows,
     };
-    let knots = Table {
-        columns,
-        t: result.t.clone(),
-        rows: result
-            .x
-            .iter()
-            .zip(&result.u)
-            .map(|(x, u)| row(x, u))
-            .collect(),
-    };
+    Ok((table, x_end))
+}
+
+/// The optimiser's figures and the terminal conditions at the knots and after re-simulation.
+fn report(
+    p: &PlanTable,
+    model: &crate::model::RigidBodyModel,
+    result: &trajopt::Plan,
+    x_end: &DVector<f64>,
+) -> PlanReport {
+    let names = model.state_names();
+    let out_names = model.output_names();
     let y_knot = result.y.last().cloned().unwrap_or_default();
-    let y_sim = model.output(&x_end);
-    let terminal = terminal
+    let y_sim = model.output(x_end);
+    let terminal = flatten(&p.terminal)
         .iter()
         .map(|(n, v)| {
             let i = out_names.iter().position(|o| o == n);
@@ -407,7 +451,7 @@ fn plan(scenario: &Scenario, joints: &[String]) -> Result<PlannedManoeuvre, Worl
         .chain(&result.u_mid)
         .flat_map(|u| u.iter().map(|v| v.abs()))
         .fold(0.0, f64::max);
-    let report = PlanReport {
+    PlanReport {
         method: result.method.name().into(),
         knots: p.knots,
         iterations: result.iterations,
@@ -418,20 +462,5 @@ fn plan(scenario: &Scenario, joints: &[String]) -> Result<PlannedManoeuvre, Worl
         solve_time_s: result.solve_time.as_secs_f64(),
         max_abs_u,
         terminal,
-    };
-    Ok(PlannedManoeuvre {
-        dense,
-        knots: Some(knots),
-        report: Some(report),
-    })
-}
-
-/// The world's initial state in the model's coordinates, read from a plant built as the run
-/// builds it (so the plan starts exactly where the run does).
-fn initial_state(scenario: &Scenario, names: &[String]) -> Result<DVector<f64>, WorldError> {
-    let plant = Plant::new(&scenario.plant_robot, &scenario.plant, &scenario.initial)
-        .map_err(|e| scenario.error("robot", e.to_string()))?;
-    let layout = SignalLayout::new(&plant, &scenario.world.sensors.links);
-    let map = StateMap::new(names, &layout).map_err(|e| scenario.error("plan", e))?;
-    Ok(map.state(&layout.read(&plant)))
+    }
 }

@@ -1,8 +1,9 @@
 //! Ziegler-Nichols tuning of one PID loop on the plant, by relay feedback (Astrom-Hagglund).
 //!
-//! The experiment is a short simulation of the scenario's own plant (the same robot after
+//! The experiment is a short simulation of a plant built by the world's rig (the same robot after
 //! `[plant.mismatch]`, the same initial state, effort limits, gravity and physics step; no
-//! disturbances, no sensor noise), run before the controller is built:
+//! disturbances, no sensor noise), run before the controller is built; its result is plain data
+//! ([`TunedGains`]): the loops with the tuned gains, which the run then uses.
 //!
 //! - the loop being tuned (`[controller.pid.tune] loop = k`) is replaced by a relay on its error
 //!   `e = setpoint - y`: `u = sign(kp) * d * sign(e)` (the sign of the loop's `kp` in the file gives
@@ -21,78 +22,54 @@
 //! The run's `controller_report` carries `zn.ku`, `zn.tu_s`, `zn.amplitude`, `zn.relay`, and
 //! the final gains of every loop (`loop<k>.kp|ki|kd`).
 
-use crate::plant::Plant;
-use crate::sim::signals::SignalLayout;
-use crate::world::Scenario;
+use crate::plant::PlantError;
+use crate::rig::Rig;
+use crate::world::{Scenario, TuneSpec, TuneSpecError};
 use mpc_controllers::pid::{Pid, PidLoop};
-use mpc_controllers::{Command, ControlError, Controller, Observation, Preview, Signals};
+use mpc_controllers::{ControlError, Controller, Observation, Preview, Signals};
 use nalgebra::DVector;
-use serde::{Deserialize, Serialize};
 
-/// The Ziegler-Nichols table row.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize, Serialize)]
-#[serde(rename_all = "snake_case")]
-pub enum ZnRule {
-    /// `0.6 Ku, Tu/2, Tu/8`.
-    #[default]
-    ClassicPid,
-    /// `0.45 Ku, Tu/1.2`.
-    Pi,
-    /// `0.5 Ku`.
-    P,
-    /// Pessen integral rule `0.7 Ku, Tu/2.5, 3 Tu/20`.
-    Pessen,
-    /// `0.33 Ku, Tu/2, Tu/3`.
-    SomeOvershoot,
-    /// `0.2 Ku, Tu/2, Tu/3`.
-    NoOvershoot,
+/// Why a relay experiment gave no gains.
+#[derive(Debug, Clone, thiserror::Error)]
+pub enum TuneError {
+    /// The tune table does not fit the loops.
+    #[error(transparent)]
+    Spec(#[from] TuneSpecError),
+    /// The plant could not be built.
+    #[error("{0}")]
+    Plant(String),
+    /// The loops that stay closed could not be built or stepped.
+    #[error(transparent)]
+    Control(#[from] ControlError),
+    /// The tuned loop's measured signal or joint is not wired.
+    #[error("no signal '{0}'")]
+    UnknownSignal(String),
+    /// The plant state went non-finite.
+    #[error("the plant state became non-finite at t = {t:.3} s")]
+    NotFinite {
+        /// Time (s).
+        t: f64,
+    },
+    /// Too few zero crossings to measure a period.
+    #[error(
+        "no sustained oscillation in the relay experiment ({crossings} upward zero crossings after t = {t_from} s); \
+         the loop may need an inner stabilising loop, another relay direction or a longer duration"
+    )]
+    NoOscillation {
+        /// Upward zero crossings seen.
+        crossings: usize,
+        /// Start of the measured window (s).
+        t_from: f64,
+    },
+    /// Zero amplitude or period.
+    #[error("degenerate relay oscillation")]
+    Degenerate,
 }
 
-impl ZnRule {
-    /// `(Kp / Ku, Ti / Tu, Td / Tu)`; `Ti = inf` for no integral action.
-    pub fn factors(self) -> (f64, f64, f64) {
-        match self {
-            ZnRule::ClassicPid => (0.6, 0.5, 0.125),
-            ZnRule::Pi => (0.45, 1.0 / 1.2, 0.0),
-            ZnRule::P => (0.5, f64::INFINITY, 0.0),
-            ZnRule::Pessen => (0.7, 0.4, 0.15),
-            ZnRule::SomeOvershoot => (0.33, 0.5, 1.0 / 3.0),
-            ZnRule::NoOvershoot => (0.2, 0.5, 1.0 / 3.0),
-        }
+impl From<PlantError> for TuneError {
+    fn from(e: PlantError) -> Self {
+        TuneError::Plant(e.to_string())
     }
-}
-
-/// `[controller.pid.tune]`: Ziegler-Nichols tuning of one loop by relay feedback on the plant.
-#[derive(Debug, Clone, Deserialize, Serialize)]
-#[serde(deny_unknown_fields)]
-pub struct TuneSpec {
-    /// Index of the `[[controller.pid.loop]]` to tune (0 = the first).
-    #[serde(rename = "loop")]
-    pub loop_index: usize,
-    /// Only `relay` (Astrom-Hagglund relay feedback).
-    #[serde(default = "relay")]
-    pub method: String,
-    /// Relay amplitude `d` (N or N m).
-    pub amplitude: f64,
-    /// Relay hysteresis on the error (default 0).
-    #[serde(default)]
-    pub hysteresis: f64,
-    /// Length of the experiment (s, default 20); the second half is measured.
-    #[serde(default = "d_duration")]
-    pub duration: f64,
-    /// Relay setpoint (default: the loop's `setpoint`).
-    #[serde(default)]
-    pub setpoint: Option<f64>,
-    /// Table row (default `classic_pid`).
-    #[serde(default)]
-    pub rule: ZnRule,
-}
-
-fn relay() -> String {
-    "relay".into()
-}
-fn d_duration() -> f64 {
-    20.0
 }
 
 /// What the relay experiment found.
@@ -106,50 +83,75 @@ pub struct RelayResult {
     pub periods: usize,
 }
 
-/// Runs the relay experiment of `spec` on the scenario's plant, with `loops` (the world's loops).
-pub fn relay_experiment(
+/// The result of tuning: the experiment's figures and the loops with the tuned gains.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TunedGains {
+    pub relay: RelayResult,
+    /// Every loop of the table, the tuned one with its Z-N gains.
+    pub loops: Vec<PidLoop>,
+    /// Index of the tuned loop.
+    pub loop_index: usize,
+    /// The relay amplitude used.
+    pub relay_amplitude: f64,
+}
+
+impl TunedGains {
+    /// `zn.ku`, `zn.tu_s`, `zn.amplitude`, `zn.relay`, `zn.periods`, `zn.loop` and the gains of
+    /// every loop (`loop<k>.kp|ki|kd`): the run's `controller_report`.
+    pub fn report(&self) -> Vec<(String, f64)> {
+        let r = &self.relay;
+        let mut report = vec![
+            ("zn.ku".to_string(), r.ku),
+            ("zn.tu_s".to_string(), r.tu),
+            ("zn.amplitude".to_string(), r.amplitude),
+            ("zn.relay".to_string(), self.relay_amplitude),
+            ("zn.periods".to_string(), r.periods as f64),
+            ("zn.loop".to_string(), self.loop_index as f64),
+        ];
+        for (i, l) in self.loops.iter().enumerate() {
+            report.push((format!("loop{i}.kp"), l.kp));
+            report.push((format!("loop{i}.ki"), l.ki));
+            report.push((format!("loop{i}.kd"), l.kd));
+        }
+        report
+    }
+}
+
+/// Runs the experiment of `spec` on a plant of the rig and applies the Z-N rule to `loops`.
+pub fn tune(
     scenario: &Scenario,
+    rig: &Rig,
     loops: &[PidLoop],
     spec: &TuneSpec,
     signals: &Signals,
-) -> Result<RelayResult, String> {
-    if spec.method != "relay" {
-        return Err(format!(
-            "method '{}' is not known (known: relay)",
-            spec.method
-        ));
-    }
-    let tuned = loops.get(spec.loop_index).ok_or_else(|| {
-        format!(
-            "loop = {}: the table has {} loops",
-            spec.loop_index,
-            loops.len()
-        )
-    })?;
-    let positive = |v: f64| v.is_finite() && v > 0.0;
-    let hysteresis_ok = spec.hysteresis.is_finite() && spec.hysteresis >= 0.0;
-    if !positive(spec.amplitude) || !positive(spec.duration) || !hysteresis_ok {
-        return Err("amplitude and duration must be > 0, hysteresis >= 0".into());
-    }
-    if tuned.kp == 0.0 || !tuned.kp.is_finite() {
-        return Err(
-            "the tuned loop's kp must be non-zero: its sign gives the relay direction".into(),
-        );
-    }
+) -> Result<TunedGains, TuneError> {
+    let relay = relay_experiment(scenario, rig, loops, spec, signals)?;
+    Ok(TunedGains {
+        loops: apply_rule(loops, spec, &relay),
+        relay,
+        loop_index: spec.loop_index,
+        relay_amplitude: spec.amplitude,
+    })
+}
+
+/// Runs the relay experiment of `spec` on a plant of the rig, with `loops` (the world's loops).
+pub fn relay_experiment(
+    scenario: &Scenario,
+    rig: &Rig,
+    loops: &[PidLoop],
+    spec: &TuneSpec,
+    signals: &Signals,
+) -> Result<RelayResult, TuneError> {
+    spec.check(loops)?;
+    let tuned = &loops[spec.loop_index];
     let sign = tuned.kp.signum();
     let setpoint = spec.setpoint.unwrap_or(tuned.setpoint);
-    let mut plant = Plant::new(&scenario.plant_robot, &scenario.plant, &scenario.initial)
-        .map_err(|e| e.to_string())?;
-    for (k, lim) in scenario.effort_limits.iter().enumerate() {
-        plant.set_effort_limit(k, *lim);
-    }
-    let layout = SignalLayout::new(&plant, &scenario.world.sensors.links);
+    let mut plant = rig.plant()?;
+    let layout = rig.layout();
     let yi = layout
         .index(&tuned.measured)
-        .ok_or_else(|| format!("no signal '{}'", tuned.measured))?;
-    let ji = signals
-        .actuated_index(&tuned.joint)
-        .map_err(|e| e.to_string())?;
+        .ok_or_else(|| TuneError::UnknownSignal(tuned.measured.clone()))?;
+    let ji = signals.actuated_index(&tuned.joint)?;
     let others: Vec<PidLoop> = loops
         .iter()
         .enumerate()
@@ -159,7 +161,7 @@ pub fn relay_experiment(
     let mut other = if others.is_empty() {
         None
     } else {
-        Some(Pid::new(signals, &others).map_err(|e| e.to_string())?)
+        Some(Pid::new(signals, &others)?)
     };
     let period = scenario.period;
     let steps = (spec.duration / period).ceil() as usize;
@@ -173,10 +175,9 @@ pub fn relay_experiment(
     for k in 0..steps {
         let y = layout.read(&plant);
         if y.iter().any(|v| !v.is_finite()) {
-            return Err(format!(
-                "the plant state became non-finite at t = {:.3} s",
-                k as f64 * period
-            ));
+            return Err(TuneError::NotFinite {
+                t: k as f64 * period,
+            });
         }
         let e = setpoint - y[yi];
         if e > spec.hysteresis {
@@ -193,9 +194,7 @@ pub fn relay_experiment(
                 if k == 0 {
                     p.reset(&obs);
                 }
-                p.step(k as f64 * period, &obs, &preview)
-                    .map_err(|e| e.to_string())?
-                    .u
+                p.step(k as f64 * period, &obs, &preview)?.u
             }
             None => DVector::zeros(signals.actuated.len()),
         };
@@ -214,7 +213,7 @@ pub fn relay_experiment(
 }
 
 /// Period and amplitude of the oscillation of `(t, e)` from `t_from` on; `Ku = 4 d / (pi a)`.
-pub fn measure(samples: &[(f64, f64)], t_from: f64, d: f64) -> Result<RelayResult, String> {
+pub fn measure(samples: &[(f64, f64)], t_from: f64, d: f64) -> Result<RelayResult, TuneError> {
     let w: Vec<(f64, f64)> = samples
         .iter()
         .copied()
@@ -228,18 +227,17 @@ pub fn measure(samples: &[(f64, f64)], t_from: f64, d: f64) -> Result<RelayResul
         }
     }
     if ups.len() < 3 {
-        return Err(format!(
-            "no sustained oscillation in the relay experiment ({} upward zero crossings after t = {t_from} s); \
-             the loop may need an inner stabilising loop, another relay direction or a longer duration",
-            ups.len()
-        ));
+        return Err(TuneError::NoOscillation {
+            crossings: ups.len(),
+            t_from,
+        });
     }
     let tu = (ups[ups.len() - 1] - ups[0]) / (ups.len() - 1) as f64;
     let lo = w.iter().map(|s| s.1).fold(f64::INFINITY, f64::min);
     let hi = w.iter().map(|s| s.1).fold(f64::NEG_INFINITY, f64::max);
     let a = 0.5 * (hi - lo);
     if !(a > 0.0 && tu > 0.0) {
-        return Err("degenerate relay oscillation".into());
+        return Err(TuneError::Degenerate);
     }
     Ok(RelayResult {
         ku: 4.0 * d / (std::f64::consts::PI * a),
@@ -260,60 +258,6 @@ pub fn apply_rule(loops: &[PidLoop], spec: &TuneSpec, r: &RelayResult) -> Vec<Pi
     l.ki = if ti.is_finite() { kp / ti } else { 0.0 };
     l.kd = kp * fd * r.tu;
     out
-}
-
-/// A PID whose gains came from a Z-N experiment; reports them.
-pub struct Tuned {
-    inner: Pid,
-    report: Vec<(String, f64)>,
-}
-
-impl Tuned {
-    /// Runs the experiment and builds the PID with the tuned loop.
-    pub fn new(
-        scenario: &Scenario,
-        loops: &[PidLoop],
-        spec: &TuneSpec,
-        signals: &Signals,
-    ) -> Result<Tuned, String> {
-        let r = relay_experiment(scenario, loops, spec, signals)?;
-        let tuned = apply_rule(loops, spec, &r);
-        let inner = Pid::new(signals, &tuned).map_err(|e| e.to_string())?;
-        let mut report = vec![
-            ("zn.ku".to_string(), r.ku),
-            ("zn.tu_s".to_string(), r.tu),
-            ("zn.amplitude".to_string(), r.amplitude),
-            ("zn.relay".to_string(), spec.amplitude),
-            ("zn.periods".to_string(), r.periods as f64),
-            ("zn.loop".to_string(), spec.loop_index as f64),
-        ];
-        for (i, l) in tuned.iter().enumerate() {
-            report.push((format!("loop{i}.kp"), l.kp));
-            report.push((format!("loop{i}.ki"), l.ki));
-            report.push((format!("loop{i}.kd"), l.kd));
-        }
-        Ok(Tuned { inner, report })
-    }
-}
-
-impl Controller for Tuned {
-    fn name(&self) -> &str {
-        "pid"
-    }
-    fn reset(&mut self, obs: &Observation) {
-        self.inner.reset(obs)
-    }
-    fn step(
-        &mut self,
-        t: f64,
-        obs: &Observation,
-        reference: &Preview,
-    ) -> Result<Command, ControlError> {
-        self.inner.step(t, obs, reference)
-    }
-    fn report(&self) -> Vec<(String, f64)> {
-        self.report.clone()
-    }
 }
 
 #[cfg(test)]

@@ -12,8 +12,9 @@ use common::{at_most, col, load, run_ok, within};
 use mpc_controllers::model::Dynamics;
 use mpc_testbed::model::{Model, RigidBodyModel, RootJoint};
 use mpc_testbed::report::{trajectory_columns, trajectory_csv, Summary};
-use mpc_testbed::sim::{run, RunLog, RunStatus};
-use mpc_testbed::world::Scenario;
+use mpc_testbed::sim::{RunLog, RunStatus};
+use mpc_testbed::study::Study;
+use mpc_testbed::world::ControllerKind;
 use nalgebra::{Complex, DMatrix, DVector};
 
 const WORLD: &str = "cart_pendulum_step.toml";
@@ -75,9 +76,9 @@ fn check_step(label: &str, s: &Summary, m: &StepFigures) {
 
 #[test]
 fn mpc_and_ampc_settle_upright_within_the_bound() {
-    let cases: [(&str, &[&str], StepFigures); 3] = [
+    let cases: [(ControllerKind, &[&str], StepFigures); 3] = [
         (
-            "mpc",
+            ControllerKind::Mpc,
             &[],
             StepFigures {
                 settling: 2.82,
@@ -87,7 +88,7 @@ fn mpc_and_ampc_settle_upright_within_the_bound() {
             },
         ),
         (
-            "ampc",
+            ControllerKind::Ampc,
             &[],
             StepFigures {
                 settling: 2.88,
@@ -97,7 +98,7 @@ fn mpc_and_ampc_settle_upright_within_the_bound() {
             },
         ),
         (
-            "ampc",
+            ControllerKind::Ampc,
             &["controller.ampc.adapt=estimate"],
             StepFigures {
                 settling: 2.86,
@@ -123,7 +124,7 @@ fn mpc_and_ampc_settle_upright_within_the_bound() {
 
 #[test]
 fn lqr_step_figures() {
-    let (log, sum) = run_ok(&load(WORLD, &[]), "lqr");
+    let (log, sum) = run_ok(&load(WORLD, &[]), ControllerKind::Lqr);
     check_step(
         "lqr",
         &sum,
@@ -142,7 +143,7 @@ fn aggressive_weights_drop_the_lti_mpc_but_not_the_adaptive_one() {
     // docs/worlds.md: with q = [10, 1] the LTI mpc saturates and drops the pendulum (|pole.q| > 1
     // rad, the world's failure bound) at 2.64 s, while ampc re-linearising every step settles.
     let s = load(WORLD, &["controller.mpc.q=[10.0, 1.0]"]);
-    let log = run(&s, "mpc").unwrap();
+    let log = s.run(ControllerKind::Mpc).unwrap();
     match &log.status {
         RunStatus::Failed(r) => assert!(r.contains("|pole.q| > 1"), "{r}"),
         other => panic!("expected the pendulum to fall, got {other:?}"),
@@ -156,7 +157,7 @@ fn aggressive_weights_drop_the_lti_mpc_but_not_the_adaptive_one() {
         4.0,
     );
     let s = load(WORLD, &["controller.ampc.q=[10.0, 1.0]"]);
-    let (log, sum) = run_ok(&s, "ampc");
+    let (log, sum) = run_ok(&s, ControllerKind::Ampc);
     let st = sum.settling_time_s.unwrap_or(f64::INFINITY);
     within(
         "q = [10, 1], ampc: settling (s)",
@@ -187,13 +188,16 @@ fn zero_offset_under_a_constant_push_with_the_disturbance_model() {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("pushed.toml");
     std::fs::write(&path, text).unwrap();
-    for (kind, sse_measured) in [("mpc", 4.62e-12), ("ampc", 1.54e-9)] {
+    for (kind, sse_measured) in [
+        (ControllerKind::Mpc, 4.62e-12),
+        (ControllerKind::Ampc, 1.54e-9),
+    ] {
         let set = vec![
             "sim.duration=12".to_string(),
             format!("controller.{kind}.disturbance=input"),
             format!("controller.{kind}.estimator.q_d=[1e-2]"),
         ];
-        let s = Scenario::load(&path, &set).unwrap();
+        let s = Study::load(&path, &set).unwrap();
         let (log, sum) = run_ok(&s, kind);
         at_most(
             &format!("{kind} under 0.2 N with the disturbance model: steady-state error (m)"),
@@ -204,7 +208,7 @@ fn zero_offset_under_a_constant_push_with_the_disturbance_model() {
         assert!(col(&log, "pole.q").last().unwrap().abs() < 1e-4);
         bounds_hold(&log);
         // Without the disturbance model the push leaves an offset.
-        let s = Scenario::load(&path, &set[..1]).unwrap();
+        let s = Study::load(&path, &set[..1]).unwrap();
         let (_, sum) = run_ok(&s, kind);
         assert!(
             sum.steady_state_error.unwrap() > 1e-3,
@@ -282,11 +286,11 @@ fn frequency_response_ultimate(period: f64) -> (f64, f64) {
 #[test]
 fn ziegler_nichols_pid_reports_its_gains_and_settles() {
     let s = load(WORLD, &[]);
-    let (log, sum) = run_ok(&s, "pid");
+    let (log, sum) = run_ok(&s, ControllerKind::Pid);
     let r = &sum.controller_report;
     let (ku, tu) = (r["zn.ku"], r["zn.tu_s"]);
     // The relay experiment on the rapier plant against the frequency response of the loop.
-    let (ku_fr, tu_fr) = frequency_response_ultimate(s.period);
+    let (ku_fr, tu_fr) = frequency_response_ultimate(s.scenario().period);
     println!(
         "Z-N: relay Ku {ku:.3}, Tu {tu:.3} s; frequency response Ku {ku_fr:.3}, Tu {tu_fr:.3} s"
     );
@@ -343,7 +347,7 @@ fn forced_infeasible_mpc_runs_to_the_end_on_its_fallback() {
             "sim.duration=2",
         ],
     );
-    let (log, sum) = run_ok(&s, "mpc");
+    let (log, sum) = run_ok(&s, ControllerKind::Mpc);
     assert_eq!(log.records.len(), 100);
     assert!(log.records.iter().all(|r| r.status == 3));
     // The value applied is the declared safe input, every step.

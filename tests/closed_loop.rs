@@ -1,8 +1,9 @@
 //! Worlds run end to end: determinism, PID balance, disturbances, failure conditions, overrides.
 
 use mpc_testbed::report::{summarize, trajectory_csv};
-use mpc_testbed::sim::{run, RunStatus};
-use mpc_testbed::world::Scenario;
+use mpc_testbed::sim::RunStatus;
+use mpc_testbed::study::Study;
+use mpc_testbed::world::ControllerKind;
 use std::path::{Path, PathBuf};
 
 fn world(name: &str) -> PathBuf {
@@ -23,22 +24,26 @@ fn same_world_and_seed_give_identical_trajectories() {
         "sensors.delay.cart.q=2".to_string(),
         "sim.duration=3".to_string(),
     ];
-    let s = Scenario::load(&world("cart_pendulum_pid.toml"), &set).unwrap();
-    let a = trajectory_csv(&run(&s, "pid").unwrap());
-    let b = trajectory_csv(&run(&s, "pid").unwrap());
+    let s = Study::load(&world("cart_pendulum_pid.toml"), &set).unwrap();
+    let a = trajectory_csv(&s.run(ControllerKind::Pid).unwrap());
+    let b = trajectory_csv(&s.run(ControllerKind::Pid).unwrap());
     assert_eq!(a, b);
     // A different seed draws different noise.
     let mut other = set.to_vec();
     other.push("sim.seed=99".into());
-    let s2 = Scenario::load(&world("cart_pendulum_pid.toml"), &other).unwrap();
-    assert_ne!(a, trajectory_csv(&run(&s2, "pid").unwrap()));
+    let s2 = Study::load(&world("cart_pendulum_pid.toml"), &other).unwrap();
+    assert_ne!(a, trajectory_csv(&s2.run(ControllerKind::Pid).unwrap()));
 }
 
 #[test]
 fn pid_keeps_the_cart_pendulum_upright() {
-    let s = Scenario::load(&world("cart_pendulum_pid.toml"), &[]).unwrap();
-    assert_eq!(s.initial.q, vec![0.0, 0.1]);
-    let log = run(&s, "pid").unwrap();
+    let s = Study::load(
+        &world("cart_pendulum_pid.toml"),
+        mpc_testbed::world::NO_OVERRIDES,
+    )
+    .unwrap();
+    assert_eq!(s.scenario().initial.q, vec![0.0, 0.1]);
+    let log = s.run(ControllerKind::Pid).unwrap();
     assert_eq!(log.status, RunStatus::Ok);
     assert!((log.records.len() as f64 * log.period - 10.0).abs() < 1e-9);
     let pole = col(&log, "pole.q");
@@ -74,8 +79,8 @@ fn impulse_and_force_change_the_free_base_momentum_by_what_they_deliver() {
         ),
     )
     .unwrap();
-    let s = Scenario::load(&file, &set).unwrap();
-    let log = run(&s, "open_loop").unwrap();
+    let s = Study::load(&file, &set).unwrap();
+    let log = s.run(ControllerKind::OpenLoop).unwrap();
     let [(p0, _), (p1, _)] = log.momentum;
     let dp = p1 - p0;
     println!("momentum change {dp:?}");
@@ -88,8 +93,8 @@ fn impulse_and_force_change_the_free_base_momentum_by_what_they_deliver() {
 #[test]
 fn a_failure_condition_ends_the_run_and_keeps_the_log() {
     let set = ["failure.max_abs.pole.q=0.05".to_string()];
-    let s = Scenario::load(&world("cart_pendulum_pid.toml"), &set).unwrap();
-    let log = run(&s, "pid").unwrap();
+    let s = Study::load(&world("cart_pendulum_pid.toml"), &set).unwrap();
+    let log = s.run(ControllerKind::Pid).unwrap();
     match &log.status {
         RunStatus::Failed(r) => assert!(r.contains("|pole.q| > 0.05"), "{r}"),
         other => panic!("expected a failure, got {other:?}"),
@@ -170,8 +175,12 @@ fn overrides_change_values_and_run_writes_its_files() {
 #[test]
 fn lqr_on_the_urdf_model_balances_the_rapier_cart_pendulum() {
     // The controller linearizes its own URDF-built model; the plant is rapier.
-    let s = Scenario::load(&world("cart_pendulum_pid.toml"), &[]).unwrap();
-    let log = run(&s, "lqr").unwrap();
+    let s = Study::load(
+        &world("cart_pendulum_pid.toml"),
+        mpc_testbed::world::NO_OVERRIDES,
+    )
+    .unwrap();
+    let log = s.run(ControllerKind::Lqr).unwrap();
     assert_eq!(log.status, RunStatus::Ok);
     let pole = col(&log, "pole.q");
     let cart = col(&log, "cart.q");
@@ -208,7 +217,10 @@ fn a_sensor_delay_of_k_samples_shifts_the_response_by_k_samples() {
             format!("sensors.delay.pole.q={k}"),
             format!("sensors.delay.cart.q={k}"),
         ];
-        let log = run(&Scenario::load(&file, &set).unwrap(), "pid").unwrap();
+        let log = Study::load(&file, &set)
+            .unwrap()
+            .run(ControllerKind::Pid)
+            .unwrap();
         assert_eq!(log.status, RunStatus::Ok, "delay {k}");
         log
     };

@@ -117,11 +117,13 @@ fn bad_mismatch_tables_are_errors() {
     assert!(bad
         .validate(&urdf)
         .unwrap_err()
+        .to_string()
         .contains("no link named 'nolink'"));
     let bad: Mismatch = toml::from_str("[link.base]\nmass = -1.0\n").unwrap();
     assert!(bad
         .validate(&urdf)
         .unwrap_err()
+        .to_string()
         .contains("mass must be a positive finite factor"));
     assert!(
         toml::from_str::<Mismatch>("[link.base]\nmas = 1.1\n").is_err(),
@@ -152,8 +154,8 @@ fn world(dir: &tempfile::TempDir, side: &str) -> std::path::PathBuf {
 #[test]
 fn world_model_mismatch_changes_the_model_not_the_plant() {
     let dir = tempfile::tempdir().unwrap();
-    let s = Scenario::load(&world(&dir, "model"), &[]).unwrap();
-    let model = Model::new(&s.model_robot, s.world.robot.root.into()).unwrap();
+    let s = Scenario::load(&world(&dir, "model"), mpc_testbed::world::NO_OVERRIDES).unwrap();
+    let model = Model::new(&s.model_robot, s.world.robot.root).unwrap();
     let plant = Model::new(&s.plant_robot, RootJoint::Floating).unwrap();
     assert!((base_mass(&model) - 1.3 * 12.9).abs() < 1e-12);
     assert_eq!(base_mass(&plant), 12.9);
@@ -165,7 +167,7 @@ fn world_model_mismatch_changes_the_model_not_the_plant() {
 #[test]
 fn world_plant_mismatch_changes_the_plant_not_the_model() {
     let dir = tempfile::tempdir().unwrap();
-    let s = Scenario::load(&world(&dir, "plant"), &[]).unwrap();
+    let s = Scenario::load(&world(&dir, "plant"), mpc_testbed::world::NO_OVERRIDES).unwrap();
     let model = Model::new(&s.model_robot, RootJoint::Floating).unwrap();
     assert_eq!(base_mass(&model), 12.9);
     let mass =

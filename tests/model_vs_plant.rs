@@ -7,7 +7,8 @@ mod model_util;
 
 use model_util::*;
 use mpc_testbed::model::*;
-use mpc_testbed::plant::{InitialState, Plant, PlantConfig, RootMode};
+use mpc_testbed::plant::{InitialState, Plant, PlantConfig};
+use mpc_testbed::robot::RootJoint;
 use nalgebra::{DVector, Vector3};
 use std::f64::consts::PI;
 
@@ -19,7 +20,7 @@ fn torques(t: f64) -> [f64; 2] {
 fn plant_final(dt: f64) -> [f64; 5] {
     let desc = robot("planar_satellite.urdf");
     let cfg = PlantConfig {
-        root: RootMode::Floating,
+        root: RootJoint::Floating,
         gravity: Vector3::zeros(),
         dt,
         solver_iterations: 4,

@@ -10,8 +10,9 @@
 mod common;
 
 use common::{at_least, at_most, load, run_ok, within};
+use mpc_testbed::world::ControllerKind;
 
-fn mean_error(world: &str, kind: &str) -> f64 {
+fn mean_error(world: &str, kind: ControllerKind) -> f64 {
     let (_, sum) = run_ok(&load(world, &[]), kind);
     assert_eq!(sum.fallback_steps, 0, "{world}");
     sum.tracking_error["pendulum.q"].mean_abs
@@ -20,21 +21,21 @@ fn mean_error(world: &str, kind: &str) -> f64 {
 #[test]
 fn ampc_tracks_with_the_exact_model() {
     // Paper 003: 0.003 rad.
-    let e = mean_error("pendulum_tracking.toml", "ampc");
+    let e = mean_error("pendulum_tracking.toml", ControllerKind::Ampc);
     at_most("exact model, ampc: mean |error| (rad)", e, 4.91e-4, 1e-3);
 }
 
 #[test]
 fn ampc_tracks_with_the_mismatched_plant() {
     // Paper 003: 0.044 rad.
-    let e = mean_error("pendulum_tracking_mismatch.toml", "ampc");
+    let e = mean_error("pendulum_tracking_mismatch.toml", ControllerKind::Ampc);
     at_most("mismatch, ampc: mean |error| (rad)", e, 1.60e-3, 3.2e-3);
 }
 
 #[test]
 fn at_0_1_s_the_two_moves_cannot_follow() {
     // The 10-sample horizon spans the whole 1 s period of the reference.
-    let e = mean_error("pendulum_tracking_0p1.toml", "ampc");
+    let e = mean_error("pendulum_tracking_0p1.toml", ControllerKind::Ampc);
     within(
         "0.1 s sample time, ampc: mean |error| (rad)",
         e,
@@ -48,10 +49,10 @@ fn at_0_1_s_the_two_moves_cannot_follow() {
 fn degradation_under_the_mismatch_follows_table_vi() {
     // Paper 003, Table VI: NMPC 0.0054 -> 0.0091 rad (x1.7), adaptive MPC 0.003 -> 0.044 rad
     // (x14.7). Ours: nmpc 4.88e-4 -> 1.165e-3 rad (x2.39), ampc 4.91e-4 -> 1.60e-3 (x3.26).
-    let nmpc0 = mean_error("pendulum_tracking.toml", "nmpc");
-    let nmpc1 = mean_error("pendulum_tracking_mismatch.toml", "nmpc");
-    let ampc0 = mean_error("pendulum_tracking.toml", "ampc");
-    let ampc1 = mean_error("pendulum_tracking_mismatch.toml", "ampc");
+    let nmpc0 = mean_error("pendulum_tracking.toml", ControllerKind::Nmpc);
+    let nmpc1 = mean_error("pendulum_tracking_mismatch.toml", ControllerKind::Nmpc);
+    let ampc0 = mean_error("pendulum_tracking.toml", ControllerKind::Ampc);
+    let ampc1 = mean_error("pendulum_tracking_mismatch.toml", ControllerKind::Ampc);
     at_most(
         "exact model, nmpc: mean |error| (rad)",
         nmpc0,

@@ -3,7 +3,7 @@
 //! satellite_open_loop (efforts held over 10 ms periods, 4 s, from rest, zero gravity).
 
 use mpc_testbed::model::{Model, RigidBodyModel, RootJoint, StepSettings};
-use mpc_testbed::plant::{InitialState, Plant, PlantConfig, RootMode};
+use mpc_testbed::plant::{InitialState, Plant, PlantConfig};
 use mpc_testbed::robot::{load_urdf, LoadOptions};
 use nalgebra::{DVector, Vector3};
 use std::f64::consts::PI;
@@ -21,7 +21,7 @@ fn plant_final(dt: f64, iterations: usize) -> ([f64; 2], [f64; 3]) {
     )
     .unwrap();
     let cfg = PlantConfig {
-        root: RootMode::Floating,
+        root: RootJoint::Floating,
         gravity: Vector3::zeros(),
         dt,
         solver_iterations: iterations,
@@ -84,7 +84,7 @@ fn plant_agrees_with_rk4_of_the_rigid_body_equations() {
     };
     // The world's own physics settings (the defaults) must meet the fidelity bound.
     let world = Path::new(env!("CARGO_MANIFEST_DIR")).join("worlds/satellite_open_loop.toml");
-    let s = mpc_testbed::world::Scenario::load(&world, &[]).unwrap();
+    let s = mpc_testbed::world::Scenario::load(&world, mpc_testbed::world::NO_OVERRIDES).unwrap();
     let (dq, db, dyaw) = off(plant_final(s.plant.dt, s.plant.solver_iterations));
     println!(
         "world default (dt {:e}, {} iterations): joint angles off by {dq:.3e} rad, base position {db:.3e} m, yaw {dyaw:.3e} rad",

@@ -2,7 +2,8 @@
 //! breakaway torque, the sliding acceleration above it, the linear amplitude decay of a swing,
 //! a prismatic joint, and internal friction on a free-floating robot (momentum conserved).
 
-use mpc_testbed::plant::{InitialState, Plant, PlantConfig, RootMode};
+use mpc_testbed::plant::{InitialState, Plant, PlantConfig};
+use mpc_testbed::robot::RootJoint;
 use mpc_testbed::robot::{load_urdf, parse_urdf_str, LoadOptions, RobotDescription};
 use nalgebra::Vector3;
 use std::f64::consts::PI;
@@ -36,7 +37,7 @@ fn pendulum(f: f64) -> RobotDescription {
 const I_PIVOT: f64 = 1.0 + 1e-5;
 const MGL: f64 = G;
 
-fn cfg(root: RootMode, gravity: f64, dt: f64, iterations: usize) -> PlantConfig {
+fn cfg(root: RootJoint, gravity: f64, dt: f64, iterations: usize) -> PlantConfig {
     PlantConfig {
         root,
         gravity: Vector3::new(0.0, 0.0, gravity),
@@ -57,9 +58,9 @@ fn at(q: Vec<f64>) -> InitialState {
 #[test]
 fn friction_is_applied_without_a_warning() {
     for (desc, root) in [
-        (pendulum(3.0), RootMode::Fixed),
-        (robot("cart_friction.urdf"), RootMode::Fixed),
-        (robot("planar_satellite_friction.urdf"), RootMode::Floating),
+        (pendulum(3.0), RootJoint::Fixed),
+        (robot("cart_friction.urdf"), RootJoint::Fixed),
+        (robot("planar_satellite_friction.urdf"), RootJoint::Floating),
     ] {
         let n = desc.moving_joints().len();
         let plant = Plant::new(&desc, &cfg(root, -G, 1e-3, 4), &InitialState::zero(n)).unwrap();
@@ -76,7 +77,7 @@ fn pendulum_sticks_below_breakaway() {
         for (dt, iterations) in [(1e-3, 4), (1e-3, 40), (1e-4, 1)] {
             let mut plant = Plant::new(
                 &pendulum(f),
-                &cfg(RootMode::Fixed, -G, dt, iterations),
+                &cfg(RootJoint::Fixed, -G, dt, iterations),
                 &at(vec![theta0]),
             )
             .unwrap();
@@ -109,7 +110,7 @@ fn pendulum_breaks_away_with_the_coulomb_acceleration() {
         for (dt, iterations) in [(1e-3, 4), (1e-3, 40), (1e-4, 1)] {
             let mut plant = Plant::new(
                 &pendulum(f),
-                &cfg(RootMode::Fixed, -G, dt, iterations),
+                &cfg(RootJoint::Fixed, -G, dt, iterations),
                 &at(vec![theta0]),
             )
             .unwrap();
@@ -164,7 +165,7 @@ fn swing_amplitude_decays_linearly() {
     for (dt, iterations) in [(1e-3, 40), (1e-4, 1)] {
         let mut plant = Plant::new(
             &pendulum(f),
-            &cfg(RootMode::Fixed, -G, dt, iterations),
+            &cfg(RootJoint::Fixed, -G, dt, iterations),
             &at(vec![theta0]),
         )
         .unwrap();
@@ -225,7 +226,7 @@ fn prismatic_friction_holds_then_slides() {
         for u in [1.5, -1.9, 5.0, -3.0] {
             let mut plant = Plant::new(
                 &robot("cart_friction.urdf"),
-                &cfg(RootMode::Fixed, -G, dt, iterations),
+                &cfg(RootJoint::Fixed, -G, dt, iterations),
                 &InitialState::zero(1),
             )
             .unwrap();
@@ -264,7 +265,7 @@ fn free_floating_friction_is_internal() {
     let run = |desc: &RobotDescription| {
         let mut plant = Plant::new(
             desc,
-            &cfg(RootMode::Floating, 0.0, dt, 4),
+            &cfg(RootJoint::Floating, 0.0, dt, 4),
             &InitialState::zero(2),
         )
         .unwrap();
@@ -317,7 +318,7 @@ fn two_joints_stick_together_on_a_free_base() {
     let q0 = vec![0.3, -0.5];
     let mut plant = Plant::new(
         &desc,
-        &cfg(RootMode::Floating, 0.0, 1e-3, 4),
+        &cfg(RootJoint::Floating, 0.0, 1e-3, 4),
         &at(q0.clone()),
     )
     .unwrap();

@@ -1,7 +1,8 @@
 //! Ground contact: a free block (a mesh collider, resolved through package://) dropped on the
 //! ground half-space comes to rest on it; friction stops a sliding block as Coulomb predicts.
 
-use mpc_testbed::plant::{Ground, InitialState, Plant, PlantConfig, RootMode};
+use mpc_testbed::plant::{Ground, InitialState, Plant, PlantConfig};
+use mpc_testbed::robot::RootJoint;
 use mpc_testbed::robot::{load_urdf, Geometry, LoadOptions};
 use nalgebra::{Isometry3, Vector3};
 use std::path::Path;
@@ -17,7 +18,7 @@ fn block(ground: Ground, init: InitialState) -> Plant {
         Geometry::Mesh { .. }
     ));
     let cfg = PlantConfig {
-        root: RootMode::Floating,
+        root: RootJoint::Floating,
         gravity: Vector3::new(0.0, 0.0, -9.81),
         dt: 1e-3,
         solver_iterations: 8,

@@ -1,6 +1,7 @@
 //! The rapier plant against conservation laws and closed-form behaviour.
 
-use mpc_testbed::plant::{InitialState, Plant, PlantConfig, RootMode};
+use mpc_testbed::plant::{InitialState, Plant, PlantConfig};
+use mpc_testbed::robot::RootJoint;
 use mpc_testbed::robot::{load_urdf, LoadOptions, RobotDescription};
 use nalgebra::{Isometry3, Vector3};
 use std::f64::consts::PI;
@@ -16,7 +17,7 @@ fn robot(name: &str) -> RobotDescription {
     .unwrap()
 }
 
-fn cfg(root: RootMode, gravity: f64, dt: f64) -> PlantConfig {
+fn cfg(root: RootJoint, gravity: f64, dt: f64) -> PlantConfig {
     PlantConfig {
         root,
         gravity: Vector3::new(0.0, 0.0, gravity),
@@ -32,7 +33,7 @@ fn satellite_drift(dt: f64) -> (f64, f64, f64) {
     let desc = robot("planar_satellite.urdf");
     let mut plant = Plant::new(
         &desc,
-        &cfg(RootMode::Floating, 0.0, dt),
+        &cfg(RootJoint::Floating, 0.0, dt),
         &InitialState::zero(2),
     )
     .unwrap();
@@ -79,7 +80,7 @@ fn initial_state_reads_back() {
         q: vec![0.4, -1.1],
         v: vec![0.5, -0.25],
     };
-    let plant = Plant::new(&desc, &cfg(RootMode::Floating, 0.0, 1e-3), &init).unwrap();
+    let plant = Plant::new(&desc, &cfg(RootJoint::Floating, 0.0, 1e-3), &init).unwrap();
     let q = plant.q();
     let v = plant.v();
     assert!(
@@ -119,7 +120,7 @@ fn cart_pendulum_initial_state_and_prismatic_reading() {
         v: vec![-0.3, 0.2],
         ..InitialState::zero(2)
     };
-    let plant = Plant::new(&desc, &cfg(RootMode::Fixed, -9.81, 1e-3), &init).unwrap();
+    let plant = Plant::new(&desc, &cfg(RootJoint::Fixed, -9.81, 1e-3), &init).unwrap();
     let (q, v) = (plant.q(), plant.v());
     assert!(
         (q[0] - 0.25).abs() < 1e-12 && (q[1] - 0.1).abs() < 1e-12,
@@ -140,7 +141,7 @@ fn cart_pendulum_energy_error(dt: f64) -> f64 {
         v: vec![0.0, 0.0],
         ..InitialState::zero(2)
     };
-    let mut plant = Plant::new(&desc, &cfg(RootMode::Fixed, -9.81, dt), &init).unwrap();
+    let mut plant = Plant::new(&desc, &cfg(RootJoint::Fixed, -9.81, dt), &init).unwrap();
     let e0 = plant.energy();
     let scale = 0.4 * 9.81 * 0.4;
     let steps = (5.0 / dt).round() as usize;
@@ -178,7 +179,7 @@ fn damped_pendulum_loses_energy_monotonically() {
         v: vec![0.0],
         ..InitialState::zero(1)
     };
-    let mut plant = Plant::new(&desc, &cfg(RootMode::Fixed, -9.8, 1e-3), &init).unwrap();
+    let mut plant = Plant::new(&desc, &cfg(RootJoint::Fixed, -9.8, 1e-3), &init).unwrap();
     let mut prev = plant.energy();
     let e0 = prev;
     for k in 0..5000 {
@@ -202,7 +203,7 @@ fn spatial_arm_conserves_momentum_in_three_dimensions() {
     let desc = robot("spatial_satellite.urdf");
     let c = PlantConfig {
         solver_iterations: 40,
-        ..cfg(RootMode::Floating, 0.0, 1e-3)
+        ..cfg(RootJoint::Floating, 0.0, 1e-3)
     };
     let mut plant = Plant::new(
         &desc,
@@ -256,7 +257,7 @@ fn joint_friction_is_applied_without_a_warning() {
     assert_eq!(desc.joints[0].friction, 6.0);
     let mut plant = Plant::new(
         &desc,
-        &cfg(RootMode::Fixed, -9.81, 1e-3),
+        &cfg(RootJoint::Fixed, -9.81, 1e-3),
         &InitialState::zero(1),
     )
     .unwrap();

@@ -12,7 +12,8 @@ mod common;
 
 use common::{at_least, at_most, load, run_ok, tip_mean};
 use mpc_testbed::report::Summary;
-use mpc_testbed::world::Scenario;
+use mpc_testbed::study::Study;
+use mpc_testbed::world::ControllerKind;
 
 const NOMINAL: &str = "satellite_rendezvous.toml";
 const MISMATCH: &str = "satellite_rendezvous_mismatch.toml";
@@ -23,7 +24,7 @@ const MISMATCH: &str = "satellite_rendezvous_mismatch.toml";
 /// drift is the largest deviation over the run: linear 3.0e-12 to 5.1e-12 kg m/s (round-off),
 /// angular 6.5e-7 to 4.0e-6 kg m^2/s over every controlled run here (rapier's error, first order
 /// in its substep; tests/plant_physics.rs).
-fn run(scenario: &Scenario, kind: &str) -> Summary {
+fn run(scenario: &Study, kind: ControllerKind) -> Summary {
     let (_, s) = run_ok(scenario, kind);
     let label = format!("{} {kind}", s.world);
     at_most(
@@ -41,7 +42,7 @@ fn run(scenario: &Scenario, kind: &str) -> Summary {
     s
 }
 
-fn tip(world: &str, set: &[&str], kind: &str) -> f64 {
+fn tip(world: &str, set: &[&str], kind: ControllerKind) -> f64 {
     let s = run(&load(world, set), kind);
     assert_eq!(s.fallback_steps, 0, "{world} {kind} {set:?}");
     tip_mean(&s)
@@ -51,7 +52,7 @@ fn tip(world: &str, set: &[&str], kind: &str) -> f64 {
 fn plan_meets_the_rendezvous_conditions() {
     for world in [NOMINAL, MISMATCH] {
         let sc = load(world, &[]);
-        let r = sc.plan.as_ref().and_then(|p| p.report.as_ref()).unwrap();
+        let r = sc.plan().and_then(|p| p.report.as_ref()).unwrap();
         assert!(r.converged, "{world}: {}", r.status);
         at_most(
             &format!("{world}: plan constraint violation"),
@@ -84,14 +85,18 @@ fn plan_meets_the_rendezvous_conditions() {
 #[test]
 fn nmpc_tracks_the_nominal_rendezvous() {
     // Paper 003, Table XI: 10.1 mm.
-    let e = tip(NOMINAL, &[], "nmpc");
+    let e = tip(NOMINAL, &[], ControllerKind::Nmpc);
     at_most(
         "nominal nmpc converged: mean tip error (m)",
         e,
         1.72e-6,
         3.5e-6,
     );
-    let rti = tip(NOMINAL, &["controller.nmpc.mode=\"rti\""], "nmpc");
+    let rti = tip(
+        NOMINAL,
+        &["controller.nmpc.mode=\"rti\""],
+        ControllerKind::Nmpc,
+    );
     at_most("nominal nmpc rti: mean tip error (m)", rti, 1.72e-6, 3.5e-6);
 }
 
@@ -100,14 +105,18 @@ fn nmpc_tracks_the_rendezvous_with_mismatch() {
     // Paper 003, Table XI: 12.6 mm (an independent implementation: 0.86 mm). The world's nmpc
     // predicts with an additive state disturbance estimated every sample; without it the 30 %
     // mass errors bias every prediction.
-    let e = tip(MISMATCH, &[], "nmpc");
+    let e = tip(MISMATCH, &[], ControllerKind::Nmpc);
     at_most(
         "mismatch nmpc converged: mean tip error (m)",
         e,
         1.44e-3,
         2.9e-3,
     );
-    let plain = tip(MISMATCH, &["controller.nmpc.disturbance=\"none\""], "nmpc");
+    let plain = tip(
+        MISMATCH,
+        &["controller.nmpc.disturbance=\"none\""],
+        ControllerKind::Nmpc,
+    );
     at_most(
         "mismatch nmpc without the disturbance estimate: mean tip error (m)",
         plain,
@@ -120,7 +129,11 @@ fn nmpc_tracks_the_rendezvous_with_mismatch() {
         3.87,
         2.0,
     );
-    let rti = tip(MISMATCH, &["controller.nmpc.mode=\"rti\""], "nmpc");
+    let rti = tip(
+        MISMATCH,
+        &["controller.nmpc.mode=\"rti\""],
+        ControllerKind::Nmpc,
+    );
     at_most(
         "mismatch nmpc rti: mean tip error (m)",
         rti,
@@ -137,9 +150,9 @@ fn nmpc_with_the_papers_control_horizon_2_and_feedforward() {
         "controller.nmpc.nc=2",
         "controller.nmpc.feedforward=[\"joint1.u\", \"joint2.u\"]",
     ];
-    let nominal = tip(NOMINAL, &set, "nmpc");
+    let nominal = tip(NOMINAL, &set, ControllerKind::Nmpc);
     at_most("nc 2 + feed-forward, nominal (m)", nominal, 1.76e-6, 3.5e-6);
-    let mismatch = tip(MISMATCH, &set, "nmpc");
+    let mismatch = tip(MISMATCH, &set, ControllerKind::Nmpc);
     at_most(
         "nc 2 + feed-forward, mismatch (m)",
         mismatch,
@@ -147,7 +160,7 @@ fn nmpc_with_the_papers_control_horizon_2_and_feedforward() {
         3.5e-3,
     );
     // Without the feed-forward the held moves cannot follow the manoeuvre.
-    let held = tip(NOMINAL, &["controller.nmpc.nc=2"], "nmpc");
+    let held = tip(NOMINAL, &["controller.nmpc.nc=2"], ControllerKind::Nmpc);
     at_most(
         "nc 2 without feed-forward, nominal (m)",
         held,
@@ -166,13 +179,13 @@ fn nmpc_with_the_papers_control_horizon_2_and_feedforward() {
 fn ampc_inverse_dynamics_and_feedforward_on_both_rendezvous_worlds() {
     // (world, controller, measured mean tip error, bound); paper 003 Table XI: ampc 9.0 / 59 mm.
     let cases = [
-        (NOMINAL, "ampc", 1.386e-4, 2.8e-4),
-        (NOMINAL, "inverse_dynamics", 3.496e-3, 7.0e-3),
-        (NOMINAL, "feedforward", 1.899e-5, 3.8e-5),
-        (MISMATCH, "ampc", 1.207e-2, 2.4e-2),
-        (MISMATCH, "inverse_dynamics", 1.715e-2, 3.4e-2),
+        (NOMINAL, ControllerKind::Ampc, 1.386e-4, 2.8e-4),
+        (NOMINAL, ControllerKind::InverseDynamics, 3.496e-3, 7.0e-3),
+        (NOMINAL, ControllerKind::Feedforward, 1.899e-5, 3.8e-5),
+        (MISMATCH, ControllerKind::Ampc, 1.207e-2, 2.4e-2),
+        (MISMATCH, ControllerKind::InverseDynamics, 1.715e-2, 3.4e-2),
         // The plan's efforts replayed: the model mismatch does not reach them (same plant).
-        (MISMATCH, "feedforward", 1.899e-5, 3.8e-5),
+        (MISMATCH, ControllerKind::Feedforward, 1.899e-5, 3.8e-5),
     ];
     for (world, kind, measured, bound) in cases {
         let e = tip(world, &[], kind);
@@ -192,7 +205,7 @@ fn inverse_dynamics_follows_the_square_and_the_acute_angle_on_rapier() {
         ("satellite_square.toml", 7.07e-6, 1.4e-5),
         ("satellite_acute.toml", 1.96e-6, 4.0e-6),
     ] {
-        let s = run(&load(world, &[]), "inverse_dynamics");
+        let s = run(&load(world, &[]), ControllerKind::InverseDynamics);
         at_most(
             &format!("{world}: mean tip error (m)"),
             tip_mean(&s),
@@ -210,8 +223,14 @@ fn degradation_under_the_mismatch_follows_table_xi() {
     // holds in what the mismatch costs (ampc loses 10.7 mm, nmpc 1.4 mm) and where each ends
     // (ampc 8.4x worse), not in the ratio: nmpc's nominal error sits at the plant's fidelity
     // floor (micrometres), so its ratio measures that floor rather than robustness.
-    let (n0, n1) = (tip(NOMINAL, &[], "nmpc"), tip(MISMATCH, &[], "nmpc"));
-    let (a0, a1) = (tip(NOMINAL, &[], "ampc"), tip(MISMATCH, &[], "ampc"));
+    let (n0, n1) = (
+        tip(NOMINAL, &[], ControllerKind::Nmpc),
+        tip(MISMATCH, &[], ControllerKind::Nmpc),
+    );
+    let (a0, a1) = (
+        tip(NOMINAL, &[], ControllerKind::Ampc),
+        tip(MISMATCH, &[], ControllerKind::Ampc),
+    );
     println!("nmpc {n0:.3e} -> {n1:.3e} m; ampc {a0:.3e} -> {a1:.3e} m");
     at_least("mismatch: ampc error / nmpc error", a1 / n1, 8.38, 4.0);
     at_least("ampc degradation (mismatch / nominal)", a1 / a0, 87.1, 40.0);

@@ -4,10 +4,12 @@
 
 mod common;
 
-use mpc_testbed::plant::{InitialState, Plant, PlantConfig, RootMode};
+use mpc_testbed::plant::{InitialState, Plant, PlantConfig};
 use mpc_testbed::report::summarize;
-use mpc_testbed::sim::{run, RunLog, RunStatus};
-use mpc_testbed::world::Scenario;
+use mpc_testbed::robot::RootJoint;
+use mpc_testbed::sim::{RunLog, RunStatus};
+use mpc_testbed::study::Study;
+use mpc_testbed::world::ControllerKind;
 use nalgebra::Vector3;
 use std::path::{Path, PathBuf};
 
@@ -33,8 +35,9 @@ fn every_world_loads_and_runs_its_default_controller() {
     files.sort();
     assert!(files.len() >= 10, "{files:?}");
     for file in &files {
-        let s = Scenario::load(file, &[]).unwrap_or_else(|e| panic!("{}: {e}", file.display()));
-        if let Some(r) = s.plan.as_ref().and_then(|p| p.report.as_ref()) {
+        let s = Study::load(file, mpc_testbed::world::NO_OVERRIDES)
+            .unwrap_or_else(|e| panic!("{}: {e}", file.display()));
+        if let Some(r) = s.plan().and_then(|p| p.report.as_ref()) {
             assert!(r.converged, "{}: {}", file.display(), r.status);
             // The reference a run tracks is the plan re-simulated under held efforts: it must
             // meet the plan's terminal conditions too, not only the optimiser's knots.
@@ -50,10 +53,12 @@ fn every_world_loads_and_runs_its_default_controller() {
                 );
             }
         }
-        let kind = s.world.controller.kind.clone();
-        let log = run(&s, &kind).unwrap_or_else(|e| panic!("{}: {e}", file.display()));
+        let kind = s.default_controller();
+        let log = s
+            .run(kind)
+            .unwrap_or_else(|e| panic!("{}: {e}", file.display()));
         assert_eq!(log.status, RunStatus::Ok, "{} ({kind})", file.display());
-        assert_eq!(log.records.len(), s.steps, "{}", file.display());
+        assert_eq!(log.records.len(), s.scenario().steps, "{}", file.display());
         assert!(
             log.records
                 .iter()
@@ -75,8 +80,12 @@ fn every_world_loads_and_runs_its_default_controller() {
 /// once wrapped at pi and sent nmpc 0.21 m off the path, for a 2 pi "error").
 #[test]
 fn point_to_point_is_tracked_through_the_base_turn() {
-    let s = Scenario::load(&worlds_dir().join("satellite_point_to_point.toml"), &[]).unwrap();
-    let plan = s.plan.as_ref().unwrap();
+    let s = Study::load(
+        &worlds_dir().join("satellite_point_to_point.toml"),
+        mpc_testbed::world::NO_OVERRIDES,
+    )
+    .unwrap();
+    let plan = s.plan().unwrap();
     let report = plan.report.as_ref().unwrap();
     assert!(report.converged, "{}", report.status);
     let c = plan
@@ -91,11 +100,11 @@ fn point_to_point_is_tracked_through_the_base_turn() {
     // (controller, measured mean tip error, measured largest distance of the base yaw from the
     // plan's; inverse dynamics controls the tip only): each asserted at twice its value.
     for (kind, tip_measured, yaw_measured) in [
-        ("feedforward", 1.285e-5, 1.026e-4),
-        ("nmpc", 3.787e-6, 6.32e-5),
-        ("inverse_dynamics", 6.074e-4, 2.286e-2),
+        (ControllerKind::Feedforward, 1.285e-5, 1.026e-4),
+        (ControllerKind::Nmpc, 3.787e-6, 6.32e-5),
+        (ControllerKind::InverseDynamics, 6.074e-4, 2.286e-2),
     ] {
-        let log = run(&s, kind).unwrap();
+        let log = s.run(kind).unwrap();
         assert_eq!(log.status, RunStatus::Ok, "{kind}");
         let sum = summarize(&s, &log);
         let tip = &sum.tracking_error.positions["tip_position"];
@@ -141,7 +150,7 @@ fn base_yaw_is_continuous_over_several_turns() {
     let urdf = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/planar_satellite.urdf");
     let robot = mpc_testbed::robot::load_urdf(&urdf, &Default::default()).unwrap();
     let cfg = PlantConfig {
-        root: RootMode::Planar,
+        root: RootJoint::Planar,
         gravity: Vector3::zeros(),
         dt: 1e-3,
         solver_iterations: 40,

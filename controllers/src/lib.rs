@@ -16,6 +16,7 @@ pub mod kalman;
 pub mod lqr;
 pub mod model;
 pub mod mpc;
+pub mod names;
 pub mod nmpc;
 pub mod open_loop;
 pub mod pid;

@@ -2,73 +2,11 @@
 
 use super::spatial::{Inertia, Se3};
 use super::ModelError;
+pub use crate::robot::RootJoint;
 use crate::robot::{JointKind, RobotDescription};
+use mpc_controllers::names::{self, JointQuantity};
 use nalgebra::{DVector, Vector3};
 use std::sync::atomic::{AtomicU64, Ordering};
-
-/// How the root link is attached to the world.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum RootJoint {
-    /// Welded to the world at the origin.
-    Fixed,
-    /// Free in space: 6 DOF, `q` position + unit quaternion (7), `v` world-frame linear velocity of
-    /// the root frame origin + world angular velocity (6).
-    Floating,
-    /// Free in the world x-y plane: `q = [x, y, yaw]`, `v = [vx, vy, wz]` (world frame).
-    Planar,
-}
-
-impl RootJoint {
-    /// Configuration coordinates of the root (0, 7 or 3).
-    pub fn nq(self) -> usize {
-        match self {
-            RootJoint::Fixed => 0,
-            RootJoint::Floating => 7,
-            RootJoint::Planar => 3,
-        }
-    }
-    /// Velocity coordinates of the root (0, 6 or 3).
-    pub fn nv(self) -> usize {
-        match self {
-            RootJoint::Fixed => 0,
-            RootJoint::Floating => 6,
-            RootJoint::Planar => 3,
-        }
-    }
-    /// Names of the root's `q` entries.
-    pub fn q_names(self) -> &'static [&'static str] {
-        match self {
-            RootJoint::Fixed => &[],
-            RootJoint::Floating => &[
-                "base.x", "base.y", "base.z", "base.qw", "base.qx", "base.qy", "base.qz",
-            ],
-            RootJoint::Planar => &["base.x", "base.y", "base.yaw"],
-        }
-    }
-    /// Names of the root's `v` entries.
-    pub fn v_names(self) -> &'static [&'static str] {
-        match self {
-            RootJoint::Fixed => &[],
-            RootJoint::Floating => &[
-                "base.vx", "base.vy", "base.vz", "base.wx", "base.wy", "base.wz",
-            ],
-            RootJoint::Planar => &["base.vx", "base.vy", "base.wz"],
-        }
-    }
-}
-
-impl std::str::FromStr for RootJoint {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
-        match s {
-            "fixed" => Ok(RootJoint::Fixed),
-            "floating" => Ok(RootJoint::Floating),
-            "planar" => Ok(RootJoint::Planar),
-            _ => Err(format!("root must be fixed, floating or planar, got '{s}'")),
-        }
-    }
-}
 
 /// The joint that moves a body relative to its parent.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -185,8 +123,8 @@ impl Model {
             nvj: root.nv(),
         }];
         link_body[robot.root] = 0;
-        let mut q_names: Vec<String> = root.q_names().iter().map(|s| s.to_string()).collect();
-        let mut v_names: Vec<String> = root.v_names().iter().map(|s| s.to_string()).collect();
+        let mut q_names: Vec<String> = root.q_names();
+        let mut v_names: Vec<String> = root.v_names();
         let mut damping = vec![0.0; root.nv()];
         let actuated_ids = robot.actuated_joints();
         let mut actuated = Vec::new();
@@ -229,8 +167,8 @@ impl Model {
                     nq += 1;
                     nv += 1;
                     link_body[j.child] = bodies.len() - 1;
-                    q_names.push(format!("{}.q", j.name));
-                    v_names.push(format!("{}.v", j.name));
+                    q_names.push(names::joint(&j.name, JointQuantity::Position));
+                    v_names.push(names::joint(&j.name, JointQuantity::Velocity));
                     damping.push(j.damping);
                     if actuated_ids.contains(&ji) {
                         actuated.push(j.name.clone());
@@ -348,15 +286,5 @@ impl Model {
         (0..self.frames.len())
             .filter(|&i| self.frames[i].extra)
             .collect()
-    }
-}
-
-impl From<crate::plant::RootMode> for RootJoint {
-    fn from(m: crate::plant::RootMode) -> Self {
-        match m {
-            crate::plant::RootMode::Fixed => RootJoint::Fixed,
-            crate::plant::RootMode::Floating => RootJoint::Floating,
-            crate::plant::RootMode::Planar => RootJoint::Planar,
-        }
     }
 }

@@ -5,6 +5,7 @@ use super::algorithms::*;
 use super::build::{Model, RootJoint};
 use super::{check_len, ModelError, Scalar};
 use mpc_controllers::model::{Dynamics, Linearization, RigidBody};
+use mpc_controllers::names::{self, FrameQuantity};
 use nalgebra::{DMatrix, DVector, Vector3};
 use num_dual::{Dual64, DualSVec64};
 use std::sync::Mutex;
@@ -616,18 +617,12 @@ impl RigidBodyModel {
                 outs.push(Output::State(i));
                 continue;
             }
-            let (frame, suffix) = n.rsplit_once('.').ok_or_else(unknown)?;
+            let (frame, quantity) = names::frame_output(n).ok_or_else(unknown)?;
             let frame = self.model.frame_index(frame).map_err(|_| unknown())?;
-            let o = match suffix {
-                "x" => Output::FramePosition { frame, axis: 0 },
-                "y" => Output::FramePosition { frame, axis: 1 },
-                "z" => Output::FramePosition { frame, axis: 2 },
-                "vx" => Output::FrameVelocity { frame, axis: 0 },
-                "vy" => Output::FrameVelocity { frame, axis: 1 },
-                "vz" => Output::FrameVelocity { frame, axis: 2 },
-                _ => return Err(unknown()),
-            };
-            outs.push(o);
+            outs.push(match quantity {
+                FrameQuantity::Position(axis) => Output::FramePosition { frame, axis },
+                FrameQuantity::Velocity(axis) => Output::FrameVelocity { frame, axis },
+            });
         }
         self.outputs = outs;
         self.output_names = names.iter().map(|s| s.as_ref().to_string()).collect();

@@ -1,15 +1,17 @@
 //! `compare`: one world run with several controllers; a markdown table, a CSV and one overlay plot.
 //!
-//! Files under the output folder: `<kind>/summary.json`, `<kind>/trajectory.csv`,
-//! `<kind>/solve_times.csv` for each controller, then `compare.md`, `compare.csv`, `compare.png`
+//! Files under the output folder: `<kind>/` for each controller (a run folder, see
+//! [`super::write_run`]), then `compare.md`, `compare.csv`, `compare.png`
 //! and `compare.svg`. The plot has two panels sharing the time axis: the first tracked output of
 //! every controller over its reference (black), and the first joint's effort of every controller
 //! with its bounds (grey). It carries no text (no font is needed): the colours are listed in
 //! `compare.md`.
 
-use super::{summarize, write_atomic, write_run, Summary};
-use crate::sim::{self, RunLog};
-use crate::world::Scenario;
+use super::{summarize, write_file, write_run, Summary, WriteError};
+use crate::sim::{RunLog, RunStatus};
+use crate::study::Study;
+use crate::world::{ControllerKind, WorldError};
+use mpc_controllers::names::{self, Coord, Signal};
 use plotters::prelude::*;
 use std::path::{Path, PathBuf};
 
@@ -209,9 +211,12 @@ fn plotted(log: &RunLog) -> Option<usize> {
     let has = |n: &str| log.reference.iter().any(|r| r == n);
     log.reference
         .iter()
-        .position(|n| {
-            n.strip_suffix(".x")
-                .is_some_and(|f| f != "base" && has(&format!("{f}.y")))
+        .position(|n| match names::parse(n) {
+            Some(Signal::Coord {
+                owner,
+                coord: Coord::X,
+            }) => owner != names::BASE && has(&names::coord(owner, Coord::Y)),
+            _ => false,
         })
         .or(if log.reference.is_empty() {
             None
@@ -249,14 +254,28 @@ fn range(values: impl Iterator<Item = f64>) -> (f64, f64) {
     (lo - pad, hi + pad)
 }
 
+/// Why `compare` stopped.
+#[derive(Debug, thiserror::Error)]
+pub enum CompareError {
+    /// A controller could not be built or run (bad input).
+    #[error(transparent)]
+    World(#[from] WorldError),
+    /// A file could not be written.
+    #[error(transparent)]
+    Write(#[from] WriteError),
+    /// The plot could not be drawn.
+    #[error("{}: cannot draw: {message}", path.display())]
+    Plot { path: PathBuf, message: String },
+}
+
 /// Draws the two-panel overlay on any plotters backend.
 fn draw<DB: DrawingBackend>(
     root: DrawingArea<DB, plotters::coord::Shift>,
     logs: &[RunLog],
     reference: &[(f64, f64)],
     bound: f64,
-) -> Result<(), String> {
-    let e = |e: DrawingAreaErrorKind<DB::ErrorType>| e.to_string();
+) -> Result<(), DrawError> {
+    let e = |e: DrawingAreaErrorKind<DB::ErrorType>| DrawError(e.to_string());
     root.fill(&WHITE).map_err(e)?;
     let panels = root.split_evenly((2, 1));
     let all: Vec<Series> = logs.iter().map(series).collect();
@@ -351,8 +370,12 @@ fn draw<DB: DrawingBackend>(
     Ok(())
 }
 
+/// A plotters error, as text (its type depends on the backend).
+#[derive(Debug)]
+struct DrawError(String);
+
 /// Writes `compare.png` and `compare.svg` into `dir`.
-pub fn plot(dir: &Path, logs: &[RunLog], bound: f64) -> Result<(), String> {
+pub fn plot(dir: &Path, logs: &[RunLog], bound: f64) -> Result<(), CompareError> {
     let reference: Vec<(f64, f64)> = logs
         .iter()
         .max_by_key(|l| l.records.len())
@@ -362,45 +385,63 @@ pub fn plot(dir: &Path, logs: &[RunLog], bound: f64) -> Result<(), String> {
     let (w, h) = (1000u32, 700u32);
     let png = dir.join("compare.png");
     let tmp = dir.join(".compare.png.tmp.png");
+    let failed = |path: &Path, e: DrawError| CompareError::Plot {
+        path: path.to_path_buf(),
+        message: e.0,
+    };
     draw(
         BitMapBackend::new(&tmp, (w, h)).into_drawing_area(),
         logs,
         &reference,
         bound,
-    )?;
-    std::fs::rename(&tmp, &png).map_err(|e| e.to_string())?;
+    )
+    .map_err(|e| failed(&png, e))?;
+    std::fs::rename(&tmp, &png).map_err(|source| WriteError::Io {
+        path: png.clone(),
+        source,
+    })?;
     let mut svg = String::new();
+    let svg_path = dir.join("compare.svg");
     draw(
         SVGBackend::with_string(&mut svg, (w, h)).into_drawing_area(),
         logs,
         &reference,
         bound,
-    )?;
-    write_atomic(&dir.join("compare.svg"), svg.as_bytes()).map_err(|e| e.to_string())
+    )
+    .map_err(|e| failed(&svg_path, e))?;
+    write_file(&svg_path, svg.as_bytes())?;
+    Ok(())
 }
 
-/// Runs `scenario` with each of `kinds`, writes everything under `dir`.
-pub fn compare(scenario: &Scenario, kinds: &[String], dir: &Path) -> Result<Comparison, String> {
+/// Runs `study` with each of `kinds`, writes everything under `dir`.
+pub fn compare(
+    study: &Study,
+    kinds: &[ControllerKind],
+    dir: &Path,
+) -> Result<Comparison, CompareError> {
     let mut logs = Vec::new();
     let mut rows = Vec::new();
-    for kind in kinds {
-        let log = sim::run(scenario, kind).map_err(|e| e.to_string())?;
-        let summary = summarize(scenario, &log);
-        write_run(&dir.join(kind), &log, &summary)
-            .map_err(|e| format!("{}: {e}", dir.join(kind).display()))?;
-        rows.push(Row::of(&summary, scenario.world.paper.get(kind)));
+    for &kind in kinds {
+        let log = study.run(kind)?;
+        let summary = summarize(study, &log);
+        write_run(&dir.join(kind.name()), study, &log, &summary)?;
+        rows.push(Row::of(
+            &summary,
+            study.scenario().world.paper.get(kind.name()),
+        ));
         logs.push(log);
     }
-    let md = markdown(&scenario.name, &rows);
-    write_atomic(&dir.join("compare.md"), md.as_bytes()).map_err(|e| e.to_string())?;
-    write_atomic(&dir.join("compare.csv"), &csv(&rows)).map_err(|e| e.to_string())?;
-    let bound = scenario
-        .effort_limits
+    let md = markdown(study.name(), &rows);
+    write_file(&dir.join("compare.md"), md.as_bytes())?;
+    write_file(&dir.join("compare.csv"), &csv(&rows))?;
+    let bound = study
+        .rig()
+        .effort_limits()
         .first()
         .copied()
         .unwrap_or(f64::INFINITY);
     plot(dir, &logs, bound)?;
-    let all_ok = logs.iter().all(|l| l.status == sim::RunStatus::Ok);
+    let all_ok = logs.iter().all(|l| l.status == RunStatus::Ok);
     Ok(Comparison {
         rows,
         markdown: md,

@@ -1,10 +1,18 @@
-//! Results: metrics from a [`RunLog`], `summary.json`, `trajectory.csv`, a printed table.
-//! Files are written atomically (temporary file + rename).
+//! Results: metrics from a [`RunLog`], `summary.json`, `trajectory.csv`, a printed table, and
+//! the run folder. Files are written atomically (temporary file + rename).
+//!
+//! A run folder holds `trajectory.csv`, `solve_times.csv`, `summary.json`, `world.toml` (the
+//! effective world: the file after `--set`) and `controller.toml` (the controller as it ran: its
+//! kind and settings with the defaults filled in and tuned gains in place). The controller
+//! settings are a TOML file of their own rather than a part of `summary.json` so that they read
+//! (and paste back into a world's `[controller.<kind>]` table) in the world file's language, and
+//! so that summary.json keeps one schema for every controller.
 
 pub mod compare;
 
 use crate::sim::RunLog;
-use crate::world::Scenario;
+use crate::study::Study;
+use mpc_controllers::names::{self, Signal};
 use serde::Serialize;
 use std::collections::BTreeMap;
 use std::io::Write;
@@ -192,10 +200,14 @@ pub struct MismatchSummary {
 fn position_errors(log: &RunLog) -> BTreeMap<String, PositionError> {
     let mut frames: BTreeMap<&str, Vec<(usize, usize)>> = BTreeMap::new();
     for (ri, name) in log.reference.iter().enumerate() {
-        let Some((frame, axis)) = name.rsplit_once('.') else {
+        let Some(Signal::Coord {
+            owner: frame,
+            coord,
+        }) = names::parse(name)
+        else {
             continue;
         };
-        if !matches!(axis, "x" | "y" | "z") || frame == "base" {
+        if coord.position_axis().is_none() || frame == names::BASE {
             continue;
         }
         if let Some(si) = log.signals.iter().position(|s| s == name) {
@@ -228,8 +240,9 @@ fn position_errors(log: &RunLog) -> BTreeMap<String, PositionError> {
     out
 }
 
-/// Computes the summary of a run.
-pub fn summarize(scenario: &Scenario, log: &RunLog) -> Summary {
+/// Computes the summary of a run of `study`.
+pub fn summarize(study: &Study, log: &RunLog) -> Summary {
+    let world = &study.scenario().world;
     let n = log.records.len();
     let duration = n as f64 * log.period;
     let mut tracking = BTreeMap::new();
@@ -253,7 +266,7 @@ pub fn summarize(scenario: &Scenario, log: &RunLog) -> Summary {
                 },
             );
         }
-        if let Some((t_step, before, after)) = scenario.reference[ri].1.as_step() {
+        if let Some((t_step, before, after)) = study.reference()[ri].1.as_step() {
             let ys: Vec<(f64, f64)> = log.records.iter().map(|r| (r.t, r.truth[si])).collect();
             steps.insert(name.clone(), step_response(&ys, t_step, before, after));
         }
@@ -270,7 +283,7 @@ pub fn summarize(scenario: &Scenario, log: &RunLog) -> Summary {
     let first_step = steps.values().next().cloned();
     Summary {
         world: log.world.clone(),
-        controller: log.controller.clone(),
+        controller: log.controller.to_string(),
         status: log.status.text(),
         duration_s: duration,
         steps: n,
@@ -301,12 +314,12 @@ pub fn summarize(scenario: &Scenario, log: &RunLog) -> Summary {
             angular: log.momentum_max_deviation.1,
         },
         mismatch: MismatchSummary {
-            plant: scenario.world.plant.mismatch.clone(),
-            model: scenario.world.model.mismatch.clone(),
+            plant: world.plant.mismatch.clone(),
+            model: world.model.mismatch.clone(),
         },
         controller_report: log.controller_report.iter().cloned().collect(),
         warnings: log.warnings.clone(),
-        plan: scenario.plan.as_ref().and_then(|p| p.report.clone()),
+        plan: study.plan().and_then(|p| p.report.clone()),
     }
 }
 
@@ -432,12 +445,50 @@ pub fn solve_times_csv(log: &RunLog) -> Vec<u8> {
     s.into_bytes()
 }
 
-/// Writes trajectory.csv, solve_times.csv and summary.json into `dir`.
-pub fn write_run(dir: &Path, log: &RunLog, summary: &Summary) -> std::io::Result<()> {
-    write_atomic(&dir.join("trajectory.csv"), &trajectory_csv(log))?;
-    write_atomic(&dir.join("solve_times.csv"), &solve_times_csv(log))?;
-    let json = serde_json::to_vec_pretty(summary).map_err(std::io::Error::other)?;
-    write_atomic(&dir.join("summary.json"), &json)
+/// A run folder that could not be written.
+#[derive(Debug, thiserror::Error)]
+pub enum WriteError {
+    #[error("{}: {source}", path.display())]
+    Io {
+        path: std::path::PathBuf,
+        source: std::io::Error,
+    },
+    #[error("{}: {message}", path.display())]
+    Encode {
+        path: std::path::PathBuf,
+        message: String,
+    },
+}
+
+/// Writes `bytes` to `path` atomically, naming the file in the error.
+pub fn write_file(path: &Path, bytes: &[u8]) -> Result<(), WriteError> {
+    write_atomic(path, bytes).map_err(|source| WriteError::Io {
+        path: path.to_path_buf(),
+        source,
+    })
+}
+
+/// Writes the run folder `dir` (see the module docs) of a run of `study`.
+pub fn write_run(
+    dir: &Path,
+    study: &Study,
+    log: &RunLog,
+    summary: &Summary,
+) -> Result<(), WriteError> {
+    let encode = |name: &str, e: &dyn std::fmt::Display| WriteError::Encode {
+        path: dir.join(name),
+        message: e.to_string(),
+    };
+    let json = serde_json::to_vec_pretty(summary).map_err(|e| encode("summary.json", &e))?;
+    let controller = log
+        .spec
+        .to_toml()
+        .map_err(|e| encode("controller.toml", &e))?;
+    write_file(&dir.join("trajectory.csv"), &trajectory_csv(log))?;
+    write_file(&dir.join("solve_times.csv"), &solve_times_csv(log))?;
+    write_file(&dir.join("world.toml"), study.scenario().text().as_bytes())?;
+    write_file(&dir.join("controller.toml"), controller.as_bytes())?;
+    write_file(&dir.join("summary.json"), &json)
 }
 
 /// A short human-readable table of a summary.

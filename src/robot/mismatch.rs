@@ -5,6 +5,27 @@ use super::description::RobotDescription;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 
+/// A mismatch table that cannot be applied.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum MismatchError {
+    /// A factor out of range.
+    #[error("{field} {problem}")]
+    Factor {
+        /// `mass`, `link.<name>.inertia`, ...
+        field: String,
+        /// What is wrong.
+        problem: String,
+    },
+    /// A per-link table names no link of the robot.
+    #[error("link.{link}: no link named '{link}' in {}", file.display())]
+    UnknownLink {
+        /// The name given.
+        link: String,
+        /// The robot file.
+        file: std::path::PathBuf,
+    },
+}
+
 /// Scales for one link (or, at the top level, for all links). Every field defaults to "no change".
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -55,37 +76,39 @@ impl Mismatch {
     }
 
     /// Checks factors are positive and finite and link names exist.
-    pub fn validate(&self, robot: &RobotDescription) -> Result<(), String> {
-        let check = |name: &str, m: &LinkMismatch| -> Result<(), String> {
+    pub fn validate(&self, robot: &RobotDescription) -> Result<(), MismatchError> {
+        let check = |name: &str, m: &LinkMismatch| -> Result<(), MismatchError> {
+            let bad = |field: &str, problem: String| MismatchError::Factor {
+                field: format!("{name}{field}"),
+                problem,
+            };
             for (k, v) in [
                 ("mass", m.mass),
                 ("inertia", m.inertia),
                 ("length", m.length),
             ] {
                 if !(v.is_finite() && v > 0.0) {
-                    return Err(format!(
-                        "{name}{k} must be a positive finite factor, got {v}"
-                    ));
+                    return Err(bad(k, format!("must be a positive finite factor, got {v}")));
                 }
             }
             if !(m.damping.is_finite() && m.damping >= 0.0) {
-                return Err(format!(
-                    "{name}damping must be a non-negative finite factor, got {}",
-                    m.damping
+                return Err(bad(
+                    "damping",
+                    format!("must be a non-negative finite factor, got {}", m.damping),
                 ));
             }
             if m.com_shift.iter().any(|v| !v.is_finite()) {
-                return Err(format!("{name}com_shift must be finite"));
+                return Err(bad("com_shift", "must be finite".into()));
             }
             Ok(())
         };
         check("", &self.all)?;
         for (name, m) in &self.link {
             if robot.link_index(name).is_none() {
-                return Err(format!(
-                    "link.{name}: no link named '{name}' in {}",
-                    robot.source.display()
-                ));
+                return Err(MismatchError::UnknownLink {
+                    link: name.clone(),
+                    file: robot.source.clone(),
+                });
             }
             check(&format!("link.{name}."), m)?;
         }

@@ -6,7 +6,9 @@
 
 mod description;
 pub mod mismatch;
+mod root;
 mod urdf;
 
 pub use description::*;
-pub use urdf::{check_inertia, load_urdf, parse_urdf_str, LoadOptions, RobotError};
+pub use root::RootJoint;
+pub use urdf::{check_inertia, load_urdf, parse_urdf_str, InertiaError, LoadOptions, RobotError};

@@ -527,7 +527,7 @@ impl Builder<'_> {
                     if i.mass <= 0.0 {
                         return Err(self.invalid(el, format!("mass must be positive on a link with mass properties, got {}", i.mass)));
                     }
-                    check_inertia(&i.inertia).map_err(|m| self.invalid(el.clone(), m))?;
+                    check_inertia(&i.inertia).map_err(|e| self.invalid(el.clone(), e.to_string()))?;
                 }
             }
         }
@@ -535,20 +535,29 @@ impl Builder<'_> {
     }
 }
 
+/// An inertia tensor that is not physical.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum InertiaError {
+    /// A principal moment is not positive.
+    #[error("inertia tensor is not positive definite (principal moments {:.6e}, {:.6e}, {:.6e})", .0[0], .0[1], .0[2])]
+    NotPositiveDefinite([f64; 3]),
+    /// A principal moment exceeds the sum of the other two.
+    #[error("inertia tensor breaks the triangle inequality (principal moments {:.6e}, {:.6e}, {:.6e})", .0[0], .0[1], .0[2])]
+    Triangle([f64; 3]),
+}
+
 /// An inertia tensor must be symmetric positive definite with principal moments that satisfy
 /// the triangle inequality (each at most the sum of the other two).
-pub fn check_inertia(i: &Matrix3<f64>) -> Result<(), String> {
+pub fn check_inertia(i: &Matrix3<f64>) -> Result<(), InertiaError> {
     let eig = i.symmetric_eigen().eigenvalues;
     let (a, b, c) = (eig[0], eig[1], eig[2]);
     let scale = a.abs().max(b.abs()).max(c.abs()).max(f64::MIN_POSITIVE);
     if a.min(b).min(c) <= 1e-12 * scale || a.min(b).min(c) <= 0.0 {
-        return Err(format!(
-            "inertia tensor is not positive definite (principal moments {a:.6e}, {b:.6e}, {c:.6e})"
-        ));
+        return Err(InertiaError::NotPositiveDefinite([a, b, c]));
     }
     let tol = 1e-9 * scale;
     if a > b + c + tol || b > a + c + tol || c > a + b + tol {
-        return Err(format!("inertia tensor breaks the triangle inequality (principal moments {a:.6e}, {b:.6e}, {c:.6e})"));
+        return Err(InertiaError::Triangle([a, b, c]));
     }
     Ok(())
 }

@@ -2,177 +2,130 @@
 //! (zero-order hold) over the physics substeps, log. A run ends at its duration or at a failure
 //! condition; either way the log so far is kept and the status says which.
 
+mod disturb;
 pub mod factory;
+mod log;
 pub mod sensors;
-pub mod signals;
 
-use crate::plant::{ExternalWrench, Plant};
-use crate::world::{flatten, DisturbanceSpec, Scenario};
-use mpc_controllers::{Controller, Observation, Preview};
+pub use log::{Record, RunLog, RunStatus};
+
+use crate::plant::Plant;
+use crate::rig::{Rig, StateMap};
+use crate::world::{ControllerSpec, Scenario, WorldError};
+use disturb::Disturbances;
+use factory::Built;
+use mpc_controllers::{Command, Controller, Observation, Preview, Profile, SolveStatus};
 use nalgebra::{DVector, Vector3};
 use sensors::Sensors;
-use signals::SignalLayout;
 use std::time::Instant;
 
-/// How a run ended.
-#[derive(Debug, Clone, PartialEq)]
-pub enum RunStatus {
-    Ok,
-    /// A failure condition of the world was met (or the state became non-finite).
-    Failed(String),
-    /// The controller returned an error or a non-finite effort.
-    ControllerError(String),
-}
-
-impl RunStatus {
-    /// `ok`, `failed: reason` or `controller_error: reason`.
-    pub fn text(&self) -> String {
-        match self {
-            RunStatus::Ok => "ok".into(),
-            RunStatus::Failed(r) => format!("failed: {r}"),
-            RunStatus::ControllerError(r) => format!("controller_error: {r}"),
-        }
-    }
-}
-
-/// One control step of the log: the state at `t` and the effort held over `[t, t + period)`.
-#[derive(Debug, Clone)]
-pub struct Record {
-    pub t: f64,
-    /// True plant signals (layout [`RunLog::signals`]).
-    pub truth: DVector<f64>,
-    /// Measured signals (same layout).
-    pub measured: DVector<f64>,
-    /// Reference now (layout [`RunLog::reference`]).
-    pub reference: DVector<f64>,
-    /// Commanded effort per actuated joint (before plant saturation).
-    pub u: DVector<f64>,
-    /// True if the plant clipped any effort during this period.
-    pub saturated: bool,
-    pub status: u8,
-    pub iterations: u32,
-    pub extra: Vec<f64>,
-    /// Wall time of the controller step (s); not part of the deterministic trajectory.
-    pub solve_time: f64,
-}
-
-/// Everything a run produced, as plain data.
-#[derive(Debug, Clone)]
-pub struct RunLog {
-    pub world: String,
-    pub controller: String,
-    pub signals: Vec<String>,
-    pub reference: Vec<String>,
-    pub joints: Vec<String>,
-    pub extra_names: Vec<String>,
-    pub records: Vec<Record>,
-    pub status: RunStatus,
-    pub wall_time: f64,
-    pub period: f64,
-    /// Steps whose command was a solver fallback.
-    pub fallback_steps: usize,
-    /// Values the controller reports (tuned gains, settings).
-    pub controller_report: Vec<(String, f64)>,
-    /// What the plant could not model as asked (e.g. joint friction).
-    pub warnings: Vec<String>,
-    /// Plant total momentum (linear, angular about the world origin) at the start and at the end.
-    pub momentum: [(Vector3<f64>, Vector3<f64>); 2],
-    /// Largest distance of the momentum (linear, angular) from its start value, over the
-    /// momentum read at the end of every control period.
-    pub momentum_max_deviation: (f64, f64),
-}
-
-/// Runs `scenario` with the controller `kind` (a table under `[controller]`).
-pub fn run(scenario: &Scenario, kind: &str) -> Result<RunLog, crate::world::WorldError> {
-    let mut plant = Plant::new(&scenario.plant_robot, &scenario.plant, &scenario.initial)
+/// Runs `built` (the controller of `spec`) on a new plant of the rig, tracking `reference`
+/// (channels in name order), for the world's duration.
+pub fn run(
+    scenario: &Scenario,
+    rig: &Rig,
+    reference: &[(String, Profile)],
+    spec: ControllerSpec,
+    built: Built,
+) -> Result<RunLog, WorldError> {
+    let plant = rig
+        .plant()
         .map_err(|e| scenario.error("robot", e.to_string()))?;
-    for (k, lim) in scenario.effort_limits.iter().enumerate() {
-        plant.set_effort_limit(k, *lim);
-    }
-    let w = &scenario.world;
-    let layout = SignalLayout::new(&plant, &w.sensors.links);
-    let channel = |key: &str, sig: &str| {
-        layout.index(sig).ok_or_else(|| {
-            scenario.error(
-                &format!("{key}.{sig}"),
-                format!("no signal '{sig}' (signals: {})", layout.names().join(", ")),
-            )
-        })
-    };
-    let mut noise = vec![0.0; layout.names().len()];
-    let mut delay = vec![0usize; layout.names().len()];
-    for (sig, sd) in flatten(&w.sensors.noise) {
-        noise[channel("sensors.noise", &sig)?] = sd;
-    }
-    for (sig, d) in flatten(&w.sensors.delay) {
-        delay[channel("sensors.delay", &sig)?] = d as usize;
-    }
-    let mut failure = Vec::new();
-    for (sig, b) in flatten(&w.failure.max_abs) {
-        failure.push((channel("failure.max_abs", &sig)?, sig, b));
-    }
-    // Reference channels name signals, or `<joint>.u` feed-forward efforts of actuated joints.
-    let actuated = plant.actuated_names();
-    for (sig, _) in &scenario.reference {
-        let feedforward = sig
-            .strip_suffix(".u")
-            .is_some_and(|j| actuated.iter().any(|a| a == j));
-        if !feedforward {
-            channel("reference", sig)?;
-        }
-    }
-    let built = factory::build(scenario, kind, &layout, &plant)?;
-    let mut controller: Box<dyn Controller> = built.controller;
-    let reference_names: Vec<String> = scenario.reference.iter().map(|(n, _)| n.clone()).collect();
-    let mut sensors = Sensors::new(noise, delay, w.sim.seed);
-    let disturbances: Vec<(usize, DisturbanceSpec)> = w
-        .disturbances
-        .iter()
-        .map(|d| {
-            let link = match d {
-                DisturbanceSpec::Impulse { link, .. } | DisturbanceSpec::Force { link, .. } => link,
-            };
-            (
-                scenario.plant_robot.link_index(link).unwrap_or(0),
-                d.clone(),
-            )
-        })
-        .collect();
-    let mut impulse_done = vec![false; disturbances.len()];
-    let period = scenario.period;
-    let preview_len = controller.preview_len().max(1);
-    let ref_at = |t: f64| {
-        DVector::from_iterator(
-            scenario.reference.len(),
-            scenario.reference.iter().map(|(_, p)| p.eval(t)),
-        )
-    };
-    let momentum0 = plant.momentum();
-    let mut momentum_dev = (0.0f64, 0.0f64);
-    let mut records = Vec::with_capacity(scenario.steps);
-    let mut status = RunStatus::Ok;
-    let mut fallback_steps = 0;
-    let mut extra_names: Vec<String> = Vec::new();
-    let non_finite = |y: &DVector<f64>, t: f64| {
-        y.iter()
-            .position(|v| !v.is_finite())
-            .map(|i| RunStatus::Failed(format!("non-finite {} at t = {t:.4} s", layout.names()[i])))
-    };
+    let mut run = ClosedLoop::new(scenario, rig, reference, plant, built);
     let start = Instant::now();
     // The true signals at the start of each period are those read at the end of the previous one.
-    let mut truth = layout.read(&plant);
-    let steps = match non_finite(&truth, 0.0) {
-        Some(s) => {
-            status = s;
-            0
+    let mut truth = rig.layout().read(&run.plant);
+    let mut status = run.non_finite(&truth, 0.0).unwrap_or(RunStatus::Ok);
+    if status == RunStatus::Ok {
+        for k in 0..scenario.steps {
+            match run.period(k, truth) {
+                Ok(next) => truth = next,
+                Err(end) => {
+                    status = end;
+                    break;
+                }
+            }
         }
-        None => scenario.steps,
-    };
-    for k in 0..steps {
+    }
+    let wall_time = start.elapsed().as_secs_f64();
+    Ok(run.finish(spec, status, wall_time))
+}
+
+/// The state of a run between control periods.
+struct ClosedLoop<'a> {
+    scenario: &'a Scenario,
+    rig: &'a Rig,
+    reference: &'a [(String, Profile)],
+    plant: Plant,
+    controller: Box<dyn Controller>,
+    state_map: Option<StateMap>,
+    sensors: Sensors,
+    disturbances: Disturbances<'a>,
+    preview_len: usize,
+    records: Vec<Record>,
+    extra_names: Vec<String>,
+    fallback_steps: usize,
+    momentum0: (Vector3<f64>, Vector3<f64>),
+    momentum_dev: (f64, f64),
+}
+
+impl<'a> ClosedLoop<'a> {
+    fn new(
+        scenario: &'a Scenario,
+        rig: &'a Rig,
+        reference: &'a [(String, Profile)],
+        plant: Plant,
+        built: Built,
+    ) -> Self {
+        let preview_len = built.controller.preview_len().max(1);
+        ClosedLoop {
+            scenario,
+            rig,
+            reference,
+            momentum0: plant.momentum(),
+            plant,
+            controller: built.controller,
+            state_map: built.state_map,
+            sensors: Sensors::new(
+                scenario.noise.clone(),
+                scenario.delay.clone(),
+                scenario.world.sim.seed,
+            ),
+            disturbances: Disturbances::new(&scenario.disturbances),
+            preview_len,
+            records: Vec::with_capacity(scenario.steps),
+            extra_names: Vec::new(),
+            fallback_steps: 0,
+            momentum_dev: (0.0, 0.0),
+        }
+    }
+
+    /// `failed: non-finite <signal>` for the first non-finite signal of `y`.
+    fn non_finite(&self, y: &DVector<f64>, t: f64) -> Option<RunStatus> {
+        y.iter().position(|v| !v.is_finite()).map(|i| {
+            RunStatus::Failed(format!(
+                "non-finite {} at t = {t:.4} s",
+                self.rig.layout().names()[i]
+            ))
+        })
+    }
+
+    fn reference_at(&self, t: f64) -> DVector<f64> {
+        DVector::from_iterator(
+            self.reference.len(),
+            self.reference.iter().map(|(_, p)| p.eval(t)),
+        )
+    }
+
+    /// Control period `k` from the true signals `truth` at its start: measure, control, hold
+    /// the effort over the substeps, log. Returns the true signals at its end, or the status the
+    /// run ends with.
+    fn period(&mut self, k: usize, truth: DVector<f64>) -> Result<DVector<f64>, RunStatus> {
+        let period = self.scenario.period;
         let t = k as f64 * period;
-        let measured = sensors.measure(&truth);
+        let measured = self.sensors.measure(&truth);
         let obs = Observation {
-            x: built
+            x: self
                 .state_map
                 .as_ref()
                 .map(|m| m.state(&measured))
@@ -180,130 +133,109 @@ pub fn run(scenario: &Scenario, kind: &str) -> Result<RunLog, crate::world::Worl
             y: measured.clone(),
         };
         if k == 0 {
-            controller.reset(&obs);
+            self.controller.reset(&obs);
         }
         let preview = Preview {
             dt: period,
-            values: (0..preview_len)
-                .map(|i| ref_at(t + i as f64 * period))
+            values: (0..self.preview_len)
+                .map(|i| self.reference_at(t + i as f64 * period))
                 .collect(),
         };
         let t0 = Instant::now();
-        let result = controller.step(t, &obs, &preview);
+        let result = self.controller.step(t, &obs, &preview);
         let solve_time = t0.elapsed().as_secs_f64();
-        let cmd = match result {
-            Ok(c)
-                if c.u.len() == scenario.effort_limits.len()
-                    && c.u.iter().all(|v| v.is_finite()) =>
-            {
-                c
-            }
-            Ok(c) => {
-                status = RunStatus::ControllerError(format!(
-                    "effort {:?} at t = {t:.4} s is not {} finite numbers",
-                    c.u.as_slice(),
-                    scenario.effort_limits.len()
-                ));
-                break;
-            }
-            Err(e) => {
-                status = RunStatus::ControllerError(format!("{e} (t = {t:.4} s)"));
-                break;
-            }
-        };
-        if extra_names.is_empty() && !cmd.diag.extra.is_empty() {
-            extra_names = cmd.diag.extra.iter().map(|(n, _)| n.to_string()).collect();
+        let cmd = self.checked(result, t)?;
+        if self.extra_names.is_empty() && !cmd.diag.extra.is_empty() {
+            self.extra_names = cmd.diag.extra.iter().map(|(n, _)| n.to_string()).collect();
         }
-        if matches!(cmd.diag.status, mpc_controllers::SolveStatus::Fallback(_)) {
-            fallback_steps += 1;
+        if matches!(cmd.diag.status, SolveStatus::Fallback(_)) {
+            self.fallback_steps += 1;
         }
-        let u: Vec<f64> = cmd.u.iter().copied().collect();
-        let mut saturated = false;
-        for sub in 0..scenario.substeps {
-            // Substep time from integers (no accumulated rounding); events snap to the nearest step.
-            let ts = (k * scenario.substeps + sub) as f64 * scenario.plant.dt;
-            let half = 0.5 * scenario.plant.dt;
-            let mut wrenches = Vec::new();
-            for (i, (link, d)) in disturbances.iter().enumerate() {
-                match d {
-                    DisturbanceSpec::Impulse {
-                        time,
-                        impulse,
-                        angular_impulse,
-                        point,
-                        ..
-                    } => {
-                        if !impulse_done[i] && ts >= time - half {
-                            plant.apply_impulse(
-                                *link,
-                                Vector3::from(*point),
-                                Vector3::from(*impulse),
-                                Vector3::from(*angular_impulse),
-                            );
-                            impulse_done[i] = true;
-                        }
-                    }
-                    DisturbanceSpec::Force {
-                        start,
-                        duration,
-                        force,
-                        torque,
-                        point,
-                        ..
-                    } => {
-                        if ts >= start - half && ts < start + duration - half {
-                            wrenches.push(ExternalWrench {
-                                link: *link,
-                                point: Vector3::from(*point),
-                                force: Vector3::from(*force),
-                                torque: Vector3::from(*torque),
-                            });
-                        }
-                    }
-                }
-            }
-            saturated |= plant.step(&u, &wrenches).iter().any(|s| *s);
-        }
-        records.push(Record {
+        let saturated = self.hold(k, cmd.u.as_slice());
+        self.records.push(Record {
             t,
-            truth: truth.clone(),
+            truth,
             measured,
             reference: preview.values[0].clone(),
-            u: cmd.u,
             saturated,
             status: cmd.diag.status.code(),
             iterations: cmd.diag.iterations,
             extra: cmd.diag.extra.iter().map(|(_, v)| *v).collect(),
+            u: cmd.u,
             solve_time,
         });
-        truth = layout.read(&plant);
-        let (p, l) = plant.momentum();
-        momentum_dev.0 = momentum_dev.0.max((p - momentum0.0).norm());
-        momentum_dev.1 = momentum_dev.1.max((l - momentum0.1).norm());
-        if let Some(s) = non_finite(&truth, t + period) {
-            status = s;
-            break;
+        let truth = self.rig.layout().read(&self.plant);
+        let (p, l) = self.plant.momentum();
+        self.momentum_dev.0 = self.momentum_dev.0.max((p - self.momentum0.0).norm());
+        self.momentum_dev.1 = self.momentum_dev.1.max((l - self.momentum0.1).norm());
+        let t_end = t + period;
+        if let Some(s) = self.non_finite(&truth, t_end) {
+            return Err(s);
         }
-        if let Some((_, sig, b)) = failure.iter().find(|(i, _, b)| truth[*i].abs() > *b) {
-            status = RunStatus::Failed(format!("|{sig}| > {b} at t = {:.4} s", t + period));
-            break;
+        let broken = self
+            .scenario
+            .failure
+            .iter()
+            .find(|f| truth[f.signal].abs() > f.max_abs);
+        if let Some(f) = broken {
+            return Err(RunStatus::Failed(format!(
+                "|{}| > {} at t = {t_end:.4} s",
+                f.name, f.max_abs
+            )));
+        }
+        Ok(truth)
+    }
+
+    /// The controller's command, or the `controller_error` status it ends the run with.
+    fn checked(
+        &self,
+        result: Result<Command, mpc_controllers::ControlError>,
+        t: f64,
+    ) -> Result<Command, RunStatus> {
+        let nu = self.rig.effort_limits().len();
+        match result {
+            Ok(c) if c.u.len() == nu && c.u.iter().all(|v| v.is_finite()) => Ok(c),
+            Ok(c) => Err(RunStatus::ControllerError(format!(
+                "effort {:?} at t = {t:.4} s is not {nu} finite numbers",
+                c.u.as_slice()
+            ))),
+            Err(e) => Err(RunStatus::ControllerError(format!("{e} (t = {t:.4} s)"))),
         }
     }
-    Ok(RunLog {
-        world: scenario.name.clone(),
-        controller: kind.to_string(),
-        signals: layout.names().to_vec(),
-        reference: reference_names,
-        joints: plant.actuated_names(),
-        extra_names,
-        records,
-        status,
-        wall_time: start.elapsed().as_secs_f64(),
-        period,
-        fallback_steps,
-        controller_report: controller.report(),
-        warnings: plant.warnings().to_vec(),
-        momentum: [momentum0, plant.momentum()],
-        momentum_max_deviation: momentum_dev,
-    })
+
+    /// Holds `u` over the physics substeps of period `k`, with the disturbances; true if the
+    /// plant saturated an effort.
+    fn hold(&mut self, k: usize, u: &[f64]) -> bool {
+        let substeps = self.scenario.substeps;
+        let dt = self.scenario.plant.dt;
+        let mut saturated = false;
+        for sub in 0..substeps {
+            // Substep time from integers (no accumulated rounding).
+            let ts = (k * substeps + sub) as f64 * dt;
+            let wrenches = self.disturbances.at(&mut self.plant, ts, dt);
+            saturated |= self.plant.step(u, &wrenches).iter().any(|s| *s);
+        }
+        saturated
+    }
+
+    fn finish(self, spec: ControllerSpec, status: RunStatus, wall_time: f64) -> RunLog {
+        RunLog {
+            world: self.scenario.name.clone(),
+            controller: spec.kind(),
+            spec,
+            signals: self.rig.layout().names().to_vec(),
+            reference: self.reference.iter().map(|(n, _)| n.clone()).collect(),
+            joints: self.plant.actuated_names(),
+            extra_names: self.extra_names,
+            records: self.records,
+            status,
+            wall_time,
+            period: self.scenario.period,
+            fallback_steps: self.fallback_steps,
+            controller_report: self.controller.report(),
+            warnings: self.plant.warnings().to_vec(),
+            momentum: [self.momentum0, self.plant.momentum()],
+            momentum_max_deviation: self.momentum_dev,
+        }
+    }
 }

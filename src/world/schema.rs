@@ -1,8 +1,7 @@
 //! The world-file schema: plain serde structs, unknown keys rejected. See docs/worlds.md.
 
-use crate::plant::RootMode;
 use crate::robot::mismatch::Mismatch;
-use mpc_controllers::pid::PidLoop;
+use crate::robot::RootJoint;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 
@@ -41,7 +40,7 @@ pub struct WorldFile {
     pub model: ModelTable,
     #[serde(default)]
     pub sensors: SensorsTable,
-    pub controller: ControllerTable,
+    pub controller: super::controller::ControllerTable,
     /// Reference per tracked signal.
     #[serde(default)]
     pub reference: SignalMap<ProfileSpec>,
@@ -152,7 +151,7 @@ pub struct RobotTable {
     /// URDF path, relative to the world file.
     pub urdf: String,
     /// How the root link is attached: fixed, floating or planar.
-    pub root: RootMode,
+    pub root: RootJoint,
     #[serde(default)]
     pub initial: InitialTable,
     /// Inertial for moving links that have none in the URDF.
@@ -313,44 +312,8 @@ pub struct SensorsTable {
     pub links: Vec<String>,
 }
 
-#[derive(Debug, Clone, Deserialize, Serialize)]
-#[serde(deny_unknown_fields)]
-pub struct ControllerTable {
-    /// Which controller runs: one of the tables below.
-    pub kind: String,
-    #[serde(default)]
-    pub open_loop: Option<BTreeMap<String, ProfileSpec>>,
-    #[serde(default)]
-    pub pid: Option<PidTable>,
-    /// Infinite-horizon LQR on a linearization of the model (or given matrices).
-    #[serde(default)]
-    pub lqr: Option<mpc_controllers::lqr::LqrSettings>,
-    /// Linear MPC.
-    #[serde(default)]
-    pub mpc: Option<mpc_controllers::predictive::MpcSettings>,
-    /// Adaptive MPC (`adapt = "linearize"` or `"estimate"` in the table).
-    #[serde(default)]
-    pub ampc: Option<mpc_controllers::predictive::MpcSettings>,
-    /// Nonlinear MPC (multiple shooting, Gauss-Newton SQP).
-    #[serde(default)]
-    pub nmpc: Option<mpc_controllers::nmpc::NmpcSettings>,
-    /// Computed torque on a frame's position (free-floating bases stay unforced).
-    #[serde(default)]
-    pub inverse_dynamics: Option<mpc_controllers::inverse_dynamics::InverseDynamicsSettings>,
-}
-
-#[derive(Debug, Clone, Deserialize, Serialize)]
-#[serde(deny_unknown_fields)]
-pub struct PidTable {
-    #[serde(rename = "loop")]
-    pub loops: Vec<PidLoop>,
-    /// Ziegler-Nichols tuning of one loop by relay feedback on the plant (see `crate::tune`).
-    #[serde(default)]
-    pub tune: Option<crate::tune::TuneSpec>,
-}
-
 /// A scalar signal of time (effort schedules and references).
-#[derive(Debug, Clone, Deserialize, Serialize)]
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
 #[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
 pub enum ProfileSpec {
     Constant {
@@ -386,7 +349,7 @@ pub enum ProfileSpec {
     },
 }
 
-#[derive(Debug, Clone, Copy, Default, Deserialize, Serialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Deserialize, Serialize)]
 #[serde(rename_all = "snake_case")]
 pub enum InterpolationSpec {
     #[default]

@@ -3,8 +3,9 @@
 #![allow(dead_code)]
 
 use mpc_testbed::report::{summarize, Summary};
-use mpc_testbed::sim::{self, RunLog, RunStatus};
-use mpc_testbed::world::Scenario;
+use mpc_testbed::sim::{RunLog, RunStatus};
+use mpc_testbed::study::Study;
+use mpc_testbed::world::ControllerKind;
 use std::path::{Path, PathBuf};
 
 /// Root of the repository.
@@ -18,19 +19,18 @@ pub fn world_path(name: &str) -> PathBuf {
 }
 
 /// Loads `worlds/<name>` with `key=value` overrides; panics with the load error.
-pub fn load(name: &str, set: &[&str]) -> Scenario {
-    let set: Vec<String> = set.iter().map(|s| s.to_string()).collect();
-    Scenario::load(&world_path(name), &set).unwrap_or_else(|e| panic!("{e}"))
+pub fn load(name: &str, set: &[&str]) -> Study {
+    Study::load(&world_path(name), set).unwrap_or_else(|e| panic!("{e}"))
 }
 
 /// Runs `kind` on the scenario, asserts the run ended ok, returns the log and its summary.
-pub fn run_ok(scenario: &Scenario, kind: &str) -> (RunLog, Summary) {
-    let log = sim::run(scenario, kind).unwrap_or_else(|e| panic!("{e}"));
+pub fn run_ok(scenario: &Study, kind: ControllerKind) -> (RunLog, Summary) {
+    let log = scenario.run(kind).unwrap_or_else(|e| panic!("{e}"));
     assert_eq!(
         log.status,
         RunStatus::Ok,
         "{} {kind}: {:?}",
-        scenario.name,
+        scenario.name(),
         log.status
     );
     let summary = summarize(scenario, &log);

@@ -1,0 +1,74 @@
+//! What a run produced: its status and one record per control step, as plain data.
+
+use crate::world::{ControllerKind, ControllerSpec};
+use nalgebra::{DVector, Vector3};
+
+/// How a run ended.
+#[derive(Debug, Clone, PartialEq)]
+pub enum RunStatus {
+    Ok,
+    /// A failure condition of the world was met (or the state became non-finite).
+    Failed(String),
+    /// The controller returned an error or a non-finite effort.
+    ControllerError(String),
+}
+
+impl RunStatus {
+    /// `ok`, `failed: reason` or `controller_error: reason`.
+    pub fn text(&self) -> String {
+        match self {
+            RunStatus::Ok => "ok".into(),
+            RunStatus::Failed(r) => format!("failed: {r}"),
+            RunStatus::ControllerError(r) => format!("controller_error: {r}"),
+        }
+    }
+}
+
+/// One control step of the log: the state at `t` and the effort held over `[t, t + period)`.
+#[derive(Debug, Clone)]
+pub struct Record {
+    pub t: f64,
+    /// True plant signals (layout [`RunLog::signals`]).
+    pub truth: DVector<f64>,
+    /// Measured signals (same layout).
+    pub measured: DVector<f64>,
+    /// Reference now (layout [`RunLog::reference`]).
+    pub reference: DVector<f64>,
+    /// Commanded effort per actuated joint (before plant saturation).
+    pub u: DVector<f64>,
+    /// True if the plant clipped any effort during this period.
+    pub saturated: bool,
+    pub status: u8,
+    pub iterations: u32,
+    pub extra: Vec<f64>,
+    /// Wall time of the controller step (s); not part of the deterministic trajectory.
+    pub solve_time: f64,
+}
+
+/// Everything a run produced, as plain data.
+#[derive(Debug, Clone)]
+pub struct RunLog {
+    pub world: String,
+    pub controller: ControllerKind,
+    /// The controller as it ran (settings with their defaults, tuned gains in place).
+    pub spec: ControllerSpec,
+    pub signals: Vec<String>,
+    pub reference: Vec<String>,
+    pub joints: Vec<String>,
+    pub extra_names: Vec<String>,
+    pub records: Vec<Record>,
+    pub status: RunStatus,
+    pub wall_time: f64,
+    pub period: f64,
+    /// Steps whose command was a solver fallback.
+    pub fallback_steps: usize,
+    /// Values the controller reports (tuned gains, settings).
+    pub controller_report: Vec<(String, f64)>,
+    /// What the plant could not model as asked (e.g. joint friction).
+    pub warnings: Vec<String>,
+    /// Plant total momentum (linear, angular about the world origin) at the start and at the end.
+    pub momentum: [(Vector3<f64>, Vector3<f64>); 2],
+    /// Largest distance of the momentum (linear, angular) from its start value, over the
+    /// momentum read at the end of every control period.
+    pub momentum_max_deviation: (f64, f64),
+}

@@ -1,0 +1,308 @@
+//! Resolving a parsed [`WorldFile`] into a [`Scenario`]: the robot and its two mismatched
+//! copies, physics and timing, the initial state, effort limits and the world's reference; then
+//! the name checks of [`super::check`].
+
+use super::source::locate;
+use super::{Scenario, WorldError, WorldFile};
+use crate::plant::{Ground, InitialState, PlantConfig, SignalLayout};
+use crate::robot::{
+    load_urdf, rpy_to_rotation, Inertial, LoadOptions, RobotDescription, RootJoint,
+};
+use nalgebra::{Isometry3, Matrix3, Translation3, Vector3};
+use std::path::{Path, PathBuf};
+
+/// Checks against one world file (its path and effective text, for lines).
+pub(super) struct Checker<'a> {
+    pub file: &'a Path,
+    pub text: &'a str,
+}
+
+pub(super) fn finite_positive(v: f64) -> bool {
+    v.is_finite() && v > 0.0
+}
+
+/// The robot three ways: as written, as the plant has it, as the model has it.
+struct Robots {
+    robot: RobotDescription,
+    plant: RobotDescription,
+    model: RobotDescription,
+}
+
+/// Control period, physics steps per period, control steps of the run.
+struct Timing {
+    period: f64,
+    substeps: usize,
+    steps: usize,
+}
+
+impl Checker<'_> {
+    /// An error about `key`, with the key's line in the file.
+    pub fn err(&self, key: &str, message: impl Into<String>) -> WorldError {
+        WorldError {
+            file: self.file.to_path_buf(),
+            line: locate(self.text, key),
+            key: key.into(),
+            message: message.into(),
+        }
+    }
+
+    pub fn finite(&self, key: &str, values: &[f64]) -> Result<(), WorldError> {
+        if values.iter().all(|v| v.is_finite()) {
+            Ok(())
+        } else {
+            Err(self.err(key, format!("must be finite numbers, got {values:?}")))
+        }
+    }
+
+    fn dir(&self) -> PathBuf {
+        self.file
+            .parent()
+            .map(Path::to_path_buf)
+            .unwrap_or_default()
+    }
+
+    pub fn resolve(&self, w: WorldFile) -> Result<Scenario, WorldError> {
+        let name = w.name.clone().unwrap_or_else(|| {
+            self.file
+                .file_stem()
+                .map(|s| s.to_string_lossy().into_owned())
+                .unwrap_or_else(|| "world".into())
+        });
+        let robots = self.robots(&w)?;
+        let plant = self.physics(&w)?;
+        let timing = self.timing(&w)?;
+        let initial = self.initial(&w, &robots.robot)?;
+        let effort_limits = self.effort_limits(&w, &robots.plant)?;
+        let mut reference = Vec::new();
+        for (sig, spec) in super::flatten(&w.reference) {
+            let p = spec
+                .to_profile(&self.dir())
+                .map_err(|e| self.err(&format!("reference.{sig}"), e.to_string()))?;
+            reference.push((sig, p));
+        }
+        let signals = SignalLayout::new(&robots.plant, w.robot.root, &w.sensors.links);
+        let mut scenario = Scenario {
+            name,
+            file: self.file.to_path_buf(),
+            robot: robots.robot,
+            plant_robot: robots.plant,
+            model_robot: robots.model,
+            plant,
+            initial,
+            effort_limits,
+            noise: vec![0.0; signals.len()],
+            delay: vec![0; signals.len()],
+            signals,
+            failure: Vec::new(),
+            disturbances: Vec::new(),
+            period: timing.period,
+            substeps: timing.substeps,
+            steps: timing.steps,
+            reference,
+            world: w,
+            text: String::new(),
+        };
+        self.check_names(&mut scenario)?;
+        Ok(scenario)
+    }
+
+    fn robots(&self, w: &WorldFile) -> Result<Robots, WorldError> {
+        let mut options = LoadOptions::default();
+        if let Some(d) = &w.robot.default_inertial {
+            if !finite_positive(d.mass) || !d.inertia.iter().all(|v| finite_positive(*v)) {
+                return Err(self.err(
+                    "robot.default_inertial",
+                    "mass and inertia must be positive finite numbers",
+                ));
+            }
+            options.default_inertial = Some(Inertial {
+                mass: d.mass,
+                origin: Isometry3::identity(),
+                inertia: Matrix3::from_diagonal(&Vector3::from(d.inertia)),
+            });
+        }
+        let urdf_path = self.dir().join(&w.robot.urdf);
+        let robot =
+            load_urdf(&urdf_path, &options).map_err(|e| self.err("robot.urdf", e.to_string()))?;
+        for (side, m) in [
+            ("plant.mismatch", &w.plant.mismatch),
+            ("model.mismatch", &w.model.mismatch),
+        ] {
+            m.validate(&robot)
+                .map_err(|e| self.err(side, e.to_string()))?;
+        }
+        let plant = w.plant.mismatch.apply(&robot);
+        let model = w.model.mismatch.apply(&robot);
+        if w.robot.root != RootJoint::Fixed && plant.links[plant.root].inertial.is_none() {
+            return Err(self.err(
+                "robot.root",
+                format!(
+                    "root link '{}' has no <inertial>, so it cannot float",
+                    plant.links[plant.root].name
+                ),
+            ));
+        }
+        Ok(Robots {
+            robot,
+            plant,
+            model,
+        })
+    }
+
+    fn physics(&self, w: &WorldFile) -> Result<PlantConfig, WorldError> {
+        let p = &w.physics;
+        self.finite("physics.gravity", &p.gravity)?;
+        if !finite_positive(p.dt) {
+            return Err(self.err(
+                "physics.dt",
+                format!("must be a positive number of seconds, got {}", p.dt),
+            ));
+        }
+        if p.solver_iterations == 0 {
+            return Err(self.err("physics.solver_iterations", "must be at least 1"));
+        }
+        if let Some(g) = &p.ground {
+            self.finite("physics.ground", &[g.height, g.friction])?;
+            if g.friction < 0.0 {
+                return Err(self.err("physics.ground.friction", "must not be negative"));
+            }
+        }
+        Ok(PlantConfig {
+            root: w.robot.root,
+            gravity: Vector3::from(p.gravity),
+            dt: p.dt,
+            solver_iterations: p.solver_iterations,
+            ground: p.ground.as_ref().map(|g| Ground {
+                height: g.height,
+                friction: g.friction,
+            }),
+        })
+    }
+
+    fn timing(&self, w: &WorldFile) -> Result<Timing, WorldError> {
+        let s = &w.sim;
+        if !finite_positive(s.duration) {
+            return Err(self.err(
+                "sim.duration",
+                format!("must be a positive number of seconds, got {}", s.duration),
+            ));
+        }
+        if !finite_positive(s.control_period) {
+            return Err(self.err(
+                "sim.control_period",
+                format!(
+                    "must be a positive number of seconds, got {}",
+                    s.control_period
+                ),
+            ));
+        }
+        let dt = w.physics.dt;
+        let ratio = s.control_period / dt;
+        let substeps = ratio.round();
+        if substeps < 1.0 || (ratio - substeps).abs() > 1e-6 * ratio.max(1.0) {
+            return Err(self.err(
+                "sim.control_period",
+                format!(
+                    "must be a whole number of physics steps: {} / {dt} = {ratio}",
+                    s.control_period
+                ),
+            ));
+        }
+        if w.model.substeps == 0 {
+            return Err(self.err("model.substeps", "must be at least 1"));
+        }
+        Ok(Timing {
+            period: s.control_period,
+            substeps: substeps as usize,
+            steps: (s.duration / s.control_period - 1e-9).ceil().max(1.0) as usize,
+        })
+    }
+
+    fn initial(&self, w: &WorldFile, robot: &RobotDescription) -> Result<InitialState, WorldError> {
+        let moving = robot.moving_joints();
+        let names: Vec<&str> = moving
+            .iter()
+            .map(|&j| robot.joints[j].name.as_str())
+            .collect();
+        let mut q = vec![0.0; moving.len()];
+        let mut v = vec![0.0; moving.len()];
+        for (table, out, key) in [
+            (&w.robot.initial.q, &mut q, "q"),
+            (&w.robot.initial.v, &mut v, "v"),
+        ] {
+            for (j, val) in table {
+                let k = names.iter().position(|n| n == j).ok_or_else(|| {
+                    self.err(
+                        &format!("robot.initial.{key}.{j}"),
+                        format!(
+                            "no moving joint '{j}' (moving joints: {})",
+                            names.join(", ")
+                        ),
+                    )
+                })?;
+                self.finite(&format!("robot.initial.{key}.{j}"), &[*val])?;
+                out[k] = *val;
+            }
+        }
+        let i = &w.robot.initial;
+        for (k, vals) in [
+            ("robot.initial.base_position", &i.base_position),
+            ("robot.initial.base_rpy", &i.base_rpy),
+            (
+                "robot.initial.base_linear_velocity",
+                &i.base_linear_velocity,
+            ),
+            (
+                "robot.initial.base_angular_velocity",
+                &i.base_angular_velocity,
+            ),
+        ] {
+            self.finite(k, vals)?;
+        }
+        if w.robot.root == RootJoint::Fixed
+            && (i.base_linear_velocity != [0.0; 3] || i.base_angular_velocity != [0.0; 3])
+        {
+            return Err(self.err(
+                "robot.initial.base_linear_velocity",
+                "a fixed root cannot have a base velocity",
+            ));
+        }
+        Ok(InitialState {
+            base_pose: Isometry3::from_parts(
+                Translation3::from(Vector3::from(i.base_position)),
+                rpy_to_rotation(i.base_rpy),
+            ),
+            base_linear_velocity: Vector3::from(i.base_linear_velocity),
+            base_angular_velocity: Vector3::from(i.base_angular_velocity),
+            q,
+            v,
+        })
+    }
+
+    fn effort_limits(
+        &self,
+        w: &WorldFile,
+        plant_robot: &RobotDescription,
+    ) -> Result<Vec<f64>, WorldError> {
+        let actuated = plant_robot.actuated_joints();
+        let actuated_names: Vec<&str> = actuated
+            .iter()
+            .map(|&j| plant_robot.joints[j].name.as_str())
+            .collect();
+        let mut effort_limits: Vec<f64> = actuated
+            .iter()
+            .map(|&j| plant_robot.joints[j].limits.effort.unwrap_or(f64::INFINITY))
+            .collect();
+        for (j, lim) in &w.plant.effort_limit {
+            let key = format!("plant.effort_limit.{j}");
+            let k = actuated_names.iter().position(|n| n == j).ok_or_else(|| {
+                self.err(&key, format!("no actuated joint '{j}' (actuated: {}; a joint is actuated when its URDF <limit effort> is positive)", actuated_names.join(", ")))
+            })?;
+            if !(lim.is_finite() && *lim > 0.0) {
+                return Err(self.err(&key, format!("must be a positive finite effort, got {lim}")));
+            }
+            effort_limits[k] = *lim;
+        }
+        Ok(effort_limits)
+    }
+}
