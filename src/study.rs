@@ -1,29 +1,35 @@
 //! The pipeline as one value: a [`Study`] is a world loaded and checked, its rig built and its
 //! `[plan]` planned; it runs controllers and hands back their logs. The CLI and the tests use it.
 //!
-//! ```no_run
+//! ```
 //! use mpc_testbed::report;
 //! use mpc_testbed::study::Study;
-//! use mpc_testbed::world::ControllerKind;
+//! use mpc_testbed::world::{ControllerKind, Scenario, WorldError, NO_OVERRIDES};
 //! use std::path::Path;
 //!
-//! # fn main() -> Result<(), mpc_testbed::world::WorldError> {
-//! // A world file with overrides (each checked like the file itself).
-//! let study = Study::load(
-//!     Path::new("worlds/cart_pendulum_pid.toml"),
-//!     &["sim.duration=2", "model.mismatch.mass=1.2"],
-//! )?;
+//! # fn main() -> Result<(), WorldError> {
+//! let path = Path::new("worlds/cart_pendulum_pid.toml");
+//! // A world file with overrides, each checked like the file itself.
+//! let study = Study::load(path, &["sim.duration=1", "model.mismatch.mass=1.2"])?;
 //! let log = study.run(ControllerKind::Pid)?;
 //! let summary = report::summarize(&study, &log);
 //! assert_eq!(summary.status, "ok");
-//! println!("max |pole.q| error {}", summary.tracking_error.signals["pole.q"].max_abs);
+//!
+//! // The same world edited in code: a small grid of plant mass mismatch.
+//! let base = Scenario::load(path, &["sim.duration=1"])?;
+//! for mass in [0.9, 1.1] {
+//!     let mut world = base.world.clone();
+//!     world.plant.mismatch.all.mass = mass;
+//!     let study = Study::from_world(&world, &base.file, NO_OVERRIDES)?;
+//!     let summary = report::summarize(&study, &study.run(ControllerKind::Lqr)?);
+//!     assert_eq!(summary.status, "ok", "plant mass x{mass}");
+//! }
 //! # Ok(())
 //! # }
 //! ```
 //!
-//! A world can also be built in code ([`Study::from_world`] with a [`WorldFile`]) or given as
-//! TOML text ([`Study::from_text`]); a controller spec built in code runs with
-//! [`Study::run_spec`].
+//! A world can also be given as TOML text ([`Study::from_text`]); a controller spec built in
+//! code runs with [`Study::run_spec`].
 
 use crate::plan::{self, PlannedManoeuvre};
 use crate::rig::Rig;
