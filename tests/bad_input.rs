@@ -122,6 +122,13 @@ fn cases() -> Vec<Case> {
         world_case("reference CSV file missing", world("", "[reference.j.q]\nkind = \"csv\"\nfile = \"missing.csv\"\ncolumn = \"j.q\"\n"), &["reference.j.q", "missing.csv"]),
         world_case("unknown profile kind", world("", "[reference.j.q]\nkind = \"square\"\n"), &["reference", "unknown variant `square`"]),
         world_case("fixed root with a base velocity", world("[robot.initial]\nbase_linear_velocity = [1.0, 0.0, 0.0]\n", ""), &["base_linear_velocity", "fixed root"]),
+        world_case("sensor delay of an unknown signal", world("", "[sensors.delay]\nk.q = 2\n"), &["sensors.delay.k.q", "no signal 'k.q'"]),
+        world_case("failure bound on an unknown signal", world("", "[failure.max_abs]\nk.q = 1.0\n"), &["failure.max_abs.k.q", "no signal 'k.q'"]),
+        world_case("model output of an unknown frame", world("", "[model]\noutputs = [\"ghost.x\"]\n"), &["model.outputs", "unknown output 'ghost.x'"]),
+        world_case("plan terminal of an unknown output", world("", "[plan]\nduration = 1.0\n[plan.terminal]\nghost.x = 1.0\n"), &["plan.terminal.ghost.x", "unknown output 'ghost.x'"]),
+        world_case("plan reference of an unknown column", world("", "[plan]\nduration = 1.0\nreference = [\"ghost.x\"]\n[plan.terminal]\nj.q = 0.5\n"), &["plan.reference", "no column 'ghost.x'"]),
+        world_case("pid loop on an unknown joint", world("", "").replace("joint = \"j\"", "joint = \"k\""), &["controller.pid.loop.0.joint", "no actuated joint 'k'"]),
+        world_case("paper figures of an unknown controller", world("", "[paper.magic]\nsource = \"x\"\n"), &["paper.magic", "unknown controller 'magic'"]),
         Case { name: "override without '='", urdf: good_urdf(), world: world("", ""), args: vec!["--set", "sim.duration"], expect: vec!["sim.duration", "key.path=value"] },
         Case { name: "override with a wrong type", urdf: good_urdf(), world: world("", ""), args: vec!["--set", "sim.control_period=fast"], expect: vec!["sim.control_period", "invalid type"] },
     ]

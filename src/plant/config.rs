@@ -24,7 +24,7 @@ pub struct PlantConfig {
 }
 
 /// Initial state: base pose and twist (world frame, twist at the base frame origin) and the
-/// moving joints' positions and velocities in [`RobotDescription::moving_joints`] order.
+/// moving joints' positions and velocities in [`RobotDescription::moving_joints`](crate::robot::RobotDescription::moving_joints) order.
 #[derive(Debug, Clone)]
 pub struct InitialState {
     pub base_pose: Isometry3<f64>,

@@ -11,7 +11,7 @@
 //! saturated at the URDF effort limit. Viscous joint damping is applied the same way
 //! (`-b qdot`, explicit). Coulomb joint friction (URDF `friction`) is applied by the plant too, as
 //! an internal torque (force) constant over each physics step, computed before the step by
-//! implicit time-stepping friction (see [`friction`]): from the robot's joint-space mass matrix
+//! implicit time-stepping friction (src/plant/friction.rs): from the robot's joint-space mass matrix
 //! (free base included) and the predicted end-of-step joint velocities, the torques that stop the
 //! friction joints, clamped to `+-F` (projected Gauss-Seidel when several joints have friction).
 //! A joint sticks when the torque needed to hold it is below `F` and slides with `|tau| = F`
