@@ -7,7 +7,7 @@
 
 use crate::model::{Model, ModelError, RigidBodyModel, StepSettings};
 use crate::plant::{InitialState, Plant, PlantConfig, PlantError, SignalLayout};
-use crate::robot::RobotDescription;
+use crate::robot::{RobotDescription, RootJoint};
 use crate::world::{Scenario, WorldError};
 use mpc_controllers::model::Dynamics;
 use mpc_controllers::Signals;
@@ -47,19 +47,65 @@ pub struct ControllerModel {
     pub state_map: StateMap,
 }
 
+/// How to build the plant of a world: a fresh one at the initial state for every use.
+#[derive(Debug, Clone)]
+pub struct PlantRecipe {
+    /// The robot after `[plant.mismatch]`.
+    pub robot: RobotDescription,
+    pub config: PlantConfig,
+    pub initial: InitialState,
+    /// Effort bound per actuated joint.
+    pub effort_limits: Vec<f64>,
+}
+
+impl PlantRecipe {
+    /// A new plant at the initial state, with the effort limits.
+    pub fn build(&self) -> Result<Plant, PlantError> {
+        let mut plant = Plant::new(&self.robot, &self.config, &self.initial)?;
+        for (k, lim) in self.effort_limits.iter().enumerate() {
+            plant.set_effort_limit(k, *lim);
+        }
+        Ok(plant)
+    }
+}
+
+/// How to build a model of the world: its root, gravity and RK4 substeps per period.
+#[derive(Debug, Clone, Copy)]
+pub struct ModelRecipe {
+    pub root: RootJoint,
+    pub gravity: Vector3<f64>,
+    pub substeps: usize,
+}
+
+impl ModelRecipe {
+    /// A model of `robot` with `outputs` (none: the whole state).
+    pub fn build(
+        &self,
+        robot: &RobotDescription,
+        outputs: &[String],
+    ) -> Result<RigidBodyModel, ModelError> {
+        let model = Model::new(robot, self.root)?.with_gravity(self.gravity);
+        let m = RigidBodyModel::new(model).with_step(StepSettings {
+            substeps: self.substeps,
+            ..Default::default()
+        })?;
+        if outputs.is_empty() {
+            Ok(m)
+        } else {
+            m.with_outputs(outputs)
+        }
+    }
+}
+
 /// Built once per world; see the module docs.
 #[derive(Debug, Clone)]
 pub struct Rig {
-    robot: RobotDescription,
-    config: PlantConfig,
-    initial: InitialState,
-    effort_limits: Vec<f64>,
+    plant: PlantRecipe,
+    models: ModelRecipe,
     layout: SignalLayout,
     actuated: Vec<String>,
     period: f64,
-    gravity: Vector3<f64>,
-    model_substeps: usize,
-    /// The model, or why it cannot be built (only controllers that predict need it).
+    /// The controller's model, or why it cannot be built (only controllers that predict need it).
     model: Result<ControllerModel, WorldError>,
     initial_signals: DVector<f64>,
 }
@@ -68,41 +114,33 @@ impl Rig {
     /// The rig of a resolved world. Builds one plant (to read the initial signals) and the
     /// controller's model.
     pub fn new(scenario: &Scenario) -> Result<Rig, WorldError> {
-        let mut rig = Rig {
+        let plant = PlantRecipe {
             robot: scenario.plant_robot.clone(),
             config: scenario.plant.clone(),
             initial: scenario.initial.clone(),
             effort_limits: scenario.effort_limits.clone(),
-            layout: scenario.signals.clone(),
+        };
+        let models = ModelRecipe {
+            root: scenario.plant.root,
+            gravity: scenario.plant.gravity,
+            substeps: scenario.world.model.substeps,
+        };
+        let layout = scenario.signals.clone();
+        let initial_signals = layout.read(
+            &plant
+                .build()
+                .map_err(|e| scenario.error("robot", e.to_string()))?,
+        );
+        let model = controller_model(scenario, &models, &layout);
+        Ok(Rig {
+            plant,
+            models,
+            layout,
             actuated: scenario.actuated(),
             period: scenario.period,
-            gravity: scenario.plant.gravity,
-            model_substeps: scenario.world.model.substeps,
-            model: Err(scenario.error("robot", "no model")),
-            initial_signals: DVector::zeros(0),
-        };
-        let plant = rig
-            .plant()
-            .map_err(|e| scenario.error("robot", e.to_string()))?;
-        rig.initial_signals = rig.layout.read(&plant);
-        rig.model = rig.controller_model(scenario);
-        Ok(rig)
-    }
-
-    fn controller_model(&self, scenario: &Scenario) -> Result<ControllerModel, WorldError> {
-        let base = self
-            .model_of(&scenario.model_robot, &[])
-            .map_err(|e| scenario.error("robot.urdf", e.to_string()))?;
-        let outputs = &scenario.world.model.outputs;
-        let model = if outputs.is_empty() {
-            base
-        } else {
-            base.with_outputs(outputs)
-                .map_err(|e| scenario.error("model.outputs", e.to_string()))?
-        };
-        let state_map = StateMap::new(&model.state_names(), &self.layout)
-            .map_err(|e| scenario.error("robot.root", e.to_string()))?;
-        Ok(ControllerModel { model, state_map })
+            model,
+            initial_signals,
+        })
     }
 
     /// A model of `robot` with the world's root, gravity and model substeps, and `outputs`
@@ -112,25 +150,12 @@ impl Rig {
         robot: &RobotDescription,
         outputs: &[String],
     ) -> Result<RigidBodyModel, ModelError> {
-        let model = Model::new(robot, self.config.root)?.with_gravity(self.gravity);
-        let m = RigidBodyModel::new(model).with_step(StepSettings {
-            substeps: self.model_substeps,
-            ..Default::default()
-        })?;
-        if outputs.is_empty() {
-            Ok(m)
-        } else {
-            m.with_outputs(outputs)
-        }
+        self.models.build(robot, outputs)
     }
 
     /// A new plant at the world's initial state, with its effort limits.
     pub fn plant(&self) -> Result<Plant, PlantError> {
-        let mut plant = Plant::new(&self.robot, &self.config, &self.initial)?;
-        for (k, lim) in self.effort_limits.iter().enumerate() {
-            plant.set_effort_limit(k, *lim);
-        }
-        Ok(plant)
+        self.plant.build()
     }
 
     /// The plant's signals.
@@ -155,7 +180,7 @@ impl Rig {
 
     /// Effort bound per actuated joint.
     pub fn effort_limits(&self) -> &[f64] {
-        &self.effort_limits
+        &self.plant.effort_limits
     }
 
     /// What a controller is wired to: the measured signals, the given reference channels, the
@@ -165,8 +190,29 @@ impl Rig {
             measured: self.layout.names().to_vec(),
             reference: reference.to_vec(),
             actuated: self.actuated.clone(),
-            effort_limit: self.effort_limits.clone(),
+            effort_limit: self.plant.effort_limits.clone(),
             period: self.period,
         }
     }
+}
+
+/// The controller's model: the model robot with the world's outputs, and its state map.
+fn controller_model(
+    scenario: &Scenario,
+    models: &ModelRecipe,
+    layout: &SignalLayout,
+) -> Result<ControllerModel, WorldError> {
+    let base = models
+        .build(&scenario.model_robot, &[])
+        .map_err(|e| scenario.error("robot.urdf", e.to_string()))?;
+    let outputs = &scenario.world.model.outputs;
+    let model = if outputs.is_empty() {
+        base
+    } else {
+        base.with_outputs(outputs)
+            .map_err(|e| scenario.error("model.outputs", e.to_string()))?
+    };
+    let state_map = StateMap::new(&model.state_names(), layout)
+        .map_err(|e| scenario.error("robot.root", e.to_string()))?;
+    Ok(ControllerModel { model, state_map })
 }
