@@ -163,6 +163,11 @@ impl Plant {
         pose_na(self.world.bodies[self.bodies[bi].handle].position()) * in_body
     }
 
+    /// World poses of every link frame, in description order (the report replays them).
+    pub fn link_poses(&self) -> Vec<Isometry3<f64>> {
+        (0..self.links.len()).map(|l| self.link_pose(l)).collect()
+    }
+
     /// World linear velocity of a link frame's origin and world angular velocity.
     pub fn link_twist(&self, link: usize) -> (Vector3<f64>, Vector3<f64>) {
         let (bi, _) = self.links[link];

@@ -2,13 +2,20 @@
 //! the run folder. Files are written atomically (temporary file + rename).
 //!
 //! A run folder holds `trajectory.csv`, `solve_times.csv`, `summary.json`, `world.toml` (the
-//! effective world: the file after `--set`) and `controller.toml` (the controller as it ran: its
-//! kind and settings with the defaults filled in and tuned gains in place). The controller
+//! effective world: the file after `--set`), `controller.toml` (the controller as it ran: its
+//! kind and settings with the defaults filled in and tuned gains in place), `plot.png` and
+//! `plot.svg` (the labelled figure of [`figure`]) and `report.html` (the page of [`html`]: the
+//! summary, interactive plots, the robot replayed). The controller
 //! settings are a TOML file of their own rather than a part of `summary.json` so that they read
 //! (and paste back into a world's `[controller.<kind>]` table) in the world file's language, and
 //! so that summary.json keeps one schema for every controller.
 
 pub mod compare;
+pub mod figure;
+pub mod font;
+mod geometry;
+pub mod html;
+pub mod plot;
 
 use crate::sim::RunLog;
 use crate::study::Study;
@@ -139,8 +146,20 @@ pub struct Summary {
 
 /// The planner's figures as a two-column table.
 pub fn plan_table(r: &crate::plan::PlanReport) -> String {
-    let mut out = String::new();
-    let mut row = |k: &str, v: String| out.push_str(&format!("  {k:<24} {v}\n"));
+    format_rows(&plan_rows(r))
+}
+
+/// `  key  value` lines.
+fn format_rows(rows: &[(String, String)]) -> String {
+    rows.iter()
+        .map(|(k, v)| format!("  {k:<24} {v}\n"))
+        .collect()
+}
+
+/// The planner's figures as (key, value) rows.
+pub fn plan_rows(r: &crate::plan::PlanReport) -> Vec<(String, String)> {
+    let mut out = Vec::new();
+    let mut row = |k: &str, v: String| out.push((k.to_string(), v));
     row(
         "plan",
         format!(
@@ -488,13 +507,32 @@ pub fn write_run(
     write_file(&dir.join("solve_times.csv"), &solve_times_csv(log))?;
     write_file(&dir.join("world.toml"), study.scenario().text().as_bytes())?;
     write_file(&dir.join("controller.toml"), controller.as_bytes())?;
-    write_file(&dir.join("summary.json"), &json)
+    write_file(&dir.join("summary.json"), &json)?;
+    let runs = figure::Runs {
+        study,
+        runs: vec![(log.controller.name().to_string(), log)],
+    };
+    plot::write(dir, "plot", &figure::figure(&runs, true))?;
+    let rows = table_rows(summary);
+    html::write(
+        dir,
+        &runs,
+        &html::Table {
+            header: vec!["quantity".into(), "value".into()],
+            rows: rows.into_iter().map(|(k, v)| vec![k, v]).collect(),
+        },
+    )
 }
 
 /// A short human-readable table of a summary.
 pub fn table(s: &Summary) -> String {
-    let mut out = String::new();
-    let mut row = |k: &str, v: String| out.push_str(&format!("  {k:<24} {v}\n"));
+    format_rows(&table_rows(s))
+}
+
+/// The summary as (key, value) rows (the printed table and the HTML report).
+pub fn table_rows(s: &Summary) -> Vec<(String, String)> {
+    let mut out = Vec::new();
+    let mut row = |k: &str, v: String| out.push((k.to_string(), v));
     row("world", s.world.clone());
     row("controller", s.controller.clone());
     row("status", s.status.clone());
@@ -564,7 +602,7 @@ pub fn table(s: &Summary) -> String {
         row("warning", w.clone());
     }
     if let Some(p) = &s.plan {
-        out.push_str(&plan_table(p));
+        out.extend(plan_rows(p));
     }
     out
 }

@@ -1,7 +1,7 @@
 //! What a run produced: its status and one record per control step, as plain data.
 
 use crate::world::{ControllerKind, ControllerSpec};
-use nalgebra::{DVector, Vector3};
+use nalgebra::{DVector, Isometry3, Vector3};
 
 /// How a run ended.
 #[derive(Debug, Clone, PartialEq)]
@@ -41,6 +41,8 @@ pub struct Record {
     pub status: u8,
     pub iterations: u32,
     pub extra: Vec<f64>,
+    /// World pose of every link frame at `t` (layout [`RunLog::links`]): the report's replay.
+    pub poses: Vec<Isometry3<f64>>,
     /// Wall time of the controller step (s); not part of the deterministic trajectory.
     pub solve_time: f64,
 }
@@ -55,6 +57,8 @@ pub struct RunLog {
     pub signals: Vec<String>,
     pub reference: Vec<String>,
     pub joints: Vec<String>,
+    /// Link names of the plant's robot, in description order (the layout of [`Record::poses`]).
+    pub links: Vec<String>,
     pub extra_names: Vec<String>,
     pub records: Vec<Record>,
     pub status: RunStatus,

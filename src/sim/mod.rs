@@ -151,6 +151,7 @@ impl<'a> ClosedLoop<'a> {
         if matches!(cmd.diag.status, SolveStatus::Fallback(_)) {
             self.fallback_steps += 1;
         }
+        let poses = self.plant.link_poses();
         let saturated = self.hold(k, cmd.u.as_slice());
         self.records.push(Record {
             t,
@@ -161,6 +162,7 @@ impl<'a> ClosedLoop<'a> {
             status: cmd.diag.status.code(),
             iterations: cmd.diag.iterations,
             extra: cmd.diag.extra.iter().map(|(_, v)| *v).collect(),
+            poses,
             u: cmd.u,
             solve_time,
         });
@@ -226,6 +228,9 @@ impl<'a> ClosedLoop<'a> {
             signals: self.rig.layout().names().to_vec(),
             reference: self.reference.iter().map(|(n, _)| n.clone()).collect(),
             joints: self.plant.actuated_names(),
+            links: (self.plant.description().links.iter())
+                .map(|l| l.name.clone())
+                .collect(),
             extra_names: self.extra_names,
             records: self.records,
             status,
