@@ -9,6 +9,7 @@
 pub mod model;
 pub mod plan;
 pub mod plant;
+pub mod progress;
 pub mod report;
 pub mod rig;
 pub mod robot;

@@ -1,10 +1,12 @@
 //! `mpc-testbed`: run worlds, inspect robot dynamics.
 
 use clap::{Parser, Subcommand};
+use indicatif::{ProgressBar, ProgressStyle};
 use mpc_testbed::robot::RootJoint;
 use mpc_testbed::study::Study;
 use mpc_testbed::world::{ControllerKind, Scenario};
-use mpc_testbed::{report, sim};
+use mpc_testbed::{progress, report, sim};
+use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
@@ -21,7 +23,8 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
-    /// Run a world: writes DIR/trajectory.csv, DIR/summary.json, DIR/solve_times.csv and prints a table.
+    /// Run a world: writes DIR/trajectory.csv, DIR/summary.json, DIR/solve_times.csv, DIR/plot.png,
+    /// DIR/plot.svg and DIR/report.html, and prints a table.
     Run {
         /// World file (TOML).
         world: PathBuf,
@@ -39,7 +42,7 @@ enum Command {
         json: bool,
     },
     /// Run one world with several controllers: DIR/<kind>/{summary.json,trajectory.csv}, and
-    /// DIR/compare.md, compare.csv, compare.png, compare.svg; prints the markdown table.
+    /// DIR/compare.md, compare.csv, compare.png, compare.svg, report.html; prints the markdown table.
     Compare {
         /// World file (TOML).
         world: PathBuf,
@@ -64,6 +67,15 @@ enum Command {
         /// Override any world value: key.path=value (repeatable), e.g. plan.method=shooting.
         #[arg(long = "set", value_name = "KEY=VALUE")]
         set: Vec<String>,
+    },
+    /// Print the path of a run or compare folder's report.html (the summary, interactive plots
+    /// and the robot replayed; one self-contained file).
+    View {
+        /// A folder written by `run` or `compare`.
+        dir: PathBuf,
+        /// Also open it in a browser ($BROWSER, else xdg-open).
+        #[arg(long)]
+        open: bool,
     },
     /// Print the model's dynamics at a state as JSON: coordinates, mass matrix, bias, damping,
     /// forward and inverse dynamics, frames, Jacobians, centroidal momentum, centre of mass.
@@ -117,6 +129,9 @@ fn main() -> ExitCode {
             return ExitCode::from(code);
         }
     };
+    if std::io::stderr().is_terminal() && std::io::stdout().is_terminal() {
+        progress::install(Box::new(Bars));
+    }
     match execute(cli.command) {
         Ok(()) => ExitCode::SUCCESS,
         Err(Failure::Input(m)) => {
@@ -145,6 +160,7 @@ fn execute(cmd: Command) -> Result<(), Failure> {
             world,
         } => dynamics(&urdf, root, &q, &v, &tau, world.as_deref()),
         Command::Plan { world, out, set } => plan(&world, out, &set),
+        Command::View { dir, open } => view(&dir, open),
         Command::Compare {
             world,
             controllers,
@@ -272,5 +288,68 @@ fn run(
     match log.status {
         sim::RunStatus::Ok => Ok(()),
         ref s => Err(Failure::Run(s.text())),
+    }
+}
+
+fn view(dir: &Path, open: bool) -> Result<(), Failure> {
+    let page = dir.join("report.html");
+    if !page.is_file() {
+        return Err(Failure::Input(format!(
+            "{}: no report.html here (`run` and `compare` write one into their folder)",
+            dir.display()
+        )));
+    }
+    let page = page
+        .canonicalize()
+        .map_err(|e| Failure::Input(format!("{}: {e}", page.display())))?;
+    println!("{}", page.display());
+    if open {
+        let browser = std::env::var("BROWSER").unwrap_or_else(|_| "xdg-open".into());
+        std::process::Command::new(&browser)
+            .arg(&page)
+            .spawn()
+            .map_err(|e| Failure::Run(format!("cannot start the browser '{browser}': {e}")))?;
+    }
+    Ok(())
+}
+
+/// Terminal progress bars (installed only when stdout and stderr are terminals).
+struct Bars;
+
+impl progress::Observer for Bars {
+    fn start(&self, name: &str, total: Option<u64>) -> Box<dyn progress::Sink> {
+        let bar = match total {
+            Some(n) => ProgressBar::new(n).with_style(
+                ProgressStyle::with_template(
+                    "{msg:24} [{bar:32}] {pos}/{len} {elapsed_precise}, ETA {eta}",
+                )
+                .unwrap_or_else(|_| ProgressStyle::default_bar())
+                .progress_chars("=> "),
+            ),
+            None => {
+                let b = ProgressBar::new_spinner().with_style(
+                    ProgressStyle::with_template("{spinner} {msg} {elapsed_precise}")
+                        .unwrap_or_else(|_| ProgressStyle::default_spinner()),
+                );
+                b.enable_steady_tick(std::time::Duration::from_millis(120));
+                b
+            }
+        };
+        bar.set_message(name.to_string());
+        Box::new(BarSink(bar))
+    }
+}
+
+struct BarSink(ProgressBar);
+
+impl progress::Sink for BarSink {
+    fn set(&self, done: u64) {
+        self.0.set_position(done);
+    }
+}
+
+impl Drop for BarSink {
+    fn drop(&mut self) {
+        self.0.finish_and_clear();
     }
 }

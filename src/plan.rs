@@ -281,8 +281,11 @@ fn optimise(
         tolerance: 1e-8,
         shooting_substeps: p.shooting_substeps,
     };
+    // The SQP reports no iterations while it runs: a spinner with the elapsed time.
+    let progress = crate::progress::Task::start("plan (SQP)", None);
     let result =
         trajopt::plan(&model, &problem).map_err(|e| scenario.error("plan", e.to_string()))?;
+    drop(progress);
     let columns = Columns::new(&model, rig.actuated());
     let (dense, x_end) = resimulate(scenario, p, &model, &result, &columns, x0, nu)?;
     let knots = Table {

@@ -172,7 +172,9 @@ pub fn relay_experiment(
     };
     let mut relay_on = 1.0;
     let mut samples = Vec::with_capacity(steps);
+    let progress = crate::progress::Task::start("tune (relay experiment)", Some(steps as u64));
     for k in 0..steps {
+        progress.set(k as u64);
         let y = layout.read(&plant);
         if y.iter().any(|v| !v.is_finite()) {
             return Err(TuneError::NotFinite {

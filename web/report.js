@@ -160,7 +160,7 @@
     rp.runs.forEach((r) => r.poses.forEach((f) => f.forEach((p) => pts.push(p.slice(0, 3)))));
     rp.reference_path.forEach((p) => pts.push(p));
     let reach = 0;
-    rp.links.forEach((l) => l.parts.forEach((p) => { reach = Math.max(reach, Math.hypot(p.origin[0], p.origin[1], p.origin[2]) + Math.max(...p.size)); }));
+    rp.links.forEach((l) => l.parts.forEach((p) => { reach = Math.max(reach, 0.75 * Math.max(...p.size)); }));
     const lo = [0, 1, 2].map((a) => Math.min(...pts.map((p) => p[a])));
     const hi = [0, 1, 2].map((a) => Math.max(...pts.map((p) => p[a])));
     const centre = [0, 1, 2].map((a) => (lo[a] + hi[a]) / 2 || 0);

@@ -36,8 +36,13 @@ pub fn run(
     // The true signals at the start of each period are those read at the end of the previous one.
     let mut truth = rig.layout().read(&run.plant);
     let mut status = run.non_finite(&truth, 0.0).unwrap_or(RunStatus::Ok);
+    let progress = crate::progress::Task::start(
+        &format!("run {}", spec.kind().name()),
+        Some(scenario.steps as u64),
+    );
     if status == RunStatus::Ok {
         for k in 0..scenario.steps {
+            progress.set(k as u64);
             match run.period(k, truth) {
                 Ok(next) => truth = next,
                 Err(end) => {
