@@ -160,12 +160,11 @@
     rp.runs.forEach((r) => r.poses.forEach((f) => f.forEach((p) => pts.push(p.slice(0, 3)))));
     rp.reference_path.forEach((p) => pts.push(p));
     let reach = 0;
-    rp.links.forEach((l) => l.parts.forEach((p) => { reach = Math.max(reach, 0.75 * Math.max(...p.size)); }));
+    rp.links.forEach((l) => l.parts.forEach((p) => { reach = Math.max(reach, 0.5 * Math.max(...p.size)); }));
     const lo = [0, 1, 2].map((a) => Math.min(...pts.map((p) => p[a])));
     const hi = [0, 1, 2].map((a) => Math.max(...pts.map((p) => p[a])));
     const centre = [0, 1, 2].map((a) => (lo[a] + hi[a]) / 2 || 0);
     const spread = [0, 1, 2].map((a) => (hi[a] - lo[a]) || 0);
-    const extent = Math.max(Math.hypot(spread[0], spread[1], spread[2]) + 2 * reach, 1e-3);
     const least = rp.planar ? 2 : spread.indexOf(Math.min(...spread));
     const home = [[0, 0], [-Math.PI / 2, 0], [0, Math.PI / 2]][least]; // yaw, pitch of the view direction
     const view = { yaw: home[0], pitch: home[1], zoom: 1 };
@@ -177,9 +176,19 @@
       const right = Math.hypot(zc[0], zc[1], zc[2]) > 1e-6 ? norm(zc) : [1, 0, 0];
       return { d, right, up: cross(d, right) };
     }
+    // Scale: what the home view shows fills 90 % of the canvas.
+    const fit = (function () {
+      const b = basis();
+      const span = (axis) => {
+        const v = pts.map((p) => dot(p, axis));
+        return Math.max(...v) - Math.min(...v) + 2 * reach;
+      };
+      return 0.9 * Math.min(canvas.width / Math.max(span(b.right), 1e-3), canvas.height / Math.max(span(b.up), 1e-3));
+    })();
+    const extent = Math.min(canvas.width, canvas.height) / fit;
     function projector() {
       const b = basis();
-      const s = view.zoom * 0.9 * Math.min(canvas.width, canvas.height) / extent;
+      const s = view.zoom * fit;
       return (p) => {
         const q = [p[0] - centre[0], p[1] - centre[1], p[2] - centre[2]];
         return [canvas.width / 2 + s * dot(q, b.right), canvas.height / 2 - s * dot(q, b.up), dot(q, b.d), s];
