@@ -45,6 +45,16 @@ fn compare_writes_its_files() {
     assert_eq!(&png[1..4], b"PNG");
     let svg = std::fs::read_to_string(dir.path().join("compare.svg")).unwrap();
     assert!(svg.contains("<svg") && svg.contains("polyline"));
+    // A legend entry per controller, the title naming them all, and the page.
+    for kind in ["mpc", "ampc", "lqr"] {
+        assert!(
+            svg.contains(&format!("{kind}: plant")),
+            "no legend for {kind}"
+        );
+    }
+    assert!(svg.contains("pendulum_tracking - mpc, ampc, lqr"));
+    let page = std::fs::read_to_string(dir.path().join("report.html")).unwrap();
+    assert!(page.contains("\"label\":\"ampc\""));
     // An unknown controller is bad input (exit 2).
     let bad = Command::new(env!("CARGO_BIN_EXE_mpc-testbed"))
         .args([

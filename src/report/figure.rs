@@ -176,12 +176,10 @@ fn path_frames(log: &RunLog) -> Vec<String> {
 fn priority(name: &str, frames: &[String]) -> u8 {
     match names::parse(name) {
         Some(Signal::Coord { owner, .. }) if frames.iter().any(|f| f == owner) => 0,
-        Some(Signal::Coord { owner, coord }) if owner != names::BASE => {
-            if coord.position_axis().is_some() {
-                0
-            } else {
-                2
-            }
+        Some(Signal::Coord { owner, coord })
+            if owner != names::BASE && coord.position_axis().is_some() =>
+        {
+            0
         }
         Some(Signal::Joint {
             quantity: JointQuantity::Position,

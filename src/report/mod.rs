@@ -13,7 +13,7 @@
 pub mod compare;
 pub mod figure;
 pub mod font;
-mod geometry;
+pub mod geometry;
 pub mod html;
 pub mod plot;
 
