@@ -6,7 +6,10 @@
 //! every run builds it, so a plan starts exactly where the run does).
 
 use crate::model::{Model, ModelError, RigidBodyModel, StepSettings};
-use crate::plant::{InitialState, Plant, PlantConfig, PlantError, SignalLayout};
+use crate::plant::linear::LinearPlantError;
+use crate::plant::{
+    InitialState, LinearPlant, LinearPlantSpec, Plant, PlantConfig, PlantError, SignalLayout,
+};
 use crate::robot::{RobotDescription, RootJoint};
 use crate::world::{Scenario, WorldError};
 use mpc_controllers::model::Dynamics;
@@ -56,11 +59,29 @@ pub struct PlantRecipe {
     pub initial: InitialState,
     /// Effort bound per actuated joint.
     pub effort_limits: Vec<f64>,
+    /// The linear plant that runs instead of the robot (`[plant] kind = "linear"`).
+    pub linear: Option<LinearPlantSpec>,
 }
 
 impl PlantRecipe {
+    /// A new linear plant at rest, with the effort limits (`None` for a robot world).
+    pub fn build_linear(&self) -> Option<Result<LinearPlant, LinearPlantError>> {
+        let spec = self.linear.as_ref()?;
+        Some(LinearPlant::new(spec, self.config.dt).map(|mut p| {
+            for (k, lim) in self.effort_limits.iter().enumerate() {
+                p.set_effort_limit(k, *lim);
+            }
+            p
+        }))
+    }
+
     /// A new plant at the initial state, with the effort limits.
     pub fn build(&self) -> Result<Plant, PlantError> {
+        if self.linear.is_some() {
+            return Err(PlantError::Config(
+                "this world's plant is linear (plant.kind = \"linear\"): it has no robot to simulate".into(),
+            ));
+        }
         let mut plant = Plant::new(&self.robot, &self.config, &self.initial)?;
         for (k, lim) in self.effort_limits.iter().enumerate() {
             plant.set_effort_limit(k, *lim);
@@ -119,6 +140,7 @@ impl Rig {
             config: scenario.plant.clone(),
             initial: scenario.initial.clone(),
             effort_limits: scenario.effort_limits.clone(),
+            linear: scenario.linear().cloned(),
         };
         let models = ModelRecipe {
             root: scenario.plant.root,
@@ -126,11 +148,16 @@ impl Rig {
             substeps: scenario.world.model.substeps,
         };
         let layout = scenario.signals.clone();
-        let initial_signals = layout.read(
-            &plant
-                .build()
-                .map_err(|e| scenario.error("robot", e.to_string()))?,
-        );
+        let initial_signals = match plant.build_linear() {
+            Some(p) => layout.read_linear(
+                &p.map_err(|e| scenario.error(&format!("plant.linear.{}", e.key), e.message))?,
+            ),
+            None => layout.read(
+                &plant
+                    .build()
+                    .map_err(|e| scenario.error("robot", e.to_string()))?,
+            ),
+        };
         let model = controller_model(scenario, &models, &layout);
         Ok(Rig {
             plant,
@@ -153,9 +180,14 @@ impl Rig {
         self.models.build(robot, outputs)
     }
 
-    /// A new plant at the world's initial state, with its effort limits.
+    /// A new plant at the world's initial state, with its effort limits (a robot world's).
     pub fn plant(&self) -> Result<Plant, PlantError> {
         self.plant.build()
+    }
+
+    /// A new linear plant at rest (`None` for a robot world).
+    pub fn linear_plant(&self) -> Option<Result<LinearPlant, LinearPlantError>> {
+        self.plant.build_linear()
     }
 
     /// The plant's signals.

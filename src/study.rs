@@ -88,6 +88,7 @@ impl Study {
             reference.push((name.clone(), profile.clone()));
         }
         reference.sort_by(|a, b| a.0.cmp(&b.0));
+        check_classic_tables(&scenario, &rig, &reference)?;
         Ok(Study {
             scenario,
             rig,
@@ -161,4 +162,21 @@ impl Study {
         let built = factory::build(&self.scenario, &self.rig, &spec, &signals, report)?;
         sim::run(&self.scenario, &self.rig, &self.reference, spec, built)
     }
+}
+
+/// Builds every classic controller table the world has (cheap: their laws are set up from the
+/// table alone), so a bad one is an input error at load, naming its key, whichever kind runs.
+fn check_classic_tables(
+    scenario: &Scenario,
+    rig: &Rig,
+    reference: &[(String, Profile)],
+) -> Result<(), WorldError> {
+    let names: Vec<String> = reference.iter().map(|(n, _)| n.clone()).collect();
+    let signals = rig.signals(&names);
+    for kind in ControllerKind::CLASSIC {
+        if let Some(spec) = scenario.world.controller.spec(kind) {
+            factory::build(scenario, rig, &spec, &signals, Vec::new())?;
+        }
+    }
+    Ok(())
 }

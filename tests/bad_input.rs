@@ -25,6 +25,19 @@ fn world(extra_robot: &str, rest: &str) -> String {
     )
 }
 
+/// A linear world (the Camacho-Bordons plant) with a controller table.
+fn lin(rest: &str) -> String {
+    format!(
+        "[physics]\ndt = 1.0\n\n[sim]\nduration = 5.0\ncontrol_period = 1.0\n\n[plant]\nkind = \"linear\"\n\n[plant.linear]\ninputs = [\"u\"]\noutputs = [\"y\"]\n\n[[plant.linear.tf]]\noutput = \"y\"\ninput = \"u\"\nb = [0.4, 0.6]\na = [1.0, -0.8]\n\n[reference.y.y]\nkind = \"constant\"\nvalue = 1.0\n\n[controller]\nkind = \"gpc\"\n\n{rest}"
+    )
+}
+
+const GPC_MODEL: &str = "model = { tf = [[{ b = [0.4, 0.6], a = [1.0, -0.8], delay = 1 }]] }";
+
+fn gpc(extra: &str) -> String {
+    lin(&format!("[controller.gpc]\n{extra}\n{GPC_MODEL}\n"))
+}
+
 fn good_urdf() -> String {
     urdf(&format!(
         "<link name=\"base\"/>{}{}",
@@ -129,6 +142,19 @@ fn cases() -> Vec<Case> {
         world_case("plan reference of an unknown column", world("", "[plan]\nduration = 1.0\nreference = [\"ghost.x\"]\n[plan.terminal]\nj.q = 0.5\n"), &["plan.reference", "no column 'ghost.x'"]),
         world_case("pid loop on an unknown joint", world("", "").replace("joint = \"j\"", "joint = \"k\""), &["controller.pid.loop.0.joint", "no actuated joint 'k'"]),
         world_case("paper figures of an unknown controller", world("", "[paper.magic]\nsource = \"x\"\n"), &["paper.magic", "unknown controller 'magic'"]),
+        world_case("dmc given an unstable step response", format!("{}[controller.dmc]\nn2 = 3\nnu = 1\nmodel = {{ g = [[[1.0, 2.0, 4.0, 8.0, 16.0, 32.0]]], settling = 3 }}\n", gpc("")), &["controller.dmc.model.settling", "not settled", "stable step response"]),
+        world_case("mac given a growing impulse response", format!("{}[controller.mac]\nn2 = 3\nmodel = {{ h = [[[1.0, 1.0, 1.0, 1.0, 1.0, 1.0]]], settling = 3 }}\n", gpc("")), &["controller.mac.model.settling", "not died out"]),
+        world_case("gpc with Nu > N2", gpc("n2 = 3\nnu = 5"), &["controller.gpc.nu", "exceeds N2"]),
+        world_case("gpc with N1 > N2", gpc("n1 = 4\nn2 = 3\nnu = 1"), &["controller.gpc.n1", "beyond N2"]),
+        world_case("gpc with a non-monic A", lin("[controller.gpc]\nmodel = { tf = [[{ b = [0.4, 0.6], a = [2.0, -0.8], delay = 1 }]] }\n"), &["controller.gpc.model", "monic"]),
+        world_case("gpc with delay 0", lin("[controller.gpc]\nmodel = { tf = [[{ b = [0.4, 0.6], a = [1.0, -0.8], delay = 0 }]] }\n"), &["controller.gpc.model", "delay", ">= 1"]),
+        world_case("ehac with delay 0", format!("{}[controller.ehac]\nmodel = {{ b = [0.4], a = [1.0, -0.8], delay = 0 }}\n", gpc("")), &["controller.ehac.model", "delay"]),
+        world_case("model file missing", lin("[controller.gpc]\nmodel = { file = \"nowhere.toml\" }\n"), &["controller.gpc.model.file", "nowhere.toml", "cannot read"]),
+        world_case("linear plant with a non-monic A", gpc("").replace("a = [1.0, -0.8]\n\n[reference", "a = [2.0, -0.8]\n\n[reference"), &["plant.linear.tf.0.a", "monic"]),
+        world_case("linear plant element on an unknown input", gpc("").replace("input = \"u\"", "input = \"v\""), &["plant.linear.tf.0.input", "no input named 'v'"]),
+        world_case("linear plant with a robot", format!("[robot]\nurdf = \"bad.urdf\"\nroot = \"fixed\"\n{}", gpc("")), &["robot", "takes no [robot]"]),
+        world_case("continuous element not strictly proper", gpc("").replace("[plant.linear]\n", "[plant.linear]\ncontinuous = true\n").replace("b = [0.4, 0.6]\na = [1.0, -0.8]\n\n[reference", "num = [1.0, 1.0]\nden = [2.0, 1.0]\n\n[reference"), &["plant.linear.tf.0.num", "strictly proper"]),
+        world_case("dead time not a whole number of steps", gpc("").replace("[plant.linear]\n", "[plant.linear]\ncontinuous = true\n").replace("b = [0.4, 0.6]\na = [1.0, -0.8]\n\n[reference", "num = [1.0]\nden = [2.0, 1.0]\ndead_time = 1.5\n\n[reference"), &["plant.linear.tf.0.dead_time", "whole number"]),
         Case { name: "override without '='", urdf: good_urdf(), world: world("", ""), args: vec!["--set", "sim.duration"], expect: vec!["sim.duration", "key.path=value"] },
         Case { name: "override with a wrong type", urdf: good_urdf(), world: world("", ""), args: vec!["--set", "sim.control_period=fast"], expect: vec!["sim.control_period", "invalid type"] },
     ]

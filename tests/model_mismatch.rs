@@ -155,7 +155,7 @@ fn world(dir: &tempfile::TempDir, side: &str) -> std::path::PathBuf {
 fn world_model_mismatch_changes_the_model_not_the_plant() {
     let dir = tempfile::tempdir().unwrap();
     let s = Scenario::load(&world(&dir, "model"), mpc_testbed::world::NO_OVERRIDES).unwrap();
-    let model = Model::new(&s.model_robot, s.world.robot.root).unwrap();
+    let model = Model::new(&s.model_robot, s.world.root()).unwrap();
     let plant = Model::new(&s.plant_robot, RootJoint::Floating).unwrap();
     assert!((base_mass(&model) - 1.3 * 12.9).abs() < 1e-12);
     assert_eq!(base_mass(&plant), 12.9);

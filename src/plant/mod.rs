@@ -26,17 +26,22 @@
 //! rotation of the joint frames (unwrapped over time, so continuous joints count turns),
 //! velocities from relative body velocities. Initial states are set by forward kinematics of
 //! the bodies' poses and velocities ([`Plant::set_state`]); a test reads them back.
+//!
+//! The second plant, [`linear::LinearPlant`], is a matrix of transfer functions or a state-space
+//! model for the process-control benchmarks (`[plant] kind = "linear"`).
 
 mod build;
 mod config;
 mod conserved;
 mod convert;
 mod friction;
+pub mod linear;
 mod signals;
 mod state;
 mod step;
 
 pub use config::{ExternalWrench, Ground, InitialState, PlantConfig, PlantError};
+pub use linear::{LinearPlant, LinearPlantSpec};
 pub use signals::SignalLayout;
 
 use crate::robot::{JointKind, RobotDescription, RootJoint};

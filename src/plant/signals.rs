@@ -24,6 +24,8 @@ enum Source {
     Angular(usize, usize),
     /// The base's continuous yaw ([`Plant::base_yaw`]).
     Yaw,
+    /// Output `i` of a linear plant.
+    Output(usize),
 }
 
 /// The layout of signals and how to read each one.
@@ -82,6 +84,25 @@ impl SignalLayout {
         layout
     }
 
+    /// The layout of a linear plant: `<output>.y` per output, in order.
+    pub fn linear(spec: &super::LinearPlantSpec) -> SignalLayout {
+        let names = super::LinearPlant::signal_names(spec);
+        let sources = (0..names.len()).map(Source::Output).collect();
+        SignalLayout { names, sources }
+    }
+
+    /// Reads all signals of a linear plant.
+    pub fn read_linear(&self, plant: &super::LinearPlant) -> DVector<f64> {
+        let y = plant.outputs();
+        DVector::from_iterator(
+            self.sources.len(),
+            self.sources.iter().map(|s| match *s {
+                Source::Output(i) => y[i],
+                _ => f64::NAN,
+            }),
+        )
+    }
+
     fn add(&mut self, name: String, source: Source) {
         self.names.push(name);
         self.sources.push(source);
@@ -134,6 +155,7 @@ impl SignalLayout {
                 Source::Linear(l, i) => plant.link_twist(l).0[i],
                 Source::Angular(l, i) => plant.link_twist(l).1[i],
                 Source::Yaw => plant.base_yaw(),
+                Source::Output(_) => f64::NAN,
             }),
         )
     }

@@ -5,13 +5,13 @@ use crate::plant::{ExternalWrench, Plant};
 use crate::world::{Disturbance, DisturbanceSpec};
 use nalgebra::Vector3;
 
-pub(super) struct Disturbances<'a> {
+pub struct Disturbances<'a> {
     list: &'a [Disturbance],
     impulse_done: Vec<bool>,
 }
 
 impl<'a> Disturbances<'a> {
-    pub fn new(list: &'a [Disturbance]) -> Self {
+    pub(super) fn new(list: &'a [Disturbance]) -> Self {
         Disturbances {
             list,
             impulse_done: vec![false; list.len()],

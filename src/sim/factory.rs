@@ -3,6 +3,7 @@
 
 use crate::rig::{Rig, StateMap};
 use crate::world::{ControllerSpec, Scenario, WorldError};
+use mpc_controllers::control::classic::{Dmc, Ehac, Epsac, Gpc, Mac, Pfc};
 use mpc_controllers::inverse_dynamics::InverseDynamics;
 use mpc_controllers::lqr::Lqr;
 use mpc_controllers::model::Dynamics;
@@ -31,7 +32,10 @@ pub fn build(
 ) -> Result<Built, WorldError> {
     let kind = spec.kind();
     let key = format!("controller.{kind}");
-    let cfg_err = |e: ControlError| scenario.error(&key, e.to_string());
+    let cfg_err = |e: ControlError| {
+        let (k, message) = setting_key(kind.name(), &e);
+        scenario.error(&k, message)
+    };
     let mut state_map = None;
     let mut model = || -> Result<_, WorldError> {
         let m = rig.model()?;
@@ -62,6 +66,12 @@ pub fn build(
         ControllerSpec::Mpc(s) | ControllerSpec::Ampc(s) => {
             Box::new(Mpc::new(signals, s, Some(model()? as Box<dyn Dynamics>)).map_err(cfg_err)?)
         }
+        ControllerSpec::Dmc(s) => Box::new(Dmc::new(signals, s).map_err(cfg_err)?),
+        ControllerSpec::Mac(s) => Box::new(Mac::new(signals, s).map_err(cfg_err)?),
+        ControllerSpec::Pfc(s) => Box::new(Pfc::new(signals, s).map_err(cfg_err)?),
+        ControllerSpec::Epsac(s) => Box::new(Epsac::new(signals, s).map_err(cfg_err)?),
+        ControllerSpec::Ehac(s) => Box::new(Ehac::new(signals, s).map_err(cfg_err)?),
+        ControllerSpec::Gpc(s) => Box::new(Gpc::new(signals, s).map_err(cfg_err)?),
     };
     let controller = if report.is_empty() {
         controller
@@ -75,6 +85,22 @@ pub fn build(
         controller,
         state_map,
     })
+}
+
+/// The world key a controller's configuration error is about: its message starts with the
+/// setting's path inside the table (`dmc.nu: ...` -> `controller.dmc.nu`), else the table.
+pub fn setting_key(kind: &str, e: &ControlError) -> (String, String) {
+    let text = match e {
+        ControlError::Config(m) => m.as_str(),
+        _ => return (format!("controller.{kind}"), e.to_string()),
+    };
+    let prefix = format!("{kind}.");
+    match text.split_once(": ") {
+        Some((path, rest)) if path.starts_with(&prefix) && !path.contains(' ') => {
+            (format!("controller.{path}"), rest.to_string())
+        }
+        _ => (format!("controller.{kind}"), text.to_string()),
+    }
 }
 
 /// A controller with values of its making reported beside its own (e.g. tuned gains).

@@ -5,17 +5,18 @@
 mod disturb;
 pub mod factory;
 mod log;
+pub mod plants;
 pub mod sensors;
 
+pub use disturb::Disturbances;
 pub use log::{Record, RunLog, RunStatus};
 
-use crate::plant::Plant;
 use crate::rig::{Rig, StateMap};
 use crate::world::{ControllerSpec, Scenario, WorldError};
-use disturb::Disturbances;
 use factory::Built;
 use mpc_controllers::{Command, Controller, Observation, Preview, Profile, SolveStatus};
 use nalgebra::{DVector, Vector3};
+use plants::SimPlant;
 use sensors::Sensors;
 use std::time::Instant;
 
@@ -28,13 +29,11 @@ pub fn run(
     spec: ControllerSpec,
     built: Built,
 ) -> Result<RunLog, WorldError> {
-    let plant = rig
-        .plant()
-        .map_err(|e| scenario.error("robot", e.to_string()))?;
+    let plant = new_plant(scenario, rig)?;
     let mut run = ClosedLoop::new(scenario, rig, reference, plant, built);
     let start = Instant::now();
     // The true signals at the start of each period are those read at the end of the previous one.
-    let mut truth = rig.layout().read(&run.plant);
+    let mut truth = run.plant.read(rig.layout());
     let mut status = run.non_finite(&truth, 0.0).unwrap_or(RunStatus::Ok);
     if status == RunStatus::Ok {
         for k in 0..scenario.steps {
@@ -51,12 +50,25 @@ pub fn run(
     Ok(run.finish(spec, status, wall_time))
 }
 
+/// A fresh plant of the rig: the linear plant of a linear world, else the robot.
+pub fn new_plant(scenario: &Scenario, rig: &Rig) -> Result<Box<dyn SimPlant>, WorldError> {
+    match rig.linear_plant() {
+        Some(p) => Ok(Box::new(p.map_err(|e| {
+            scenario.error(&format!("plant.linear.{}", e.key), e.message)
+        })?)),
+        None => Ok(Box::new(
+            rig.plant()
+                .map_err(|e| scenario.error("robot", e.to_string()))?,
+        )),
+    }
+}
+
 /// The state of a run between control periods.
 struct ClosedLoop<'a> {
     scenario: &'a Scenario,
     rig: &'a Rig,
     reference: &'a [(String, Profile)],
-    plant: Plant,
+    plant: Box<dyn SimPlant>,
     controller: Box<dyn Controller>,
     state_map: Option<StateMap>,
     sensors: Sensors,
@@ -74,7 +86,7 @@ impl<'a> ClosedLoop<'a> {
         scenario: &'a Scenario,
         rig: &'a Rig,
         reference: &'a [(String, Profile)],
-        plant: Plant,
+        plant: Box<dyn SimPlant>,
         built: Built,
     ) -> Self {
         let preview_len = built.controller.preview_len().max(1);
@@ -164,7 +176,7 @@ impl<'a> ClosedLoop<'a> {
             u: cmd.u,
             solve_time,
         });
-        let truth = self.rig.layout().read(&self.plant);
+        let truth = self.plant.read(self.rig.layout());
         let (p, l) = self.plant.momentum();
         self.momentum_dev.0 = self.momentum_dev.0.max((p - self.momentum0.0).norm());
         self.momentum_dev.1 = self.momentum_dev.1.max((l - self.momentum0.1).norm());
@@ -212,8 +224,7 @@ impl<'a> ClosedLoop<'a> {
         for sub in 0..substeps {
             // Substep time from integers (no accumulated rounding).
             let ts = (k * substeps + sub) as f64 * dt;
-            let wrenches = self.disturbances.at(&mut self.plant, ts, dt);
-            saturated |= self.plant.step(u, &wrenches).iter().any(|s| *s);
+            saturated |= self.plant.substep(u, ts, dt, &mut self.disturbances);
         }
         saturated
     }

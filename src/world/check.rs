@@ -62,7 +62,7 @@ impl Checker<'_> {
                 self.signal(s, "reference", sig)?;
             }
         }
-        let states = w.robot.root.state_names(&s.model_robot);
+        let states = w.root().state_names(&s.model_robot);
         for name in &w.model.outputs {
             self.output(s, "model.outputs", name, &states)?;
         }

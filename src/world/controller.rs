@@ -3,6 +3,9 @@
 //! controller, as a run uses it and as `controller.toml` records it.
 
 use super::schema::ProfileSpec;
+use mpc_controllers::control::classic::{
+    DmcSettings, EhacSettings, EpsacSettings, GpcSettings, MacSettings, PfcSettings,
+};
 use mpc_controllers::inverse_dynamics::InverseDynamicsSettings;
 use mpc_controllers::lqr::LqrSettings;
 use mpc_controllers::nmpc::NmpcSettings;
@@ -33,11 +36,23 @@ pub enum ControllerKind {
     Nmpc,
     /// Computed torque on a frame (`[controller.inverse_dynamics]`).
     InverseDynamics,
+    /// Dynamic Matrix Control on a step-response model (`[controller.dmc]`).
+    Dmc,
+    /// Model Algorithmic Control on an impulse-response model (`[controller.mac]`).
+    Mac,
+    /// Predictive Functional Control (`[controller.pfc]`).
+    Pfc,
+    /// Extended Prediction Self-Adaptive Control (`[controller.epsac]`).
+    Epsac,
+    /// Extended Horizon Adaptive Control (`[controller.ehac]`).
+    Ehac,
+    /// Generalized Predictive Control on a CARIMA model (`[controller.gpc]`).
+    Gpc,
 }
 
 impl ControllerKind {
     /// Every kind, in the order above.
-    pub const ALL: [ControllerKind; 8] = [
+    pub const ALL: [ControllerKind; 14] = [
         ControllerKind::OpenLoop,
         ControllerKind::Feedforward,
         ControllerKind::Pid,
@@ -46,6 +61,22 @@ impl ControllerKind {
         ControllerKind::Ampc,
         ControllerKind::Nmpc,
         ControllerKind::InverseDynamics,
+        ControllerKind::Dmc,
+        ControllerKind::Mac,
+        ControllerKind::Pfc,
+        ControllerKind::Epsac,
+        ControllerKind::Ehac,
+        ControllerKind::Gpc,
+    ];
+
+    /// The classic predictive kinds (input-output models, no rigid-body model).
+    pub const CLASSIC: [ControllerKind; 6] = [
+        ControllerKind::Dmc,
+        ControllerKind::Mac,
+        ControllerKind::Pfc,
+        ControllerKind::Epsac,
+        ControllerKind::Ehac,
+        ControllerKind::Gpc,
     ];
 
     /// The name in world files, on the command line and in output folders.
@@ -59,6 +90,12 @@ impl ControllerKind {
             ControllerKind::Ampc => "ampc",
             ControllerKind::Nmpc => "nmpc",
             ControllerKind::InverseDynamics => "inverse_dynamics",
+            ControllerKind::Dmc => "dmc",
+            ControllerKind::Mac => "mac",
+            ControllerKind::Pfc => "pfc",
+            ControllerKind::Epsac => "epsac",
+            ControllerKind::Ehac => "ehac",
+            ControllerKind::Gpc => "gpc",
         }
     }
 
@@ -137,6 +174,24 @@ pub struct ControllerTable {
     /// Computed torque on a frame's position (free-floating bases stay unforced).
     #[serde(default)]
     pub inverse_dynamics: Option<InverseDynamicsSettings>,
+    /// DMC (step-response model, inline or `model.file`).
+    #[serde(default)]
+    pub dmc: Option<DmcSettings>,
+    /// MAC (impulse-response model).
+    #[serde(default)]
+    pub mac: Option<MacSettings>,
+    /// PFC (first order plus delay or state-space internal model).
+    #[serde(default)]
+    pub pfc: Option<PfcSettings>,
+    /// EPSAC (transfer-function model, disturbance filter, optional RLS).
+    #[serde(default)]
+    pub epsac: Option<EpsacSettings>,
+    /// EHAC (transfer-function model, one costed point).
+    #[serde(default)]
+    pub ehac: Option<EhacSettings>,
+    /// GPC (CARIMA model, `T` filter).
+    #[serde(default)]
+    pub gpc: Option<GpcSettings>,
 }
 
 impl ControllerTable {
@@ -153,6 +208,12 @@ impl ControllerTable {
             ControllerKind::InverseDynamics => {
                 ControllerSpec::InverseDynamics(self.inverse_dynamics.clone()?)
             }
+            ControllerKind::Dmc => ControllerSpec::Dmc(self.dmc.clone()?),
+            ControllerKind::Mac => ControllerSpec::Mac(self.mac.clone()?),
+            ControllerKind::Pfc => ControllerSpec::Pfc(self.pfc.clone()?),
+            ControllerKind::Epsac => ControllerSpec::Epsac(self.epsac.clone()?),
+            ControllerKind::Ehac => ControllerSpec::Ehac(self.ehac.clone()?),
+            ControllerKind::Gpc => ControllerSpec::Gpc(self.gpc.clone()?),
         })
     }
 
@@ -167,6 +228,12 @@ impl ControllerTable {
             ControllerSpec::Ampc(s) => self.ampc = Some(s),
             ControllerSpec::Nmpc(s) => self.nmpc = Some(s),
             ControllerSpec::InverseDynamics(s) => self.inverse_dynamics = Some(s),
+            ControllerSpec::Dmc(s) => self.dmc = Some(s),
+            ControllerSpec::Mac(s) => self.mac = Some(s),
+            ControllerSpec::Pfc(s) => self.pfc = Some(s),
+            ControllerSpec::Epsac(s) => self.epsac = Some(s),
+            ControllerSpec::Ehac(s) => self.ehac = Some(s),
+            ControllerSpec::Gpc(s) => self.gpc = Some(s),
         }
     }
 }
@@ -192,6 +259,18 @@ pub enum ControllerSpec {
     Nmpc(NmpcSettings),
     /// Computed torque.
     InverseDynamics(InverseDynamicsSettings),
+    /// DMC.
+    Dmc(DmcSettings),
+    /// MAC.
+    Mac(MacSettings),
+    /// PFC.
+    Pfc(PfcSettings),
+    /// EPSAC.
+    Epsac(EpsacSettings),
+    /// EHAC.
+    Ehac(EhacSettings),
+    /// GPC.
+    Gpc(GpcSettings),
 }
 
 impl ControllerSpec {
@@ -206,6 +285,12 @@ impl ControllerSpec {
             ControllerSpec::Ampc(_) => ControllerKind::Ampc,
             ControllerSpec::Nmpc(_) => ControllerKind::Nmpc,
             ControllerSpec::InverseDynamics(_) => ControllerKind::InverseDynamics,
+            ControllerSpec::Dmc(_) => ControllerKind::Dmc,
+            ControllerSpec::Mac(_) => ControllerKind::Mac,
+            ControllerSpec::Pfc(_) => ControllerKind::Pfc,
+            ControllerSpec::Epsac(_) => ControllerKind::Epsac,
+            ControllerSpec::Ehac(_) => ControllerKind::Ehac,
+            ControllerSpec::Gpc(_) => ControllerKind::Gpc,
         }
     }
 

@@ -11,6 +11,7 @@
 
 mod check;
 pub mod controller;
+pub mod model_file;
 mod profile;
 mod resolve;
 pub mod schema;
@@ -120,6 +121,15 @@ impl Scenario {
             key: e.key,
             message: e.problem,
         })?;
+        let dir = file.parent().map(Path::to_path_buf).unwrap_or_default();
+        let classic = ControllerKind::CLASSIC.map(ControllerKind::name);
+        let text =
+            model_file::inline_model_files(&text, &dir, &classic).map_err(|e| WorldError {
+                file: file.to_path_buf(),
+                line: source::locate(&text, &e.key),
+                key: e.key,
+                message: e.message,
+            })?;
         let world = source::parse_world(&text, file)?;
         let checker = resolve::Checker { file, text: &text };
         let mut scenario = checker.resolve(world)?;
@@ -178,8 +188,19 @@ impl Scenario {
         })
     }
 
-    /// Names of the actuated joints, in effort order.
+    /// The linear plant's spec, for a world with `[plant] kind = "linear"`.
+    pub fn linear(&self) -> Option<&crate::plant::LinearPlantSpec> {
+        match self.world.plant.kind {
+            PlantKind::Linear => self.world.plant.linear.as_ref(),
+            PlantKind::Rapier => None,
+        }
+    }
+
+    /// Names of the actuated joints (a linear plant's inputs), in effort order.
     pub fn actuated(&self) -> Vec<String> {
+        if let Some(spec) = self.linear() {
+            return spec.inputs.clone();
+        }
         self.plant_robot
             .actuated_joints()
             .iter()

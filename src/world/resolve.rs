@@ -2,11 +2,12 @@
 //! copies, physics and timing, the initial state, effort limits and the world's reference; then
 //! the name checks of [`super::check`].
 
+use super::schema::{InitialTable, PlantKind};
 use super::source::locate;
 use super::{Scenario, WorldError, WorldFile};
-use crate::plant::{Ground, InitialState, PlantConfig, SignalLayout};
+use crate::plant::{Ground, InitialState, LinearPlant, PlantConfig, SignalLayout};
 use crate::robot::{
-    load_urdf, rpy_to_rotation, Inertial, LoadOptions, RobotDescription, RootJoint,
+    load_urdf, rpy_to_rotation, Inertial, Link, LoadOptions, RobotDescription, RootJoint,
 };
 use nalgebra::{Isometry3, Matrix3, Translation3, Vector3};
 use std::path::{Path, PathBuf};
@@ -68,7 +69,10 @@ impl Checker<'_> {
                 .map(|s| s.to_string_lossy().into_owned())
                 .unwrap_or_else(|| "world".into())
         });
-        let robots = self.robots(&w)?;
+        let robots = match w.plant.kind {
+            PlantKind::Rapier => self.robots(&w)?,
+            PlantKind::Linear => self.linear_robots(&w)?,
+        };
         let plant = self.physics(&w)?;
         let timing = self.timing(&w)?;
         let initial = self.initial(&w, &robots.robot)?;
@@ -80,7 +84,10 @@ impl Checker<'_> {
                 .map_err(|e| self.err(&format!("reference.{sig}"), e.to_string()))?;
             reference.push((sig, p));
         }
-        let signals = SignalLayout::new(&robots.plant, w.robot.root, &w.sensors.links);
+        let signals = match (&w.plant.kind, &w.plant.linear) {
+            (PlantKind::Linear, Some(spec)) => SignalLayout::linear(spec),
+            _ => SignalLayout::new(&robots.plant, w.root(), &w.sensors.links),
+        };
         let mut scenario = Scenario {
             name,
             file: self.file.to_path_buf(),
@@ -106,9 +113,56 @@ impl Checker<'_> {
         Ok(scenario)
     }
 
+    /// A linear plant has no robot: an empty description (one massless root link, no joints),
+    /// and the plant's spec checked by discretising it.
+    fn linear_robots(&self, w: &WorldFile) -> Result<Robots, WorldError> {
+        if w.robot.is_some() {
+            return Err(self.err(
+                "robot",
+                "a linear plant (plant.kind = \"linear\") takes no [robot] table",
+            ));
+        }
+        let Some(spec) = &w.plant.linear else {
+            return Err(self.err(
+                "plant.linear",
+                "plant.kind = \"linear\" needs a [plant.linear] table",
+            ));
+        };
+        LinearPlant::new(spec, w.physics.dt)
+            .map_err(|e| self.err(&format!("plant.linear.{}", e.key), e.message))?;
+        let empty = RobotDescription {
+            name: "linear".into(),
+            source: self.file.to_path_buf(),
+            links: vec![Link {
+                name: "plant".into(),
+                inertial: None,
+                collisions: Vec::new(),
+                visuals: Vec::new(),
+                parent_joint: None,
+                child_joints: Vec::new(),
+            }],
+            joints: Vec::new(),
+            root: 0,
+        };
+        Ok(Robots {
+            robot: empty.clone(),
+            plant: empty.clone(),
+            model: empty,
+        })
+    }
+
     fn robots(&self, w: &WorldFile) -> Result<Robots, WorldError> {
+        let Some(table) = &w.robot else {
+            return Err(self.err(
+                "robot",
+                "missing [robot] table (required unless plant.kind = \"linear\")",
+            ));
+        };
+        if w.plant.linear.is_some() {
+            return Err(self.err("plant.linear", "needs plant.kind = \"linear\""));
+        }
         let mut options = LoadOptions::default();
-        if let Some(d) = &w.robot.default_inertial {
+        if let Some(d) = &table.default_inertial {
             if !finite_positive(d.mass) || !d.inertia.iter().all(|v| finite_positive(*v)) {
                 return Err(self.err(
                     "robot.default_inertial",
@@ -121,7 +175,7 @@ impl Checker<'_> {
                 inertia: Matrix3::from_diagonal(&Vector3::from(d.inertia)),
             });
         }
-        let urdf_path = self.dir().join(&w.robot.urdf);
+        let urdf_path = self.dir().join(&table.urdf);
         let robot =
             load_urdf(&urdf_path, &options).map_err(|e| self.err("robot.urdf", e.to_string()))?;
         for (side, m) in [
@@ -133,7 +187,7 @@ impl Checker<'_> {
         }
         let plant = w.plant.mismatch.apply(&robot);
         let model = w.model.mismatch.apply(&robot);
-        if w.robot.root != RootJoint::Fixed && plant.links[plant.root].inertial.is_none() {
+        if table.root != RootJoint::Fixed && plant.links[plant.root].inertial.is_none() {
             return Err(self.err(
                 "robot.root",
                 format!(
@@ -168,7 +222,7 @@ impl Checker<'_> {
             }
         }
         Ok(PlantConfig {
-            root: w.robot.root,
+            root: w.root(),
             gravity: Vector3::from(p.gravity),
             dt: p.dt,
             solver_iterations: p.solver_iterations,
@@ -224,12 +278,11 @@ impl Checker<'_> {
             .iter()
             .map(|&j| robot.joints[j].name.as_str())
             .collect();
+        let default = InitialTable::default();
+        let init = w.robot.as_ref().map_or(&default, |r| &r.initial);
         let mut q = vec![0.0; moving.len()];
         let mut v = vec![0.0; moving.len()];
-        for (table, out, key) in [
-            (&w.robot.initial.q, &mut q, "q"),
-            (&w.robot.initial.v, &mut v, "v"),
-        ] {
+        for (table, out, key) in [(&init.q, &mut q, "q"), (&init.v, &mut v, "v")] {
             for (j, val) in table {
                 let k = names.iter().position(|n| n == j).ok_or_else(|| {
                     self.err(
@@ -244,7 +297,7 @@ impl Checker<'_> {
                 out[k] = *val;
             }
         }
-        let i = &w.robot.initial;
+        let i = init;
         for (k, vals) in [
             ("robot.initial.base_position", &i.base_position),
             ("robot.initial.base_rpy", &i.base_rpy),
@@ -259,7 +312,7 @@ impl Checker<'_> {
         ] {
             self.finite(k, vals)?;
         }
-        if w.robot.root == RootJoint::Fixed
+        if w.root() == RootJoint::Fixed
             && (i.base_linear_velocity != [0.0; 3] || i.base_angular_velocity != [0.0; 3])
         {
             return Err(self.err(
@@ -284,15 +337,24 @@ impl Checker<'_> {
         w: &WorldFile,
         plant_robot: &RobotDescription,
     ) -> Result<Vec<f64>, WorldError> {
-        let actuated = plant_robot.actuated_joints();
-        let actuated_names: Vec<&str> = actuated
-            .iter()
-            .map(|&j| plant_robot.joints[j].name.as_str())
-            .collect();
-        let mut effort_limits: Vec<f64> = actuated
-            .iter()
-            .map(|&j| plant_robot.joints[j].limits.effort.unwrap_or(f64::INFINITY))
-            .collect();
+        let (actuated_names, mut effort_limits): (Vec<&str>, Vec<f64>) = match &w.plant.linear {
+            Some(spec) => spec
+                .inputs
+                .iter()
+                .map(|n| (n.as_str(), f64::INFINITY))
+                .unzip(),
+            None => plant_robot
+                .actuated_joints()
+                .iter()
+                .map(|&j| {
+                    let joint = &plant_robot.joints[j];
+                    (
+                        joint.name.as_str(),
+                        joint.limits.effort.unwrap_or(f64::INFINITY),
+                    )
+                })
+                .unzip(),
+        };
         for (j, lim) in &w.plant.effort_limit {
             let key = format!("plant.effort_limit.{j}");
             let k = actuated_names.iter().position(|n| n == j).ok_or_else(|| {

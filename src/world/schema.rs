@@ -20,6 +20,13 @@ pub fn flatten<T: Clone>(m: &SignalMap<T>) -> Vec<(String, T)> {
         .collect()
 }
 
+impl WorldFile {
+    /// The robot's root joint (`fixed` for a linear plant).
+    pub fn root(&self) -> RootJoint {
+        self.robot.as_ref().map_or(RootJoint::Fixed, |r| r.root)
+    }
+}
+
 /// The whole world file.
 #[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
@@ -30,7 +37,9 @@ pub struct WorldFile {
     /// Free text.
     #[serde(default)]
     pub description: Option<String>,
-    pub robot: RobotTable,
+    /// The robot (required unless `[plant] kind = "linear"`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub robot: Option<RobotTable>,
     #[serde(default)]
     pub physics: PhysicsTable,
     pub sim: SimTable,
@@ -263,11 +272,28 @@ pub struct SimTable {
 #[derive(Debug, Clone, Default, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct PlantTable {
+    /// `rapier` (default: the robot in the physics engine) or `linear` (`[plant.linear]`).
+    #[serde(default)]
+    pub kind: PlantKind,
+    /// The linear plant (with `kind = "linear"`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub linear: Option<crate::plant::LinearPlantSpec>,
     #[serde(default)]
     pub mismatch: Mismatch,
     /// Effort bound per joint (N or N m), overriding the URDF's `<limit effort>`.
     #[serde(default)]
     pub effort_limit: BTreeMap<String, f64>,
+}
+
+/// Which plant a world runs on.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Deserialize, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PlantKind {
+    /// The robot of `[robot]` in rapier3d.
+    #[default]
+    Rapier,
+    /// The transfer functions or state space of `[plant.linear]`.
+    Linear,
 }
 
 #[derive(Debug, Clone, Deserialize, Serialize)]

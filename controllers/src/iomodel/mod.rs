@@ -9,7 +9,8 @@
 //! - [`diophantine`]: `T = E_j A Delta + z^-j F_j` and the split `E_j z^-d B = G_j T + z^-(j+1) Gamma_j`,
 //!   computed once per model and horizon.
 //! - [`arx`]: least-squares ARX fit of a stated order and delay; [`rls`]: recursive least squares
-//!   with forgetting; [`convert`]: transfer function to step and impulse responses, step <-> impulse.
+//!   with forgetting; [`convert`]: transfer function to step and impulse responses, step <-> impulse;
+//!   [`discretize`]: zero-order hold of continuous state-space models and transfer functions.
 //!
 //! Every model validates in its constructor and names the offending key in its [`ModelError`]
 //! (`a`, `delay`, `settling`, ...); the controllers prefix it with their own path.
@@ -19,6 +20,7 @@ pub mod arx;
 pub mod carima;
 pub mod convert;
 pub mod diophantine;
+pub mod discretize;
 pub mod impulse_response;
 pub mod poly;
 pub mod rls;
@@ -27,6 +29,7 @@ pub mod step_response;
 pub use arx::{fit_arx, ArxFit};
 pub use carima::{Carima, MisoRow, TransferFunction};
 pub use diophantine::{Diophantine, Predictor};
+pub use discretize::StateSpace;
 pub use impulse_response::ImpulseResponse;
 pub use rls::{Rls, RlsSettings};
 pub use step_response::StepResponse;

@@ -1,0 +1,60 @@
+//! The plant seam of the closed loop: what a run needs of a plant, implemented by the rapier
+//! robot ([`Plant`]) and by the linear plant ([`LinearPlant`]).
+
+use super::disturb::Disturbances;
+use crate::plant::{LinearPlant, Plant, SignalLayout};
+use nalgebra::{DVector, Vector3};
+
+/// A plant the closed loop can step.
+pub trait SimPlant {
+    /// The true signals of `layout`.
+    fn read(&self, layout: &SignalLayout) -> DVector<f64>;
+    /// One physics step of `dt` at time `ts` with the efforts `u` held and the world's
+    /// disturbances; true when an effort was clipped at its limit.
+    fn substep(&mut self, u: &[f64], ts: f64, dt: f64, disturbances: &mut Disturbances) -> bool;
+    /// Linear and angular momentum (zero for a plant without mechanics).
+    fn momentum(&self) -> (Vector3<f64>, Vector3<f64>);
+    /// Actuated joints (inputs), in effort order.
+    fn actuated_names(&self) -> Vec<String>;
+    /// What the plant could not model as asked.
+    fn warnings(&self) -> &[String];
+}
+
+impl SimPlant for Plant {
+    fn read(&self, layout: &SignalLayout) -> DVector<f64> {
+        layout.read(self)
+    }
+    fn substep(&mut self, u: &[f64], ts: f64, dt: f64, disturbances: &mut Disturbances) -> bool {
+        let wrenches = disturbances.at(self, ts, dt);
+        self.step(u, &wrenches).iter().any(|s| *s)
+    }
+    fn momentum(&self) -> (Vector3<f64>, Vector3<f64>) {
+        Plant::momentum(self)
+    }
+    fn actuated_names(&self) -> Vec<String> {
+        Plant::actuated_names(self)
+    }
+    fn warnings(&self) -> &[String] {
+        Plant::warnings(self)
+    }
+}
+
+/// The world's `[[disturbance]]` tables name robot links, which a linear plant has none of (the
+/// world check rejects them); its own disturbances are part of its spec.
+impl SimPlant for LinearPlant {
+    fn read(&self, layout: &SignalLayout) -> DVector<f64> {
+        layout.read_linear(self)
+    }
+    fn substep(&mut self, u: &[f64], _ts: f64, _dt: f64, _d: &mut Disturbances) -> bool {
+        self.step(u).iter().any(|s| *s)
+    }
+    fn momentum(&self) -> (Vector3<f64>, Vector3<f64>) {
+        (Vector3::zeros(), Vector3::zeros())
+    }
+    fn actuated_names(&self) -> Vec<String> {
+        self.spec().inputs.clone()
+    }
+    fn warnings(&self) -> &[String] {
+        &[]
+    }
+}
