@@ -19,7 +19,7 @@ fn replay_poses_match_the_logged_signals() {
         study: &study,
         runs: vec![("inverse_dynamics".into(), &log)],
     };
-    let replay = html::replay(&runs);
+    let replay = html::replay(&runs).expect("a robot to replay");
     assert_eq!(replay.t.len(), log.records.len());
     assert!(replay.planar);
     let link = |n: &str| log.links.iter().position(|l| l == n).unwrap();

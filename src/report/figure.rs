@@ -77,8 +77,12 @@ pub struct Line {
     pub colour: [u8; 3],
 }
 
-/// Unit of a signal: joints by their kind, coordinates by what they are ("" for quaternions).
-pub fn unit(name: &str, robot: &RobotDescription) -> &'static str {
+/// Unit of a signal: joints by their kind, coordinates by what they are ("" for quaternions);
+/// none without a robot (a linear plant's signals carry no units).
+pub fn unit(name: &str, robot: Option<&RobotDescription>) -> &'static str {
+    let Some(robot) = robot else {
+        return "";
+    };
     match names::parse(name) {
         Some(Signal::Joint { joint, quantity }) => {
             let prismatic = robot
@@ -208,7 +212,7 @@ pub fn figure(runs: &Runs, paths: bool) -> Figure {
         return Figure { title, panels };
     };
     let frames = path_frames(longest);
-    let robot = &study.scenario().plant_robot;
+    let robot = (!longest.links.is_empty()).then_some(&study.scenario().plant_robot);
     if paths {
         for f in &frames {
             panels.push(path_panel(runs, longest, f));
@@ -331,7 +335,7 @@ fn error_panels(
     runs: &Runs,
     frames: &[String],
     shown: &[&str],
-    robot: &RobotDescription,
+    robot: Option<&RobotDescription>,
 ) -> Vec<Panel> {
     let mut groups: Vec<(&'static str, Vec<Series>)> = Vec::new();
     let mut push = |unit: &'static str, s: Series| match groups.iter_mut().find(|g| g.0 == unit) {
@@ -415,7 +419,7 @@ fn series_colour(n_runs: usize, run: usize, next: &mut usize) -> [u8; 3] {
     }
 }
 
-fn effort_panel(runs: &Runs, j: usize, joint: &str, robot: &RobotDescription) -> Panel {
+fn effort_panel(runs: &Runs, j: usize, joint: &str, robot: Option<&RobotDescription>) -> Panel {
     let unit = unit(&names::joint(joint, JointQuantity::Effort), robot);
     let mut series = Vec::new();
     let mut max_abs: f64 = 0.0;

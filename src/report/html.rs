@@ -84,14 +84,18 @@ fn round(v: f64) -> f64 {
     (v * 1e5).round() / 1e5
 }
 
-/// The replay of `runs`.
-pub fn replay(runs: &Runs) -> Replay {
+/// The replay of `runs`; `None` when the plant has no links (a linear plant).
+pub fn replay(runs: &Runs) -> Option<Replay> {
     let robot = &runs.study.scenario().plant_robot;
     let longest = runs
         .runs
         .iter()
         .map(|r| r.1)
         .max_by_key(|l| l.records.len());
+    let logged = longest.map(|l| l.links.as_slice()).unwrap_or_default();
+    if logged.is_empty() || robot.links.iter().map(|l| &l.name).ne(logged.iter()) {
+        return None;
+    }
     let n = longest.map_or(0, |l| l.records.len());
     let stride = n.div_ceil(MAX_FRAMES).max(1);
     let frames: Vec<usize> = (0..n).step_by(stride).collect();
@@ -155,7 +159,7 @@ pub fn replay(runs: &Runs) -> Replay {
                 .collect(),
         })
         .collect();
-    Replay {
+    Some(Replay {
         links: geometry::parts(robot),
         root: robot.root,
         planar: runs.study.scenario().plant.root == crate::robot::RootJoint::Planar,
@@ -163,22 +167,21 @@ pub fn replay(runs: &Runs) -> Replay {
         runs: runs_out,
         reference_path,
         tracked: frame.map_or(robot.links.len().saturating_sub(1), |f| f.1),
-    }
+    })
 }
 
 /// The page of `runs` with `table` as its summary.
 pub fn page(runs: &Runs, table: &Table) -> Page {
     let fig = figure(runs, false);
+    let mut sections: Vec<Section> = replay(runs).map(Section::Replay).into_iter().collect();
+    sections.push(Section::Table {
+        title: "Summary".into(),
+        table: table.clone(),
+    });
+    sections.push(Section::Figure(fig.clone()));
     Page {
-        title: fig.title.clone(),
-        sections: vec![
-            Section::Replay(replay(runs)),
-            Section::Table {
-                title: "Summary".into(),
-                table: table.clone(),
-            },
-            Section::Figure(fig),
-        ],
+        title: fig.title,
+        sections,
     }
 }
 
