@@ -6,6 +6,7 @@
 //! the rig that give plain data: reference channels, gains) -> [`sim`] (the closed loop) ->
 //! [`report`] (summary, files). [`study::Study`] strings them together for the CLI and for tests;
 //! ARCHITECTURE.md has the map.
+pub mod design;
 pub mod model;
 pub mod plan;
 pub mod plant;

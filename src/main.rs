@@ -65,6 +65,15 @@ enum Command {
         #[arg(long = "set", value_name = "KEY=VALUE")]
         set: Vec<String>,
     },
+    /// Print the unconstrained control law of a classic predictive controller (R-S-T form and the
+    /// gain row); `--json` prints {"gain", "r", "s", "t", "t_filter"}.
+    Design {
+        /// `gpc` or `dmc`.
+        #[arg(value_enum)]
+        kind: DesignKind,
+        #[command(flatten)]
+        args: DesignArgs,
+    },
     /// Print the model's dynamics at a state as JSON: coordinates, mass matrix, bias, damping,
     /// forward and inverse dynamics, frames, Jacobians, centroidal momentum, centre of mass.
     Dynamics {
@@ -86,6 +95,79 @@ enum Command {
         #[arg(long)]
         world: Option<PathBuf>,
     },
+}
+
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum DesignKind {
+    Gpc,
+    Dmc,
+}
+
+#[derive(clap::Args)]
+struct DesignArgs {
+    /// A(z^-1), comma separated, monic (gpc).
+    #[arg(long, allow_hyphen_values = true)]
+    a: Option<String>,
+    /// B(z^-1), comma separated (gpc).
+    #[arg(long, allow_hyphen_values = true)]
+    b: Option<String>,
+    /// Input delay in samples, >= 1 (gpc).
+    #[arg(long, default_value_t = 1)]
+    delay: usize,
+    /// Step response g1,g2,... (dmc; gpc on its finite impulse response).
+    #[arg(long, allow_hyphen_values = true)]
+    step: Option<String>,
+    /// Settling length of the step response (default: all but its last sample).
+    #[arg(long)]
+    settling: Option<usize>,
+    /// T(z^-1) filter, monic (gpc).
+    #[arg(long, allow_hyphen_values = true)]
+    t: Option<String>,
+    /// First costed sample.
+    #[arg(long, default_value_t = 1)]
+    n1: usize,
+    /// Last costed sample.
+    #[arg(long)]
+    n2: usize,
+    /// Free moves.
+    #[arg(long)]
+    nu: usize,
+    /// Move weight.
+    #[arg(long, allow_hyphen_values = true, default_value_t = 1.0)]
+    lambda: f64,
+    /// Print the law as JSON.
+    #[arg(long)]
+    json: bool,
+}
+
+fn design(kind: DesignKind, a: &DesignArgs) -> Result<(), Failure> {
+    let input = mpc_testbed::design::DesignInput {
+        a: parse_list("a", &a.a)?,
+        b: parse_list("b", &a.b)?,
+        delay: a.delay,
+        step: parse_list("step", &a.step)?,
+        settling: a.settling,
+        t: parse_list("t", &a.t)?,
+        n1: a.n1,
+        n2: a.n2,
+        nu: a.nu,
+        lambda: a.lambda,
+    };
+    let (name, law) = match kind {
+        DesignKind::Gpc => ("gpc", input.gpc()),
+        DesignKind::Dmc => ("dmc", input.dmc()),
+    };
+    let law = law.map_err(input_error)?;
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&law).unwrap_or_default());
+    } else {
+        print!("{}", mpc_testbed::design::law_text(name, &law));
+    }
+    Ok(())
+}
+
+fn input_error(e: impl std::fmt::Display) -> Failure {
+    Failure::Input(e.to_string())
 }
 
 fn parse_list(flag: &str, text: &Option<String>) -> Result<Option<Vec<f64>>, Failure> {
@@ -145,6 +227,7 @@ fn execute(cmd: Command) -> Result<(), Failure> {
             world,
         } => dynamics(&urdf, root, &q, &v, &tau, world.as_deref()),
         Command::Plan { world, out, set } => plan(&world, out, &set),
+        Command::Design { kind, args } => design(kind, &args),
         Command::Compare {
             world,
             controllers,
