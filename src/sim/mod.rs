@@ -239,9 +239,7 @@ impl<'a> ClosedLoop<'a> {
             signals: self.rig.layout().names().to_vec(),
             reference: self.reference.iter().map(|(n, _)| n.clone()).collect(),
             joints: self.plant.actuated_names(),
-            links: (self.plant.description().links.iter())
-                .map(|l| l.name.clone())
-                .collect(),
+            links: self.plant.link_names(),
             extra_names: self.extra_names,
             records: self.records,
             status,

@@ -3,7 +3,7 @@
 
 use super::disturb::Disturbances;
 use crate::plant::{LinearPlant, Plant, SignalLayout};
-use nalgebra::{DVector, Vector3};
+use nalgebra::{DVector, Isometry3, Vector3};
 
 /// A plant the closed loop can step.
 pub trait SimPlant {
@@ -18,6 +18,10 @@ pub trait SimPlant {
     fn actuated_names(&self) -> Vec<String>;
     /// What the plant could not model as asked.
     fn warnings(&self) -> &[String];
+    /// Names of the links whose poses [`SimPlant::link_poses`] gives (none without mechanics).
+    fn link_names(&self) -> Vec<String>;
+    /// World pose of every link frame, in [`SimPlant::link_names`] order.
+    fn link_poses(&self) -> Vec<Isometry3<f64>>;
 }
 
 impl SimPlant for Plant {
@@ -36,6 +40,16 @@ impl SimPlant for Plant {
     }
     fn warnings(&self) -> &[String] {
         Plant::warnings(self)
+    }
+    fn link_names(&self) -> Vec<String> {
+        self.description()
+            .links
+            .iter()
+            .map(|l| l.name.clone())
+            .collect()
+    }
+    fn link_poses(&self) -> Vec<Isometry3<f64>> {
+        Plant::link_poses(self)
     }
 }
 
@@ -56,5 +70,11 @@ impl SimPlant for LinearPlant {
     }
     fn warnings(&self) -> &[String] {
         &[]
+    }
+    fn link_names(&self) -> Vec<String> {
+        Vec::new()
+    }
+    fn link_poses(&self) -> Vec<Isometry3<f64>> {
+        Vec::new()
     }
 }
