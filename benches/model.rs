@@ -89,8 +89,29 @@ fn bench(c: &mut Criterion) {
                 .unwrap()
             })
         });
+        let mut jw = JacobianWork::new(&model);
         c.bench_function(&format!("rk4_step_with_exact_ab/satellite_{label}"), |b| {
-            b.iter(|| step_jacobians(&model, black_box(&x), black_box(&u), 0.01, settings).unwrap())
+            b.iter(|| {
+                step_jacobians(
+                    &model,
+                    &mut jw,
+                    black_box(&x),
+                    black_box(&u),
+                    0.01,
+                    settings,
+                )
+                .unwrap()
+            })
+        });
+        // the same through the model value, as the controllers call it (its own workspace)
+        let rb = RigidBodyModel::new(model.clone())
+            .with_step(settings)
+            .unwrap();
+        c.bench_function(&format!("linearize_state/satellite_{label}"), |b| {
+            b.iter(|| {
+                rb.try_linearize_state(black_box(&x), black_box(&u), Some(0.01))
+                    .unwrap()
+            })
         });
     }
 }

@@ -8,61 +8,20 @@
 //! printed from the controller's diagnostics.
 //! Run: `cargo bench --bench nmpc -- --warm-up-time 1 --measurement-time 3`.
 
+#[path = "../tests/common/satellite.rs"]
+mod satellite;
+
 use criterion::{criterion_group, criterion_main, Criterion};
 use mpc_controllers::model::Dynamics;
 use mpc_controllers::nmpc::{Nmpc, NmpcFormulation, NmpcMode, NmpcSettings};
 use mpc_controllers::{Command, Controller, Observation, Preview, Signals};
-use mpc_testbed::model::{Integrator, Model, RigidBodyModel, RootJoint, StepSettings};
-use nalgebra::{DVector, Vector3};
-use std::path::Path;
+use mpc_testbed::model::RigidBodyModel;
+use nalgebra::DVector;
+use satellite::{reference, satellite, TIP_OUTPUTS};
 use std::time::{Duration, Instant};
 
 const PERIOD: f64 = 0.1;
-const OUTPUTS: [&str; 4] = ["tip.x", "tip.y", "tip.vx", "tip.vy"];
-
-fn satellite(substeps: usize) -> RigidBodyModel {
-    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/planar_satellite.urdf");
-    let robot = mpc_testbed::robot::load_urdf(&path, &Default::default()).unwrap();
-    let model = Model::new(&robot, RootJoint::Planar)
-        .unwrap()
-        .with_gravity(Vector3::zeros());
-    RigidBodyModel::new(model)
-        .with_outputs(&OUTPUTS)
-        .unwrap()
-        .with_step(StepSettings {
-            integrator: Integrator::Rk4,
-            substeps,
-        })
-        .unwrap()
-}
-
-/// As in `tests/nmpc_satellite.rs`: the satellite driven by a PD law to slow joint sinusoids; every
-/// state and the tip's position and velocity each period.
-fn reference(samples: usize) -> Vec<DVector<f64>> {
-    let fine = satellite(4);
-    let mut x = DVector::zeros(10);
-    x[3] = 0.6;
-    x[4] = -1.2;
-    let mut out = Vec::with_capacity(samples);
-    let sub = 10;
-    let dt = PERIOD / sub as f64;
-    for k in 0..samples {
-        let mut r = x.clone().resize_vertically(14, 0.0);
-        r.rows_mut(10, 4).copy_from(&fine.output(&x));
-        out.push(r);
-        for j in 0..sub {
-            let t = k as f64 * PERIOD + j as f64 * dt;
-            let ramp = 1.0 - (-0.5 * t).exp();
-            let target = [
-                0.6 + 0.4 * ramp * (0.5 * t).sin(),
-                -1.2 + 0.5 * ramp * (0.7 * t).sin(),
-            ];
-            let u = DVector::from_fn(2, |i, _| 5.0 * (target[i] - x[3 + i]) - 2.0 * x[8 + i]);
-            x = fine.step(&x, &u, dt);
-        }
-    }
-    out
-}
+const OUTPUTS: [&str; 4] = TIP_OUTPUTS;
 
 fn controller(mode: NmpcMode, formulation: NmpcFormulation, substeps: usize) -> Nmpc {
     let model = satellite(substeps);
@@ -179,7 +138,7 @@ impl Loop {
 
 fn bench(c: &mut Criterion) {
     // 600 s of reference: a loop restarts (cold) only when it runs out.
-    let refs = reference(6000);
+    let refs = reference(6000, PERIOD);
     let cases = [
         ("rti", NmpcMode::Rti, NmpcFormulation::Condensed, 4),
         (
@@ -221,10 +180,12 @@ fn bench(c: &mut Criterion) {
         refs[300].rows(0, 10).iter().copied().collect(),
         vec![1.0, -0.5],
     );
+    let mut jw = mpc_testbed::model::JacobianWork::new(m.model());
     c.bench_function("nmpc_parts/satellite_step_jacobians", |b| {
         b.iter(|| {
             mpc_testbed::model::step_jacobians(
                 m.model(),
+                &mut jw,
                 std::hint::black_box(&xs),
                 &us,
                 PERIOD,

@@ -5,38 +5,14 @@
 //! Hermite-Simpson is timed once (printed), not sampled.
 //! Run: `cargo bench --bench plan -- --warm-up-time 1 --measurement-time 5`.
 
+#[path = "../tests/common/satellite.rs"]
+mod satellite;
+
 use criterion::{criterion_group, criterion_main, Criterion};
 use mpc_controllers::trajopt::{plan, Method, PlanProblem};
-use mpc_testbed::model::{Model, RigidBodyModel, RootJoint};
-use nalgebra::{DVector, Vector3};
+use nalgebra::DVector;
+use satellite::{rest_state, satellite};
 use std::hint::black_box;
-use std::path::Path;
-
-fn satellite() -> RigidBodyModel {
-    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/planar_satellite.urdf");
-    let robot = mpc_testbed::robot::load_urdf(&path, &Default::default()).unwrap();
-    let model = Model::new(&robot, RootJoint::Planar)
-        .unwrap()
-        .with_gravity(Vector3::zeros());
-    RigidBodyModel::new(model)
-        .with_outputs(&["tip.x", "tip.y", "tip.vx", "tip.vy"])
-        .unwrap()
-}
-
-/// Rest state, base at the origin with `yaw`, tip at `tip` (two-link IK, q2 > 0 branch; see
-/// tests/plan_satellite.rs).
-fn start(yaw: f64, tip: (f64, f64)) -> DVector<f64> {
-    let (l1, l2) = (0.62, 0.6);
-    let (dx, dy) = (tip.0 - 0.327 * yaw.cos(), tip.1 - 0.327 * yaw.sin());
-    let c2 = (dx * dx + dy * dy - l1 * l1 - l2 * l2) / (2.0 * l1 * l2);
-    let q2 = c2.acos();
-    let q1 = dy.atan2(dx) - yaw - (l2 * q2.sin()).atan2(l1 + l2 * q2.cos());
-    let mut x = DVector::zeros(10);
-    x[2] = yaw;
-    x[3] = q1;
-    x[4] = q2;
-    x
-}
 
 #[allow(clippy::too_many_arguments)]
 fn problem(
@@ -65,11 +41,11 @@ fn problem(
 }
 
 fn bench(c: &mut Criterion) {
-    let m = satellite();
+    let m = satellite(1);
     let cases = [
         (
             "rendezvous",
-            start(0.0, (0.9, 0.9)),
+            rest_state(0.0, (0.9, 0.9), 1.0),
             4.0,
             5.0,
             (1.00, 0.53),
@@ -77,7 +53,7 @@ fn bench(c: &mut Criterion) {
         ),
         (
             "point_to_point",
-            start(std::f64::consts::FRAC_PI_2, (0.0, 1.54)),
+            rest_state(std::f64::consts::FRAC_PI_2, (0.0, 1.54), 1.0),
             2.0,
             2.0,
             (0.9, 0.5),

@@ -1,5 +1,8 @@
 //! Worlds run end to end: determinism, PID balance, disturbances, failure conditions, overrides.
 
+mod common;
+
+use common::col;
 use mpc_testbed::report::{summarize, trajectory_csv};
 use mpc_testbed::sim::RunStatus;
 use mpc_testbed::study::Study;
@@ -10,11 +13,6 @@ fn world(name: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("worlds")
         .join(name)
-}
-
-fn col(log: &mpc_testbed::sim::RunLog, name: &str) -> Vec<f64> {
-    let i = log.signals.iter().position(|s| s == name).unwrap();
-    log.records.iter().map(|r| r.truth[i]).collect()
 }
 
 #[test]

@@ -147,11 +147,6 @@ fn external_wrenches_enter_rnea_and_aba_consistently() {
     }
 }
 
-/// Max over entries of |a - b| / (1 + |b|).
-fn rel_err(a: &DMatrix<f64>, b: &DMatrix<f64>) -> f64 {
-    a.zip_map(b, |x, y| (x - y).abs() / (1.0 + y.abs())).max()
-}
-
 #[test]
 fn dual_derivatives_match_central_differences() {
     let mut rng = Lcg::new(13);
@@ -170,7 +165,8 @@ fn dual_derivatives_match_central_differences() {
             let u: Vec<f64> = rng.vector(nu, 3.0).iter().copied().collect();
             let z: Vec<f64> = x.iter().chain(&u).copied().collect();
 
-            let StateJacobians { value: f0, a, b } = continuous_jacobians(&model, &x, &u).unwrap();
+            let StateJacobians { value: f0, a, b } =
+                continuous_jacobians(&model, &mut JacobianWork::new(&model), &x, &u).unwrap();
             let mut work = StateWork::<f64>::new(&model);
             let fd = finite_difference_jacobian(&z, nx, 1e-6, |z, out| {
                 state_derivative(&model, &mut work, &z[..nx], &z[nx..], out)
@@ -192,7 +188,8 @@ fn dual_derivatives_match_central_differences() {
 
             let dt = 0.02;
             let StateJacobians { a: ad, b: bd, .. } =
-                step_jacobians(&model, &x, &u, dt, settings).unwrap();
+                step_jacobians(&model, &mut JacobianWork::new(&model), &x, &u, dt, settings)
+                    .unwrap();
             let fd = finite_difference_jacobian(&z, nx, 1e-6, |z, out| {
                 discrete_step(&model, &mut work, &z[..nx], &z[nx..], dt, settings, out)
             })

@@ -1,5 +1,5 @@
-//! The analytical RNEA derivatives (and the mass matrix from the same pass) equal the dual-number
-//! pass of the inverse dynamics, to 1e-10, on random states of every asset robot and root joint,
+//! The analytical RNEA derivatives (and the mass matrix from the same pass) equal dual numbers
+//! through the generic inverse dynamics (num-dual, [`model_util::rnea_partials_dual`]), to 1e-10, on random states of every asset robot and root joint,
 //! with and without gravity, with non-unit quaternions, and on a branched test robot with
 //! prismatic joints and rotated joint frames.
 
@@ -8,14 +8,8 @@ mod model_util;
 use model_util::*;
 use mpc_testbed::model::*;
 use mpc_testbed::robot::parse_urdf_str;
-use nalgebra::{DMatrix, Vector3};
+use nalgebra::Vector3;
 use std::path::Path;
-
-/// Max over entries of |a - b| / (1 + |b|).
-fn rel_err(a: &DMatrix<f64>, b: &DMatrix<f64>) -> f64 {
-    assert_eq!(a.shape(), b.shape());
-    a.zip_map(b, |x, y| (x - y).abs() / (1.0 + y.abs())).max()
-}
 
 /// A tree: two arms on the base (one with a prismatic joint), joint frames rotated, axes not
 /// aligned with the frame axes, centres of mass off the joint axes.
@@ -94,8 +88,7 @@ fn analytical_rnea_derivatives_equal_the_dual_pass() {
             let v = rng.vector(nv, 2.5);
             let a = rng.vector(nv, 4.0);
             let got = rnea_derivatives(&model, q.as_slice(), v.as_slice(), a.as_slice()).unwrap();
-            let want =
-                rnea_derivatives_dual(&model, q.as_slice(), v.as_slice(), a.as_slice()).unwrap();
+            let want = rnea_partials_dual(&model, q.as_slice(), v.as_slice(), a.as_slice());
             let e_tau = (&got.tau - &want.tau)
                 .abs()
                 .zip_map(&want.tau, |d, t| d / (1.0 + t.abs()))
@@ -129,7 +122,7 @@ fn analytical_rnea_derivatives_check_lengths() {
         Err(ModelError::Dimension { .. })
     ));
     assert!(matches!(
-        rnea_derivatives_dual(&model, &vec![0.0; nq], &vec![0.0; nv - 1], &vec![0.0; nv]),
+        rnea_derivatives(&model, &vec![0.0; nq], &vec![0.0; nv - 1], &vec![0.0; nv]),
         Err(ModelError::Dimension { .. })
     ));
 }

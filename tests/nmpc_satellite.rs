@@ -4,62 +4,17 @@
 //! both modes; the plant's total momentum stays zero.
 //! Run: `cargo test --release --test nmpc_satellite`.
 
+mod common;
+
+use common::satellite::{reference, satellite, TIP_OUTPUTS};
 use mpc_controllers::model::{Dynamics, RigidBody};
 use mpc_controllers::nmpc::{Nmpc, NmpcMode, NmpcSettings};
 use mpc_controllers::{Controller, Observation, Preview, Signals, SolveStatus};
-use mpc_testbed::model::{Integrator, Model, RigidBodyModel, RootJoint, StepSettings};
-use nalgebra::{DVector, Vector3};
-use std::path::Path;
+use mpc_testbed::model::RigidBodyModel;
+use nalgebra::DVector;
 
 const PERIOD: f64 = 0.1;
-const OUTPUTS: [&str; 4] = ["tip.x", "tip.y", "tip.vx", "tip.vy"];
-
-/// The satellite with RK4 at `substeps` per control period.
-fn satellite(substeps: usize) -> RigidBodyModel {
-    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/planar_satellite.urdf");
-    let robot = mpc_testbed::robot::load_urdf(&path, &Default::default()).unwrap();
-    let model = Model::new(&robot, RootJoint::Planar)
-        .unwrap()
-        .with_gravity(Vector3::zeros());
-    RigidBodyModel::new(model)
-        .with_outputs(&OUTPUTS)
-        .unwrap()
-        .with_step(StepSettings {
-            integrator: Integrator::Rk4,
-            substeps,
-        })
-        .unwrap()
-}
-
-/// The reference: the satellite itself (RK4, 2.5 ms) from rest with the arm bent, its joints
-/// driven by a PD law (updated every 10 ms) towards slow sinusoids (swings of 0.4 and 0.5 rad at
-/// 0.08 and 0.11 Hz); every state and the tip's position and velocity at each control period.
-/// Reachable by construction; the base turns and shifts as momentum conservation dictates.
-fn reference(samples: usize) -> Vec<DVector<f64>> {
-    let fine = satellite(4);
-    let mut x = DVector::zeros(10);
-    x[3] = 0.6;
-    x[4] = -1.2;
-    let mut out = Vec::with_capacity(samples);
-    let sub = 10;
-    let dt = PERIOD / sub as f64;
-    for k in 0..samples {
-        let mut r = x.clone().resize_vertically(14, 0.0);
-        r.rows_mut(10, 4).copy_from(&fine.output(&x));
-        out.push(r);
-        for j in 0..sub {
-            let t = k as f64 * PERIOD + j as f64 * dt;
-            let ramp = 1.0 - (-0.5 * t).exp();
-            let target = [
-                0.6 + 0.4 * ramp * (0.5 * t).sin(),
-                -1.2 + 0.5 * ramp * (0.7 * t).sin(),
-            ];
-            let u = DVector::from_fn(2, |i, _| 5.0 * (target[i] - x[3 + i]) - 2.0 * x[8 + i]);
-            x = fine.step(&x, &u, dt);
-        }
-    }
-    out
-}
+const OUTPUTS: [&str; 4] = TIP_OUTPUTS;
 
 fn signals(model: &RigidBodyModel) -> Signals {
     let mut reference = model.state_names();
@@ -101,7 +56,7 @@ fn substeps_of_the_controller_model() {
     // RK4 substeps per 0.1 s against 256, from a state of the reference run with 10 N m on both
     // joints (a hundred times the loop's torques): 4 substeps (the controller's) are within 1e-4
     // in the step and its Jacobian.
-    let refs = reference(40);
+    let refs = reference(40, PERIOD);
     let x = refs[30].rows(0, 10).into_owned();
     let u = DVector::from_vec(vec![10.0, -10.0]);
     let fine = satellite(256).linearize(&x, &u, Some(PERIOD));
@@ -197,7 +152,7 @@ fn closed_loop(
 #[test]
 fn nmpc_tracks_the_tip_and_keeps_the_momentum_zero() {
     let steps = 150;
-    let refs = reference(steps + 10);
+    let refs = reference(steps + 10, PERIOD);
     for mode in [NmpcMode::Rti, NmpcMode::Converged] {
         // Paper 003's cost (unit weights on every state and the tip), from the reference's start:
         // every step solved (converged: 3 SQP iterations, KKT residual <= 1e-8).

@@ -22,16 +22,15 @@
 //!
 //! Run: `cargo test --release --test plan_satellite -- --nocapture`.
 
+mod common;
+
+use common::satellite::{ik, rest_state, satellite};
 use mpc_controllers::model::Dynamics;
 use mpc_controllers::trajopt::{plan, solve_outputs, Method, Plan, PlanProblem};
-use mpc_testbed::model::{Model, RigidBodyModel, RootJoint};
-use nalgebra::{DVector, Vector3};
+use mpc_testbed::model::RigidBodyModel;
+use nalgebra::DVector;
 use std::f64::consts::FRAC_PI_2;
-use std::path::Path;
 
-const D1: f64 = 0.327; // base centre -> joint 1 (along base x)
-const L1: f64 = 0.62;
-const L2: f64 = 0.6;
 const TOL: f64 = 0.01;
 const KNOTS: usize = 21;
 
@@ -44,40 +43,9 @@ const ELBOW_P2P: f64 = 1.0;
 /// Elbow branch of the rendezvous start (q2 = +1.013 rad).
 const ELBOW_RDV: f64 = 1.0;
 
-fn satellite() -> RigidBodyModel {
-    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/planar_satellite.urdf");
-    let robot = mpc_testbed::robot::load_urdf(&path, &Default::default()).unwrap();
-    let model = Model::new(&robot, RootJoint::Planar)
-        .unwrap()
-        .with_gravity(Vector3::zeros());
-    RigidBodyModel::new(model)
-        .with_outputs(&["tip.x", "tip.y", "tip.vx", "tip.vy"])
-        .unwrap()
-}
-
-/// Planar two-link inverse kinematics with the base at `(bx, by, yaw)`: joint angles `(q1, q2)`
-/// putting the tip at `(x, y)`, `elbow` = sign of q2; None when out of reach.
-fn ik(base: (f64, f64, f64), tip: (f64, f64), elbow: f64) -> Option<(f64, f64)> {
-    let (bx, by, yaw) = base;
-    let (jx, jy) = (bx + D1 * yaw.cos(), by + D1 * yaw.sin());
-    let (dx, dy) = (tip.0 - jx, tip.1 - jy);
-    let r2 = dx * dx + dy * dy;
-    let c2 = (r2 - L1 * L1 - L2 * L2) / (2.0 * L1 * L2);
-    if !(-1.0..=1.0).contains(&c2) {
-        return None;
-    }
-    let q2 = elbow.signum() * c2.acos();
-    let q1 = dy.atan2(dx) - yaw - (L2 * q2.sin()).atan2(L1 + L2 * q2.cos());
-    Some((q1, q2))
-}
-
 /// Rest state with the base at the origin, the given yaw and the tip at `tip`.
 fn start(m: &RigidBodyModel, yaw: f64, tip: (f64, f64), elbow: f64) -> DVector<f64> {
-    let (q1, q2) = ik((0.0, 0.0, yaw), tip, elbow).expect("reachable");
-    let mut x = DVector::zeros(10);
-    x[2] = yaw;
-    x[3] = q1;
-    x[4] = q2;
+    let x = rest_state(yaw, tip, elbow);
     let y = m.output(&x);
     assert!(
         (y[0] - tip.0).abs() < 1e-12 && (y[1] - tip.1).abs() < 1e-12,
@@ -246,7 +214,7 @@ fn start_of_point_to_point_needs_a_turned_base() {
 
 #[test]
 fn point_to_point_shooting_and_collocation_agree() {
-    let m = satellite();
+    let m = satellite(1);
     let case = p2p_case(&m, ELBOW_P2P);
     // Measured distances of the forward simulation from the plans' final tips: shooting 2.4e-8 m
     // (its own 10 ms RK4 against 1 ms), trapezoidal 2.3e-2 m (its O(h^2) defect error over 21
@@ -274,7 +242,7 @@ fn point_to_point_shooting_and_collocation_agree() {
 
 #[test]
 fn point_to_point_elbow_branches() {
-    let m = satellite();
+    let m = satellite(1);
     let mut costs = Vec::new();
     for elbow in [1.0, -1.0] {
         let case = p2p_case(&m, elbow);
@@ -301,7 +269,7 @@ fn point_to_point_elbow_branches() {
 
 #[test]
 fn rendezvous_plan() {
-    let m = satellite();
+    let m = satellite(1);
     let case = Case {
         x0: start(&m, 0.0, (0.9, 0.9), ELBOW_RDV),
         duration: 4.0,

@@ -4,10 +4,12 @@
 
 mod common;
 
+use common::col;
+
 use mpc_testbed::plant::{InitialState, Plant, PlantConfig};
 use mpc_testbed::report::summarize;
 use mpc_testbed::robot::RootJoint;
-use mpc_testbed::sim::{RunLog, RunStatus};
+use mpc_testbed::sim::RunStatus;
 use mpc_testbed::study::Study;
 use mpc_testbed::world::ControllerKind;
 use nalgebra::Vector3;
@@ -15,11 +17,6 @@ use std::path::{Path, PathBuf};
 
 fn worlds_dir() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("worlds")
-}
-
-fn col(log: &RunLog, name: &str) -> Vec<f64> {
-    let i = log.signals.iter().position(|s| s == name).unwrap();
-    log.records.iter().map(|r| r.truth[i]).collect()
 }
 
 /// A world that does not load or whose default controller does not reach the end is a broken

@@ -36,7 +36,9 @@
 mod algorithms;
 mod build;
 mod derivatives;
+mod jacobians;
 mod report;
+mod rigid_body;
 pub mod spatial;
 mod state;
 mod tangent;
@@ -44,9 +46,11 @@ mod tangent;
 pub use algorithms::*;
 pub use build::*;
 pub use derivatives::{rnea_derivatives, RneaPartials};
+pub use jacobians::*;
 pub use report::{dynamics_report, report_for_model};
+pub use rigid_body::RigidBodyModel;
 pub use state::*;
-pub use tangent::{rnea_derivatives_dual, rnea_fast_f64, DualN};
+pub use tangent::JacobianWork;
 
 use num_dual::{Dual64, DualSVec64};
 

@@ -66,7 +66,8 @@ pub struct PlanTable {
     pub method: mpc_controllers::trajopt::Method,
     /// Final time (s).
     pub duration: f64,
-    /// Knots including both ends (default 21, as in paper 003).
+    /// Knots including both ends (default 21, as in the free-floating space manipulator paper,
+    /// docs/references.md).
     #[serde(default = "default_knots")]
     pub knots: usize,
     /// Bound on |u| per actuated joint: one value or one per joint (default the effort limits).
@@ -135,7 +136,8 @@ fn yes() -> bool {
 #[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct PaperFigures {
-    /// Where the figures come from, e.g. "paper 003, Table XI (MATLAB)".
+    /// Where the figures come from, e.g. "Rybus et al. 2017, Table XI (MATLAB)" (the papers:
+    /// docs/references.md).
     pub source: String,
     /// Run time of the whole simulation (s).
     #[serde(default)]

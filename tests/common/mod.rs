@@ -2,6 +2,8 @@
 //! asserting a measured figure against its bound.
 #![allow(dead_code)]
 
+pub mod satellite;
+
 use mpc_testbed::report::{summarize, Summary};
 use mpc_testbed::sim::{RunLog, RunStatus};
 use mpc_testbed::study::Study;

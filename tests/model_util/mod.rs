@@ -1,9 +1,10 @@
 //! Shared helpers of the model tests: robots, a tiny deterministic generator, comparisons.
 #![allow(dead_code)]
 
-use mpc_testbed::model::{Model, RootJoint};
+use mpc_testbed::model::{rnea, Data, Model, RneaPartials, RootJoint};
 use mpc_testbed::robot::{load_urdf, parse_urdf_str, RobotDescription};
 use nalgebra::{DMatrix, DVector};
+use num_dual::Dual64;
 use std::path::{Path, PathBuf};
 
 pub fn asset(name: &str) -> PathBuf {
@@ -115,4 +116,42 @@ pub fn all_models() -> Vec<(String, Model)> {
         Model::new(&double_pendulum(), RootJoint::Fixed).unwrap(),
     ));
     out
+}
+
+/// Max over entries of |a - b| / (1 + |b|).
+pub fn rel_err(a: &DMatrix<f64>, b: &DMatrix<f64>) -> f64 {
+    assert_eq!(a.shape(), b.shape());
+    a.zip_map(b, |x, y| (x - y).abs() / (1.0 + y.abs())).max()
+}
+
+/// The reference for the analytical RNEA derivatives: num-dual's `Dual64` through the generic
+/// inverse dynamics [`rnea`], one direction per pass, seeding each `q`, `v` and `a` entry in
+/// turn (`dtau/da` is the mass matrix). Independent of the analytical pass and of CRBA.
+pub fn rnea_partials_dual(model: &Model, q: &[f64], v: &[f64], a: &[f64]) -> RneaPartials {
+    let (nq, nv) = (model.nq, model.nv);
+    let mut data = Data::<Dual64>::new(model);
+    let mut tau = vec![Dual64::from_re(0.0); nv];
+    // column `c` of [q, v, a]: the derivative of tau along it, and tau itself
+    let mut column = |c: usize| {
+        let seed = |x: &[f64], off: usize| -> Vec<Dual64> {
+            x.iter()
+                .enumerate()
+                .map(|(i, &xi)| Dual64::new(xi, if off + i == c { 1.0 } else { 0.0 }))
+                .collect()
+        };
+        let (qd, vd, ad) = (seed(q, 0), seed(v, nq), seed(a, nq + nv));
+        rnea(model, &mut data, &qd, &vd, &ad, None, &mut tau).expect("lengths checked");
+        (
+            DVector::from_fn(nv, |r, _| tau[r].eps),
+            DVector::from_fn(nv, |r, _| tau[r].re),
+        )
+    };
+    let cols: Vec<(DVector<f64>, DVector<f64>)> = (0..nq + 2 * nv).map(&mut column).collect();
+    let block = |from: usize, n: usize| DMatrix::from_fn(nv, n, |r, c| cols[from + c].0[r]);
+    RneaPartials {
+        tau: cols[0].1.clone(),
+        dq: block(0, nq),
+        dv: block(nq, nv),
+        mass: block(nq + nv, nv),
+    }
 }

@@ -29,256 +29,15 @@
 //! coordinates by `delta = 2 Im(dq q*) / |q|^2` (a planar root: one column about z).
 //!
 //! The mass matrix is `M_kj = (Ic_k S_k) . S_j` for `j` at or above `k` (root block `S_0^T Ic_0
-//! S_0`). Verified against a dual-number pass of the inverse dynamics
-//! ([`rnea_derivatives_dual`](super::rnea_derivatives_dual)) on every asset and root joint.
+//! S_0`). The tests check all of it against dual numbers through [`rnea`](super::rnea) on every
+//! asset and root joint.
+
+mod algebra;
 
 use super::build::{BodyJoint, Model, RootJoint};
 use super::{check_len, rnea, Data, ModelError};
+use algebra::*;
 use nalgebra::{DMatrix, DVector};
-
-type V3 = [f64; 3];
-/// Row-major 3x3.
-type M3 = [[f64; 3]; 3];
-
-#[inline(always)]
-fn add(a: &V3, b: &V3) -> V3 {
-    [a[0] + b[0], a[1] + b[1], a[2] + b[2]]
-}
-#[inline(always)]
-fn sub(a: &V3, b: &V3) -> V3 {
-    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
-}
-#[inline(always)]
-fn scale(a: &V3, s: f64) -> V3 {
-    [a[0] * s, a[1] * s, a[2] * s]
-}
-#[inline(always)]
-fn cross(a: &V3, b: &V3) -> V3 {
-    [
-        a[1] * b[2] - a[2] * b[1],
-        a[2] * b[0] - a[0] * b[2],
-        a[0] * b[1] - a[1] * b[0],
-    ]
-}
-#[inline(always)]
-fn dot(a: &V3, b: &V3) -> f64 {
-    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
-}
-#[inline(always)]
-fn mv(m: &M3, v: &V3) -> V3 {
-    [dot(&m[0], v), dot(&m[1], v), dot(&m[2], v)]
-}
-#[inline(always)]
-fn mtv(m: &M3, v: &V3) -> V3 {
-    [
-        m[0][0] * v[0] + m[1][0] * v[1] + m[2][0] * v[2],
-        m[0][1] * v[0] + m[1][1] * v[1] + m[2][1] * v[2],
-        m[0][2] * v[0] + m[1][2] * v[1] + m[2][2] * v[2],
-    ]
-}
-#[inline(always)]
-fn mm(a: &M3, b: &M3) -> M3 {
-    let mut o = [[0.0; 3]; 3];
-    for r in 0..3 {
-        for c in 0..3 {
-            o[r][c] = a[r][0] * b[0][c] + a[r][1] * b[1][c] + a[r][2] * b[2][c];
-        }
-    }
-    o
-}
-fn m3f(m: &nalgebra::Matrix3<f64>) -> M3 {
-    [
-        [m[(0, 0)], m[(0, 1)], m[(0, 2)]],
-        [m[(1, 0)], m[(1, 1)], m[(1, 2)]],
-        [m[(2, 0)], m[(2, 1)], m[(2, 2)]],
-    ]
-}
-fn v3f(v: &nalgebra::Vector3<f64>) -> V3 {
-    [v.x, v.y, v.z]
-}
-
-/// A motion vector `(w, v)`.
-#[derive(Clone, Copy, Default, Debug)]
-struct Mo {
-    w: V3,
-    v: V3,
-}
-
-/// A force vector `(n, f)`.
-#[derive(Clone, Copy, Default, Debug)]
-struct Fo {
-    n: V3,
-    f: V3,
-}
-
-impl Mo {
-    #[inline(always)]
-    fn add(&self, o: &Mo) -> Mo {
-        Mo {
-            w: add(&self.w, &o.w),
-            v: add(&self.v, &o.v),
-        }
-    }
-    #[inline(always)]
-    fn scale(&self, s: f64) -> Mo {
-        Mo {
-            w: scale(&self.w, s),
-            v: scale(&self.v, s),
-        }
-    }
-    /// `self x m`.
-    #[inline(always)]
-    fn cross(&self, m: &Mo) -> Mo {
-        Mo {
-            w: cross(&self.w, &m.w),
-            v: add(&cross(&self.w, &m.v), &cross(&self.v, &m.w)),
-        }
-    }
-    /// `self x* f`.
-    #[inline(always)]
-    fn cross_force(&self, f: &Fo) -> Fo {
-        Fo {
-            n: add(&cross(&self.w, &f.n), &cross(&self.v, &f.f)),
-            f: cross(&self.w, &f.f),
-        }
-    }
-    /// `self . f`.
-    #[inline(always)]
-    fn dot(&self, f: &Fo) -> f64 {
-        dot(&self.w, &f.n) + dot(&self.v, &f.f)
-    }
-}
-
-impl Fo {
-    #[inline(always)]
-    fn add(&self, o: &Fo) -> Fo {
-        Fo {
-            n: add(&self.n, &o.n),
-            f: add(&self.f, &o.f),
-        }
-    }
-}
-
-/// A rigid-body inertia about the frame origin: mass, first moment `h = m c`, rotational inertia
-/// about the origin (symmetric).
-#[derive(Clone, Copy, Default, Debug)]
-struct Oi {
-    m: f64,
-    h: V3,
-    i: M3,
-}
-
-impl Oi {
-    /// In the parent frame, `(rot, t)` being the pose of this frame in the parent.
-    #[inline(always)]
-    fn act(&self, rot: &M3, t: &V3) -> Oi {
-        let y = mv(rot, &self.h);
-        let ri = mm(rot, &self.i);
-        let m = self.m;
-        let diag = 2.0 * dot(t, &y) + m * dot(t, t);
-        let mut i = [[0.0; 3]; 3];
-        for r in 0..3 {
-            for c in r..3 {
-                let x = ri[r][0] * rot[c][0] + ri[r][1] * rot[c][1] + ri[r][2] * rot[c][2]
-                    - (t[r] * y[c] + y[r] * t[c] + m * t[r] * t[c]);
-                i[r][c] = x;
-                i[c][r] = x;
-            }
-            i[r][r] += diag;
-        }
-        Oi {
-            m,
-            h: add(&y, &scale(t, m)),
-            i,
-        }
-    }
-    /// `I x = (I_o w + h x v, m v - h x w)`.
-    #[inline(always)]
-    fn mul(&self, x: &Mo) -> Fo {
-        Fo {
-            n: add(&mv(&self.i, &x.w), &cross(&self.h, &x.v)),
-            f: sub(&scale(&x.v, self.m), &cross(&self.h, &x.w)),
-        }
-    }
-    #[inline(always)]
-    fn add_assign(&mut self, o: &Oi) {
-        self.m += o.m;
-        self.h = add(&self.h, &o.h);
-        for r in 0..3 {
-            self.i[r] = add(&self.i[r], &o.i[r]);
-        }
-    }
-}
-
-/// `B = Idot + [x -> x x* mom]` of a body or a subtree: the inertia's rate along the body's motion
-/// (`dh`, `di`; zero mass rate) and the momentum `mom`.
-#[derive(Clone, Copy, Default, Debug)]
-struct Bm {
-    dh: V3,
-    di: M3,
-    mom: Fo,
-}
-
-impl Bm {
-    /// Of a body with inertia `y` moving with `vel` (momentum `mom = y vel`).
-    #[inline(always)]
-    fn of(y: &Oi, vel: &Mo, mom: &Fo) -> Bm {
-        let (w, v) = (&vel.w, &vel.v);
-        let dh = add(&scale(v, y.m), &cross(w, &y.h));
-        // [w] I - I [w]: (w x I_c) - (I_c' ...); with I symmetric, ([w] I)^T = -I [w]
-        let mut wi = [[0.0; 3]; 3];
-        for c in 0..3 {
-            let col = [y.i[0][c], y.i[1][c], y.i[2][c]];
-            let x = cross(w, &col);
-            for r in 0..3 {
-                wi[r][c] = x[r];
-            }
-        }
-        let hv2 = 2.0 * dot(&y.h, v);
-        let mut di = [[0.0; 3]; 3];
-        for r in 0..3 {
-            for c in r..3 {
-                let x = wi[r][c] + wi[c][r] - v[r] * y.h[c] - y.h[r] * v[c];
-                di[r][c] = x;
-                di[c][r] = x;
-            }
-            di[r][r] += hv2;
-        }
-        Bm { dh, di, mom: *mom }
-    }
-    #[inline(always)]
-    fn add_assign(&mut self, o: &Bm) {
-        self.dh = add(&self.dh, &o.dh);
-        for r in 0..3 {
-            self.di[r] = add(&self.di[r], &o.di[r]);
-        }
-        self.mom = self.mom.add(&o.mom);
-    }
-    /// `B x = (di xw + dh x xv + xw x n + xv x f, xw x f - dh x xw)`.
-    #[inline(always)]
-    fn mul(&self, x: &Mo) -> Fo {
-        let (n, f) = (&self.mom.n, &self.mom.f);
-        Fo {
-            n: add(
-                &add(&mv(&self.di, &x.w), &cross(&self.dh, &x.v)),
-                &add(&cross(&x.w, n), &cross(&x.v, f)),
-            ),
-            f: sub(&cross(&x.w, f), &cross(&self.dh, &x.w)),
-        }
-    }
-    /// `B^T s = (di sw + n x sw + (dh + f) x sv, (f - dh) x sw)` (paired with a motion).
-    #[inline(always)]
-    fn tmul(&self, s: &Mo) -> Fo {
-        let (n, f) = (&self.mom.n, &self.mom.f);
-        Fo {
-            n: add(
-                &add(&mv(&self.di, &s.w), &cross(n, &s.w)),
-                &cross(&add(&self.dh, f), &s.v),
-            ),
-            f: cross(&sub(f, &self.dh), &s.w),
-        }
-    }
-}
 
 /// Workspace of the analytical derivatives for one model (no allocation once built).
 #[derive(Clone, Debug)]
@@ -623,6 +382,27 @@ impl RneaDerivWork {
             g[r * stride..r * stride + nq].fill(0.0);
             g[r * stride + off_v..r * stride + off_v + nv].fill(0.0);
         }
+        self.joint_columns(model, g, stride, off_v);
+        self.mass_joint_rows(model, mass);
+        self.root_columns(model, g, stride, off_v, mass);
+        self.joint_rows_root_columns(model, g, stride, off_v);
+        // RNEA's value: S^T Fc
+        let mut tau0 = [0.0; 6];
+        self.root_st(model, &self.fc[0], &mut tau0);
+        let point = Point { q, v, a, tau0 };
+        self.orientation_columns(model, &point, g, stride, off_v, mass);
+        if let Some(t) = tau {
+            t[..k0].copy_from_slice(&tau0[..k0]);
+            for k in 1..nb {
+                t[self.iv[k]] = self.s[k].dot(&self.fc[k]);
+            }
+        }
+    }
+
+    /// The columns of the joints' `q` and `v` in `g` (stride `stride`, `v` columns from `off_v`).
+    #[inline(always)]
+    fn joint_columns(&self, model: &Model, g: &mut [f64], stride: usize, off_v: usize) {
+        let (nb, k0) = (self.nb, model.root.nv());
         let mut root = [0.0; 6];
         // joint columns
         for j in 1..nb {
@@ -655,6 +435,13 @@ impl RneaDerivWork {
                 }
             }
         }
+    }
+
+    /// The joint rows of the mass matrix (`nv x nv` row-major), and their transposes.
+    #[inline(always)]
+    fn mass_joint_rows(&self, model: &Model, mass: &mut [f64]) {
+        let (nv, nb, k0) = (model.nv, self.nb, model.root.nv());
+        let mut root = [0.0; 6];
         // the mass matrix: M_kj = (Ic_k S_k) . S_j for j at or above k
         for k in 1..nb {
             let ck = self.iv[k];
@@ -673,6 +460,20 @@ impl RneaDerivWork {
                 mass[c * nv + ck] = root[c];
             }
         }
+    }
+
+    /// The root's velocity columns of `g` and its columns of the mass matrix.
+    #[inline(always)]
+    fn root_columns(
+        &self,
+        model: &Model,
+        g: &mut [f64],
+        stride: usize,
+        off_v: usize,
+        mass: &mut [f64],
+    ) {
+        let (nv, k0) = (model.nv, model.root.nv());
+        let mut root = [0.0; 6];
         // root columns of the velocity and the mass matrix: beta = S_0 e_m, alpha = D beta with
         // D x = (w0 x x.w, 2 v0 x x.w)
         let (w0, v0) = (self.vel[0].w, self.vel[0].v);
@@ -702,6 +503,14 @@ impl RneaDerivWork {
                 }
             }
         }
+    }
+
+    /// The joint rows of the root's velocity columns of `g`.
+    #[inline(always)]
+    fn joint_rows_root_columns(&self, model: &Model, g: &mut [f64], stride: usize, off_v: usize) {
+        let (nb, k0) = (self.nb, model.root.nv());
+        let (w0, v0) = (self.vel[0].w, self.vel[0].v);
+        let mut root = [0.0; 6];
         // joint rows: alpha . is_k + beta . bs_k = S_0^T (D^T is_k + bs_k), with
         // D^T f = (f.n x w0 + 2 f.f x v0, 0)
         for k in 1..nb {
@@ -717,9 +526,22 @@ impl RneaDerivWork {
             let row = self.iv[k] * stride + off_v;
             g[row..row + k0].copy_from_slice(&root[..k0]);
         }
-        // RNEA's value: S^T Fc
-        let mut tau0 = [0.0; 6];
-        self.root_st(model, &self.fc[0], &mut tau0);
+    }
+
+    /// The root orientation's `q` columns of `g` (quaternion or yaw), from the velocity columns
+    /// and the mass matrix already in place.
+    #[inline(always)]
+    fn orientation_columns(
+        &self,
+        model: &Model,
+        point: &Point,
+        g: &mut [f64],
+        stride: usize,
+        off_v: usize,
+        mass: &[f64],
+    ) {
+        let Point { q, v, a, tau0 } = *point;
+        let nv = model.nv;
         // root orientation: a world rotation delta acts as the velocity change v x delta, the
         // acceleration change (a - g) x delta (through dtau/dv and M) and delta x tau on the root
         // rows
@@ -778,13 +600,16 @@ impl RneaDerivWork {
                 }
             }
         }
-        if let Some(t) = tau {
-            t[..k0].copy_from_slice(&tau0[..k0]);
-            for k in 1..nb {
-                t[self.iv[k]] = self.s[k].dot(&self.fc[k]);
-            }
-        }
     }
+}
+
+/// The point `(q, v, a)` of the derivatives and the root rows of `RNEA` there.
+#[derive(Clone, Copy)]
+struct Point<'a> {
+    q: &'a [f64],
+    v: &'a [f64],
+    a: &'a [f64],
+    tau0: [f64; 6],
 }
 
 /// The partial derivatives of the inverse dynamics at a point.
