@@ -6,7 +6,7 @@ use super::build::Model;
 use super::state::{
     discrete_step, outputs, state_derivative, Integrator, Output, StateWork, StepSettings,
 };
-use super::tangent::{fast_continuous, fast_rk4, JacobianWork};
+use super::tangent::{fast_continuous, fast_rk4, JacobianWork, Rk4};
 use super::{check_len, ModelError, Scalar};
 use nalgebra::{DMatrix, DVector};
 use num_dual::DualSVec64;
@@ -141,6 +141,18 @@ pub struct StateJacobians {
     pub b: DMatrix<f64>,
 }
 
+impl StateJacobians {
+    /// Zeros of the model's sizes.
+    fn zeros(model: &Model) -> Self {
+        let nx = model.nq + model.nv;
+        StateJacobians {
+            value: DVector::zeros(nx),
+            a: DMatrix::zeros(nx, nx),
+            b: DMatrix::zeros(nx, model.nu),
+        }
+    }
+}
+
 /// Exact Jacobians of the continuous dynamics: `A = df/dx` (nx x nx), `B = df/du` (nx x nu), and
 /// `f(x, u)`.
 ///
@@ -155,19 +167,12 @@ pub fn continuous_jacobians(
 ) -> Result<StateJacobians, ModelError> {
     check_len("x", model.nq + model.nv, x.len())?;
     check_len("u", model.nu, u.len())?;
-    let nx = model.nq + model.nv;
-    let mut value = vec![0.0; nx];
-    let mut a = DMatrix::zeros(nx, nx);
-    let mut b = DMatrix::zeros(nx, model.nu);
-    match fast_continuous(model, work, x, u, &mut value, &mut a, &mut b) {
+    let mut out = StateJacobians::zeros(model);
+    match fast_continuous(model, work, x, u, &mut out) {
         Some(r) => r?,
         None => return continuous_jacobians_dual(model, x, u),
     }
-    Ok(StateJacobians {
-        value: DVector::from_vec(value),
-        a,
-        b,
-    })
+    Ok(out)
 }
 
 /// [`continuous_jacobians`] by dual numbers through the forward dynamics (ABA) itself: the
@@ -200,20 +205,16 @@ pub fn step_jacobians(
     }
     check_len("x", model.nq + model.nv, x.len())?;
     check_len("u", model.nu, u.len())?;
-    let nx = model.nq + model.nv;
-    let mut value = vec![0.0; nx];
-    let mut a = DMatrix::zeros(nx, nx);
-    let mut b = DMatrix::zeros(nx, model.nu);
-    let substeps = settings.substeps;
-    match fast_rk4(model, work, x, u, dt, substeps, &mut value, &mut a, &mut b) {
+    let mut out = StateJacobians::zeros(model);
+    let step = Rk4 {
+        dt,
+        substeps: settings.substeps,
+    };
+    match fast_rk4(model, work, x, u, step, &mut out) {
         Some(r) => r?,
         None => return step_jacobians_dual(model, x, u, dt, settings),
     }
-    Ok(StateJacobians {
-        value: DVector::from_vec(value),
-        a,
-        b,
-    })
+    Ok(out)
 }
 
 /// [`step_jacobians`] by dual numbers (num-dual) through the whole integrator: the reference

@@ -24,9 +24,17 @@
 use super::algorithms::forward_dynamics_scratch;
 use super::build::{Model, RootJoint};
 use super::derivatives::RneaDerivWork;
+use super::jacobians::StateJacobians;
 use super::state::config_rate;
 use super::{ModelError, StateWork};
 use nalgebra::DMatrix;
+
+/// An RK4 step over `dt` in `substeps` substeps.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Rk4 {
+    pub(crate) dt: f64,
+    pub(crate) substeps: usize,
+}
 
 /// Which `q` entries the RNEA depends on (all but the root's translation).
 fn q_dirs(model: &Model) -> std::ops::Range<usize> {
@@ -447,15 +455,13 @@ fn continuous_impl<const C: usize, const F: bool>(
     w: &mut Work<C>,
     x: &[f64],
     u: &[f64],
-    value: &mut [f64],
-    a: &mut DMatrix<f64>,
-    b: &mut DMatrix<f64>,
+    out: &mut StateJacobians,
 ) -> Result<(), ModelError> {
     w.xs.copy_from_slice(x);
     f_point(model, w, u, 0)?;
     stage_tangent::<C, F>(model, w, 0, TSrc::Identity)?;
-    value.copy_from_slice(&w.ks[0]);
-    rows_to_ab(model, &w.k, false, a, b);
+    out.value.as_mut_slice().copy_from_slice(&w.ks[0]);
+    rows_to_ab(model, &w.k, false, &mut out.a, &mut out.b);
     Ok(())
 }
 
@@ -465,21 +471,17 @@ fn continuous_impl<const C: usize, const F: bool>(
 /// and the rate `K_s = J(x_s) T_s`, and `P += h/6 (K_1 + 2 K_2 + 2 K_3 + K_4)`, then the quaternion
 /// normalisation's derivative.
 #[inline(always)]
-#[allow(clippy::too_many_arguments)]
 fn rk4_impl<const C: usize, const F: bool>(
     model: &Model,
     w: &mut Work<C>,
     x: &[f64],
     u: &[f64],
-    dt: f64,
-    substeps: usize,
-    value: &mut [f64],
-    a: &mut DMatrix<f64>,
-    b: &mut DMatrix<f64>,
+    step: Rk4,
+    out: &mut StateJacobians,
 ) -> Result<(), ModelError> {
     let nx = model.nq + model.nv;
     let c0 = implicit_cols(model);
-    let h = dt / substeps as f64;
+    let h = step.dt / step.substeps as f64;
     w.x.copy_from_slice(x);
     for i in 0..nx {
         let mut o = zero_row::<C>();
@@ -489,7 +491,7 @@ fn rk4_impl<const C: usize, const F: bool>(
         w.p[i] = o;
     }
     let coef = [0.5 * h, 0.5 * h, h];
-    for s in 0..substeps {
+    for s in 0..step.substeps {
         for stage in 0..4 {
             if stage == 0 {
                 w.xs.copy_from_slice(&w.x);
@@ -532,8 +534,8 @@ fn rk4_impl<const C: usize, const F: bool>(
         }
         normalize_quaternion_tangent::<C, F>(model, &mut w.x, &mut w.p);
     }
-    value.copy_from_slice(&w.x);
-    rows_to_ab(model, &w.p, true, a, b);
+    out.value.as_mut_slice().copy_from_slice(&w.x);
+    rows_to_ab(model, &w.p, true, &mut out.a, &mut out.b);
     Ok(())
 }
 
@@ -553,9 +555,7 @@ fn continuous_n<const C: usize>(
     w: &mut Work<C>,
     x: &[f64],
     u: &[f64],
-    value: &mut [f64],
-    a: &mut DMatrix<f64>,
-    b: &mut DMatrix<f64>,
+    out: &mut StateJacobians,
 ) -> Result<(), ModelError> {
     if !w.fits(model) {
         return Err(ModelError::DataMismatch);
@@ -563,22 +563,18 @@ fn continuous_n<const C: usize>(
     #[cfg(target_arch = "x86_64")]
     if avx2_fma() {
         // SAFETY: the CPU supports the features the function is compiled for.
-        return unsafe { continuous_avx2::<C>(model, w, x, u, value, a, b) };
+        return unsafe { continuous_avx2::<C>(model, w, x, u, out) };
     }
-    continuous_impl::<C, false>(model, w, x, u, value, a, b)
+    continuous_impl::<C, false>(model, w, x, u, out)
 }
 
-#[allow(clippy::too_many_arguments)]
 fn rk4_n<const C: usize>(
     model: &Model,
     w: &mut Work<C>,
     x: &[f64],
     u: &[f64],
-    dt: f64,
-    substeps: usize,
-    value: &mut [f64],
-    a: &mut DMatrix<f64>,
-    b: &mut DMatrix<f64>,
+    step: Rk4,
+    out: &mut StateJacobians,
 ) -> Result<(), ModelError> {
     if !w.fits(model) {
         return Err(ModelError::DataMismatch);
@@ -586,9 +582,9 @@ fn rk4_n<const C: usize>(
     #[cfg(target_arch = "x86_64")]
     if avx2_fma() {
         // SAFETY: the CPU supports the features the function is compiled for.
-        return unsafe { rk4_avx2::<C>(model, w, x, u, dt, substeps, value, a, b) };
+        return unsafe { rk4_avx2::<C>(model, w, x, u, step, out) };
     }
-    rk4_impl::<C, false>(model, w, x, u, dt, substeps, value, a, b)
+    rk4_impl::<C, false>(model, w, x, u, step, out)
 }
 
 /// [`continuous_impl`] compiled for AVX2 + FMA: the value's operations are the same in the same
@@ -601,29 +597,23 @@ unsafe fn continuous_avx2<const C: usize>(
     w: &mut Work<C>,
     x: &[f64],
     u: &[f64],
-    value: &mut [f64],
-    a: &mut DMatrix<f64>,
-    b: &mut DMatrix<f64>,
+    out: &mut StateJacobians,
 ) -> Result<(), ModelError> {
-    continuous_impl::<C, true>(model, w, x, u, value, a, b)
+    continuous_impl::<C, true>(model, w, x, u, out)
 }
 
 /// [`rk4_impl`] compiled for AVX2 + FMA (the value identical, as [`continuous_avx2`]).
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
-#[allow(clippy::too_many_arguments)]
 unsafe fn rk4_avx2<const C: usize>(
     model: &Model,
     w: &mut Work<C>,
     x: &[f64],
     u: &[f64],
-    dt: f64,
-    substeps: usize,
-    value: &mut [f64],
-    a: &mut DMatrix<f64>,
-    b: &mut DMatrix<f64>,
+    step: Rk4,
+    out: &mut StateJacobians,
 ) -> Result<(), ModelError> {
-    rk4_impl::<C, true>(model, w, x, u, dt, substeps, value, a, b)
+    rk4_impl::<C, true>(model, w, x, u, step, out)
 }
 
 /// The workspace of the fast Jacobians for one model: the tangent rows have `C` chunks of 4
@@ -692,31 +682,25 @@ impl std::fmt::Debug for JacobianWork {
     }
 }
 
-/// Fast continuous Jacobian into `value`, `a`, `b`; `None` without a fast path for the model.
+/// Fast continuous Jacobian into `out`; `None` without a fast path for the model.
 pub(crate) fn fast_continuous(
     model: &Model,
     work: &mut JacobianWork,
     x: &[f64],
     u: &[f64],
-    value: &mut [f64],
-    a: &mut DMatrix<f64>,
-    b: &mut DMatrix<f64>,
+    out: &mut StateJacobians,
 ) -> Option<Result<(), ModelError>> {
-    dispatch!(work, model, continuous_n(x, u, value, a, b))
+    dispatch!(work, model, continuous_n(x, u, out))
 }
 
-/// Fast RK4 step Jacobian into `value`, `a`, `b`; `None` without a fast path for the model.
-#[allow(clippy::too_many_arguments)]
+/// Fast RK4 step Jacobian into `out`; `None` without a fast path for the model.
 pub(crate) fn fast_rk4(
     model: &Model,
     work: &mut JacobianWork,
     x: &[f64],
     u: &[f64],
-    dt: f64,
-    substeps: usize,
-    value: &mut [f64],
-    a: &mut DMatrix<f64>,
-    b: &mut DMatrix<f64>,
+    step: Rk4,
+    out: &mut StateJacobians,
 ) -> Option<Result<(), ModelError>> {
-    dispatch!(work, model, rk4_n(x, u, dt, substeps, value, a, b))
+    dispatch!(work, model, rk4_n(x, u, step, out))
 }
