@@ -9,8 +9,8 @@
 //! Run: `cargo bench --bench nmpc -- --warm-up-time 1 --measurement-time 3`.
 
 use criterion::{criterion_group, criterion_main, Criterion};
+use mpc_controllers::control::nmpc::{Nmpc, NmpcFormulation, NmpcMode, NmpcSettings};
 use mpc_controllers::model::Dynamics;
-use mpc_controllers::nmpc::{Nmpc, NmpcFormulation, NmpcMode, NmpcSettings};
 use mpc_controllers::{Command, Controller, Observation, Preview, Signals};
 use mpc_testbed::model::{Integrator, Model, RigidBodyModel, RootJoint, StepSettings};
 use nalgebra::{DVector, Vector3};

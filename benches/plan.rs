@@ -6,7 +6,7 @@
 //! Run: `cargo bench --bench plan -- --warm-up-time 1 --measurement-time 5`.
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use mpc_controllers::trajopt::{plan, Method, PlanProblem};
+use mpc_controllers::plan::{plan, Method, PlanProblem};
 use mpc_testbed::model::{Model, RigidBodyModel, RootJoint};
 use nalgebra::{DVector, Vector3};
 use std::hint::black_box;
@@ -95,7 +95,7 @@ fn bench(c: &mut Criterion) {
         ] {
             let p = problem(method, x0.clone(), duration, bound, tip, vel);
             let once = plan(&m, &p).unwrap();
-            assert!(once.converged, "{name} {method}: {}", once.status);
+            assert!(once.converged(), "{name} {method}: {}", once.status);
             eprintln!(
                 "plan/{name}/{method}: {} SQP iterations, J = {:.5}, violation {:.1e}, one solve {:.2?}",
                 once.iterations, once.objective, once.constraint_violation, once.solve_time

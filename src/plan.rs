@@ -1,5 +1,5 @@
 //! `[plan]`: a world's manoeuvre planned by trajectory optimisation before the run
-//! (`mpc_controllers::trajopt`), and its trajectory turned into reference channels.
+//! (`mpc_controllers::plan`), and its trajectory turned into reference channels.
 //!
 //! The planner starts from the world's initial state (the rig's initial signals, read off a plant
 //! built as the run builds it), on the controller's model (`plan.robot = "model"`) or on the robot file as written
@@ -21,7 +21,7 @@ use crate::rig::{Rig, StateMap};
 use crate::world::{flatten, PlanRobot, PlanTable, Scenario, WorldError};
 use mpc_controllers::model::Dynamics;
 use mpc_controllers::names::{self, JointQuantity};
-use mpc_controllers::trajopt::{self, PlanProblem, Target};
+use mpc_controllers::plan::{self as trajopt, PlanProblem, Target};
 use mpc_controllers::{Interpolation, Profile};
 use nalgebra::DVector;
 use serde::Serialize;
@@ -455,8 +455,8 @@ fn report(
         method: result.method.name().into(),
         knots: p.knots,
         iterations: result.iterations,
-        converged: result.converged,
-        status: result.status.clone(),
+        converged: result.converged(),
+        status: result.status.to_string(),
         constraint_violation: result.constraint_violation,
         objective: result.objective,
         solve_time_s: result.solve_time.as_secs_f64(),

@@ -25,7 +25,7 @@
 use crate::plant::PlantError;
 use crate::rig::Rig;
 use crate::world::{Scenario, TuneSpec, TuneSpecError};
-use mpc_controllers::pid::{Pid, PidLoop};
+use mpc_controllers::control::pid::{Pid, PidLoop};
 use mpc_controllers::{ControlError, Controller, Observation, Preview, Signals};
 use nalgebra::DVector;
 

@@ -3,7 +3,7 @@
 //! and its efforts produce, through the model's forward dynamics, the task acceleration asked for
 //! (an independent check of the elimination of the unforced base).
 
-use mpc_controllers::inverse_dynamics::{InverseDynamics, InverseDynamicsSettings};
+use mpc_controllers::control::inverse_dynamics::{InverseDynamics, InverseDynamicsSettings};
 use mpc_controllers::model::{Dynamics, RigidBody};
 use mpc_controllers::{Controller, Interpolation, Observation, Preview, Profile, Signals};
 use mpc_testbed::model::{Model, RigidBodyModel, RootJoint};

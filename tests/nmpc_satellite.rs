@@ -4,8 +4,8 @@
 //! both modes; the plant's total momentum stays zero.
 //! Run: `cargo test --release --test nmpc_satellite`.
 
+use mpc_controllers::control::nmpc::{Nmpc, NmpcMode, NmpcSettings};
 use mpc_controllers::model::{Dynamics, RigidBody};
-use mpc_controllers::nmpc::{Nmpc, NmpcMode, NmpcSettings};
 use mpc_controllers::{Controller, Observation, Preview, Signals, SolveStatus};
 use mpc_testbed::model::{Integrator, Model, RigidBodyModel, RootJoint, StepSettings};
 use nalgebra::{DVector, Vector3};

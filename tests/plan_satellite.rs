@@ -23,7 +23,7 @@
 //! Run: `cargo test --release --test plan_satellite -- --nocapture`.
 
 use mpc_controllers::model::Dynamics;
-use mpc_controllers::trajopt::{plan, solve_outputs, Method, Plan, PlanProblem};
+use mpc_controllers::plan::{plan, solve_outputs, Method, Plan, PlanProblem};
 use mpc_testbed::model::{Model, RigidBodyModel, RootJoint};
 use nalgebra::{DVector, Vector3};
 use std::f64::consts::FRAC_PI_2;
@@ -151,7 +151,7 @@ struct Checked {
 /// (RK4 at 1 ms), asserted at twice that.
 fn check(m: &RigidBodyModel, case: &Case, method: Method, label: &str, resim: f64) -> Checked {
     let p = plan(m, &problem(m, case, method)).unwrap();
-    assert!(p.converged, "{label} {method}: {}", p.status);
+    assert!(p.converged(), "{label} {method}: {}", p.status);
     assert!(p.constraint_violation <= 1e-8, "{label} {method}");
     // Bounds, exactly (knots; midpoints for Hermite-Simpson; shooting holds u over intervals).
     let umax =
@@ -283,7 +283,7 @@ fn point_to_point_elbow_branches() {
         println!(
             "elbow q2 {}: converged {} ({}), J = {:.5}, q2 from {:.3} to {:.3} rad (min {:.3}, max {:.3}), base yaw end {:.4} rad",
             if elbow > 0.0 { "> 0" } else { "< 0" },
-            p.converged,
+            p.converged(),
             p.status,
             p.objective,
             q2[0],
@@ -292,7 +292,7 @@ fn point_to_point_elbow_branches() {
             q2.iter().copied().fold(f64::NEG_INFINITY, f64::max),
             p.x[KNOTS - 1][2]
         );
-        assert!(p.converged);
+        assert!(p.converged());
         costs.push(p.objective);
     }
     // The branch the main test uses is the cheaper one.

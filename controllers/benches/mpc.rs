@@ -16,11 +16,12 @@
 //!   analytic nonlinear cart-pendulum, LTV Kalman correction and prediction, DARE terminal weight,
 //!   QP; Np = 30.
 use criterion::{criterion_group, criterion_main, Criterion};
-use mpc_controllers::analytic::{paper000_discrete, CartPendulum};
-use mpc_controllers::dense_qp::{DenseQp, DenseQpSolver};
-use mpc_controllers::mpc::{DiscreteModel, Formulation, LinearMpc, MpcInput, MpcProblem};
-use mpc_controllers::predictive::{Mpc, MpcSettings};
-use mpc_controllers::qp::{DenseSolver, QpBuilder, QpSettings, QpSolver};
+use mpc_controllers::control::mpc::linear::LinearMpc;
+use mpc_controllers::control::mpc::{Mpc, MpcSettings};
+use mpc_controllers::horizon::{DiscreteModel, Formulation, MpcInput, MpcProblem};
+use mpc_controllers::models::{cart_pendulum_linear, CartPendulum};
+use mpc_controllers::solve::dense_qp::{DenseQp, DenseQpSolver};
+use mpc_controllers::solve::qp::{DenseSolver, QpBuilder, QpSettings, QpSolver};
 use mpc_controllers::{Controller, Observation, Preview, Signals};
 use nalgebra::{DMatrix, DVector};
 use std::hint::black_box;
@@ -29,7 +30,7 @@ const NP: usize = 30;
 const DT: f64 = 0.05;
 
 fn problem(form: Formulation, qp: QpSettings) -> LinearMpc {
-    let (a, b) = paper000_discrete(DT);
+    let (a, b) = cart_pendulum_linear(DT);
     let q = DMatrix::from_diagonal(&DVector::from_vec(vec![1.0, 0.1, 1.0, 0.1]));
     let mut prob = MpcProblem::unconstrained(
         NP,
@@ -122,7 +123,7 @@ fn bench(c: &mut Criterion) {
     }
     {
         let mut mpc = problem(Formulation::Prestabilised, QpSettings::default());
-        let (a, b) = paper000_discrete(DT);
+        let (a, b) = cart_pendulum_linear(DT);
         let mut k = 0;
         g.bench_function("prestabilised_new_model", |bch| {
             bch.iter(|| {

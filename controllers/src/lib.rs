@@ -6,28 +6,25 @@
 //!
 //! Model-based controllers use their own model through the traits in [`model`], implemented by the
 //! testbed's URDF-built rigid-body model and by analytic models alike.
+//!
+//! Layout: the seam at the top ([`Controller`] and its plain data, [`model`], [`names`],
+//! [`Profile`]); [`solve`] (QP solvers, Riccati); [`estimate`] (state and model estimation);
+//! [`control`] (one module per controller); [`plan`] (trajectory optimisation); [`models`]
+//! (analytic models for tests and benchmarks); [`iomodel`] (input-output models of the classic
+//! family).
 #![warn(missing_docs)]
 
-pub mod adapt;
-pub mod analytic;
 pub mod control;
-pub mod dense_qp;
-pub mod inverse_dynamics;
+pub mod estimate;
+pub mod horizon;
 pub mod iomodel;
-pub mod kalman;
-pub mod lqr;
 pub mod model;
-pub mod mpc;
+pub mod models;
 pub mod names;
-pub mod nmpc;
-pub mod open_loop;
-pub mod pid;
-pub mod predictive;
-pub mod qp;
-pub mod riccati;
+pub mod plan;
 mod seam;
 mod signal;
-pub mod trajopt;
+pub mod solve;
 
 pub use seam::*;
 pub use signal::{Interpolation, Profile};

@@ -2,12 +2,13 @@
 //! cart-pendulum in both modes, falls back (no panic) on a model returning NaN.
 //! Run: `cargo test --release -p mpc-controllers --test nmpc`.
 
-use mpc_controllers::analytic::CartPendulum;
+use mpc_controllers::control::mpc::linear::LinearMpc;
+use mpc_controllers::control::nmpc::{Nmpc, NmpcFormulation, NmpcMode, NmpcSettings};
+use mpc_controllers::horizon::{DiscreteModel, Formulation, MpcInput, MpcProblem};
 use mpc_controllers::model::{Dynamics, Linearization};
-use mpc_controllers::mpc::{DiscreteModel, Formulation, LinearMpc, MpcInput, MpcProblem};
-use mpc_controllers::nmpc::{Nmpc, NmpcFormulation, NmpcMode, NmpcSettings};
-use mpc_controllers::qp::QpSettings;
-use mpc_controllers::riccati::discretize;
+use mpc_controllers::models::CartPendulum;
+use mpc_controllers::solve::qp::QpSettings;
+use mpc_controllers::solve::riccati::discretize;
 use mpc_controllers::{Controller, Observation, Preview, Signals, SolveStatus};
 use nalgebra::{DMatrix, DVector};
 use std::cell::Cell;
@@ -299,7 +300,7 @@ impl Dynamics for Paper000 {
 /// NMPC still equals `LinearMpc` (same `slack_weight` = `slack_l1`).
 #[test]
 fn converged_nmpc_equals_linear_mpc_with_active_hard_and_soft_bounds() {
-    let (a, b) = mpc_controllers::analytic::paper000_discrete(0.05);
+    let (a, b) = mpc_controllers::models::cart_pendulum_linear(0.05);
     let q = [10.0, 0.1, 10.0, 0.1];
     for form in [NmpcFormulation::Sparse, NmpcFormulation::Condensed] {
         let mut s: NmpcSettings = toml::from_str(&format!(

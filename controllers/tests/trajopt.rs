@@ -6,7 +6,7 @@
 //! Run: `CARGO_TARGET_DIR=/work/target-plan cargo test --release -p mpc-controllers --test trajopt -- --nocapture`
 
 use mpc_controllers::model::{Dynamics, Linearization};
-use mpc_controllers::trajopt::{plan, solve_outputs, Method, Plan, PlanProblem, Target};
+use mpc_controllers::plan::{plan, solve_outputs, Method, Plan, PlanProblem, Target};
 use mpc_controllers::ControlError;
 use nalgebra::{DMatrix, DVector};
 
@@ -249,7 +249,7 @@ fn double_integrator_matches_closed_form_for_each_method() {
                 &rest_to_rest(method, d, t, knots, f64::INFINITY),
             )
             .unwrap();
-            assert!(p.converged, "{method} N={knots}: {}", p.status);
+            assert!(p.converged(), "{method} N={knots}: {}", p.status);
             assert!(p.constraint_violation <= 1e-8, "{}", p.constraint_violation);
             let xn = &p.x[knots - 1];
             assert!((xn[0] - d).abs() <= 1e-8 && xn[1].abs() <= 1e-8, "{xn}");
@@ -347,7 +347,7 @@ fn bounds_hold_exactly_and_cost_more() {
     for method in METHODS {
         let knots = 41;
         let p = plan(&DoubleIntegrator, &rest_to_rest(method, d, t, knots, bound)).unwrap();
-        assert!(p.converged, "{method}: {}", p.status);
+        assert!(p.converged(), "{method}: {}", p.status);
         assert!(p.constraint_violation <= 1e-8);
         let umax = max_abs_u(&p);
         assert!(umax <= bound, "{method}: max |u| {umax} > {bound}");
@@ -401,7 +401,7 @@ fn pendulum_swing_shooting_and_collocation_agree() {
     let mut plans = Vec::new();
     for method in METHODS {
         let p = plan(&dy, &mk(method, knots)).unwrap();
-        assert!(p.converged, "{method}: {}", p.status);
+        assert!(p.converged(), "{method}: {}", p.status);
         assert!(p.constraint_violation <= 1e-8, "{method}");
         assert!(max_abs_u(&p) <= 6.0);
         let y = &p.y[knots - 1];
@@ -544,12 +544,16 @@ fn non_convergence_is_reported_not_an_error() {
     p.max_iterations = 1;
     // One SQP step solves this linear problem, but convergence is only seen at the next QP.
     let out = plan(&DoubleIntegrator, &p).unwrap();
-    assert!(!out.converged, "{}", out.status);
-    assert!(out.status.contains("iteration limit"), "{}", out.status);
+    assert!(!out.converged(), "{}", out.status);
+    assert!(
+        out.status.to_string().contains("iteration limit"),
+        "{}",
+        out.status
+    );
     // An infeasible terminal condition under the bound: reported in the status.
     let p = rest_to_rest(Method::Trapezoidal, 10.0, 1.0, 11, 1.0);
     let out = plan(&DoubleIntegrator, &p).unwrap();
-    assert!(!out.converged);
+    assert!(!out.converged());
     println!("infeasible: {}", out.status);
 }
 

@@ -3,13 +3,13 @@
 
 use crate::rig::{Rig, StateMap};
 use crate::world::{ControllerSpec, Scenario, WorldError};
-use mpc_controllers::inverse_dynamics::InverseDynamics;
-use mpc_controllers::lqr::Lqr;
+use mpc_controllers::control::inverse_dynamics::InverseDynamics;
+use mpc_controllers::control::lqr::Lqr;
+use mpc_controllers::control::mpc::Mpc;
+use mpc_controllers::control::nmpc::Nmpc;
+use mpc_controllers::control::open_loop::{FeedForward, OpenLoop};
+use mpc_controllers::control::pid::Pid;
 use mpc_controllers::model::Dynamics;
-use mpc_controllers::nmpc::Nmpc;
-use mpc_controllers::open_loop::{FeedForward, OpenLoop};
-use mpc_controllers::pid::Pid;
-use mpc_controllers::predictive::Mpc;
 use mpc_controllers::{Command, ControlError, Controller, Observation, Preview, Signals};
 
 /// A controller ready to run, and how to fill its `Observation::x`.

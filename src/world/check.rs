@@ -5,8 +5,8 @@
 use super::resolve::{finite_positive, Checker};
 use super::schema::{flatten, DisturbanceSpec, PlanTable};
 use super::{ControllerKind, ControllerTable, Disturbance, FailureBound, Scenario, WorldError};
+use mpc_controllers::control::pid::PidLoop;
 use mpc_controllers::names;
-use mpc_controllers::pid::PidLoop;
 
 impl Checker<'_> {
     /// Resolves the signal names of `[sensors]`, `[failure]`, `[reference]`, the disturbance

@@ -3,11 +3,11 @@
 //! controller, as a run uses it and as `controller.toml` records it.
 
 use super::schema::ProfileSpec;
-use mpc_controllers::inverse_dynamics::InverseDynamicsSettings;
-use mpc_controllers::lqr::LqrSettings;
-use mpc_controllers::nmpc::NmpcSettings;
-use mpc_controllers::pid::PidLoop;
-use mpc_controllers::predictive::MpcSettings;
+use mpc_controllers::control::inverse_dynamics::InverseDynamicsSettings;
+use mpc_controllers::control::lqr::LqrSettings;
+use mpc_controllers::control::mpc::MpcSettings;
+use mpc_controllers::control::nmpc::NmpcSettings;
+use mpc_controllers::control::pid::PidLoop;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 

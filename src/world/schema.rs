@@ -63,7 +63,7 @@ pub struct WorldFile {
 pub struct PlanTable {
     /// `shooting`, `trapezoidal` (default) or `hermite_simpson`.
     #[serde(default)]
-    pub method: mpc_controllers::trajopt::Method,
+    pub method: mpc_controllers::plan::Method,
     /// Final time (s).
     pub duration: f64,
     /// Knots including both ends (default 21, as in paper 003).

@@ -1,3 +1,13 @@
-//! Controllers, one module per family.
+//! Controllers, one module per family, each with its settings, and the pieces they share
+//! ([`settings`], [`linear_model`], [`state_reader`]).
 
 pub mod classic;
+pub mod inverse_dynamics;
+pub mod linear_model;
+pub mod lqr;
+pub mod mpc;
+pub mod nmpc;
+pub mod open_loop;
+pub mod pid;
+pub mod settings;
+pub mod state_reader;

@@ -30,7 +30,7 @@ use super::prediction::{apply_increments, push_front, Core, Free, Horizon, Layou
 use super::reference;
 use super::settings::{Constraints, QpMethod, ReferenceSettings, SignalMap, Wiring};
 use crate::iomodel::{check_monic, poly, ModelError, Rls, RlsSettings, TransferFunction};
-use crate::qp::QpSettings;
+use crate::solve::qp::QpSettings;
 use crate::{Command, ControlError, Controller, Observation, Preview, Signals};
 use nalgebra::DMatrix;
 use serde::{Deserialize, Serialize};

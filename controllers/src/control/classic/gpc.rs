@@ -25,7 +25,7 @@ use super::prediction::{
 use super::reference;
 use super::settings::{Constraints, PerChannel, QpMethod, ReferenceSettings, SignalMap, Wiring};
 use crate::iomodel::{check_monic, poly, Carima, Predictor};
-use crate::qp::QpSettings;
+use crate::solve::qp::QpSettings;
 use crate::{Command, ControlError, Controller, Observation, Preview, Signals};
 use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};

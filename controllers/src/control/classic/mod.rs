@@ -7,7 +7,7 @@
 //! bounds (and effort limits). The clamped, applied input is what each controller remembers
 //! (anti-windup). DMC, GPC and EPSAC take hard bounds on `u`, `Delta u` and `y` through a dense
 //! QP (the unconstrained moves when they meet every bound; else the dual active-set method of
-//! [`active_set`], or the project's dense interior point, which is also the active set's
+//! [`crate::solve::active_set`], or the project's dense interior point, which is also the active set's
 //! fallback); a failed solve holds the last applied input and is reported as
 //! [`crate::SolveStatus::Fallback`] and counted. Unconstrained, a step is the precomputed gain
 //! row applied to the reference and the free response ([`prediction`]).
@@ -26,7 +26,6 @@
 //! - `gpc`: CARIMA model, unstable and non-minimum-phase plants, the `T` filter for noise,
 //!   constraints, MIMO; the unconstrained law is an R-S-T controller.
 
-pub mod active_set;
 pub mod dmc;
 pub mod ehac;
 pub mod epsac;

@@ -11,7 +11,7 @@
 //! `x = (G'QG + Lambda)^-1 G'Q (w - f)` without constraints; its first move of each input is the
 //! gain row `K` (`K = first row of (G'G + lambda I)^-1 G'` for one output and unit weights).
 //! Constraints (`|Delta u| <= du_max`, `u_lo <= u(t-1) + sum Delta u <= u_hi`, `y_lo <= G x + f <= y_hi`)
-//! go to the dense interior-point QP ([`crate::dense_qp`]) with the Hessian `2 (G'QG + Lambda)`
+//! go to the dense interior-point QP ([`crate::solve::dense_qp`]) with the Hessian `2 (G'QG + Lambda)`
 //! fixed and only the linear term and the row bounds updated per step.
 //!
 //! Where the free response is a fixed linear map of the controller's history, `f = Phi h`
@@ -19,10 +19,10 @@
 //! disturbance and past inputs), the unconstrained first move is the dot products
 //! `K w - (K Phi) h` with `K Phi` precomputed.
 
-use super::active_set::ActiveSet;
 use super::settings::{Bounds, QpMethod, Wiring};
-use crate::dense_qp::{DenseQp, DenseQpSolver};
-use crate::qp::QpSettings;
+use crate::solve::active_set::ActiveSet;
+use crate::solve::dense_qp::{DenseQp, DenseQpSolver};
+use crate::solve::qp::QpSettings;
 use crate::{ControlError, SolveStatus};
 use nalgebra::{DMatrix, DVector};
 

@@ -102,10 +102,10 @@ impl Constraints {
 #[serde(rename_all = "snake_case")]
 pub enum QpMethod {
     /// The dual active-set method on the fixed Hessian
-    /// ([`super::active_set`]), the interior point when it fails (default).
+    /// ([`crate::solve::active_set`]), the interior point when it fails (default).
     #[default]
     ActiveSet,
-    /// The project's dense interior point ([`crate::dense_qp`]) every step.
+    /// The project's dense interior point ([`crate::solve::dense_qp`]) every step.
     InteriorPoint,
 }
 

@@ -1,20 +1,21 @@
-//! Small analytic models for tests, benchmarks and worlds that state a model directly.
+//! The cart-pendulum, nonlinear and linearised upright.
 //!
 //! [`CartPendulum`]: a point-mass pendulum of length `l` on a cart, angle `phi` from upright
 //! (positive in the direction of positive cart motion), force `u` on the cart, no friction.
 //! State `[x, x', phi, phi']`:
 //! `x'' = (u + m l phi'^2 sin phi - m g sin phi cos phi) / (mc + m sin^2 phi)`,
 //! `phi'' = (g sin phi - x'' cos phi) / l`.
-//! Linearised upright it is the model of paper 000, eq. 13 (`A[1][2] = -m g / mc`,
-//! `A[3][2] = (mc + m) g / (mc l)`, `B = [0, 1/mc, 0, -1/(mc l)]`).
+//! Linearised upright it is eq. 13 of the self-balancing robot paper (docs/references.md, 000):
+//! `A[1][2] = -m g / mc`, `A[3][2] = (mc + m) g / (mc l)`, `B = [0, 1/mc, 0, -1/(mc l)]`.
 
 use crate::model::{Dynamics, Linearization};
-use crate::riccati::discretize;
+use crate::solve::riccati::discretize;
 use nalgebra::{DMatrix, DVector};
 
-/// Paper 000, eq. 13 (continuous): `(A, B)` with mc = 0.7 kg, m = 0.4 kg, lc = 0.4 m, g = 9.81,
+/// The linear cart-pendulum (docs/references.md, paper 000, eq. 13), continuous: `(A, B)` with
+/// mc = 0.7 kg, m = 0.4 kg, lc = 0.4 m, g = 9.81,
 /// exactly as printed (rounded to the paper's digits).
-pub fn paper000_continuous() -> (DMatrix<f64>, DMatrix<f64>) {
+pub fn cart_pendulum_linear_continuous() -> (DMatrix<f64>, DMatrix<f64>) {
     let a = DMatrix::from_row_slice(
         4,
         4,
@@ -26,9 +27,9 @@ pub fn paper000_continuous() -> (DMatrix<f64>, DMatrix<f64>) {
     (a, b)
 }
 
-/// Paper 000, eq. 13 discretised with a zero-order hold over `dt` (matrix exponential).
-pub fn paper000_discrete(dt: f64) -> (DMatrix<f64>, DMatrix<f64>) {
-    let (a, b) = paper000_continuous();
+/// [`cart_pendulum_linear_continuous`] discretised with a zero-order hold over `dt` (matrix exponential).
+pub fn cart_pendulum_linear(dt: f64) -> (DMatrix<f64>, DMatrix<f64>) {
+    let (a, b) = cart_pendulum_linear_continuous();
     let (ad, bd, _) = discretize(&a, &b, &DVector::zeros(4), dt);
     (ad, bd)
 }
@@ -235,7 +236,7 @@ mod tests {
     fn upright_linearization_is_paper_eq13() {
         let cp = CartPendulum::default();
         let lin = cp.linearize(&DVector::zeros(4), &DVector::zeros(1), None);
-        let (a, b) = paper000_continuous();
+        let (a, b) = cart_pendulum_linear_continuous();
         // The paper prints 4 significant digits.
         assert!((&lin.a - &a).abs().max() < 2e-3, "{}", lin.a);
         assert!((&lin.b - &b).abs().max() < 1e-4, "{}", lin.b);

@@ -12,7 +12,8 @@
 //! In both, `P` is kept symmetric and its trace capped at `p_max` (covariance wind-up in closed
 //! loop, where the data is poorly exciting).
 
-use crate::mpc::DiscreteModel;
+use super::Estimator;
+use crate::horizon::DiscreteModel;
 use crate::ControlError;
 use nalgebra::{DMatrix, DVector};
 
@@ -155,6 +156,28 @@ impl ModelEstimator {
     /// The parameter covariance.
     pub fn covariance(&self) -> &DMatrix<f64> {
         &self.p
+    }
+}
+
+/// One sample of a [`ModelEstimator`]: the observed transition `(x, u) -> x_next`.
+#[derive(Debug, Clone, Copy)]
+pub struct StateTransition<'a> {
+    /// State at the start of the period.
+    pub x: &'a DVector<f64>,
+    /// Input applied over it.
+    pub u: &'a DVector<f64>,
+    /// State at its end.
+    pub x_next: &'a DVector<f64>,
+}
+
+impl Estimator for ModelEstimator {
+    type Sample<'a> = StateTransition<'a>;
+    /// The parameters `[A B e]'` ((nx + nu + 1) x nx); [`ModelEstimator::model`] unpacks them.
+    type Estimate = DMatrix<f64>;
+
+    fn step(&mut self, sample: StateTransition<'_>) -> &DMatrix<f64> {
+        self.update(sample.x, sample.u, sample.x_next);
+        &self.theta
     }
 }
 

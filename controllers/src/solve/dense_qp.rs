@@ -15,7 +15,7 @@
 //! for the primal; `H x ~ 0`, `G x <= 0`, `c'x < 0` for the dual). The outcome is a [`QpStatus`]
 //! like Clarabel's, so callers treat both solvers alike.
 
-use crate::qp::{Qp, QpSettings, QpSolution, QpStatus};
+use crate::solve::qp::{Qp, QpSettings, QpSolution, QpSolver, QpStatus};
 use clarabel::algebra::CscMatrix;
 use nalgebra::{DMatrix, DVector};
 use std::time::Instant;
@@ -47,7 +47,7 @@ impl DenseQp {
         }
     }
 
-    /// The same problem in the form of [`crate::qp`] for Clarabel: the upper triangle of `H`
+    /// The same problem in the form of [`crate::solve::qp`] for Clarabel: the upper triangle of `H`
     /// (diagonal always stored), then one `<=` row per finite side (upper sides `g x <= hi`,
     /// lower sides `-g x <= -lo`, in row order), nonzeros only; built column by column, no
     /// sorting.
@@ -178,14 +178,7 @@ impl DenseQpSolver {
         let t0 = Instant::now();
         let n = qp.h.nrows();
         let m = qp.g.nrows();
-        let mut out = QpSolution {
-            x: vec![f64::NAN; n],
-            z: vec![f64::NAN; m],
-            status: QpStatus::Solved,
-            objective: f64::NAN,
-            iterations: 0,
-            solve_time: 0.0,
-        };
+        let mut out = QpSolution::unsolved(n, m);
         if let Err(e) = qp.check() {
             out.status = QpStatus::Setup(e);
             return out;
@@ -201,35 +194,12 @@ impl DenseQpSolver {
         let b_norm = self.sides.iter().fold(0.0_f64, |a, s| a.max(s.rhs.abs()));
         let c_norm = c.iter().fold(0.0_f64, |a, v| a.max(v.abs()));
 
-        // Start (CVXOPT): (H + G'G) x = -c + G'b, s = b - G x, z = G x - b, both shifted inside.
         let mut x = vec![0.0; n];
         let mut s = vec![1.0; ms];
         let mut z = vec![1.0; ms];
-        {
-            let w = vec![1.0; ms];
-            let mut rhs: Vec<f64> = c.iter().map(|v| -v).collect();
-            let t: Vec<f64> = self.sides.iter().map(|sd| sd.rhs).collect();
-            self.add_gt_side(&t, &mut rhs);
-            if !self.factor(h, &w) {
-                out.status = QpStatus::Failed("singular start system".into());
-                return out;
-            }
-            self.solve_factored(&mut rhs);
-            x.copy_from_slice(&rhs);
-            let gx = self.g_times(&x);
-            for (i, sd) in self.sides.iter().enumerate() {
-                s[i] = sd.rhs - sd.sign * gx[sd.row];
-                z[i] = -s[i];
-            }
-            let shift = |v: &mut [f64]| {
-                let lo = v.iter().copied().fold(f64::INFINITY, f64::min);
-                if lo < 1e-8 {
-                    let d = 1.0 - lo.min(0.0);
-                    v.iter_mut().for_each(|e| *e += d);
-                }
-            };
-            shift(&mut s);
-            shift(&mut z);
+        if !self.start_point(h, c, &mut x, &mut s, &mut z) {
+            out.status = QpStatus::Failed("singular start system".into());
+            return out;
         }
         let mut rp = vec![0.0; ms];
         let mut rd = vec![0.0; n];
@@ -345,22 +315,64 @@ impl DenseQpSolver {
                 z[i] = (z[i] + alpha * dz[i]).max(f64::MIN_POSITIVE);
             }
         };
-        let hx = hx_of(&x);
-        out.objective = x
-            .iter()
-            .zip(&hx)
-            .zip(c)
-            .map(|((xi, hi), ci)| xi * (0.5 * hi + ci))
-            .sum();
-        out.x = x;
-        out.z = vec![0.0; m];
-        for (sd, zi) in self.sides.iter().zip(&z) {
-            out.z[sd.row] += sd.sign * zi;
-        }
+        self.finish(&mut out, h, c, x, &z);
         out.status = status;
         out.iterations = iter;
         out.solve_time = t0.elapsed().as_secs_f64();
         out
+    }
+
+    /// The solution of the last iterate: `x`, the signed row multipliers, the objective.
+    fn finish(&self, out: &mut QpSolution, h: &DMatrix<f64>, c: &[f64], x: Vec<f64>, z: &[f64]) {
+        let hx = h * DVector::from_column_slice(&x);
+        out.objective = x
+            .iter()
+            .zip(hx.iter())
+            .zip(c)
+            .map(|((xi, hi), ci)| xi * (0.5 * hi + ci))
+            .sum();
+        out.x = x;
+        out.z = vec![0.0; out.z.len()];
+        for (sd, zi) in self.sides.iter().zip(z) {
+            out.z[sd.row] += sd.sign * zi;
+        }
+    }
+
+    /// The start point (CVXOPT): `(H + G'G) x = -c + G'b`, `s = b - G x`, `z = G x - b`, both
+    /// shifted inside the cone; `false` when the start system is singular.
+    fn start_point(
+        &mut self,
+        h: &DMatrix<f64>,
+        c: &[f64],
+        x: &mut [f64],
+        s: &mut [f64],
+        z: &mut [f64],
+    ) -> bool {
+        let ms = self.sides.len();
+        let w = vec![1.0; ms];
+        let mut rhs: Vec<f64> = c.iter().map(|v| -v).collect();
+        let t: Vec<f64> = self.sides.iter().map(|sd| sd.rhs).collect();
+        self.add_gt_side(&t, &mut rhs);
+        if !self.factor(h, &w) {
+            return false;
+        }
+        self.solve_factored(&mut rhs);
+        x.copy_from_slice(&rhs);
+        let gx = self.g_times(x);
+        for (i, sd) in self.sides.iter().enumerate() {
+            s[i] = sd.rhs - sd.sign * gx[sd.row];
+            z[i] = -s[i];
+        }
+        let shift = |v: &mut [f64]| {
+            let lo = v.iter().copied().fold(f64::INFINITY, f64::min);
+            if lo < 1e-8 {
+                let d = 1.0 - lo.min(0.0);
+                v.iter_mut().for_each(|e| *e += d);
+            }
+        };
+        shift(s);
+        shift(z);
+        true
     }
 
     /// Copies `G` row-major, finds the row spans and the finite sides.
@@ -581,203 +593,26 @@ fn inf_norm(v: &[f64]) -> f64 {
     v.iter().fold(0.0_f64, |a, x| a.max(x.abs()))
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::qp::{QpBuilder, QpSolver};
-
-    /// A small deterministic generator (xorshift), so the tests need no dependency.
-    struct Rng(u64);
-    impl Rng {
-        fn next(&mut self) -> f64 {
-            self.0 ^= self.0 << 13;
-            self.0 ^= self.0 >> 7;
-            self.0 ^= self.0 << 17;
-            (self.0 >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+/// Solves a dense QP with Clarabel (its sparse form) and returns the multipliers as the dense
+/// interior point does: one signed multiplier per row (upper side positive, lower negative).
+pub fn solve_with_clarabel(qp: &DenseQp, solver: &mut QpSolver) -> QpSolution {
+    let mut sol = solver.solve(&qp.to_sparse());
+    // Per-side multipliers (upper, then lower, row by row) to signed row multipliers.
+    let mut z = vec![0.0; qp.g.nrows()];
+    let mut i = 0;
+    for (r, zr) in z.iter_mut().enumerate() {
+        if qp.hi[r] < f64::INFINITY {
+            *zr += sol.z.get(i).copied().unwrap_or(f64::NAN);
+            i += 1;
+        }
+        if qp.lo[r] > f64::NEG_INFINITY {
+            *zr -= sol.z.get(i).copied().unwrap_or(f64::NAN);
+            i += 1;
         }
     }
-
-    fn to_sparse(qp: &DenseQp) -> crate::qp::Qp {
-        let n = qp.h.nrows();
-        let mut b = QpBuilder::new(n);
-        for c in 0..n {
-            b.lin(c, qp.c[c]);
-            for r in 0..=c {
-                b.hess(r, c, qp.h[(r, c)]);
-            }
-        }
-        for r in 0..qp.g.nrows() {
-            let row: Vec<(usize, f64)> = (0..n).map(|j| (j, qp.g[(r, j)])).collect();
-            b.le(row.clone(), qp.hi[r]);
-            b.le(row.iter().map(|&(j, v)| (j, -v)).collect(), -qp.lo[r]);
-        }
-        b.build()
-    }
-
-    fn random_qp(rng: &mut Rng, n: usize, m: usize, rank: usize) -> DenseQp {
-        let f = DMatrix::from_fn(rank, n, |_, _| rng.next());
-        let mut qp = DenseQp::zeros(n, m);
-        qp.h = f.transpose() * f;
-        qp.c = DVector::from_fn(n, |_, _| 3.0 * rng.next());
-        qp.g = DMatrix::from_fn(m, n, |_, _| rng.next());
-        // Feasible by construction: bounds around G x0; some one-sided, some equal-ish.
-        let x0 = DVector::from_fn(n, |_, _| 0.5 * rng.next());
-        let gx = &qp.g * x0;
-        for r in 0..m {
-            match r % 4 {
-                0 => qp.hi[r] = gx[r] + 0.1 * rng.next().abs(),
-                1 => qp.lo[r] = gx[r] - 0.1 * rng.next().abs(),
-                _ => {
-                    qp.lo[r] = gx[r] - 0.3 * rng.next().abs();
-                    qp.hi[r] = gx[r] + 0.3 * rng.next().abs();
-                }
-            }
-        }
-        // Box rows on every variable keep the problem bounded when H is singular.
-        qp
-    }
-
-    fn with_box(mut qp: DenseQp, bound: f64) -> DenseQp {
-        let (m, n) = qp.g.shape();
-        qp.g = qp.g.insert_rows(m, n, 0.0);
-        qp.lo = qp.lo.insert_rows(m, n, -bound);
-        qp.hi = qp.hi.insert_rows(m, n, bound);
-        for j in 0..n {
-            qp.g[(m + j, j)] = 1.0;
-        }
-        qp
-    }
-
-    #[test]
-    fn same_optimum_as_clarabel_on_random_problems() {
-        // Tolerances 1e-10 for both: at the default 1e-8 duality gap a minimiser near an almost
-        // active row is only determined to about 1e-6.
-        let tight = QpSettings {
-            tol_gap_abs: 1e-10,
-            tol_gap_rel: 1e-10,
-            tol_feas: 1e-10,
-            ..Default::default()
-        };
-        let mut rng = Rng(0x9e3779b97f4a7c15);
-        let mut dense = DenseQpSolver::new(tight.clone()).unwrap();
-        for case in 0..60 {
-            let n = 2 + case % 25;
-            let m = case % 40;
-            let rank = if case % 3 == 0 { n / 2 } else { n + 2 };
-            let qp = with_box(random_qp(&mut rng, n, m, rank), 2.0);
-            let a = dense.solve(&qp);
-            let mut clarabel = QpSolver::new(tight.clone()).unwrap();
-            let sp = to_sparse(&qp);
-            let b = clarabel.solve(&sp);
-            let direct = qp.to_sparse();
-            assert_eq!(direct.b, sp.b);
-            let mut c2 = QpSolver::new(tight.clone()).unwrap();
-            let b2 = c2.solve(&direct);
-            assert!((b2.objective - b.objective).abs() < 1e-9 * (1.0 + b.objective.abs()));
-            assert_eq!(a.status, QpStatus::Solved, "case {case}: {:?}", a.status);
-            assert!(b.status.is_ok(), "case {case}: clarabel {:?}", b.status);
-            // Same objective; same minimiser where it is unique (H positive definite).
-            assert!(
-                (a.objective - b.objective).abs() <= 1e-6 * (1.0 + b.objective.abs()),
-                "case {case}: {} vs {}",
-                a.objective,
-                b.objective
-            );
-            if rank > n {
-                let d =
-                    a.x.iter()
-                        .zip(&b.x)
-                        .map(|(p, q)| (p - q).abs())
-                        .fold(0.0, f64::max);
-                assert!(d < 1e-6, "case {case}: |dx| {d:e}");
-            }
-            // Feasible to the tolerance.
-            let gx = &qp.g * DVector::from_column_slice(&a.x);
-            for r in 0..qp.g.nrows() {
-                assert!(gx[r] <= qp.hi[r] + 1e-7 && gx[r] >= qp.lo[r] - 1e-7);
-            }
-        }
-    }
-
-    #[test]
-    fn unconstrained_is_one_newton_step() {
-        let mut qp = DenseQp::zeros(2, 0);
-        qp.h = DMatrix::from_row_slice(2, 2, &[4.0, 1.0, 1.0, 3.0]);
-        qp.c = DVector::from_vec(vec![1.0, 2.0]);
-        let sol = DenseQpSolver::new(QpSettings::default())
-            .unwrap()
-            .solve(&qp);
-        assert_eq!(sol.status, QpStatus::Solved);
-        let want = -qp.h.clone().try_inverse().unwrap() * &qp.c;
-        assert!((sol.x[0] - want[0]).abs() < 1e-12 && (sol.x[1] - want[1]).abs() < 1e-12);
-        assert!(sol.iterations <= 1);
-    }
-
-    #[test]
-    fn infeasible_unbounded_and_limits_are_statuses() {
-        let mut solver = DenseQpSolver::new(QpSettings::default()).unwrap();
-        // x <= -1 and x >= 1.
-        let mut qp = DenseQp::zeros(1, 2);
-        qp.h[(0, 0)] = 1.0;
-        qp.g[(0, 0)] = 1.0;
-        qp.g[(1, 0)] = 1.0;
-        qp.hi[0] = -1.0;
-        qp.lo[1] = 1.0;
-        assert_eq!(solver.solve(&qp).status, QpStatus::PrimalInfeasible);
-        // Contradictory rate-like rows: x1 - x0 >= 1, x1 <= 0.5, x0 >= 0 (with a coupling).
-        let mut qp = DenseQp::zeros(2, 3);
-        qp.h = DMatrix::identity(2, 2);
-        qp.g = DMatrix::from_row_slice(3, 2, &[-1.0, 1.0, 0.0, 1.0, 1.0, 0.0]);
-        qp.lo[0] = 1.0;
-        qp.hi[1] = 0.5;
-        qp.lo[2] = 0.0;
-        assert_eq!(solver.solve(&qp).status, QpStatus::PrimalInfeasible);
-        // min -x s.t. x >= 0: unbounded.
-        let mut qp = DenseQp::zeros(1, 1);
-        qp.c[0] = -1.0;
-        qp.g[(0, 0)] = 1.0;
-        qp.lo[0] = 0.0;
-        assert_eq!(solver.solve(&qp).status, QpStatus::DualInfeasible);
-        // Iteration limit.
-        let mut rng = Rng(7);
-        let qp = with_box(random_qp(&mut rng, 10, 10, 12), 1.0);
-        let mut short = DenseQpSolver::new(QpSettings {
-            max_iter: 2,
-            ..Default::default()
-        })
-        .unwrap();
-        let sol = short.solve(&qp);
-        assert_eq!(sol.status, QpStatus::MaxIterations);
-        assert_eq!(sol.iterations, 2);
-        // Bad data.
-        let mut bad = DenseQp::zeros(1, 0);
-        bad.c[0] = f64::NAN;
-        assert!(matches!(solver.solve(&bad).status, QpStatus::Setup(_)));
-        let bad = DenseQp {
-            c: DVector::zeros(3),
-            ..DenseQp::zeros(2, 0)
-        };
-        assert!(matches!(solver.solve(&bad).status, QpStatus::Setup(_)));
-    }
-
-    #[test]
-    fn active_bounds_are_met_to_tolerance() {
-        // min 1/2 |x - 3|^2 with x <= 1 (componentwise, 30 variables): x = 1, multipliers 2.
-        let n = 30;
-        let mut qp = DenseQp::zeros(n, n);
-        qp.h = DMatrix::identity(n, n);
-        qp.c = DVector::from_element(n, -3.0);
-        qp.g = DMatrix::identity(n, n);
-        qp.hi = DVector::from_element(n, 1.0);
-        qp.lo = DVector::from_element(n, -1.0);
-        let sol = DenseQpSolver::new(QpSettings::default())
-            .unwrap()
-            .solve(&qp);
-        assert_eq!(sol.status, QpStatus::Solved);
-        assert!(sol
-            .x
-            .iter()
-            .all(|&v| (v - 1.0).abs() < 1e-8 && v <= 1.0 + 1e-9));
-        assert!(sol.z.iter().all(|&v| (v - 2.0).abs() < 1e-6), "{:?}", sol.z);
-    }
+    sol.z = z;
+    sol
 }
+
+#[cfg(test)]
+mod tests;

@@ -1,9 +1,10 @@
 //! State estimation: steady-state and linear time-varying Kalman filters, and an EKF.
 //!
 //! Model `x+ = A x + B u + e + w`, `y = C x + v`, `w ~ (0, Qn)`, `v ~ (0, Rn)`, no cross
-//! covariance (`N = 0` in paper 000, eq. 22). Each sample: [`LinearKalman::correct`] with the
-//! measurement gives the filtered estimate `x[n|n] = x[n|n-1] + M_n (y_n - C x[n|n-1])`, then
-//! [`LinearKalman::predict`] with the model of this step gives `x[n+1|n]`.
+//! covariance (`N = 0` in paper 000, eq. 22). Each sample ([`Estimator::step`]):
+//! [`LinearKalman::predict`] with the model of the last period gives `x[n|n-1]`, then
+//! [`LinearKalman::correct`] with the measurement gives the filtered estimate
+//! `x[n|n] = x[n|n-1] + M_n (y_n - C x[n|n-1])`.
 //!
 //! - Steady-state: `M = P C' (C P C' + Rn)^-1` with `P` the prior covariance from the filter DARE
 //!   `P = A P A' - A P C' (C P C' + Rn)^-1 C P A' + Qn` (fixed model).
@@ -11,8 +12,9 @@
 //!   `P[n|n-1]`, then `P[n|n] = (I - M_n C_n) P[n|n-1]`, `P[n+1|n] = A_n P[n|n] A_n' + Qn`, which
 //!   with `N = 0` is eq. 22c (`L_n = A_n M_n`).
 
+use super::{Estimator, Measurement, Transition};
 use crate::model::Dynamics;
-use crate::riccati::{dare, RiccatiError};
+use crate::solve::riccati::{dare, RiccatiError};
 use nalgebra::{DMatrix, DVector};
 
 /// Which gain a [`LinearKalman`] uses.
@@ -137,6 +139,53 @@ impl LinearKalman {
     }
 }
 
+/// One sample of a [`LinearKalman`]: the transition of the last period (none at the first
+/// sample) and the new measurement.
+#[derive(Debug, Clone, Copy)]
+pub struct KalmanSample<'a> {
+    /// The model and input of the last period.
+    pub transition: Option<Transition<'a>>,
+    /// The measurement of this sample.
+    pub measurement: Measurement<'a>,
+}
+
+impl Estimator for LinearKalman {
+    type Sample<'a> = KalmanSample<'a>;
+    type Estimate = DVector<f64>;
+
+    fn step(&mut self, sample: KalmanSample<'_>) -> &DVector<f64> {
+        if let Some(t) = sample.transition {
+            self.predict(t.a, t.b, t.u, t.e);
+        }
+        let m = sample.measurement;
+        self.correct(m.c, m.y, m.offset).0
+    }
+}
+
+/// One sample of an [`Ekf`]: the model and the input held over the last period (none at the
+/// first sample) and the measurement `y = C x`.
+#[derive(Clone, Copy)]
+pub struct EkfSample<'a> {
+    /// The model and the input of the last period.
+    pub transition: Option<(&'a dyn Dynamics, &'a DVector<f64>)>,
+    /// `C`.
+    pub c: &'a DMatrix<f64>,
+    /// The measured `y`.
+    pub y: &'a DVector<f64>,
+}
+
+impl Estimator for Ekf {
+    type Sample<'a> = EkfSample<'a>;
+    type Estimate = DVector<f64>;
+
+    fn step(&mut self, sample: EkfSample<'_>) -> &DVector<f64> {
+        if let Some((model, u)) = sample.transition {
+            self.predict(model, u);
+        }
+        self.correct(sample.c, sample.y)
+    }
+}
+
 fn steady_gain(p: &DMatrix<f64>, c: &DMatrix<f64>, rn: &DMatrix<f64>) -> Option<DMatrix<f64>> {
     let s = c * p * c.transpose() + rn;
     let pct = p * c.transpose();
@@ -197,11 +246,11 @@ impl Ekf {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::analytic::{paper000_discrete, CartPendulum};
+    use crate::models::{cart_pendulum_linear, CartPendulum};
 
     #[test]
     fn ltv_equals_steady_state_after_convergence() {
-        let (a, b) = paper000_discrete(0.02);
+        let (a, b) = cart_pendulum_linear(0.02);
         let c = DMatrix::from_row_slice(2, 4, &[1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0]);
         let qn = DMatrix::from_diagonal(&DVector::from_vec(vec![1e-4, 1e-3, 1e-4, 1e-3]));
         let rn = DMatrix::from_diagonal(&DVector::from_vec(vec![1e-4, 1e-4]));

@@ -3,12 +3,14 @@
 //! `u = clamp(u_T - K (x - x_T), u_min, u_max)` with `K` from the DARE of the discrete model at
 //! the control period, `x_T` the reference state (each state follows the reference channel of its
 //! name, else holds the operating point `model.x0`) and `u_T` the least-squares input holding
-//! it: `B u_T = x_T - A x_T - e`. The state is read as for [`crate::predictive::Mpc`]
+//! it: `B u_T = x_T - A x_T - e`. The state is read as for [`crate::control::mpc::Mpc`]
 //! (`Observation::x`, else the measured signals named by `state`).
 
+use crate::control::linear_model::{ModelSettings, ResolvedModel};
+use crate::control::settings::broadcast;
+use crate::control::state_reader::StateReader;
 use crate::model::Dynamics;
-use crate::predictive::{broadcast, ModelSettings, ResolvedModel, StateReader};
-use crate::riccati::lqr;
+use crate::solve::riccati::lqr;
 use crate::{
     Command, ControlError, Controller, Diagnostics, Observation, Preview, Signals, SolveStatus,
 };
@@ -192,7 +194,7 @@ impl Controller for Lqr {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::analytic::{paper000_discrete, CartPendulum};
+    use crate::models::{cart_pendulum_linear, CartPendulum};
 
     fn signals() -> Signals {
         Signals {
@@ -214,7 +216,7 @@ mod tests {
                 .unwrap();
         let cp = CartPendulum::default();
         let mut c = Lqr::new(&signals(), &s, Some(&cp)).unwrap();
-        let (ad, bd) = paper000_discrete(0.05);
+        let (ad, bd) = cart_pendulum_linear(0.05);
         let (k, _) = lqr(
             &ad,
             &bd,

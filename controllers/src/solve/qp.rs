@@ -46,7 +46,7 @@ pub struct QpSettings {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Deserialize, serde::Serialize)]
 #[serde(rename_all = "snake_case")]
 pub enum DenseSolver {
-    /// The dense interior point of [`crate::dense_qp`], same tolerances and iteration limit;
+    /// The dense interior point of [`crate::solve::dense_qp`], same tolerances and iteration limit;
     /// when it ends on the iteration limit or a numerical failure the QP is solved again by
     /// Clarabel (infeasibility and the time limit are final).
     #[default]
@@ -185,6 +185,20 @@ pub struct QpSolution {
     pub iterations: u32,
     /// Clarabel's solve time (s).
     pub solve_time: f64,
+}
+
+impl QpSolution {
+    /// A solution of `n` variables and `m` rows not computed yet (NaN entries).
+    pub fn unsolved(n: usize, m: usize) -> Self {
+        QpSolution {
+            x: vec![f64::NAN; n],
+            z: vec![f64::NAN; m],
+            status: QpStatus::Solved,
+            objective: f64::NAN,
+            iterations: 0,
+            solve_time: 0.0,
+        }
+    }
 }
 
 /// A QP in the layer's form: `P` upper triangle (n x n), rows `0..n_eq` of `A` equalities, the

@@ -238,8 +238,8 @@ fn rotate_columns(j: &mut DMatrix<f64>, a: usize, b: usize, c: f64, s: f64) {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::dense_qp::{DenseQp, DenseQpSolver};
-    use crate::qp::{QpSettings, QpStatus};
+    use crate::solve::dense_qp::{DenseQp, DenseQpSolver};
+    use crate::solve::qp::{QpSettings, QpStatus};
 
     struct Rng(u64);
     impl Rng {

@@ -17,8 +17,8 @@
 //! reference has them, otherwise velocity and acceleration come from central differences of the
 //! reference samples (preview and the previous sample), second order in the period.
 
+use crate::control::settings::broadcast;
 use crate::model::RigidBody;
-use crate::predictive::broadcast;
 use crate::seam::*;
 use nalgebra::{DMatrix, DVector};
 use std::time::Instant;

@@ -187,7 +187,7 @@ mod tests {
 
     #[test]
     fn cart_pendulum_residual_and_stability() {
-        let (a, b) = crate::analytic::paper000_discrete(0.05);
+        let (a, b) = crate::models::cart_pendulum_linear(0.05);
         let q = DMatrix::from_diagonal(&DVector::from_vec(vec![10.0, 1.0, 5.0, 0.1]));
         let r = DMatrix::from_element(1, 1, 0.1);
         let p = dare(&a, &b, &q, &r).unwrap();
@@ -224,9 +224,9 @@ mod tests {
 
     #[test]
     fn discretize_matches_paper_model() {
-        let (ad, bd) = crate::analytic::paper000_discrete(0.01);
+        let (ad, bd) = crate::models::cart_pendulum_linear(0.01);
         // Against a fine RK4 of the continuous model, one input pulse.
-        let (ac, bc) = crate::analytic::paper000_continuous();
+        let (ac, bc) = crate::models::cart_pendulum_linear_continuous();
         let mut x = DVector::from_vec(vec![0.1, -0.2, 0.05, 0.3]);
         let x0 = x.clone();
         let h = 1e-4;

@@ -1,0 +1,47 @@
+//! Settings pieces shared by the controllers: broadcast vectors, range checks, named soft bounds.
+
+use crate::ControlError;
+use nalgebra::DVector;
+
+/// A vector from a broadcastable list.
+pub(crate) fn broadcast(v: &[f64], n: usize, what: &str) -> Result<DVector<f64>, ControlError> {
+    match v.len() {
+        1 => Ok(DVector::from_element(n, v[0])),
+        l if l == n => Ok(DVector::from_column_slice(v)),
+        l => Err(ControlError::Config(format!(
+            "{what}: {l} values given, need 1 or {n}"
+        ))),
+    }
+}
+
+pub(crate) fn nonneg(v: &DVector<f64>, what: &str) -> Result<(), ControlError> {
+    if v.iter().all(|x| x.is_finite() && *x >= 0.0) {
+        Ok(())
+    } else {
+        Err(ControlError::Config(format!(
+            "{what} must be finite and >= 0"
+        )))
+    }
+}
+
+/// A soft bound on a state or output, by name.
+#[derive(Debug, Clone, PartialEq, serde::Deserialize, serde::Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct SoftBound {
+    /// State or output name.
+    pub signal: String,
+    /// Lower bound (default -inf).
+    #[serde(default = "neg_inf")]
+    pub min: f64,
+    /// Upper bound (default +inf).
+    #[serde(default = "pos_inf")]
+    pub max: f64,
+}
+
+fn neg_inf() -> f64 {
+    f64::NEG_INFINITY
+}
+
+fn pos_inf() -> f64 {
+    f64::INFINITY
+}
