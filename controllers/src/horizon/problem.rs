@@ -6,14 +6,12 @@ use nalgebra::{DMatrix, DVector};
 
 /// How the QP is posed.
 ///
-/// Measured on the cart-pendulum of paper 000 (period 0.05 s, Np = Nc = 30, |u| <= 1.5 N;
-/// benchmark `mpc`, one run, 2-core machine at load 4, medians): prestabilised on the dense
-/// interior point 210 us (436 us with a model change per solve), the same QP on Clarabel 970 us,
-/// sparse 1060 us, condensed on the dense interior point 107 us (Clarabel 838 us). Condensed is numerically wrong on this
-/// open-loop-unstable plant: against the LQR input (P from the DARE) it is off by 1e-10 at
-/// Np = 10, 9e-8 at Np = 20, 0.95 N at Np = 30 and 2.9 N at Np = 60. Sparse and prestabilised
-/// agree with LQR to 1e-9 at every horizon tested (up to 200); prestabilised with the dense
-/// interior point is the fastest, hence the default.
+/// On the cart-pendulum upright (docs/references.md, paper 000; period 0.05 s, Np = Nc = 30,
+/// |u| <= 1.5 N), condensed is numerically wrong, the plant being open-loop unstable: against
+/// the LQR input (P from the DARE) it is off by 1e-10 at Np = 10, 9e-8 at Np = 20, 0.95 N at
+/// Np = 30 and 2.9 N at Np = 60. Sparse and prestabilised agree with LQR to 1e-9 at every
+/// horizon tested (up to 200); prestabilised on the dense interior point is the faster of the
+/// two (docs/performance.md), hence the default.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Deserialize, serde::Serialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Formulation {

@@ -17,11 +17,9 @@ pub enum NmpcMode {
 
 /// How the QP of an SQP iteration is posed.
 ///
-/// Measured on the planar satellite (benchmark `nmpc`: N = 6, Nc = 2, 10 states, 2 inputs, 14
-/// tracked variables; 2-core machine at load 2.4, medians): the condensed QP (4 variables, 8
-/// bound rows, dense interior point) takes 48 us per RTI step, the sparse one (64 variables, 60
-/// equality rows, Clarabel) 928 us, for the same answer; the linearisation around them takes
-/// about 1 ms either way. Condensing is the default; use `sparse` for long horizons on open-loop
+/// Both give the same step; on the planar satellite the condensed QP (a few moves, dense
+/// interior point) is much cheaper than the sparse one (all shooting states, Clarabel), see
+/// docs/performance.md. Condensing is the default; use `sparse` for long horizons on open-loop
 /// unstable models, where the condensed Hessian grows like `|A^Np|^2`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Deserialize, serde::Serialize)]
 #[serde(rename_all = "snake_case")]
