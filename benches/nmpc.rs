@@ -12,8 +12,8 @@
 mod satellite;
 
 use criterion::{criterion_group, criterion_main, Criterion};
+use mpc_controllers::control::nmpc::{Nmpc, NmpcFormulation, NmpcMode, NmpcSettings};
 use mpc_controllers::model::Dynamics;
-use mpc_controllers::nmpc::{Nmpc, NmpcFormulation, NmpcMode, NmpcSettings};
 use mpc_controllers::{Command, Controller, Observation, Preview, Signals};
 use mpc_testbed::model::RigidBodyModel;
 use nalgebra::DVector;

@@ -1,7 +1,7 @@
 //! Trajectory planning speed on the free-floating planar satellite of paper 003 (21 knots,
 //! tolerance 0.01 on tip position and velocity): the rendezvous (4 s, |u| <= 5 N m) and the point
 //! to point (2 s, |u| <= 2 N m), by trapezoidal collocation and single shooting (10 RK4 substeps
-//! per interval), ten samples of one full `trajopt::plan` from the rest guess each;
+//! per interval), ten samples of one full `plan::plan` from the rest guess each;
 //! Hermite-Simpson is timed once (printed), not sampled.
 //! Run: `cargo bench --bench plan -- --warm-up-time 1 --measurement-time 5`.
 
@@ -9,7 +9,7 @@
 mod satellite;
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use mpc_controllers::trajopt::{plan, Method, PlanProblem};
+use mpc_controllers::plan::{plan, Method, PlanProblem};
 use nalgebra::DVector;
 use satellite::{rest_state, satellite};
 use std::hint::black_box;
@@ -71,7 +71,7 @@ fn bench(c: &mut Criterion) {
         ] {
             let p = problem(method, x0.clone(), duration, bound, tip, vel);
             let once = plan(&m, &p).unwrap();
-            assert!(once.converged, "{name} {method}: {}", once.status);
+            assert!(once.converged(), "{name} {method}: {}", once.status);
             eprintln!(
                 "plan/{name}/{method}: {} SQP iterations, J = {:.5}, violation {:.1e}, one solve {:.2?}",
                 once.iterations, once.objective, once.constraint_violation, once.solve_time

@@ -7,8 +7,8 @@
 mod common;
 
 use common::satellite::{reference, satellite, TIP_OUTPUTS};
+use mpc_controllers::control::nmpc::{Nmpc, NmpcMode, NmpcSettings};
 use mpc_controllers::model::{Dynamics, RigidBody};
-use mpc_controllers::nmpc::{Nmpc, NmpcMode, NmpcSettings};
 use mpc_controllers::{Controller, Observation, Preview, Signals, SolveStatus};
 use mpc_testbed::model::RigidBodyModel;
 use nalgebra::DVector;

@@ -12,7 +12,7 @@
 //! an independent check of the transcription.
 //!
 //! Initial configurations (base at the origin, at rest) by inverse kinematics (`ik` below,
-//! cross-checked against `trajopt::solve_outputs`):
+//! cross-checked against `plan::solve_outputs`):
 //! - point to point: (0, 1.54) is 1.574 m from joint 1 when the base yaw is 0 (joint 1 sits at
 //!   (0.327, 0)), beyond the arm's 1.22 m, so the tip cannot be there with yaw 0. With yaw pi/2
 //!   (base +x along world +y) joint 1 is at (0, 0.327) and the target 1.213 m away: the arm is
@@ -26,7 +26,7 @@ mod common;
 
 use common::satellite::{ik, rest_state, satellite};
 use mpc_controllers::model::Dynamics;
-use mpc_controllers::trajopt::{plan, solve_outputs, Method, Plan, PlanProblem};
+use mpc_controllers::plan::{plan, solve_outputs, Method, Plan, PlanProblem};
 use mpc_testbed::model::RigidBodyModel;
 use nalgebra::DVector;
 use std::f64::consts::FRAC_PI_2;
@@ -119,7 +119,7 @@ struct Checked {
 /// (RK4 at 1 ms), asserted at twice that.
 fn check(m: &RigidBodyModel, case: &Case, method: Method, label: &str, resim: f64) -> Checked {
     let p = plan(m, &problem(m, case, method)).unwrap();
-    assert!(p.converged, "{label} {method}: {}", p.status);
+    assert!(p.converged(), "{label} {method}: {}", p.status);
     assert!(p.constraint_violation <= 1e-8, "{label} {method}");
     // Bounds, exactly (knots; midpoints for Hermite-Simpson; shooting holds u over intervals).
     let umax =
@@ -251,7 +251,7 @@ fn point_to_point_elbow_branches() {
         println!(
             "elbow q2 {}: converged {} ({}), J = {:.5}, q2 from {:.3} to {:.3} rad (min {:.3}, max {:.3}), base yaw end {:.4} rad",
             if elbow > 0.0 { "> 0" } else { "< 0" },
-            p.converged,
+            p.converged(),
             p.status,
             p.objective,
             q2[0],
@@ -260,7 +260,7 @@ fn point_to_point_elbow_branches() {
             q2.iter().copied().fold(f64::NEG_INFINITY, f64::max),
             p.x[KNOTS - 1][2]
         );
-        assert!(p.converged);
+        assert!(p.converged());
         costs.push(p.objective);
     }
     // The branch the main test uses is the cheaper one.
