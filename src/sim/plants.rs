@@ -18,9 +18,9 @@ pub trait SimPlant {
     fn actuated_names(&self) -> Vec<String>;
     /// What the plant could not model as asked.
     fn warnings(&self) -> &[String];
-    /// Names of the robot's links (none for a plant without a robot).
+    /// Names of the links whose poses [`SimPlant::link_poses`] gives (none without mechanics).
     fn link_names(&self) -> Vec<String>;
-    /// World pose of every link frame, in [`SimPlant::link_names`] order (the report's replay).
+    /// World pose of every link frame, in [`SimPlant::link_names`] order.
     fn link_poses(&self) -> Vec<Isometry3<f64>>;
 }
 
