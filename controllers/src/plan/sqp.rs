@@ -240,8 +240,8 @@ impl SqpState {
         }
         let mut out = Vec::with_capacity(n * (n + 1) / 2);
         for j in 0..n {
-            for i in 0..=j {
-                let base = if i == j { 2.0 * w[i] + PROX } else { 0.0 };
+            for (i, wi) in w.iter().enumerate().take(j + 1) {
+                let base = if i == j { 2.0 * wi + PROX } else { 0.0 };
                 out.push((i, j, self.bfgs[(i, j)] - base));
             }
         }

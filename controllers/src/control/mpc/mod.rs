@@ -45,6 +45,15 @@ use linear::LinearMpc;
 use nalgebra::{DMatrix, DVector};
 use std::time::Instant;
 
+/// The estimator's transition over the last period (augmented `A`, `B`, `e`, applied `u`).
+#[derive(Debug, Clone)]
+struct Pending {
+    a: DMatrix<f64>,
+    b: DMatrix<f64>,
+    u: DVector<f64>,
+    e: DVector<f64>,
+}
+
 /// The `mpc` / `ampc` controller.
 pub struct Mpc {
     name: &'static str,
@@ -61,7 +70,7 @@ pub struct Mpc {
     nd: usize,
     kf: Option<LinearKalman>,
     /// The filter's transition of the last period `(A, B, u, e)`, taken in at the next sample.
-    pending: Option<(DMatrix<f64>, DMatrix<f64>, DVector<f64>, DVector<f64>)>,
+    pending: Option<Pending>,
     kf_cov: (DMatrix<f64>, DMatrix<f64>, f64),
     /// The estimator's measurement map `[C_m, C_d]` on the augmented state (model-independent).
     c_aug: DMatrix<f64>,
@@ -396,7 +405,12 @@ impl Mpc {
             e = &target - &a * &xa - &b * u;
         }
         if self.kf.is_some() {
-            self.pending = Some((a, b, u.clone(), e));
+            self.pending = Some(Pending {
+                a,
+                b,
+                u: u.clone(),
+                e,
+            });
         }
     }
 
@@ -484,10 +498,12 @@ impl Controller for Mpc {
             None => (x_meas.clone(), DVector::zeros(0)),
             Some(kf) => {
                 let offset = DVector::zeros(y_m.len());
-                let transition =
-                    self.pending
-                        .as_ref()
-                        .map(|(a, b, u, e)| Transition { a, b, u, e });
+                let transition = self.pending.as_ref().map(|p| Transition {
+                    a: &p.a,
+                    b: &p.b,
+                    u: &p.u,
+                    e: &p.e,
+                });
                 let s = kf.step(KalmanSample {
                     transition,
                     measurement: Measurement {

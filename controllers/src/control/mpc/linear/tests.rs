@@ -17,6 +17,27 @@ fn input(x0: DVector<f64>, np: usize, nz: usize) -> MpcInput {
     }
 }
 
+/// `prob` on the model `(a, b)` in each formulation: condensed, sparse, prestabilised.
+fn in_each_formulation(prob: &MpcProblem, a: &DMatrix<f64>, b: &DMatrix<f64>) -> Vec<LinearMpc> {
+    [
+        Formulation::Condensed,
+        Formulation::Sparse,
+        Formulation::Prestabilised,
+    ]
+    .into_iter()
+    .map(|form| {
+        let mut p = prob.clone();
+        p.formulation = form;
+        LinearMpc::new(
+            p,
+            DiscreteModel::linear(a.clone(), b.clone()),
+            QpSettings::default(),
+        )
+        .unwrap()
+    })
+    .collect()
+}
+
 #[test]
 fn unconstrained_with_dare_terminal_equals_lqr() {
     let (a, b) = cart_pendulum_linear(0.05);
@@ -127,18 +148,7 @@ fn soft_bounds_violated_only_with_slack() {
     prob.soft_lo = DVector::from_element(1, -0.05);
     prob.soft_hi = DVector::from_element(1, 0.05);
     prob.slack_l1 = 1e3;
-    for form in [
-        Formulation::Condensed,
-        Formulation::Sparse,
-        Formulation::Prestabilised,
-    ] {
-        prob.formulation = form;
-        let mut mpc = LinearMpc::new(
-            prob.clone(),
-            DiscreteModel::linear(a.clone(), b.clone()),
-            QpSettings::default(),
-        )
-        .unwrap();
+    for mut mpc in in_each_formulation(&prob, &a, &b) {
         let mut inp = input(DVector::from_vec(vec![0.3, 0.0, 0.0, 0.0]), 20, 4);
         inp.soft_off = DVector::zeros(1);
         let plan = mpc.solve(&inp).unwrap();
@@ -187,18 +197,7 @@ fn condensed_equals_sparse_with_blocking_and_rates() {
     prob.du_min[0] = -0.3;
     prob.du_max[0] = 0.3;
     let mut plans = Vec::new();
-    for form in [
-        Formulation::Condensed,
-        Formulation::Sparse,
-        Formulation::Prestabilised,
-    ] {
-        prob.formulation = form;
-        let mut mpc = LinearMpc::new(
-            prob.clone(),
-            DiscreteModel::linear(a.clone(), b.clone()),
-            QpSettings::default(),
-        )
-        .unwrap();
+    for mut mpc in in_each_formulation(&prob, &a, &b) {
         let mut inp = input(DVector::from_vec(vec![0.0, 0.0, 0.0, 0.0]), 30, 1);
         inp.z_ref = vec![DVector::from_element(1, 1.0); 30];
         let (xs, us) = mpc.target(&inp.z_ref[29], &inp.z_off, &DVector::zeros(4));
