@@ -1,5 +1,6 @@
 //! `nmpc` behind the [`Controller`] seam: measure, estimate the disturbance, solve, fall back.
 
+use super::sqp::SqpOutcome;
 use super::*;
 
 impl Controller for Nmpc {
@@ -61,7 +62,15 @@ impl Controller for Nmpc {
         };
         let mut diag = Diagnostics::default();
         let (u, kkt, qp_iters, cost, slack) = match self.sqp(guess, &refs, &u_prev, cold) {
-            Ok((it, status, iters, qp_iters, kkt, cost, slack)) => {
+            Ok(SqpOutcome {
+                iterate: it,
+                status,
+                iterations: iters,
+                qp_iterations: qp_iters,
+                kkt,
+                cost,
+                slack_max: slack,
+            }) => {
                 let mut pred = DMatrix::zeros(self.nx, self.np + 1);
                 for (k, x) in it.x.iter().enumerate() {
                     pred.set_column(k, x);

@@ -2,6 +2,24 @@
 
 use super::*;
 
+/// How the SQP of one sample ended.
+pub(super) struct SqpOutcome {
+    /// The returned iterate (the plan).
+    pub(super) iterate: Iterate,
+    /// `Solved` at a KKT point, `MaxIterations` at the cap or a line search without decrease.
+    pub(super) status: SolveStatus,
+    /// SQP iterations (QPs solved).
+    pub(super) iterations: u32,
+    /// Interior-point iterations, summed over the QPs.
+    pub(super) qp_iterations: u32,
+    /// KKT residual: the infinity norm of the last full SQP step.
+    pub(super) kkt: f64,
+    /// The Gauss-Newton model of the cost at the returned plan.
+    pub(super) cost: f64,
+    /// Largest slack of the last QP.
+    pub(super) slack_max: f64,
+}
+
 impl Nmpc {
     /// Input part of the cost at moves `u`.
     pub(super) fn input_cost(&self, u: &[DVector<f64>], refs: &Refs, u_prev: &DVector<f64>) -> f64 {
@@ -125,7 +143,7 @@ impl Nmpc {
         refs: &Refs,
         u_prev: &DVector<f64>,
         cold: bool,
-    ) -> Result<(Iterate, SolveStatus, u32, u32, f64, f64, f64), String> {
+    ) -> Result<SqpOutcome, String> {
         // RTI without a previous solution to shift iterates like `converged`.
         let rti = self.mode == NmpcMode::Rti && !cold;
         let max_iter = if rti { 1 } else { self.max_iter };
@@ -205,6 +223,14 @@ impl Nmpc {
                 }
             }
         }
-        Ok((it, status, iters, qp_iters, kkt, cost, slack))
+        Ok(SqpOutcome {
+            iterate: it,
+            status,
+            iterations: iters,
+            qp_iterations: qp_iters,
+            kkt,
+            cost,
+            slack_max: slack,
+        })
     }
 }
