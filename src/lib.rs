@@ -7,6 +7,7 @@
 //! [`report`] (summary, files). [`study::Study`] strings them together for the CLI and for tests;
 //! ARCHITECTURE.md has the map.
 pub mod design;
+pub mod identify;
 pub mod model;
 pub mod plan;
 pub mod plant;

@@ -65,6 +65,18 @@ enum Command {
         #[arg(long = "set", value_name = "KEY=VALUE")]
         set: Vec<String>,
     },
+    /// Run the world's [identify] experiment on its plant: writes DIR/model.toml (a model file
+    /// a world names as `controller.<kind>.model = { file = "..." }`) and DIR/response.csv.
+    Identify {
+        /// World file (TOML) with an [identify] table.
+        world: PathBuf,
+        /// Output folder (default runs/<world>-identify).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Override any world value: key.path=value (repeatable).
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+    },
     /// Print the unconstrained control law of a classic predictive controller (R-S-T form and the
     /// gain row); `--json` prints {"gain", "r", "s", "t", "t_filter"}.
     Design {
@@ -166,6 +178,37 @@ fn design(kind: DesignKind, a: &DesignArgs) -> Result<(), Failure> {
     Ok(())
 }
 
+fn identify(world: &Path, out: Option<PathBuf>, set: &[String]) -> Result<(), Failure> {
+    let study = Study::load(world, set).map_err(input)?;
+    let id = mpc_testbed::identify::identify(study.scenario(), study.rig()).map_err(input)?;
+    let dir =
+        out.unwrap_or_else(|| PathBuf::from("runs").join(format!("{}-identify", study.name())));
+    let text = id.model.to_toml().map_err(input)?;
+    report::write_file(&dir.join("model.toml"), text.as_bytes()).map_err(input)?;
+    let period = study.scenario().period;
+    let mut csv = String::from("t,u,y\n");
+    for (k, (u, y)) in id.u.iter().zip(&id.y).enumerate() {
+        csv += &format!("{},{u},{y}\n", k as f64 * period);
+    }
+    report::write_file(&dir.join("response.csv"), csv.as_bytes()).map_err(input)?;
+    println!("  {:<24} {}", "source", id.model.source);
+    for (k, v) in &id.model.fit {
+        println!("  {k:<24} {v}");
+    }
+    let has = |b: bool, name: &str| if b { format!("{name} ") } else { String::new() };
+    let m = &id.model;
+    println!(
+        "  {:<24} {}{}{}{}",
+        "sections",
+        has(m.step_response.is_some(), "step_response"),
+        has(m.impulse_response.is_some(), "impulse_response"),
+        has(m.transfer_function.is_some(), "transfer_function"),
+        has(m.first_order.is_some(), "first_order")
+    );
+    println!("  {:<24} {}", "written", dir.display());
+    Ok(())
+}
+
 fn input_error(e: impl std::fmt::Display) -> Failure {
     Failure::Input(e.to_string())
 }
@@ -228,6 +271,7 @@ fn execute(cmd: Command) -> Result<(), Failure> {
         } => dynamics(&urdf, root, &q, &v, &tau, world.as_deref()),
         Command::Plan { world, out, set } => plan(&world, out, &set),
         Command::Design { kind, args } => design(kind, &args),
+        Command::Identify { world, out, set } => identify(&world, out, &set),
         Command::Compare {
             world,
             controllers,

@@ -59,7 +59,7 @@ fn camacho_bordons_family_figures() {
     let (dmc, _) = run_ok(&study, ControllerKind::Dmc);
     let (epsac, _) = run_ok(&study, ControllerKind::Epsac);
     // EPSAC with C/D = 1/Delta predicts as GPC does: the same moves. DMC (a constant output
-    // disturbance, the 30-sample step response) is GPC with T = A: the same moves to the
+    // disturbance, the identified step response settled by 22 samples) is GPC with T = A: the same moves to the
     // truncation of the step response, before and after the output step.
     let ug = effort(&gpc, "u");
     let t_is_a = load(
@@ -68,30 +68,44 @@ fn camacho_bordons_family_figures() {
     );
     let (gpc_ta, _) = run_ok(&t_is_a, ControllerKind::Gpc);
     let dev = max_diff(&effort(&dmc, "u"), &effort(&gpc_ta, "u"));
-    at_most("dmc vs gpc(T = A) moves", dev, 1e-3, 1e-2);
+    at_most("dmc vs gpc(T = A) moves", dev, 2.6e-3, 6e-3);
     let before = max_diff(&effort(&dmc, "u")[..40], &ug[..40]);
     at_most(
         "dmc vs gpc moves before the disturbance",
         before,
-        1e-3,
-        1e-2,
+        2.6e-3,
+        6e-3,
     );
     let dev = max_diff(&effort(&epsac, "u"), &effort(&gpc_ta, "u"));
     at_most(
         "epsac (C/D = 1/Delta) vs gpc(T = A) moves",
         dev,
-        1e-12,
+        4.2e-16,
         1e-9,
     );
     // Offset-free under the output step (t = 40 s): the last sample is on the setpoint.
     for (kind, log) in [("gpc", &gpc), ("dmc", &dmc), ("epsac", &epsac)] {
         let y = *col(log, "y.y").last().unwrap();
-        at_most(&format!("{kind} final error"), (y - 1.0).abs(), 1e-5, 1e-3);
+        at_most(
+            &format!("{kind} final error"),
+            (y - 1.0).abs(),
+            3.2e-7,
+            1e-6,
+        );
     }
-    for kind in [ControllerKind::Pfc, ControllerKind::Ehac] {
+    // PFC's first-order model (fitted) and EHAC converge more slowly after the output step.
+    for (kind, measured) in [
+        (ControllerKind::Pfc, 1.2e-3),
+        (ControllerKind::Ehac, 1.02e-6),
+    ] {
         let (log, _) = run_ok(&study, kind);
         let y = *col(&log, "y.y").last().unwrap();
-        at_most(&format!("{kind} final error"), (y - 1.0).abs(), 1e-8, 1e-3);
+        at_most(
+            &format!("{kind} final error"),
+            (y - 1.0).abs(),
+            measured,
+            2.5 * measured,
+        );
     }
 }
 
@@ -112,8 +126,8 @@ fn mac_offset_is_its_closed_form() {
         at_most(
             &format!("mac offset at t = {k} vs closed form {expect:.5}"),
             (got - expect).abs(),
-            7.3e-5,
-            1.5e-4,
+            3.5e-4,
+            1e-3,
         );
     }
     at_least(

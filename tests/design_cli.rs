@@ -112,7 +112,7 @@ fn the_designed_laws_are_the_controllers_in_closed_loop() {
         1e-9,
     );
 
-    // DMC on the world's step response (40 samples, settled by 30).
+    // DMC on the world's identified step response (40 samples and its settling length).
     let text = std::fs::read_to_string(common::world_path(
         "data/classic/camacho_bordons_model.toml",
     ))
@@ -125,12 +125,16 @@ fn the_designed_laws_are_the_controllers_in_closed_loop() {
         .map(|x| x.as_float().unwrap().to_string())
         .collect();
     let g = g.join(",");
+    let n = file["step_response"]["settling"]
+        .as_integer()
+        .unwrap()
+        .to_string();
     let dmc_args = [
         "dmc",
         "--step",
         &g,
         "--settling",
-        "30",
+        &n,
         "--n2",
         "3",
         "--nu",

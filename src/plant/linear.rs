@@ -342,6 +342,11 @@ impl LinearPlant {
         }
     }
 
+    /// Removes the `[[plant.linear.disturbance]]` entries from this plant.
+    pub fn clear_disturbances(&mut self) {
+        self.spec.disturbances.clear();
+    }
+
     /// Time (s) since the start.
     pub fn time(&self) -> f64 {
         self.steps as f64 * self.dt

@@ -11,7 +11,7 @@ pub struct Disturbances<'a> {
 }
 
 impl<'a> Disturbances<'a> {
-    pub(super) fn new(list: &'a [Disturbance]) -> Self {
+    pub fn new(list: &'a [Disturbance]) -> Self {
         Disturbances {
             list,
             impulse_done: vec![false; list.len()],

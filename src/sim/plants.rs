@@ -22,6 +22,9 @@ pub trait SimPlant {
     fn link_names(&self) -> Vec<String>;
     /// World pose of every link frame, in [`SimPlant::link_names`] order.
     fn link_poses(&self) -> Vec<Isometry3<f64>>;
+    /// Drops the disturbances the plant itself carries (an identification experiment runs
+    /// without them); the world's `[[disturbance]]` tables are the caller's to apply or not.
+    fn drop_own_disturbances(&mut self) {}
 }
 
 impl SimPlant for Plant {
@@ -73,6 +76,9 @@ impl SimPlant for LinearPlant {
     }
     fn link_names(&self) -> Vec<String> {
         Vec::new()
+    }
+    fn drop_own_disturbances(&mut self) {
+        self.clear_disturbances();
     }
     fn link_poses(&self) -> Vec<Isometry3<f64>> {
         Vec::new()

@@ -70,6 +70,9 @@ impl Checker<'_> {
             self.plan(s, p, &states)?;
         }
         self.controllers(s, &w.controller)?;
+        if let Some(id) = &w.identify {
+            self.identify(s, id)?;
+        }
         for kind in w.paper.keys() {
             kind.parse::<ControllerKind>()
                 .map_err(|e| self.err(&format!("paper.{kind}"), e.to_string()))?;
@@ -280,6 +283,61 @@ impl Checker<'_> {
             }
             if let Some(t) = &pid.tune {
                 self.tune(t, &pid.loops)?;
+            }
+        }
+        Ok(())
+    }
+
+    /// `[identify]`: its input is actuated, its output a signal, its numbers in range.
+    fn identify(&self, s: &Scenario, id: &super::identify::IdentifySpec) -> Result<(), WorldError> {
+        use super::identify::Experiment;
+        let actuated = s.actuated();
+        if !actuated.contains(&id.input) {
+            return Err(self.err(
+                "identify.input",
+                format!(
+                    "no actuated joint '{}' (actuated: {})",
+                    id.input,
+                    actuated.join(", ")
+                ),
+            ));
+        }
+        self.signal(s, "identify.output", &id.output)?;
+        let size = id.experiment.size();
+        if !(size.is_finite() && size != 0.0) {
+            return Err(self.err(
+                "identify.experiment.size",
+                format!("must be finite and non-zero, got {size}"),
+            ));
+        }
+        if !finite_positive(id.duration) || id.duration < 10.0 * s.period {
+            return Err(self.err(
+                "identify.duration",
+                format!(
+                    "must be at least 10 control periods ({} s), got {}",
+                    10.0 * s.period,
+                    id.duration
+                ),
+            ));
+        }
+        if !(id.hold.is_finite() && id.hold >= 0.0) || !(id.u0.is_finite()) {
+            return Err(self.err("identify.hold", "hold must be >= 0 and u0 finite"));
+        }
+        if id.repeats == 0 {
+            return Err(self.err("identify.repeats", "must be at least 1"));
+        }
+        if !finite_positive(id.settle_tolerance) {
+            return Err(self.err("identify.settle_tolerance", "must be > 0"));
+        }
+        if let Experiment::Arx {
+            nb, delay, dwell, ..
+        } = &id.experiment
+        {
+            if *nb == 0 || *delay == 0 || *dwell == 0 {
+                return Err(self.err(
+                    "identify.experiment",
+                    "arx needs nb >= 1, delay >= 1 and dwell >= 1",
+                ));
             }
         }
         Ok(())

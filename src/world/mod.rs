@@ -11,6 +11,7 @@
 
 mod check;
 pub mod controller;
+pub mod identify;
 pub mod model_file;
 mod profile;
 mod resolve;

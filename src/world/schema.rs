@@ -61,6 +61,9 @@ pub struct WorldFile {
     /// reference channels (see `crate::plan`).
     #[serde(default)]
     pub plan: Option<PlanTable>,
+    /// The identification experiment of `mpc-testbed identify`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub identify: Option<super::identify::IdentifySpec>,
     /// A paper's figures per controller kind, shown beside ours by `compare`.
     #[serde(default)]
     pub paper: BTreeMap<String, PaperFigures>,
