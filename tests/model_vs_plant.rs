@@ -80,7 +80,7 @@ fn model_and_plant_agree_within_the_plants_dt_error() {
         "plant dt 2.5e-4: base position error {:.2e} m, max angle error (yaw, joints) {:.2e} rad",
         fine.0, fine.1
     );
-    // issue 2's fidelity bounds for the plant's default dt, against an accurate integration
+    // the fidelity bounds for the plant's default dt, against an accurate integration
     assert!(
         fine.0 < 1e-3 && fine.1 < 5e-3,
         "model vs plant at dt 2.5e-4: {fine:?}"

@@ -20,7 +20,13 @@ fn chromium() -> Option<PathBuf> {
 
 /// What one headless load of `page` shows: the DOM after `budget_ms` of virtual time and
 /// Chromium's log (console messages are logged as `CONSOLE` lines).
-fn load(browser: &Path, page: &Path, hash: &str, screenshot: Option<&Path>) -> (String, String) {
+fn load(
+    browser: &Path,
+    page: &Path,
+    hash: &str,
+    screenshot: Option<&Path>,
+    budget_ms: u32,
+) -> (String, String) {
     let mut cmd = Command::new(browser);
     cmd.args([
         "--headless",
@@ -32,9 +38,9 @@ fn load(browser: &Path, page: &Path, hash: &str, screenshot: Option<&Path>) -> (
         "--enable-logging=stderr",
         "--v=0",
         "--window-size=1300,900",
-        "--virtual-time-budget=2000",
         "--dump-dom",
     ]);
+    cmd.arg(format!("--virtual-time-budget={budget_ms}"));
     if let Some(s) = screenshot {
         cmd.arg(format!("--screenshot={}", s.display()));
     }
@@ -76,9 +82,15 @@ fn check(browser: &Path, world: &str, extra: &[&str]) {
         String::from_utf8_lossy(&run.stderr)
     );
     let page = art.join("report.html");
-    let (still, log0) = load(browser, &page, "", None);
+    let (still, log0) = load(browser, &page, "", None, 2000);
     let shot = art.join("screenshot.png");
-    let (played, log1) = load(browser, &page, "#play", Some(&shot));
+    let (mut played, mut log1) = load(browser, &page, "#play", Some(&shot), 3000);
+    if attr(&played, "data-frame").as_deref() == Some("0") {
+        // Headless Chromium's animation frames are paced by the compositor, not by virtual time:
+        // on a loaded machine the first frames can come late. One load with a longer budget.
+        eprintln!("{world}: no frame within 3 s of virtual time; loading again with 10 s");
+        (played, log1) = load(browser, &page, "#play", Some(&shot), 10000);
+    }
     for (dom, log, what) in [(&still, &log0, "on load"), (&played, &log1, "played")] {
         assert_eq!(
             attr(dom, "data-ready").as_deref(),
