@@ -320,7 +320,7 @@ impl Checker<'_> {
                 ),
             ));
         }
-        if !(id.hold.is_finite() && id.hold >= 0.0) || !(id.u0.is_finite()) {
+        if !(id.hold.is_finite() && id.hold >= 0.0 && id.u0.is_finite()) {
             return Err(self.err("identify.hold", "hold must be >= 0 and u0 finite"));
         }
         if id.repeats == 0 {
