@@ -143,66 +143,7 @@ impl Pfc {
     pub fn new(signals: &Signals, s: &PfcSettings) -> Result<Self, ControlError> {
         let cfg = |k: &str, m: String| ControlError::Config(format!("pfc.{k}: {m}"));
         let period = signals.period;
-        let (a, b, c, delay) = match &s.model {
-            PfcModel::FirstOrder {
-                gain,
-                time_constant,
-                delay,
-            } => {
-                if !(gain.is_finite() && *gain != 0.0) {
-                    return Err(cfg(
-                        "model.gain",
-                        format!("must be finite and non-zero, got {gain}"),
-                    ));
-                }
-                if !(time_constant.is_finite() && *time_constant > 0.0) {
-                    return Err(cfg(
-                        "model.time_constant",
-                        format!("must be finite and > 0 (s), got {time_constant}"),
-                    ));
-                }
-                if !(period.is_finite() && period > 0.0) {
-                    return Err(cfg(
-                        "model",
-                        format!("needs a control period > 0, got {period}"),
-                    ));
-                }
-                let p = (-period / time_constant).exp();
-                (
-                    DMatrix::from_element(1, 1, p),
-                    DVector::from_element(1, gain * (1.0 - p)),
-                    DVector::from_element(1, 1.0),
-                    *delay,
-                )
-            }
-            PfcModel::StateSpace { a, b, c, delay } => {
-                let nx = a.len();
-                if nx == 0 || a.iter().any(|r| r.len() != nx) {
-                    return Err(cfg(
-                        "model.a",
-                        format!("must be square and non-empty (got {nx} rows)"),
-                    ));
-                }
-                if b.len() != nx || b.iter().any(|r| r.len() != 1) {
-                    return Err(cfg("model.b", format!("must be {nx} rows of one input")));
-                }
-                if c.len() != 1 || c[0].len() != nx {
-                    return Err(cfg("model.c", format!("must be one row of {nx}")));
-                }
-                let am = DMatrix::from_fn(nx, nx, |i, j| a[i][j]);
-                let bm = DVector::from_fn(nx, |i, _| b[i][0]);
-                let cm = DVector::from_fn(nx, |j, _| c[0][j]);
-                if am
-                    .iter()
-                    .chain(bm.iter())
-                    .chain(cm.iter())
-                    .any(|v| !v.is_finite())
-                {
-                    return Err(cfg("model", "entries must be finite".into()));
-                }
-                (am, bm, cm, *delay)
-            }
-        };
+        let (a, b, c, delay) = internal_model(&s.model, period)?;
         let rho = a
             .complex_eigenvalues()
             .iter()
@@ -377,4 +318,73 @@ impl Controller for Pfc {
             diag,
         })
     }
+}
+
+/// A, B, C and the input delay (samples) of PFC's independent internal model.
+type InternalModel = (DMatrix<f64>, DVector<f64>, DVector<f64>, usize);
+
+/// The internal model (A, B, C, delay) of a PFC setting: a first-order lag discretised at the
+/// control period, or the given state space; every entry checked.
+fn internal_model(model: &PfcModel, period: f64) -> Result<InternalModel, ControlError> {
+    let cfg = |k: &str, m: String| ControlError::Config(format!("pfc.{k}: {m}"));
+    Ok(match model {
+        PfcModel::FirstOrder {
+            gain,
+            time_constant,
+            delay,
+        } => {
+            if !(gain.is_finite() && *gain != 0.0) {
+                return Err(cfg(
+                    "model.gain",
+                    format!("must be finite and non-zero, got {gain}"),
+                ));
+            }
+            if !(time_constant.is_finite() && *time_constant > 0.0) {
+                return Err(cfg(
+                    "model.time_constant",
+                    format!("must be finite and > 0 (s), got {time_constant}"),
+                ));
+            }
+            if !(period.is_finite() && period > 0.0) {
+                return Err(cfg(
+                    "model",
+                    format!("needs a control period > 0, got {period}"),
+                ));
+            }
+            let p = (-period / time_constant).exp();
+            (
+                DMatrix::from_element(1, 1, p),
+                DVector::from_element(1, gain * (1.0 - p)),
+                DVector::from_element(1, 1.0),
+                *delay,
+            )
+        }
+        PfcModel::StateSpace { a, b, c, delay } => {
+            let nx = a.len();
+            if nx == 0 || a.iter().any(|r| r.len() != nx) {
+                return Err(cfg(
+                    "model.a",
+                    format!("must be square and non-empty (got {nx} rows)"),
+                ));
+            }
+            if b.len() != nx || b.iter().any(|r| r.len() != 1) {
+                return Err(cfg("model.b", format!("must be {nx} rows of one input")));
+            }
+            if c.len() != 1 || c[0].len() != nx {
+                return Err(cfg("model.c", format!("must be one row of {nx}")));
+            }
+            let am = DMatrix::from_fn(nx, nx, |i, j| a[i][j]);
+            let bm = DVector::from_fn(nx, |i, _| b[i][0]);
+            let cm = DVector::from_fn(nx, |j, _| c[0][j]);
+            if am
+                .iter()
+                .chain(bm.iter())
+                .chain(cm.iter())
+                .any(|v| !v.is_finite())
+            {
+                return Err(cfg("model", "entries must be finite".into()));
+            }
+            (am, bm, cm, *delay)
+        }
+    })
 }
