@@ -24,10 +24,10 @@ pub struct LqrSettings {
     /// Model (as for `mpc`).
     pub model: ModelSettings,
     /// State weights (diagonal; one value or one per state; default 1).
-    #[serde(default = "one")]
+    #[serde(default = "crate::control::settings::unit_weights")]
     pub q: Vec<f64>,
     /// Input weights (diagonal, > 0; default 1).
-    #[serde(default = "one")]
+    #[serde(default = "crate::control::settings::unit_weights")]
     pub r: Vec<f64>,
     /// Lower input bounds (default `-effort_limit`).
     #[serde(default)]
@@ -39,10 +39,6 @@ pub struct LqrSettings {
     /// state names).
     #[serde(default)]
     pub state: Vec<String>,
-}
-
-fn one() -> Vec<f64> {
-    vec![1.0]
 }
 
 /// The `lqr` controller.

@@ -3,6 +3,21 @@
 use crate::ControlError;
 use nalgebra::DVector;
 
+/// Serde default of a broadcast weight list: 1 on every entry.
+pub(crate) fn unit_weights() -> Vec<f64> {
+    vec![1.0]
+}
+
+/// Serde default of a broadcast weight list: 0 on every entry.
+pub(crate) fn zero_weights() -> Vec<f64> {
+    vec![0.0]
+}
+
+/// Serde default of a prediction horizon (steps).
+pub(crate) fn default_horizon() -> usize {
+    20
+}
+
 /// A vector from a broadcastable list.
 pub(crate) fn broadcast(v: &[f64], n: usize, what: &str) -> Result<DVector<f64>, ControlError> {
     match v.len() {

@@ -89,7 +89,7 @@ pub struct MpcSettings {
     /// Prediction model.
     pub model: ModelSettings,
     /// Prediction horizon (default 20).
-    #[serde(default = "d_np")]
+    #[serde(default = "crate::control::settings::default_horizon")]
     pub np: usize,
     /// Control horizon (default = np); inputs after it are held.
     #[serde(default)]
@@ -98,13 +98,13 @@ pub struct MpcSettings {
     #[serde(default)]
     pub track: Vec<String>,
     /// Weights on the tracked variables (diagonal; default 1).
-    #[serde(default = "one")]
+    #[serde(default = "crate::control::settings::unit_weights")]
     pub q: Vec<f64>,
     /// Weights on `u - u_target` (diagonal; default 0).
-    #[serde(default = "zero")]
+    #[serde(default = "crate::control::settings::zero_weights")]
     pub r: Vec<f64>,
     /// Weights on input increments per period (diagonal; default 0).
-    #[serde(default = "zero")]
+    #[serde(default = "crate::control::settings::zero_weights")]
     pub r_du: Vec<f64>,
     /// `stage` (default) or `dare`.
     #[serde(default)]
@@ -161,18 +161,6 @@ pub struct MpcSettings {
     /// Online model estimation (`adapt = "estimate"`).
     #[serde(default)]
     pub estimation: EstimationSettings,
-}
-
-fn d_np() -> usize {
-    20
-}
-
-fn one() -> Vec<f64> {
-    vec![1.0]
-}
-
-fn zero() -> Vec<f64> {
-    vec![0.0]
 }
 
 fn d_slack() -> f64 {

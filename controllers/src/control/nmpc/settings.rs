@@ -40,7 +40,7 @@ pub struct NmpcSettings {
     #[serde(default)]
     pub mode: NmpcMode,
     /// Prediction horizon in control periods (default 20).
-    #[serde(default = "d_np")]
+    #[serde(default = "crate::control::settings::default_horizon")]
     pub np: usize,
     /// Control horizon (default = np); inputs after it are held at the last free move.
     #[serde(default)]
@@ -51,16 +51,16 @@ pub struct NmpcSettings {
     #[serde(default)]
     pub track: Vec<String>,
     /// Weights on the tracked variables at `k = 1..Np-1` (diagonal; default 1).
-    #[serde(default = "one")]
+    #[serde(default = "crate::control::settings::unit_weights")]
     pub q: Vec<f64>,
     /// Weights on the tracked variables at `Np` (default `q`).
     #[serde(default)]
     pub q_terminal: Option<Vec<f64>>,
     /// Weights on `u - u_ref` (diagonal; default 0).
-    #[serde(default = "zero")]
+    #[serde(default = "crate::control::settings::zero_weights")]
     pub r: Vec<f64>,
     /// Weights on the input increments per period (diagonal; default 0).
-    #[serde(default = "zero")]
+    #[serde(default = "crate::control::settings::zero_weights")]
     pub r_du: Vec<f64>,
     /// Reference channels giving `u_ref` (one per actuated input, in actuated order) and the
     /// initial guess; empty (default) = `u_ref = 0`.
@@ -122,18 +122,6 @@ pub enum DisturbanceModel {
     State,
 }
 
-fn d_np() -> usize {
-    20
-}
-
-fn one() -> Vec<f64> {
-    vec![1.0]
-}
-
-fn zero() -> Vec<f64> {
-    vec![0.0]
-}
-
 fn one_f() -> f64 {
     1.0
 }
@@ -158,13 +146,13 @@ impl Default for NmpcSettings {
     fn default() -> Self {
         NmpcSettings {
             mode: NmpcMode::default(),
-            np: d_np(),
+            np: crate::control::settings::default_horizon(),
             nc: None,
             track: Vec::new(),
-            q: one(),
+            q: crate::control::settings::unit_weights(),
             q_terminal: None,
-            r: zero(),
-            r_du: zero(),
+            r: crate::control::settings::zero_weights(),
+            r_du: crate::control::settings::zero_weights(),
             feedforward: Vec::new(),
             u_min: None,
             u_max: None,
