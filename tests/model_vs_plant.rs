@@ -24,6 +24,7 @@ fn plant_final(dt: f64) -> [f64; 5] {
         gravity: Vector3::zeros(),
         dt,
         solver_iterations: 4,
+        solver: Default::default(),
         ground: None,
     };
     let mut plant = Plant::new(&desc, &cfg, &InitialState::zero(2)).unwrap();

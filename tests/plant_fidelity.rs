@@ -3,7 +3,7 @@
 //! satellite_open_loop (efforts held over 10 ms periods, 4 s, from rest, zero gravity).
 
 use mpc_testbed::model::{Model, RigidBodyModel, RootJoint, StepSettings};
-use mpc_testbed::plant::{InitialState, Plant, PlantConfig};
+use mpc_testbed::plant::{InitialState, Plant, PlantConfig, SolverOptions};
 use mpc_testbed::robot::{load_urdf, LoadOptions};
 use nalgebra::{DVector, Vector3};
 use std::f64::consts::PI;
@@ -14,7 +14,7 @@ fn torques(t: f64) -> [f64; 2] {
 }
 
 /// (final joint angles, final base x, y, yaw) of the plant at physics step `dt`.
-fn plant_final(dt: f64, iterations: usize) -> ([f64; 2], [f64; 3]) {
+fn plant_final(dt: f64, iterations: usize, solver: SolverOptions) -> ([f64; 2], [f64; 3]) {
     let desc = load_urdf(
         &Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/planar_satellite.urdf"),
         &LoadOptions::default(),
@@ -25,6 +25,7 @@ fn plant_final(dt: f64, iterations: usize) -> ([f64; 2], [f64; 3]) {
         gravity: Vector3::zeros(),
         dt,
         solver_iterations: iterations,
+        solver,
         ground: None,
     };
     let mut plant = Plant::new(&desc, &cfg, &InitialState::zero(2)).unwrap();
@@ -85,18 +86,22 @@ fn plant_agrees_with_rk4_of_the_rigid_body_equations() {
     // The world's own physics settings (the defaults) must meet the fidelity bound.
     let world = Path::new(env!("CARGO_MANIFEST_DIR")).join("worlds/satellite_open_loop.toml");
     let s = mpc_testbed::world::Scenario::load(&world, mpc_testbed::world::NO_OVERRIDES).unwrap();
-    let (dq, db, dyaw) = off(plant_final(s.plant.dt, s.plant.solver_iterations));
+    let (dq, db, dyaw) = off(plant_final(
+        s.plant.dt,
+        s.plant.solver_iterations,
+        s.plant.solver,
+    ));
     println!(
         "world default (dt {:e}, {} iterations): joint angles off by {dq:.3e} rad, base position {db:.3e} m, yaw {dyaw:.3e} rad",
         s.plant.dt, s.plant.solver_iterations
     );
-    assert!(dq < 5e-3, "joint angles off by {dq}");
+    assert!(dq < 1.1e-3, "joint angles off by {dq}");
     assert!(db < 1e-3, "base position off by {db}");
     assert!(dyaw < 5e-3, "base yaw off by {dyaw}");
-    // First order in the effective step dt / iterations.
+    // rapier's own solver settings: first order in the effective step dt / iterations.
     let mut errors = Vec::new();
     for (dt, it) in [(1e-3, 4), (2.5e-4, 4), (1e-4, 4), (1e-4, 1)] {
-        let (dq, db, dyaw) = off(plant_final(dt, it));
+        let (dq, db, dyaw) = off(plant_final(dt, it, SolverOptions::default()));
         println!("dt {dt:e}, {it} iterations: joint angles off by {dq:.3e} rad, base position {db:.3e} m, yaw {dyaw:.3e} rad");
         errors.push(dq);
     }

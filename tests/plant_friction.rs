@@ -43,6 +43,7 @@ fn cfg(root: RootJoint, gravity: f64, dt: f64, iterations: usize) -> PlantConfig
         gravity: Vector3::new(0.0, 0.0, gravity),
         dt,
         solver_iterations: iterations,
+        solver: Default::default(),
         ground: None,
     }
 }

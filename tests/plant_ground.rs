@@ -22,6 +22,7 @@ fn block(ground: Ground, init: InitialState) -> Plant {
         gravity: Vector3::new(0.0, 0.0, -9.81),
         dt: 1e-3,
         solver_iterations: 8,
+        solver: Default::default(),
         ground: Some(ground),
     };
     Plant::new(&desc, &cfg, &init).unwrap()

@@ -23,6 +23,7 @@ fn cfg(root: RootJoint, gravity: f64, dt: f64) -> PlantConfig {
         gravity: Vector3::new(0.0, 0.0, gravity),
         dt,
         solver_iterations: 4,
+        solver: Default::default(),
         ground: None,
     }
 }
@@ -203,6 +204,7 @@ fn spatial_arm_conserves_momentum_in_three_dimensions() {
     let desc = robot("spatial_satellite.urdf");
     let c = PlantConfig {
         solver_iterations: 40,
+        solver: Default::default(),
         ..cfg(RootJoint::Floating, 0.0, 1e-3)
     };
     let mut plant = Plant::new(

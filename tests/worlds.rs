@@ -151,6 +151,7 @@ fn base_yaw_is_continuous_over_several_turns() {
         gravity: Vector3::zeros(),
         dt: 1e-3,
         solver_iterations: 40,
+        solver: Default::default(),
         ground: None,
     };
     let n = robot.moving_joints().len();

@@ -145,6 +145,7 @@ fn insert_colliders(
 fn insert_joints(
     world: &mut PhysicsWorld,
     desc: &RobotDescription,
+    cfg: &PlantConfig,
     links: &Links,
     bodies: &[Body],
 ) -> (Vec<PlantJoint>, Vec<f64>) {
@@ -164,7 +165,11 @@ fn insert_joints(
         let mut gj = GenericJointBuilder::new(mask)
             .local_frame1(pose(&frame1))
             .local_frame2(pose(&frame2))
-            .contacts_enabled(false);
+            .contacts_enabled(false)
+            .softness(SpringCoefficients::new(
+                cfg.solver.joint_frequency,
+                cfg.solver.joint_damping_ratio,
+            ));
         if let (Some(lo), Some(hi)) = (jt.limits.lower, jt.limits.upper) {
             if jt.kind != JointKind::Continuous {
                 gj = gj.limits(axis, [lo, hi]);
@@ -208,10 +213,14 @@ impl Plant {
         let mut world = PhysicsWorld::new();
         world.gravity = vec(&cfg.gravity);
         world.integration_parameters.dt = cfg.dt;
-        world.integration_parameters.num_solver_iterations = cfg.solver_iterations.max(1);
+        let ip = &mut world.integration_parameters;
+        ip.num_solver_iterations = cfg.solver_iterations.max(1);
+        ip.num_internal_pgs_iterations = cfg.solver.pgs_iterations.max(1);
+        ip.num_internal_stabilization_iterations = cfg.solver.stabilization_iterations;
+        ip.warmstart_joints = cfg.solver.warmstart_joints;
         let bodies = insert_bodies(&mut world, desc, cfg, &links, &primary)?;
         insert_colliders(&mut world, desc, cfg, &links, &bodies)?;
-        let (joints, friction_values) = insert_joints(&mut world, desc, &links, &bodies);
+        let (joints, friction_values) = insert_joints(&mut world, desc, cfg, &links, &bodies);
         let actuated_ids = desc.actuated_joints();
         let actuated = desc
             .moving_joints()

@@ -20,7 +20,40 @@ pub struct PlantConfig {
     pub dt: f64,
     /// Rapier solver iterations per step.
     pub solver_iterations: usize,
+    /// The rest of the engine's solver settings and the plant's time stepping.
+    pub solver: SolverOptions,
     pub ground: Option<Ground>,
+}
+
+/// rapier's solver settings beyond the iteration count. [`SolverOptions::default`] is rapier's
+/// own default.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SolverOptions {
+    /// Projected Gauss-Seidel iterations inside each rapier substep.
+    pub pgs_iterations: usize,
+    /// Stabilisation iterations inside each rapier substep: a second, unbiased velocity solve
+    /// that removes the velocity the position correction added. On the robots' joints it is
+    /// the larger part of rapier's first-order error (docs/performance.md, plant section);
+    /// contacts need it to rest without bouncing off.
+    pub stabilization_iterations: usize,
+    /// Joint impulses of the previous step as the solver's starting point.
+    pub warmstart_joints: bool,
+    /// Natural frequency (Hz) of the joints' locked axes (their constraint softness).
+    pub joint_frequency: f64,
+    /// Damping ratio of the joints' locked axes.
+    pub joint_damping_ratio: f64,
+}
+
+impl Default for SolverOptions {
+    fn default() -> Self {
+        SolverOptions {
+            pgs_iterations: 1,
+            stabilization_iterations: 1,
+            warmstart_joints: false,
+            joint_frequency: 1.0e6,
+            joint_damping_ratio: 1.0,
+        }
+    }
 }
 
 /// Initial state: base pose and twist (world frame, twist at the base frame origin) and the
@@ -68,4 +101,37 @@ pub struct ExternalWrench {
     pub point: Vector3<f64>,
     pub force: Vector3<f64>,
     pub torque: Vector3<f64>,
+}
+
+/// Solver settings by name (`physics.preset` in a world), each measured against an RK4
+/// integration of the same rigid-body equations (docs/performance.md, plant section; the bounds
+/// are tests/plant_presets.rs). All three leave out rapier's stabilisation pass on a robot
+/// without a ground; with a ground (contacts) they keep it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Preset {
+    /// One rapier substep per physics step: quick looks and sweeps.
+    Fast,
+    /// Four substeps per physics step.
+    #[default]
+    Default,
+    /// Forty substeps per physics step: about a tenth of the default's error.
+    Fidelity,
+}
+
+impl Preset {
+    /// The rapier solver iterations per physics step and the other solver options, for a
+    /// world with or without a ground.
+    pub fn settings(self, ground: bool) -> (usize, SolverOptions) {
+        let iterations = match self {
+            Preset::Fast => 1,
+            Preset::Default => 4,
+            Preset::Fidelity => 40,
+        };
+        let options = SolverOptions {
+            stabilization_iterations: usize::from(ground),
+            ..SolverOptions::default()
+        };
+        (iterations, options)
+    }
 }

@@ -40,7 +40,9 @@ mod signals;
 mod state;
 mod step;
 
-pub use config::{ExternalWrench, Ground, InitialState, PlantConfig, PlantError};
+pub use config::{
+    ExternalWrench, Ground, InitialState, PlantConfig, PlantError, Preset, SolverOptions,
+};
 pub use linear::{LinearPlant, LinearPlantSpec};
 pub use signals::SignalLayout;
 

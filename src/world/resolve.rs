@@ -5,7 +5,7 @@
 use super::schema::{InitialTable, PlantKind};
 use super::source::locate;
 use super::{Scenario, WorldError, WorldFile};
-use crate::plant::{Ground, InitialState, LinearPlant, PlantConfig, SignalLayout};
+use crate::plant::{Ground, InitialState, LinearPlant, PlantConfig, SignalLayout, SolverOptions};
 use crate::robot::{
     load_urdf, rpy_to_rotation, Inertial, Link, LoadOptions, RobotDescription, RootJoint,
 };
@@ -212,9 +212,22 @@ impl Checker<'_> {
                 format!("must be a positive number of seconds, got {}", p.dt),
             ));
         }
-        if p.solver_iterations == 0 {
+        let (preset_iterations, preset) = p.preset.settings(p.ground.is_some());
+        let solver_iterations = p.solver_iterations.unwrap_or(preset_iterations);
+        if solver_iterations == 0 {
             return Err(self.err("physics.solver_iterations", "must be at least 1"));
         }
+        if p.pgs_iterations == Some(0) {
+            return Err(self.err("physics.pgs_iterations", "must be at least 1"));
+        }
+        let solver = SolverOptions {
+            pgs_iterations: p.pgs_iterations.unwrap_or(preset.pgs_iterations),
+            stabilization_iterations: p
+                .stabilization_iterations
+                .unwrap_or(preset.stabilization_iterations),
+            warmstart_joints: p.warmstart_joints.unwrap_or(preset.warmstart_joints),
+            ..preset
+        };
         if let Some(g) = &p.ground {
             self.finite("physics.ground", &[g.height, g.friction])?;
             if g.friction < 0.0 {
@@ -225,7 +238,8 @@ impl Checker<'_> {
             root: w.root(),
             gravity: Vector3::from(p.gravity),
             dt: p.dt,
-            solver_iterations: p.solver_iterations,
+            solver_iterations,
+            solver,
             ground: p.ground.as_ref().map(|g| Ground {
                 height: g.height,
                 friction: g.friction,

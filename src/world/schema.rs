@@ -1,5 +1,6 @@
 //! The world-file schema: plain serde structs, unknown keys rejected. See docs/worlds.md.
 
+use crate::plant::Preset;
 use crate::robot::mismatch::Mismatch;
 use crate::robot::RootJoint;
 use serde::{Deserialize, Serialize};
@@ -211,8 +212,21 @@ pub struct PhysicsTable {
     /// Physics step (s).
     #[serde(default = "default_dt")]
     pub dt: f64,
-    #[serde(default = "default_iterations")]
-    pub solver_iterations: usize,
+    /// The solver settings by name; the keys below override the preset's values.
+    #[serde(default)]
+    pub preset: Preset,
+    /// rapier solver iterations (its substeps) per physics step.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub solver_iterations: Option<usize>,
+    /// rapier's projected Gauss-Seidel iterations per substep.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub pgs_iterations: Option<usize>,
+    /// rapier's stabilisation iterations per substep.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub stabilization_iterations: Option<usize>,
+    /// Warm-start rapier's joint impulses from the previous step.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub warmstart_joints: Option<bool>,
     #[serde(default)]
     pub ground: Option<GroundTable>,
 }
@@ -222,7 +236,11 @@ impl Default for PhysicsTable {
         PhysicsTable {
             gravity: default_gravity(),
             dt: default_dt(),
-            solver_iterations: default_iterations(),
+            preset: Preset::default(),
+            solver_iterations: None,
+            pgs_iterations: None,
+            stabilization_iterations: None,
+            warmstart_joints: None,
             ground: None,
         }
     }
@@ -232,21 +250,12 @@ fn default_gravity() -> [f64; 3] {
     [0.0, 0.0, -9.81]
 }
 
-/// Default physics step (s). With [`DEFAULT_SOLVER_ITERATIONS`] rapier substeps it to 25 us:
-/// rapier's error is first order in dt / iterations, and substeps are cheaper than outer steps
-/// (measured in tests/plant_fidelity.rs: satellite_open_loop joint angles within 1.1e-3 rad of an
-/// RK4 reference, the same as dt = 1e-4 with 4 iterations, at about 60 % of its cost).
+/// Default physics step (s). rapier's error is first order in its substep `dt / iterations`;
+/// `physics.preset` sets the iterations.
 pub const DEFAULT_DT: f64 = 1e-3;
-
-/// Default rapier solver iterations (its TGS substeps) per physics step.
-pub const DEFAULT_SOLVER_ITERATIONS: usize = 40;
 
 fn default_dt() -> f64 {
     DEFAULT_DT
-}
-
-fn default_iterations() -> usize {
-    DEFAULT_SOLVER_ITERATIONS
 }
 
 #[derive(Debug, Clone, Deserialize, Serialize)]
