@@ -229,10 +229,12 @@ fn parse_list(flag: &str, text: &Option<String>) -> Result<Option<Vec<f64>>, Fai
     let Some(t) = text else { return Ok(None) };
     t.split(',')
         .filter(|s| !s.trim().is_empty())
-        .map(|s| {
-            s.trim()
-                .parse::<f64>()
-                .map_err(|_| Failure::Input(format!("--{flag}: '{s}' is not a number")))
+        .map(|s| match s.trim().parse::<f64>() {
+            Ok(x) if x.is_finite() => Ok(x),
+            Ok(_) => Err(Failure::Input(format!(
+                "--{flag}: '{s}' is not a finite number"
+            ))),
+            Err(_) => Err(Failure::Input(format!("--{flag}: '{s}' is not a number"))),
         })
         .collect::<Result<Vec<_>, _>>()
         .map(Some)

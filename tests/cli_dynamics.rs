@@ -71,7 +71,42 @@ fn world_mismatch_is_applied_and_bad_vectors_are_rejected() {
     let (code, _, err) = dynamics(&["assets/pendulum.urdf", "--root", "fixed", "--q", "0.5,1"]);
     assert_eq!(code, Some(2));
     assert!(err.contains("expected 1 entries, got 2"), "{err}");
+    for (flag, value) in [("--q", "nan"), ("--v", "inf"), ("--tau", "-inf")] {
+        let (code, _, err) = dynamics(&["assets/pendulum.urdf", "--root", "fixed", flag, value]);
+        assert_eq!(code, Some(2), "{flag} {value}: {err}");
+        assert!(err.contains("not a finite number"), "{flag} {value}: {err}");
+    }
     let (code, _, err) = dynamics(&["assets/missing.urdf", "--root", "fixed"]);
     assert_eq!(code, Some(2));
     assert!(err.contains("missing.urdf"), "{err}");
+}
+
+#[test]
+fn non_finite_state_from_the_library_is_an_error_not_a_hang() {
+    use mpc_testbed::model::{report_for_model, Model};
+    use mpc_testbed::robot::{load_urdf, RootJoint};
+    let urdf = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/pendulum.urdf");
+    let robot = load_urdf(&urdf, &Default::default()).unwrap();
+    let model = Model::new(&robot, RootJoint::Fixed).unwrap();
+    let err = report_for_model(&model, &[f64::NAN], &[0.0], &[0.0]).unwrap_err();
+    assert!(err.to_string().contains("q: entry 0 is NaN"), "{err}");
+}
+
+#[test]
+fn deeply_nested_urdf_is_refused_without_a_stack_overflow() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("deep.urdf");
+    let depth = 100_000;
+    let text = format!(
+        "<robot name=\"r\"><link name=\"base\"/>{}{}</robot>",
+        "<a>".repeat(depth),
+        "</a>".repeat(depth)
+    );
+    std::fs::write(&path, text).unwrap();
+    let (code, _, err) = dynamics(&[path.to_str().unwrap(), "--root", "fixed"]);
+    assert_eq!(code, Some(2), "{err}");
+    assert!(
+        err.contains("deep.urdf") && err.contains("nested more than 64 deep"),
+        "{err}"
+    );
 }

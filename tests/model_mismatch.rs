@@ -124,7 +124,7 @@ fn bad_mismatch_tables_are_errors() {
         .validate(&urdf)
         .unwrap_err()
         .to_string()
-        .contains("mass must be a positive finite factor"));
+        .contains("mass must be a factor in [1e-6, 1e6], got -1.0"));
     assert!(
         toml::from_str::<Mismatch>("[link.base]\nmas = 1.1\n").is_err(),
         "a typo in a link table is rejected"

@@ -5,7 +5,7 @@ use super::algorithms::*;
 use super::build::{Model, RootJoint};
 use super::{check_len, ModelError};
 use crate::robot::RobotDescription;
-use nalgebra::{DMatrix, UnitQuaternion};
+use nalgebra::{DMatrix, Rotation3, UnitQuaternion};
 use serde_json::{json, Value};
 
 fn rows(m: &DMatrix<f64>) -> Value {
@@ -57,6 +57,14 @@ pub fn report_for_model(
         model.nv,
         v.len(),
     )?;
+    for (what, x) in [("q", q), ("v", v), ("tau", tau)] {
+        if let Some(k) = x.iter().position(|e| !e.is_finite()) {
+            return Err(ModelError::Invalid(format!(
+                "{what}: entry {k} is {}, not a finite number",
+                x[k]
+            )));
+        }
+    }
     let tau: Vec<f64> = if tau.len() == model.nv {
         tau.to_vec()
     } else if tau.len() == model.nu {
@@ -92,7 +100,8 @@ pub fn report_for_model(
     let frames: Vec<Value> = (0..model.frames.len())
         .map(|i| {
             let p = frame_pose(model, &data, i);
-            let quat = UnitQuaternion::from_matrix(&p.rot);
+            let quat =
+                UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(p.rot));
             json!({
                 "name": model.frames[i].name,
                 "extra": model.frames[i].extra,

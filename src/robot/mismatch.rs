@@ -26,6 +26,14 @@ pub enum MismatchError {
     },
 }
 
+/// Range of a scale factor (mass, inertia, length, damping), applied to the product of the global
+/// and the per-link factor: beyond it a robot is no longer a mismatched copy of itself, and a
+/// factor like 1e308 would overflow the physics.
+pub const FACTOR_RANGE: (f64, f64) = (1e-6, 1e6);
+
+/// Largest centre-of-mass shift accepted, in metres.
+pub const MAX_COM_SHIFT: f64 = 1e3;
+
 /// Scales for one link (or, at the top level, for all links). Every field defaults to "no change".
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -75,34 +83,49 @@ impl Mismatch {
             && self.link.values().all(|l| *l == LinkMismatch::default())
     }
 
-    /// Checks factors are positive and finite and link names exist.
+    /// Checks factors are finite and within [`FACTOR_RANGE`] (damping may also be 0), alone and
+    /// multiplied by the global ones, shifts within [`MAX_COM_SHIFT`], and link names exist.
     pub fn validate(&self, robot: &RobotDescription) -> Result<(), MismatchError> {
-        let check = |name: &str, m: &LinkMismatch| -> Result<(), MismatchError> {
+        let (lo, hi) = FACTOR_RANGE;
+        let check = |name: &str, m: &LinkMismatch, scale: &LinkMismatch| {
             let bad = |field: &str, problem: String| MismatchError::Factor {
                 field: format!("{name}{field}"),
                 problem,
             };
-            for (k, v) in [
-                ("mass", m.mass),
-                ("inertia", m.inertia),
-                ("length", m.length),
+            for (k, v, s, zero_ok) in [
+                ("mass", m.mass, scale.mass, false),
+                ("inertia", m.inertia, scale.inertia, false),
+                ("length", m.length, scale.length, false),
+                ("damping", m.damping, scale.damping, true),
             ] {
-                if !(v.is_finite() && v > 0.0) {
-                    return Err(bad(k, format!("must be a positive finite factor, got {v}")));
+                let in_range = |x: f64| (lo..=hi).contains(&x) || (zero_ok && x == 0.0);
+                if !(v.is_finite() && in_range(v)) {
+                    let what = if zero_ok { "0 or a factor" } else { "a factor" };
+                    return Err(bad(
+                        k,
+                        format!("must be {what} in [{lo:e}, {hi:e}], got {v:?}"),
+                    ));
+                }
+                if !in_range(v * s) {
+                    return Err(bad(
+                        k,
+                        format!(
+                            "times the global factor {s:?} gives {:?}, outside [{lo:e}, {hi:e}]",
+                            v * s
+                        ),
+                    ));
                 }
             }
-            if !(m.damping.is_finite() && m.damping >= 0.0) {
+            if !m.com_shift.iter().all(|v| v.is_finite() && v.abs() <= MAX_COM_SHIFT) {
                 return Err(bad(
-                    "damping",
-                    format!("must be a non-negative finite factor, got {}", m.damping),
+                    "com_shift",
+                    format!("must be finite and within +-{MAX_COM_SHIFT} m"),
                 ));
-            }
-            if m.com_shift.iter().any(|v| !v.is_finite()) {
-                return Err(bad("com_shift", "must be finite".into()));
             }
             Ok(())
         };
-        check("", &self.all)?;
+        let one = LinkMismatch::default();
+        check("", &self.all, &one)?;
         for (name, m) in &self.link {
             if robot.link_index(name).is_none() {
                 return Err(MismatchError::UnknownLink {
@@ -110,7 +133,7 @@ impl Mismatch {
                     file: robot.source.clone(),
                 });
             }
-            check(&format!("link.{name}."), m)?;
+            check(&format!("link.{name}."), m, &self.all)?;
         }
         Ok(())
     }

@@ -8,6 +8,7 @@ mod description;
 pub mod mismatch;
 mod root;
 mod urdf;
+pub mod xml_limits;
 
 pub use description::*;
 pub use root::RootJoint;

@@ -33,10 +33,20 @@ pub struct LoadOptions {
 
 /// Loads and validates a URDF file.
 pub fn load_urdf(path: &Path, options: &LoadOptions) -> Result<RobotDescription, RobotError> {
-    let text = std::fs::read_to_string(path).map_err(|e| RobotError::Io {
+    let io = |message: String| RobotError::Io {
         file: path.to_path_buf(),
-        message: e.to_string(),
-    })?;
+        message,
+    };
+    let size = std::fs::metadata(path)
+        .map_err(|e| io(e.to_string()))?
+        .len();
+    if size > super::xml_limits::MAX_URDF_BYTES {
+        return Err(io(format!(
+            "{size} bytes, more than the limit of {}",
+            super::xml_limits::MAX_URDF_BYTES
+        )));
+    }
+    let text = std::fs::read_to_string(path).map_err(|e| io(e.to_string()))?;
     parse_urdf_str(&text, path, options)
 }
 
@@ -51,6 +61,9 @@ pub fn parse_urdf_str(
         file: file.clone(),
         message,
     };
+    if let Some(message) = super::xml_limits::check(text) {
+        return Err(parse_err(message));
+    }
     let doc = roxmltree::Document::parse(text).map_err(|e| parse_err(e.to_string()))?;
     let facts = XmlFacts::collect(&doc);
     let robot = urdf_rs::read_from_string(text).map_err(|e| parse_err(e.to_string()))?;
