@@ -217,19 +217,12 @@ fn bench(c: &mut Criterion) {
             let cmd = l.step();
             t += cmd.diag.solve_time.as_secs_f64();
             it += cmd.diag.iterations as f64;
-            let get = |name: &str| {
-                cmd.diag
-                    .extra
-                    .iter()
-                    .find(|e| e.0 == name)
-                    .map_or(0.0, |e| e.1)
+            let get = |list: &[(&str, f64)], name: &str| {
+                list.iter().find(|e| e.0 == name).map_or(0.0, |e| e.1)
             };
-            qpit += get("qp_iterations");
-            for (p, name) in parts
-                .iter_mut()
-                .zip(["time_linearize", "time_qp", "time_line_search"])
-            {
-                *p += get(name);
+            qpit += get(&cmd.diag.extra, "qp_iterations");
+            for (p, name) in parts.iter_mut().zip(["linearize", "qp", "line_search"]) {
+                *p += get(&cmd.diag.timings, name);
             }
             l.advance(&cmd);
         }

@@ -133,6 +133,10 @@ pub struct Diagnostics {
     pub planned_inputs: Option<DMatrix<f64>>,
     /// Further named values logged as `ctrl.<name>` (fixed names, in a fixed order per controller).
     pub extra: Vec<(&'static str, f64)>,
+    /// Wall-clock parts of the step in seconds (e.g. linearisation, QP), logged to
+    /// `solve_times.csv` beside `solve_time`: they vary run to run, so they stay out of the
+    /// deterministic trajectory.
+    pub timings: Vec<(&'static str, f64)>,
 }
 
 /// A controller's output for one control period.

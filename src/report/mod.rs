@@ -455,11 +455,21 @@ pub fn trajectory_csv(log: &RunLog) -> Vec<u8> {
     w.into_inner().unwrap_or_default()
 }
 
-/// `solve_times.csv`: wall time of each controller step (varies run to run).
+/// `solve_times.csv`: wall time of each controller step and of the parts the controller times
+/// (`ctrl.<name>_s`); these vary run to run, which is why they are not in `trajectory.csv`.
 pub fn solve_times_csv(log: &RunLog) -> Vec<u8> {
-    let mut s = String::from("t,solve_time_s\n");
+    let mut s = String::from("t,solve_time_s");
+    for n in &log.timing_names {
+        s.push_str(&format!(",ctrl.{n}_s"));
+    }
+    s.push('\n');
     for r in &log.records {
-        s.push_str(&format!("{},{}\n", num(r.t), num(r.solve_time)));
+        s.push_str(&format!("{},{}", num(r.t), num(r.solve_time)));
+        for i in 0..log.timing_names.len() {
+            let v = r.timings.get(i).copied().unwrap_or(f64::NAN);
+            s.push_str(&format!(",{}", num(v)));
+        }
+        s.push('\n');
     }
     s.into_bytes()
 }

@@ -116,7 +116,11 @@ impl Mismatch {
                     ));
                 }
             }
-            if !m.com_shift.iter().all(|v| v.is_finite() && v.abs() <= MAX_COM_SHIFT) {
+            if !m
+                .com_shift
+                .iter()
+                .all(|v| v.is_finite() && v.abs() <= MAX_COM_SHIFT)
+            {
                 return Err(bad(
                     "com_shift",
                     format!("must be finite and within +-{MAX_COM_SHIFT} m"),

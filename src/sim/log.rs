@@ -45,6 +45,8 @@ pub struct Record {
     pub poses: Vec<Isometry3<f64>>,
     /// Wall time of the controller step (s); not part of the deterministic trajectory.
     pub solve_time: f64,
+    /// The controller's own wall-clock parts of the step (s), layout [`RunLog::timing_names`].
+    pub timings: Vec<f64>,
 }
 
 /// Everything a run produced, as plain data.
@@ -60,6 +62,8 @@ pub struct RunLog {
     /// Link names of the plant's robot, in description order (the layout of [`Record::poses`]).
     pub links: Vec<String>,
     pub extra_names: Vec<String>,
+    /// Names of the controller's step timings (`solve_times.csv` columns `ctrl.<name>`).
+    pub timing_names: Vec<String>,
     pub records: Vec<Record>,
     pub status: RunStatus,
     pub wall_time: f64,

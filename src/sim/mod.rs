@@ -81,6 +81,7 @@ struct ClosedLoop<'a> {
     preview_len: usize,
     records: Vec<Record>,
     extra_names: Vec<String>,
+    timing_names: Vec<String>,
     fallback_steps: usize,
     momentum0: (Vector3<f64>, Vector3<f64>),
     momentum_dev: (f64, f64),
@@ -112,6 +113,7 @@ impl<'a> ClosedLoop<'a> {
             preview_len,
             records: Vec::with_capacity(scenario.steps),
             extra_names: Vec::new(),
+            timing_names: Vec::new(),
             fallback_steps: 0,
             momentum_dev: (0.0, 0.0),
         }
@@ -165,6 +167,14 @@ impl<'a> ClosedLoop<'a> {
         if self.extra_names.is_empty() && !cmd.diag.extra.is_empty() {
             self.extra_names = cmd.diag.extra.iter().map(|(n, _)| n.to_string()).collect();
         }
+        if self.timing_names.is_empty() && !cmd.diag.timings.is_empty() {
+            self.timing_names = cmd
+                .diag
+                .timings
+                .iter()
+                .map(|(n, _)| n.to_string())
+                .collect();
+        }
         if matches!(cmd.diag.status, SolveStatus::Fallback(_)) {
             self.fallback_steps += 1;
         }
@@ -179,6 +189,7 @@ impl<'a> ClosedLoop<'a> {
             status: cmd.diag.status.code(),
             iterations: cmd.diag.iterations,
             extra: cmd.diag.extra.iter().map(|(_, v)| *v).collect(),
+            timings: cmd.diag.timings.iter().map(|(_, v)| *v).collect(),
             poses,
             u: cmd.u,
             solve_time,
@@ -246,6 +257,7 @@ impl<'a> ClosedLoop<'a> {
             joints: self.plant.actuated_names(),
             links: self.plant.link_names(),
             extra_names: self.extra_names,
+            timing_names: self.timing_names,
             records: self.records,
             status,
             wall_time,

@@ -111,10 +111,12 @@ impl Controller for Nmpc {
             ("cost", cost),
             ("slack_max", slack),
             ("fallbacks", self.fallbacks as f64),
-            ("time_linearize", self.timing[0]),
-            ("time_qp", self.timing[1]),
-            ("time_line_search", self.timing[2]),
             ("disturbance", inf_norm(&self.d)),
+        ];
+        diag.timings = vec![
+            ("linearize", self.timing[0]),
+            ("qp", self.timing[1]),
+            ("line_search", self.timing[2]),
         ];
         diag.solve_time = t0.elapsed();
         Ok(Command { u, diag })

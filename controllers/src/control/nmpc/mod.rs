@@ -58,9 +58,9 @@
 //!
 //! Diagnostics: `iterations` = SQP iterations (QPs solved); `extra`: `kkt` (below), `qp_iterations`
 //! (interior-point iterations, summed), `cost` (the Gauss-Newton model of `J` at the returned plan,
-//! exact at convergence), `slack_max`, `fallbacks` (so far), `time_linearize`, `time_qp`,
-//! `time_line_search` (seconds this step); `predicted` = the plan's states `x_0..x_Np`
-//! (nx x (Np + 1)).
+//! exact at convergence), `slack_max`, `fallbacks` (so far), `disturbance`; `timings`:
+//! `linearize`, `qp`, `line_search` (seconds this step); `predicted` = the plan's states
+//! `x_0..x_Np` (nx x (Np + 1)).
 //!
 //! KKT residual (`ctrl.kkt`): the infinity norm of the full SQP step `(dU, dx)` of the last QP
 //! solved. The QP has the exact gradient of the cost and the exact constraint values, so its step

@@ -1,0 +1,87 @@
+//! Runs are reproducible: every world in `worlds/`, under every controller it has a table for,
+//! gives a byte-identical `trajectory.csv` when run twice (wall-clock timings live in
+//! `solve_times.csv`, not in the trajectory).
+
+use mpc_testbed::report::trajectory_csv;
+use mpc_testbed::study::Study;
+use mpc_testbed::world::ControllerKind;
+use std::path::{Path, PathBuf};
+
+fn world_files() -> Vec<PathBuf> {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("worlds");
+    let mut files: Vec<PathBuf> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|e| e == "toml"))
+        .collect();
+    files.sort();
+    files
+}
+
+#[test]
+fn every_world_and_controller_gives_the_same_trajectory_twice() {
+    let mut runs = 0;
+    let mut differ = Vec::new();
+    for file in world_files() {
+        let study = Study::load(&file, mpc_testbed::world::NO_OVERRIDES)
+            .unwrap_or_else(|e| panic!("{}: {e}", file.display()));
+        let table = &study.scenario().world.controller;
+        for kind in ControllerKind::ALL {
+            // Feedforward needs no table; it runs only where it is the world's own kind.
+            let named = kind != ControllerKind::Feedforward || table.kind == kind;
+            let Some(spec) = table.spec(kind).filter(|_| named) else {
+                continue;
+            };
+            let csv = |_| {
+                let log = study
+                    .run_spec(&spec)
+                    .unwrap_or_else(|e| panic!("{} ({kind}): {e}", file.display()));
+                trajectory_csv(&log)
+            };
+            let (a, b) = (csv(0), csv(1));
+            runs += 1;
+            if a != b {
+                let line = a
+                    .split(|&c| c == b'\n')
+                    .zip(b.split(|&c| c == b'\n'))
+                    .position(|(x, y)| x != y)
+                    .unwrap_or(0);
+                differ.push(format!("{} ({kind}): line {}", file.display(), line + 1));
+            }
+        }
+    }
+    assert!(runs >= 20, "only {runs} world/controller pairs ran");
+    assert!(
+        differ.is_empty(),
+        "not reproducible:\n{}",
+        differ.join("\n")
+    );
+}
+
+/// The sample that once differed: nmpc's per-part timings were columns of the trajectory.
+#[test]
+fn nmpc_run_files_are_byte_identical_through_the_binary() {
+    let dir = tempfile::tempdir().unwrap();
+    let world = Path::new(env!("CARGO_MANIFEST_DIR")).join("worlds/pendulum_tracking.toml");
+    let run = |name: &str| {
+        let out = dir.path().join(name);
+        let status = std::process::Command::new(env!("CARGO_BIN_EXE_mpc-testbed"))
+            .arg("run")
+            .arg(&world)
+            .args(["--controller", "nmpc", "--out"])
+            .arg(&out)
+            .output()
+            .unwrap();
+        assert!(status.status.success(), "{status:?}");
+        out
+    };
+    let (a, b) = (run("a"), run("b"));
+    let read = |d: &Path, f: &str| std::fs::read(d.join(f)).unwrap();
+    assert_eq!(read(&a, "trajectory.csv"), read(&b, "trajectory.csv"));
+    let times = String::from_utf8(read(&a, "solve_times.csv")).unwrap();
+    assert!(
+        times.starts_with("t,solve_time_s,ctrl.linearize_s,ctrl.qp_s,ctrl.line_search_s\n"),
+        "{}",
+        times.lines().next().unwrap_or_default()
+    );
+}
