@@ -128,6 +128,8 @@ fn cases() -> Vec<Case> {
         world_case("negative sensor noise", world("", "[sensors.noise]\nj.q = -0.1\n"), &["sensors.noise.j.q", "standard deviation"]),
         world_case("disturbance on a missing link", world("", "[[disturbance]]\nkind = \"impulse\"\nlink = \"ghost\"\ntime = 0.01\nimpulse = [1.0, 0.0, 0.0]\n"), &["disturbance.0.link", "no link named 'ghost'"]),
         world_case("negative mismatch factor", world("", "[model.mismatch]\nmass = -1.0\n"), &["model.mismatch", "must be a factor in"]),
+        world_case("run too long for the log", world("", "").replace("duration = 0.05", "duration = 1e12"), &["sim.duration", "beyond the limits"]),
+        world_case("gpc horizon beyond the limit", gpc("n2 = 1000000\nnu = 1"), &["controller.gpc.n2", "longest horizon of 2000"]),
         world_case("huge mismatch factor", world("", "[plant.mismatch]\nmass = 1e308\n"), &["plant.mismatch", "mass must be a factor in [1e-6, 1e6], got 1e308"]),
         world_case("per-link factor out of range with the global one", world("", "[model.mismatch]\nmass = 1e4\n[model.mismatch.link.arm]\nmass = 1e4\n"), &["model.mismatch", "link.arm.mass", "times the global factor"]),
         world_case("centre-of-mass shift too far", world("", "[model.mismatch]\ncom_shift = [1e9, 0.0, 0.0]\n"), &["model.mismatch", "com_shift", "within"]),
@@ -216,4 +218,39 @@ fn bad_files_exit_2_with_a_clear_message() {
         cases.len(),
         failures.join("\n")
     );
+}
+
+/// Sizes that would exhaust memory are refused at load, on the shipped worlds too.
+#[test]
+fn hostile_sizes_on_a_real_world_exit_2() {
+    let world = Path::new(env!("CARGO_MANIFEST_DIR")).join("worlds/cart_pendulum_step.toml");
+    for (controller, set, expect) in [
+        (
+            "mpc",
+            "controller.mpc.np=1000000",
+            "longest horizon of 2000",
+        ),
+        (
+            "nmpc",
+            "controller.nmpc.np=1000000",
+            "longest horizon of 2000",
+        ),
+        ("mpc", "sim.duration=1e12", "beyond the limits"),
+    ] {
+        let dir = tempfile::tempdir().unwrap();
+        let out = Command::new(env!("CARGO_BIN_EXE_mpc-testbed"))
+            .arg("run")
+            .arg(&world)
+            .args(["--controller", controller, "--set", set, "--out"])
+            .arg(dir.path().join("out"))
+            .output()
+            .unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{set}: {stderr}");
+        assert!(stderr.contains(expect), "{set}: {stderr}");
+        assert!(
+            !dir.path().join("out").exists(),
+            "{set}: left output behind"
+        );
+    }
 }

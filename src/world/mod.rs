@@ -12,6 +12,7 @@
 mod check;
 pub mod controller;
 pub mod identify;
+pub mod limits;
 pub mod model_file;
 mod profile;
 mod resolve;

@@ -2,6 +2,7 @@
 //! copies, physics and timing, the initial state, effort limits and the world's reference; then
 //! the name checks of [`super::check`].
 
+use super::limits;
 use super::schema::{InitialTable, PlantKind};
 use super::source::locate;
 use super::{Scenario, WorldError, WorldFile};
@@ -264,6 +265,19 @@ impl Checker<'_> {
         }
         if w.model.substeps == 0 {
             return Err(self.err("model.substeps", "must be at least 1"));
+        }
+        let (periods, physics_steps) = (s.duration / s.control_period, s.duration / dt);
+        if periods > limits::MAX_CONTROL_STEPS || physics_steps > limits::MAX_PHYSICS_STEPS {
+            return Err(self.err(
+                "sim.duration",
+                format!(
+                    "{} s is {periods:.3e} control periods and {physics_steps:.3e} physics steps, \
+                     beyond the limits of {:e} and {:e}",
+                    s.duration,
+                    limits::MAX_CONTROL_STEPS,
+                    limits::MAX_PHYSICS_STEPS
+                ),
+            ));
         }
         Ok(Timing {
             period: s.control_period,

@@ -30,3 +30,8 @@ pub(crate) mod sparse;
 pub mod time_varying;
 
 pub use problem::{DiscreteModel, Formulation, MpcInput, MpcProblem};
+
+/// Longest prediction horizon any controller accepts, in samples: the condensed forms are dense
+/// in it (an Np = 10^6 horizon would ask for terabytes), and published predictive controllers
+/// use tens to a few hundred samples.
+pub const MAX_HORIZON: usize = 2000;

@@ -176,6 +176,13 @@ impl MpcProblem {
                 self.np, self.nc
             )));
         }
+        if self.np > super::MAX_HORIZON {
+            return Err(ControlError::Config(format!(
+                "np = {} is beyond the longest horizon of {} samples",
+                self.np,
+                super::MAX_HORIZON
+            )));
+        }
         let dim = |what: &str, ok: bool| {
             if ok {
                 Ok(())
