@@ -1,5 +1,7 @@
 //! `mpc-testbed`: run worlds, inspect robot dynamics.
 
+mod cli_sweep;
+
 use clap::{Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
 use mpc_testbed::robot::RootJoint;
@@ -68,6 +70,12 @@ enum Command {
         #[arg(long = "set", value_name = "KEY=VALUE")]
         set: Vec<String>,
     },
+    /// Run a world over a grid or a Monte Carlo sample of overrides with several controllers, in
+    /// parallel: DIR/cases/<case>/<controller>/ (run folders), DIR/sweep.json, sweep.csv,
+    /// sweep.md, sweep.png, sweep.svg and report.html; prints sweep.md. Exit 1 if a run failed.
+    Sweep(cli_sweep::SweepArgs),
+    /// Merge the shard folders of one sweep (`sweep --shard I/N`) into one sweep folder.
+    Merge(cli_sweep::MergeArgs),
     /// Run the world's [identify] experiment on its plant: writes DIR/model.toml (a model file
     /// a world names as `controller.<kind>.model = { file = "..." }`) and DIR/response.csv.
     Identify {
@@ -255,7 +263,9 @@ fn main() -> ExitCode {
         }
     };
     if std::io::stderr().is_terminal() && std::io::stdout().is_terminal() {
-        progress::install(Box::new(Bars));
+        // A sweep's cases run in parallel: only the sweep's own bar is drawn.
+        let only = matches!(cli.command, Command::Sweep(_)).then_some("sweep");
+        progress::install(Box::new(Bars { only }));
     }
     match execute(cli.command) {
         Ok(()) => ExitCode::SUCCESS,
@@ -267,6 +277,13 @@ fn main() -> ExitCode {
             eprintln!("run failed: {m}");
             ExitCode::from(1)
         }
+    }
+}
+
+fn failure(o: cli_sweep::Outcome) -> Failure {
+    match o {
+        cli_sweep::Outcome::Input(m) => Failure::Input(m),
+        cli_sweep::Outcome::Failed(m) => Failure::Run(m),
     }
 }
 
@@ -288,6 +305,8 @@ fn execute(cmd: Command) -> Result<(), Failure> {
         Command::Design { kind, args } => design(kind, &args),
         Command::View { dir, open } => view(&dir, open),
         Command::Identify { world, out, set } => identify(&world, out, &set),
+        Command::Sweep(args) => cli_sweep::sweep(args).map_err(failure),
+        Command::Merge(args) => cli_sweep::merge(args).map_err(failure),
         Command::Compare {
             world,
             controllers,
@@ -440,11 +459,24 @@ fn view(dir: &Path, open: bool) -> Result<(), Failure> {
     Ok(())
 }
 
-/// Terminal progress bars (installed only when stdout and stderr are terminals).
-struct Bars;
+/// Terminal progress bars (installed only when stdout and stderr are terminals); with `only`,
+/// just the tasks of that name.
+struct Bars {
+    only: Option<&'static str>,
+}
+
+/// A task not drawn.
+struct Hidden;
+
+impl progress::Sink for Hidden {
+    fn set(&self, _done: u64) {}
+}
 
 impl progress::Observer for Bars {
     fn start(&self, name: &str, total: Option<u64>) -> Box<dyn progress::Sink> {
+        if self.only.is_some_and(|o| o != name) {
+            return Box::new(Hidden);
+        }
         let bar = match total {
             Some(n) => ProgressBar::new(n).with_style(
                 ProgressStyle::with_template(
@@ -472,6 +504,9 @@ struct BarSink(ProgressBar);
 impl progress::Sink for BarSink {
     fn set(&self, done: u64) {
         self.0.set_position(done);
+    }
+    fn message(&self, text: &str) {
+        self.0.set_message(text.to_string());
     }
 }
 

@@ -11,9 +11,11 @@ pub trait Observer: Send + Sync {
 }
 
 /// One task's updates; dropped when the task ends.
-pub trait Sink {
+pub trait Sink: Send + Sync {
     /// `done` units of the total are done.
     fn set(&self, done: u64);
+    /// The task's line now reads `text` (e.g. a count of failures).
+    fn message(&self, _text: &str) {}
 }
 
 static OBSERVER: OnceLock<Box<dyn Observer>> = OnceLock::new();
@@ -36,6 +38,13 @@ impl Task {
     pub fn set(&self, done: u64) {
         if let Some(s) = &self.0 {
             s.set(done);
+        }
+    }
+
+    /// Replaces the task's message.
+    pub fn message(&self, text: &str) {
+        if let Some(s) = &self.0 {
+            s.message(text);
         }
     }
 }

@@ -1,6 +1,6 @@
 // report.html: draws the page's sections from the JSON in #data. Sections: "table", "replay"
 // (the robot replayed on a canvas, orthographic, mouse orbit), "figure" (uPlot charts). A new
-// section kind (a sweep's heat map) gets a renderer in RENDER.
+// section kind gets a renderer in RENDER; a sweep's page adds "heat_maps" and "links".
 (function () {
   "use strict";
   const page = JSON.parse(document.getElementById("data").textContent);
@@ -280,7 +280,63 @@
     if (location.hash === "#play") toggle();
   }
 
-  const RENDER = { table: renderTable, replay: renderReplay, figure: renderFigure };
+  // ---- sweep: heat maps (cells link to their runs) and linked tables -----------------------
+  function renderHeatMaps(h) {
+    root.appendChild(el("h2", {}, "Heat maps"));
+    const wrap = el("div", { class: "heatmaps" });
+    root.appendChild(wrap);
+    h.maps.forEach((m) => {
+      const box = el("div", { class: "heatmap" });
+      box.appendChild(el("h3", {}, m.title));
+      const t = el("table", { class: "heat" });
+      // Rows from the largest y down, so y grows upwards as in the picture.
+      for (let j = m.y.length - 1; j >= 0; j--) {
+        const tr = el("tr");
+        tr.appendChild(el("th", {}, m.y[j]));
+        m.x.forEach((_, i) => {
+          const td = el("td");
+          td.style.background = rgb(m.colours[j][i]);
+          const v = m.z[j][i];
+          const text = v === null ? "failed" : v.toExponential(2);
+          td.title = `${m.x_label}=${m.x[i]}, ${m.y_label}=${m.y[j]}: ${text}`;
+          const href = m.links[j][i];
+          td.appendChild(href ? el("a", { href }, text) : el("span", {}, text));
+          tr.appendChild(td);
+        });
+        t.appendChild(tr);
+      }
+      const foot = el("tr");
+      foot.appendChild(el("th", {}, ""));
+      m.x.forEach((x) => foot.appendChild(el("th", {}, x)));
+      t.appendChild(foot);
+      box.appendChild(t);
+      box.appendChild(el("div", { class: "note" }, `x: ${m.x_label}; y: ${m.y_label}. ${m.scale}. A cell opens its run.`));
+      wrap.appendChild(box);
+    });
+  }
+
+  function renderLinks(s) {
+    root.appendChild(el("h2", {}, s.title));
+    const t = el("table", { class: "summary" });
+    const head = el("tr");
+    s.table.header.forEach((h) => head.appendChild(el("th", {}, h)));
+    t.appendChild(head);
+    s.table.rows.forEach((r, i) => {
+      const tr = el("tr");
+      r.forEach((c, k) => {
+        const td = el("td");
+        td.appendChild(k === 0 && s.links[i] ? el("a", { href: s.links[i] }, c) : document.createTextNode(c));
+        tr.appendChild(td);
+      });
+      t.appendChild(tr);
+    });
+    root.appendChild(t);
+  }
+
+  const RENDER = {
+    table: renderTable, replay: renderReplay, figure: renderFigure,
+    heat_maps: renderHeatMaps, links: renderLinks,
+  };
   page.sections.forEach((s) => {
     const f = RENDER[s.kind];
     if (f) f(s); else console.error(`report: unknown section kind ${s.kind}`);

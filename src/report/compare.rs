@@ -15,7 +15,7 @@ use std::path::{Path, PathBuf};
 pub use super::figure::COLOURS;
 
 /// One controller's line of the comparison.
-#[derive(Debug, Clone, serde::Serialize)]
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
 pub struct Row {
     pub controller: String,
     pub status: String,
@@ -41,7 +41,8 @@ pub struct Row {
 }
 
 impl Row {
-    fn of(s: &Summary, paper: Option<&crate::world::PaperFigures>) -> Row {
+    /// The row of a run's summary, with the paper's figures for it.
+    pub fn of(s: &Summary, paper: Option<&crate::world::PaperFigures>) -> Row {
         let (signal, error_mean, error_max) = match s.tracking_error.positions.iter().next() {
             Some((k, p)) => (Some(k.clone()), Some(p.mean_norm), Some(p.max_norm)),
             None => match s.tracking_error.signals.iter().next() {

@@ -42,9 +42,20 @@ pub struct Table {
 #[derive(Debug, Clone, Serialize)]
 #[serde(tag = "kind", rename_all = "snake_case")]
 pub enum Section {
-    Table { title: String, table: Table },
+    Table {
+        title: String,
+        table: Table,
+    },
     Replay(Replay),
     Figure(Figure),
+    /// A sweep's heat maps (cells link to their runs).
+    HeatMaps(super::heatmap::HeatMaps),
+    /// A table whose first cell in row `i` links to `links[i]` (relative to the page).
+    Links {
+        title: String,
+        table: Table,
+        links: Vec<String>,
+    },
 }
 
 /// The page's data.

@@ -14,6 +14,7 @@ pub mod compare;
 pub mod figure;
 pub mod font;
 pub mod geometry;
+pub mod heatmap;
 pub mod html;
 pub mod plot;
 

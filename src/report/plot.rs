@@ -201,31 +201,55 @@ fn panel<DB: DrawingBackend>(
     Ok(())
 }
 
+/// A picture drawn on any plotters backend: a [`Figure`], or heat maps
+/// ([`super::heatmap::HeatMaps`]).
+pub trait Drawable {
+    /// Pixel size.
+    fn size(&self) -> (u32, u32);
+    /// Draws on `root`; `text: false` draws every text transparent.
+    fn draw_on<DB: DrawingBackend>(
+        &self,
+        root: DrawingArea<DB, Shift>,
+        text: bool,
+    ) -> Result<(), DrawError>;
+}
+
+impl Drawable for Figure {
+    fn size(&self) -> (u32, u32) {
+        size(self)
+    }
+    fn draw_on<DB: DrawingBackend>(
+        &self,
+        root: DrawingArea<DB, Shift>,
+        text: bool,
+    ) -> Result<(), DrawError> {
+        draw(root, self, text)
+    }
+}
+
 /// The RGB pixels of `fig` drawn in memory (`text` as in [`draw`]), with their size.
-pub fn rgb(fig: &Figure, text: bool) -> Result<(u32, u32, Vec<u8>), DrawError> {
-    let (w, h) = size(fig);
+pub fn rgb(fig: &impl Drawable, text: bool) -> Result<(u32, u32, Vec<u8>), DrawError> {
+    let (w, h) = fig.size();
     let mut buf = vec![0u8; (w * h * 3) as usize];
-    draw(
+    fig.draw_on(
         BitMapBackend::with_buffer(&mut buf, (w, h)).into_drawing_area(),
-        fig,
         text,
     )?;
     Ok((w, h, buf))
 }
 
 /// The SVG text of `fig`.
-pub fn svg(fig: &Figure) -> Result<String, DrawError> {
+pub fn svg(fig: &impl Drawable) -> Result<String, DrawError> {
     let mut out = String::new();
-    draw(
-        SVGBackend::with_string(&mut out, size(fig)).into_drawing_area(),
-        fig,
+    fig.draw_on(
+        SVGBackend::with_string(&mut out, fig.size()).into_drawing_area(),
         true,
     )?;
     Ok(out)
 }
 
 /// Writes `<stem>.png` and `<stem>.svg` of `fig` into `dir` (atomically).
-pub fn write(dir: &Path, stem: &str, fig: &Figure) -> Result<(), WriteError> {
+pub fn write(dir: &Path, stem: &str, fig: &impl Drawable) -> Result<(), WriteError> {
     let failed = |name: String, e: DrawError| WriteError::Encode {
         path: dir.join(name),
         message: format!("cannot draw: {}", e.0),
@@ -236,9 +260,8 @@ pub fn write(dir: &Path, stem: &str, fig: &Figure) -> Result<(), WriteError> {
         path: dir.to_path_buf(),
         source,
     })?;
-    draw(
-        BitMapBackend::new(&tmp, size(fig)).into_drawing_area(),
-        fig,
+    fig.draw_on(
+        BitMapBackend::new(&tmp, fig.size()).into_drawing_area(),
         true,
     )
     .map_err(|e| failed(png.clone(), e))?;
