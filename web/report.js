@@ -297,7 +297,7 @@
           const td = el("td");
           td.style.background = rgb(m.colours[j][i]);
           const v = m.z[j][i];
-          const text = v === null ? "failed" : v.toExponential(2);
+          const text = v === null ? "no value" : v.toExponential(2);
           td.title = `${m.x_label}=${m.x[i]}, ${m.y_label}=${m.y[j]}: ${text}`;
           const href = m.links[j][i];
           td.appendChild(href ? el("a", { href }, text) : el("span", {}, text));
