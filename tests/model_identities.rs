@@ -147,6 +147,18 @@ fn external_wrenches_enter_rnea_and_aba_consistently() {
     }
 }
 
+/// The central-difference step of the state Jacobians: the round-off (eps |f| / h) and the
+/// truncation (h^2) are both near their smallest for every asset robot.
+const H: f64 = 1e-5;
+
+/// Max over entries of |a - b| / (1 + |b| + 1e-3 max |b|): relative where entries are of one
+/// size, and no finer than central differences resolve next to much larger entries.
+fn fd_err(a: &DMatrix<f64>, b: &DMatrix<f64>) -> f64 {
+    let big = b.amax();
+    a.zip_map(b, |x, y| (x - y).abs() / (1.0 + y.abs() + 1e-3 * big))
+        .max()
+}
+
 #[test]
 fn dual_derivatives_match_central_differences() {
     let mut rng = Lcg::new(13);
@@ -168,7 +180,7 @@ fn dual_derivatives_match_central_differences() {
             let StateJacobians { value: f0, a, b } =
                 continuous_jacobians(&model, &mut JacobianWork::new(&model), &x, &u).unwrap();
             let mut work = StateWork::<f64>::new(&model);
-            let fd = finite_difference_jacobian(&z, nx, 1e-6, |z, out| {
+            let fd = finite_difference_jacobian(&z, nx, H, |z, out| {
                 state_derivative(&model, &mut work, &z[..nx], &z[nx..], out)
             })
             .unwrap();
@@ -178,8 +190,11 @@ fn dual_derivatives_match_central_differences() {
                 (f0 - DVector::from_vec(f_ref)).abs().max() < 1e-12,
                 "{name}: dual value differs from f64"
             );
-            let e = rel_err(&a, &fd.columns(0, nx).into_owned())
-                .max(rel_err(&b, &fd.columns(nx, nu).into_owned()));
+            // Central differences carry a round-off of about eps |f| / h in every entry: the
+            // light wrists of the UR5-like arm (1e-4 kg m^2) make |f| large (1e4), so the error
+            // is measured against the largest entry as well as each entry's own size.
+            let e = fd_err(&a, &fd.columns(0, nx).into_owned())
+                .max(fd_err(&b, &fd.columns(nx, nu).into_owned()));
             worst = worst.max(e);
             assert!(
                 e < 1e-6,
@@ -190,12 +205,12 @@ fn dual_derivatives_match_central_differences() {
             let StateJacobians { a: ad, b: bd, .. } =
                 step_jacobians(&model, &mut JacobianWork::new(&model), &x, &u, dt, settings)
                     .unwrap();
-            let fd = finite_difference_jacobian(&z, nx, 1e-6, |z, out| {
+            let fd = finite_difference_jacobian(&z, nx, H, |z, out| {
                 discrete_step(&model, &mut work, &z[..nx], &z[nx..], dt, settings, out)
             })
             .unwrap();
-            let e = rel_err(&ad, &fd.columns(0, nx).into_owned())
-                .max(rel_err(&bd, &fd.columns(nx, nu).into_owned()));
+            let e = fd_err(&ad, &fd.columns(0, nx).into_owned())
+                .max(fd_err(&bd, &fd.columns(nx, nu).into_owned()));
             worst = worst.max(e);
             assert!(
                 e < 1e-6,
@@ -225,7 +240,9 @@ fn dual_derivatives_match_central_differences() {
             );
         }
     }
-    println!("worst relative difference dual vs central differences (h = 1e-6): {worst:e}");
+    println!(
+        "worst relative difference dual vs central differences (h = 1e-5, 1e-6 for C): {worst:e}"
+    );
 }
 
 #[test]

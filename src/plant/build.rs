@@ -308,6 +308,8 @@ enum MeshError {
     },
     #[error("mesh '{}': no convex hull (fewer than 4 points, or flat)", path.display())]
     NoHull { path: std::path::PathBuf },
+    #[error("collision {0}; a plant with a ground collides every collision shape, so the mesh is needed (or remove [physics.ground])")]
+    Missing(crate::robot::Unresolved),
 }
 
 fn collider_for(g: &Geometry) -> Result<ColliderBuilder, MeshError> {
@@ -316,11 +318,12 @@ fn collider_for(g: &Geometry) -> Result<ColliderBuilder, MeshError> {
         Geometry::Cylinder { radius, length } => ColliderBuilder::cylinder(length / 2.0, *radius),
         Geometry::Capsule { radius, length } => ColliderBuilder::capsule_z(length / 2.0, *radius),
         Geometry::Sphere { radius } => ColliderBuilder::ball(*radius),
-        Geometry::Mesh { path, scale } => {
+        Geometry::Mesh { path, scale, .. } => {
+            let path = path.as_ref().map_err(|u| MeshError::Missing(u.clone()))?;
             let scene = mesh_loader::Loader::default()
                 .load(path)
                 .map_err(|e| MeshError::Load {
-                    path: path.clone(),
+                    path: path.to_path_buf(),
                     message: e.to_string(),
                 })?;
             let points: Vec<Vector> = scene
@@ -335,8 +338,9 @@ fn collider_for(g: &Geometry) -> Result<ColliderBuilder, MeshError> {
                     )
                 })
                 .collect();
-            ColliderBuilder::convex_hull(&points)
-                .ok_or_else(|| MeshError::NoHull { path: path.clone() })?
+            ColliderBuilder::convex_hull(&points).ok_or_else(|| MeshError::NoHull {
+                path: path.to_path_buf(),
+            })?
         }
     })
 }

@@ -21,7 +21,7 @@ pub struct Part {
 pub struct LinkParts {
     pub name: String,
     pub parts: Vec<Part>,
-    /// Meshes that could not be read (drawn as nothing).
+    /// Meshes that could not be read: warnings naming the file, link, URI and fallback.
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub unread: Vec<String>,
 }
@@ -33,24 +33,45 @@ pub fn pose7(p: &Isometry3<f64>) -> [f64; 7] {
     [t.x, t.y, t.z, q.w, q.i, q.j, q.k]
 }
 
-/// The shapes of every link of `robot`, in description order.
+/// The shapes of every link of `robot`, in description order. A visual mesh that cannot be read
+/// is a warning (in `unread`) and the link is drawn by its collision shapes instead.
 pub fn parts(robot: &RobotDescription) -> Vec<LinkParts> {
     robot
         .links
         .iter()
         .map(|l| {
-            let shapes = if l.visuals.is_empty() {
-                &l.collisions
-            } else {
-                &l.visuals
-            };
             let mut parts = Vec::new();
             let mut unread = Vec::new();
+            let (shapes, what) = if l.visuals.is_empty() {
+                (&l.collisions, "collision")
+            } else {
+                (&l.visuals, "visual")
+            };
+            let mut fallback = false;
             for s in shapes {
                 match part(s) {
                     Ok(p) => parts.push(p),
-                    Err(e) => unread.push(e),
+                    Err(e) => {
+                        fallback |= what == "visual";
+                        unread.push(format!(
+                            "{}: link '{}': {what} {e}",
+                            robot.source.display(),
+                            l.name
+                        ));
+                    }
                 }
+            }
+            if fallback {
+                let drawn: Vec<Part> = l.collisions.iter().filter_map(|s| part(s).ok()).collect();
+                let note = if drawn.is_empty() {
+                    "no collision shape to draw instead: the link is not drawn"
+                } else {
+                    "drawn as its collision shapes instead"
+                };
+                if let Some(last) = unread.last_mut() {
+                    last.push_str(&format!("; {note}"));
+                }
+                parts.extend(drawn);
             }
             LinkParts {
                 name: l.name.clone(),
@@ -84,7 +105,8 @@ fn part(s: &Shape) -> Result<Part, String> {
             size: [*radius, 0.0, 0.0],
             origin,
         },
-        Geometry::Mesh { path, scale } => {
+        Geometry::Mesh { path, scale, .. } => {
+            let path = path.as_ref().map_err(|u| u.to_string())?;
             let (lo, hi) = mesh_bounds(path, scale)?;
             let centre = s.origin * nalgebra::Point3::from((lo + hi) / 2.0);
             let mut o = s.origin;

@@ -209,8 +209,13 @@ pub fn render(page: &Page) -> String {
 
 /// Writes `dir/report.html` of `runs`.
 pub fn write(dir: &Path, runs: &Runs, table: &Table) -> Result<(), WriteError> {
-    write_file(
-        &dir.join("report.html"),
-        render(&page(runs, table)).as_bytes(),
-    )
+    let page = page(runs, table);
+    for section in &page.sections {
+        if let Section::Replay(r) = section {
+            for w in r.links.iter().flat_map(|l| &l.unread) {
+                eprintln!("warning: report.html: {w}");
+            }
+        }
+    }
+    write_file(&dir.join("report.html"), render(&page).as_bytes())
 }

@@ -1,5 +1,6 @@
 //! Plain data for a robot: links, joints, inertials, geometry. Indices match the URDF file order.
 
+pub use super::package::Unresolved;
 use nalgebra::{Isometry3, Matrix3, Unit, Vector3};
 use std::path::PathBuf;
 
@@ -81,9 +82,11 @@ pub enum Geometry {
     Sphere {
         radius: f64,
     },
-    /// A mesh file, resolved to a path that exists, with a per-axis scale.
+    /// A mesh file with a per-axis scale: the URI as written and the file it resolves to, or
+    /// where it was looked for (a missing mesh matters only to what uses it).
     Mesh {
-        path: PathBuf,
+        uri: String,
+        path: Result<PathBuf, Unresolved>,
         scale: Vector3<f64>,
     },
 }

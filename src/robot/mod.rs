@@ -6,6 +6,7 @@
 
 mod description;
 pub mod mismatch;
+pub mod package;
 mod root;
 mod urdf;
 

@@ -5,6 +5,7 @@
 //! errors can point at it.
 
 use super::description::*;
+use super::package::{resolve_uri, PackagePaths};
 use nalgebra::{Isometry3, Matrix3, Translation3, Unit, Vector3};
 use std::collections::{HashMap, HashSet};
 use std::path::{Path, PathBuf};
@@ -29,6 +30,9 @@ pub enum RobotError {
 pub struct LoadOptions {
     /// Inertial given to a moving link that has none (otherwise such a link is an error).
     pub default_inertial: Option<Inertial>,
+    /// Where `package://` URIs are looked up; `None`: this process's environment
+    /// ([`PackagePaths::from_env`]).
+    pub packages: Option<PackagePaths>,
 }
 
 /// Loads and validates a URDF file.
@@ -55,11 +59,16 @@ pub fn parse_urdf_str(
     let facts = XmlFacts::collect(&doc);
     let robot = urdf_rs::read_from_string(text).map_err(|e| parse_err(e.to_string()))?;
     let dir = path.parent().map(Path::to_path_buf).unwrap_or_default();
+    let packages = options
+        .packages
+        .clone()
+        .unwrap_or_else(PackagePaths::from_env);
     Builder {
         file: file.clone(),
         dir,
         facts,
         options,
+        packages,
     }
     .build(&robot)
 }
@@ -117,6 +126,7 @@ struct Builder<'a> {
     dir: PathBuf,
     facts: XmlFacts,
     options: &'a LoadOptions,
+    packages: PackagePaths,
 }
 
 impl Builder<'_> {
@@ -341,48 +351,14 @@ impl Builder<'_> {
             urdf_rs::Geometry::Mesh { filename, scale } => {
                 let scale = scale.as_ref().map(|s| s.0).unwrap_or([1.0; 3]);
                 positive("mesh scale", &scale)?;
-                let path = self.resolve_mesh(filename);
-                if !path.is_file() {
-                    return Err(self.invalid(
-                        el.to_string(),
-                        format!(
-                            "{what} mesh file '{filename}' not found (looked for {})",
-                            path.display()
-                        ),
-                    ));
-                }
+                // A missing file is no error here: only what uses the mesh needs it.
                 Geometry::Mesh {
-                    path,
+                    uri: filename.clone(),
+                    path: resolve_uri(filename, &self.dir, &self.packages),
                     scale: Vector3::from(scale),
                 }
             }
         })
-    }
-
-    /// `package://pkg/rest` -> first of `<dir>/rest`, `<dir>/../rest`, `<dir>/../pkg/rest`
-    /// that exists; `file://` and relative paths against the URDF's folder.
-    fn resolve_mesh(&self, filename: &str) -> PathBuf {
-        if let Some(rest) = filename.strip_prefix("package://") {
-            let (pkg, sub) = rest.split_once('/').unwrap_or((rest, ""));
-            let candidates = [
-                self.dir.join(sub),
-                self.dir.join("..").join(sub),
-                self.dir.join("..").join(pkg).join(sub),
-                self.dir.join(pkg).join(sub),
-            ];
-            return candidates
-                .iter()
-                .find(|p| p.is_file())
-                .cloned()
-                .unwrap_or_else(|| candidates[0].clone());
-        }
-        let f = filename.strip_prefix("file://").unwrap_or(filename);
-        let p = Path::new(f);
-        if p.is_absolute() {
-            p.to_path_buf()
-        } else {
-            self.dir.join(p)
-        }
     }
 
     fn joint(
@@ -484,8 +460,17 @@ impl Builder<'_> {
             }
             None => (0.0, 0.0),
         };
-        if j.mimic.is_some() {
-            return Err(self.invalid(el.to_string(), "<mimic> is not supported"));
+        if let Some(m) = &j.mimic {
+            return Err(self.invalid(
+                el.to_string(),
+                format!(
+                    "<mimic joint=\"{}\"> is not supported: the model gives every moving joint its \
+                     own coordinate and the plant's rapier joints cannot couple two joints, so the \
+                     mimic would move freely; make it a fixed joint, or give it its own <limit \
+                     effort> and drive it",
+                    m.joint
+                ),
+            ));
         }
         Ok(Joint {
             name: j.name.clone(),
@@ -508,8 +493,9 @@ impl Builder<'_> {
                 .parent_joint
                 .is_some_and(|j| d.joints[j].kind == JointKind::Fixed);
             let el = self.link_el(&d.links[li].name);
+            let frame_like = fixed_to_parent || li == d.root;
             match &d.links[li].inertial {
-                None if fixed_to_parent || li == d.root => {} // a frame, or a root the world may fix
+                None if frame_like => {} // a frame, or a root the world may fix
                 None => match &self.options.default_inertial {
                     Some(def) => d.links[li].inertial = Some(def.clone()),
                     None => {
@@ -520,9 +506,15 @@ impl Builder<'_> {
                     }
                 },
                 Some(i) => {
-                    if fixed_to_parent && i.mass == 0.0 && i.inertia.iter().all(|v| *v == 0.0) {
-                        d.links[li].inertial = None; // an explicit zero inertial on a frame
+                    let massless = i.mass == 0.0 && i.inertia.iter().all(|v| *v == 0.0);
+                    if massless && frame_like {
+                        // A vendor's dummy link: a frame merged into its parent (or the root's body).
+                        d.links[li].inertial = None;
                         continue;
+                    }
+                    if massless {
+                        let joint = &d.joints[d.links[li].parent_joint.unwrap_or_default()].name;
+                        return Err(self.invalid(el, format!("has zero mass and inertia but moves (joint '{joint}' is not fixed): a massless link is accepted only as a frame fixed to its parent; give it mass properties or make the joint fixed")));
                     }
                     if i.mass <= 0.0 {
                         return Err(self.invalid(el, format!("mass must be positive on a link with mass properties, got {}", i.mass)));

@@ -111,6 +111,21 @@ pub fn all_models() -> Vec<(String, Model)> {
             out.push((format!("{file} ({root:?})"), model(file, root)));
         }
     }
+    for (file, roots) in [
+        (
+            "ros/ur5_description/urdf/ur5.urdf",
+            &[RootJoint::Fixed, RootJoint::Floating][..],
+        ),
+        (
+            "ros/rrbot_description/urdf/rrbot.urdf",
+            &[RootJoint::Fixed][..],
+        ),
+        ("ros/leg_description/urdf/leg.urdf", &[RootJoint::Fixed][..]),
+    ] {
+        for &root in roots {
+            out.push((format!("{file} ({root:?})"), model(file, root)));
+        }
+    }
     out.push((
         "double pendulum (Fixed)".into(),
         Model::new(&double_pendulum(), RootJoint::Fixed).unwrap(),
