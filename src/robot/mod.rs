@@ -9,6 +9,7 @@ pub mod mismatch;
 pub mod package;
 mod root;
 mod urdf;
+pub mod xml_limits;
 
 pub use description::*;
 pub use root::RootJoint;
