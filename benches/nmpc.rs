@@ -201,10 +201,13 @@ fn bench(c: &mut Criterion) {
     let x = refs[300].rows(0, 10).into_owned();
     let u = DVector::from_vec(vec![1.0, -0.5]);
     c.bench_function("nmpc_parts/satellite_stage_linearize", |b| {
-        b.iter(|| m.linearize(std::hint::black_box(&x), &u, Some(PERIOD)))
+        b.iter(|| {
+            m.linearize(std::hint::black_box(&x), &u, Some(PERIOD))
+                .unwrap()
+        })
     });
     c.bench_function("nmpc_parts/satellite_terminal_linearize", |b| {
-        b.iter(|| m.linearize(std::hint::black_box(&x), &u, None))
+        b.iter(|| m.linearize(std::hint::black_box(&x), &u, None).unwrap())
     });
     c.bench_function("nmpc_parts/satellite_step", |b| {
         b.iter(|| m.step(std::hint::black_box(&x), &u, PERIOD))

@@ -296,7 +296,8 @@ fn optimise(
             .iter()
             .zip(&result.u)
             .map(|(x, u)| columns.row(&model, x, u))
-            .collect(),
+            .collect::<Result<_, _>>()
+            .map_err(|e| scenario.error("plan", format!("the plan's knots: {e}")))?,
     };
     let report = report(p, &model, &result, &x_end);
     Ok((dense, knots, report))
@@ -338,12 +339,12 @@ impl Columns {
         model: &crate::model::RigidBodyModel,
         x: &DVector<f64>,
         u: &DVector<f64>,
-    ) -> Vec<f64> {
-        let y = model.output(x);
+    ) -> Result<Vec<f64>, mpc_controllers::model::ModelError> {
+        let y = model.output(x)?;
         let mut r: Vec<f64> = x.iter().copied().collect();
         r.extend(self.extra_outputs.iter().map(|&i| y[i]));
         r.extend(u.iter().copied());
-        r
+        Ok(r)
     }
 }
 
@@ -382,14 +383,14 @@ fn resimulate(
             u = held(t);
         }
         t_dense.push(t);
-        rows.push(columns.row(model, &x, &u));
-        x = model.step(&x, &u, dt);
-        if x.iter().any(|v| !v.is_finite()) {
-            return Err(err(
+        let failed = |e| {
+            err(
                 "plan",
-                format!("the re-simulated plan is not finite at t = {t:.3} s"),
-            ));
-        }
+                format!("the re-simulated plan at t = {t:.3} s: {e}"),
+            )
+        };
+        rows.push(columns.row(model, &x, &u).map_err(failed)?);
+        x = model.step(&x, &u, dt).map_err(failed)?;
     }
     let t_end = steps as f64 * dt;
     let x_end = x.clone();
@@ -398,18 +399,22 @@ fn resimulate(
     let zero = DVector::zeros(nu);
     for k in 0..coast_steps {
         t_dense.push(t_end + k as f64 * dt);
-        rows.push(columns.row(model, &x, &zero));
-        x = model.step(&x, &zero, dt);
-        if x.iter().any(|v| !v.is_finite()) {
-            return Err(err(
+        let failed = |e| {
+            err(
                 "plan.coast",
-                format!("the coasting motion is not finite at t = {t_end:.3} s + {k} steps"),
-            ));
-        }
+                format!("the coasting motion at t = {t_end:.3} s + {k} steps: {e}"),
+            )
+        };
+        rows.push(columns.row(model, &x, &zero).map_err(failed)?);
+        x = model.step(&x, &zero, dt).map_err(failed)?;
     }
     t_dense.push(t_end + coast_steps as f64 * dt);
     let last_u = if coast_steps > 0 { zero } else { held(t_end) };
-    rows.push(columns.row(model, &x, &last_u));
+    rows.push(
+        columns
+            .row(model, &x, &last_u)
+            .map_err(|e| err("plan", format!("the plan's last row: {e}")))?,
+    );
     let table = Table {
         columns: columns.names.clone(),
         t: t_dense,
@@ -428,7 +433,10 @@ fn report(
     let names = model.state_names();
     let out_names = model.output_names();
     let y_knot = result.y.last().cloned().unwrap_or_default();
-    let y_sim = model.output(x_end);
+    // NaN (shown as such in the report) where the model cannot give the outputs.
+    let y_sim = model
+        .output(x_end)
+        .unwrap_or_else(|_| DVector::from_element(out_names.len(), f64::NAN));
     let terminal = flatten(&p.terminal)
         .iter()
         .map(|(n, v)| {

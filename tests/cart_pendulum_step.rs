@@ -230,7 +230,9 @@ fn frequency_response_ultimate(period: f64) -> (f64, f64) {
     let names = model.state_names();
     let idx = |n: &str| names.iter().position(|s| s == n).unwrap();
     let (iq, iphi, iv) = (idx("cart.q"), idx("pole.q"), idx("cart.v"));
-    let lin = model.linearize(&DVector::zeros(4), &DVector::zeros(1), None);
+    let lin = model
+        .linearize(&DVector::zeros(4), &DVector::zeros(1), None)
+        .unwrap();
     // Zero-order hold: exp([[A, B], [0, 0]] T) = [[Ad, Bd], [0, I]].
     let mut m = DMatrix::zeros(5, 5);
     m.view_mut((0, 0), (4, 4)).copy_from(&(&lin.a * period));

@@ -155,7 +155,7 @@ fn efforts_produce_the_task_acceleration() {
         .unwrap();
     // Forward dynamics with these efforts (and the model's damping, zero here) ...
     let tau = model.actuation() * &cmd.u;
-    let a = model.forward_dynamics(&q, &v, &tau);
+    let a = model.forward_dynamics(&q, &v, &tau).unwrap();
     assert!(a[0].is_finite());
     // ... give the tip acceleration J a + J' v = a_ref (the base rows stayed unforced).
     let jac = model.frame_jacobian("tip", &q).unwrap();

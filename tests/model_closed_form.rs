@@ -19,9 +19,9 @@ fn check(
     m: Matrix2<f64>,
     h: Vector2<f64>,
 ) {
-    let mm = rb.mass_matrix(q);
-    let hh = rb.bias(q, v);
-    let qdd = rb.forward_dynamics(q, v, tau);
+    let mm = rb.mass_matrix(q).unwrap();
+    let hh = rb.bias(q, v).unwrap();
+    let qdd = rb.forward_dynamics(q, v, tau).unwrap();
     let expected_qdd = m.try_inverse().unwrap() * (Vector2::new(tau[0], tau[1]) - h);
     let m_err = max_abs_diff(&mm, &DMatrix::from_fn(2, 2, |r, c| m[(r, c)]));
     let h_err = max_abs_diff_v(&hh, &DVector::from_column_slice(h.as_slice()));
@@ -55,7 +55,9 @@ fn cart_pendulum_matches_closed_form() {
         assert_eq!(rb.nu(), 1);
         let x = DVector::from_iterator(4, q.iter().chain(v.iter()).copied());
         let xd = rb.f(&x, &tau.rows(0, 1).into_owned());
-        let qdd = rb.forward_dynamics(&q, &v, &DVector::from_vec(vec![tau[0], 0.0]));
+        let qdd = rb
+            .forward_dynamics(&q, &v, &DVector::from_vec(vec![tau[0], 0.0]))
+            .unwrap();
         assert!((xd.rows(2, 2) - &qdd).abs().max() < 1e-12);
         assert!((xd.rows(0, 2) - &v).abs().max() < 1e-15);
     }
@@ -117,7 +119,9 @@ fn simple_pendulum_with_damping() {
         );
     }
     // linearization at the bottom: A = [[0, 1], [-mgl/J, -b/J]], B = [0, 1/J]
-    let lin = rb.linearize(&DVector::zeros(2), &DVector::zeros(1), None);
+    let lin = rb
+        .linearize(&DVector::zeros(2), &DVector::zeros(1), None)
+        .unwrap();
     let a = DMatrix::from_row_slice(2, 2, &[0.0, 1.0, -m * G * l / j, -b / j]);
     assert!(max_abs_diff(&lin.a, &a) < 1e-10, "A = {}", lin.a);
     assert!((lin.b[(0, 0)]).abs() < 1e-15 && (lin.b[(1, 0)] - 1.0 / j).abs() < 1e-10);

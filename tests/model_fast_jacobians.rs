@@ -188,7 +188,7 @@ fn model_values_own_their_workspace() {
         .collect();
     let check = |model: &RigidBodyModel| {
         for ((x, u), w) in points.iter().zip(&want) {
-            let lin = model.linearize_state(x, u, Some(0.02));
+            let lin = model.linearize_state(x, u, Some(0.02)).unwrap();
             assert_eq!(lin.a, w.a);
             assert_eq!(lin.b, w.b);
             assert_eq!(lin.f0, w.value);

@@ -59,9 +59,9 @@ fn substeps_of_the_controller_model() {
     let refs = reference(40, PERIOD);
     let x = refs[30].rows(0, 10).into_owned();
     let u = DVector::from_vec(vec![10.0, -10.0]);
-    let fine = satellite(256).linearize(&x, &u, Some(PERIOD));
+    let fine = satellite(256).linearize(&x, &u, Some(PERIOD)).unwrap();
     for sub in [1, 2, 4, 8] {
-        let l = satellite(sub).linearize(&x, &u, Some(PERIOD));
+        let l = satellite(sub).linearize(&x, &u, Some(PERIOD)).unwrap();
         let dx = (&l.f0 - &fine.f0).amax();
         let da = (&l.a - &fine.a).amax().max((&l.b - &fine.b).amax());
         println!("{sub} substeps vs 256: |dx| {dx:.1e}, |dA, dB| {da:.1e}");
@@ -123,8 +123,8 @@ fn closed_loop(
             iters += cmd.diag.iterations;
             time += cmd.diag.solve_time.as_secs_f64();
         }
-        x = plant.step(&x, &cmd.u, PERIOD);
-        let tip = plant.output(&x);
+        x = plant.step(&x, &cmd.u, PERIOD).unwrap();
+        let tip = plant.output(&x).unwrap();
         let r = &refs[k + 1];
         err.push(((tip[0] - r[10]).powi(2) + (tip[1] - r[11]).powi(2)).sqrt());
         let (p, l) = momentum(&x);

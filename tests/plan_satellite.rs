@@ -46,7 +46,7 @@ const ELBOW_RDV: f64 = 1.0;
 /// Rest state with the base at the origin, the given yaw and the tip at `tip`.
 fn start(m: &RigidBodyModel, yaw: f64, tip: (f64, f64), elbow: f64) -> DVector<f64> {
     let x = rest_state(yaw, tip, elbow);
-    let y = m.output(&x);
+    let y = m.output(&x).unwrap();
     assert!(
         (y[0] - tip.0).abs() < 1e-12 && (y[1] - tip.1).abs() < 1e-12,
         "{y}"
@@ -106,7 +106,7 @@ fn forward(m: &RigidBodyModel, plan: &Plan, x0: &DVector<f64>, dt: f64) -> DVect
         let u = plan.input_at((k as f64 + 0.5) * h);
         x = m.step(&x, &u, h);
     }
-    m.output(&x)
+    m.output(&x).unwrap()
 }
 
 struct Checked {

@@ -1,8 +1,70 @@
 //! What a model-based controller may know about its robot: continuous dynamics `x' = f(x, u)`,
 //! a discrete step, their linearization, and for rigid bodies `M(q)`, the bias `h(q, v)` and
 //! frame Jacobians. The testbed's URDF-built model implements these; so can any analytic model.
+//!
+//! Every query returns `Result<_, ModelError>`: a model evaluated at a non-finite or degenerate
+//! point says so instead of panicking, and the controller maps the error to its fallback.
 
 use nalgebra::{DMatrix, DVector, Vector3};
+
+/// Why a model could not answer a query.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ModelError {
+    /// A state, input or result entry is NaN or infinite.
+    #[error("non-finite {what}: {value}")]
+    NonFinite {
+        /// Which entry, e.g. `state base.qw` or `input entry 0`.
+        what: String,
+        /// The value found.
+        value: f64,
+    },
+    /// The mass matrix (or an articulated inertia) is not positive definite.
+    #[error("singular mass matrix: {0}")]
+    SingularMassMatrix(String),
+    /// A vector has the wrong number of entries.
+    #[error("{what}: expected {expected} entries, got {got}")]
+    Dimension {
+        /// Which argument.
+        what: String,
+        /// The length the model needs.
+        expected: usize,
+        /// The length given.
+        got: usize,
+    },
+    /// No frame of that name.
+    #[error("no frame named '{0}'")]
+    UnknownFrame(String),
+    /// The model does not provide this query.
+    #[error("the model does not provide {0}")]
+    Unsupported(&'static str),
+    /// Anything else the model reports, with its message.
+    #[error("{0}")]
+    Other(String),
+}
+
+/// `Err(NonFinite)` naming the first non-finite entry of `v` (`what` and its index), else `Ok`.
+pub fn check_finite(what: &str, v: &[f64]) -> Result<(), ModelError> {
+    match v.iter().position(|x| !x.is_finite()) {
+        None => Ok(()),
+        Some(i) => Err(ModelError::NonFinite {
+            what: format!("{what} entry {i}"),
+            value: v[i],
+        }),
+    }
+}
+
+/// `Err(Dimension)` unless `got == expected`.
+pub fn check_len(what: &str, expected: usize, got: usize) -> Result<(), ModelError> {
+    if got == expected {
+        Ok(())
+    } else {
+        Err(ModelError::Dimension {
+            what: what.to_string(),
+            expected,
+            got,
+        })
+    }
+}
 
 /// A linearization `dx = A dx + B du` (continuous) or `x+ = A x + B u` (discrete), with outputs
 /// `y = C x + D u`, around the point `(x0, u0)` where `f0 = f(x0, u0)` (or the next state).
@@ -33,11 +95,17 @@ pub trait Dynamics {
     /// Input dimension.
     fn nu(&self) -> usize;
     /// Continuous dynamics `x' = f(x, u)`.
-    fn f(&self, x: &DVector<f64>, u: &DVector<f64>) -> DVector<f64>;
+    fn f(&self, x: &DVector<f64>, u: &DVector<f64>) -> Result<DVector<f64>, ModelError>;
     /// Discrete step over `dt` with `u` held (zero-order hold).
-    fn step(&self, x: &DVector<f64>, u: &DVector<f64>, dt: f64) -> DVector<f64>;
+    fn step(&self, x: &DVector<f64>, u: &DVector<f64>, dt: f64)
+        -> Result<DVector<f64>, ModelError>;
     /// Linearization of `f` (when `dt` is `None`) or of the discrete step over `dt`.
-    fn linearize(&self, x: &DVector<f64>, u: &DVector<f64>, dt: Option<f64>) -> Linearization;
+    fn linearize(
+        &self,
+        x: &DVector<f64>,
+        u: &DVector<f64>,
+        dt: Option<f64>,
+    ) -> Result<Linearization, ModelError>;
     /// [`Dynamics::linearize`] for callers that need only `a`, `b`, `f0`: a model may skip the
     /// outputs (`c`, `d`, `y0` then have no rows). Default: `linearize`.
     fn linearize_state(
@@ -45,7 +113,7 @@ pub trait Dynamics {
         x: &DVector<f64>,
         u: &DVector<f64>,
         dt: Option<f64>,
-    ) -> Linearization {
+    ) -> Result<Linearization, ModelError> {
         self.linearize(x, u, dt)
     }
     /// Names of the state entries (e.g. `pole.q`, `pole.v`), used to match measured signals.
@@ -55,8 +123,8 @@ pub trait Dynamics {
         self.state_names()
     }
     /// Outputs `y = g(x)` (default: `y = x`); `Linearization::c` is their Jacobian.
-    fn output(&self, x: &DVector<f64>) -> DVector<f64> {
-        x.clone()
+    fn output(&self, x: &DVector<f64>) -> Result<DVector<f64>, ModelError> {
+        Ok(x.clone())
     }
 }
 
@@ -69,16 +137,16 @@ pub trait RigidBody: Dynamics {
     /// Number of velocity coordinates.
     fn nv(&self) -> usize;
     /// Joint-space mass matrix `M(q)` (nv x nv).
-    fn mass_matrix(&self, q: &DVector<f64>) -> DMatrix<f64>;
+    fn mass_matrix(&self, q: &DVector<f64>) -> Result<DMatrix<f64>, ModelError>;
     /// Bias `h(q, v) = C(q, v) v + g(q)` (nv), without passive joint forces.
-    fn bias(&self, q: &DVector<f64>, v: &DVector<f64>) -> DVector<f64>;
+    fn bias(&self, q: &DVector<f64>, v: &DVector<f64>) -> Result<DVector<f64>, ModelError>;
     /// Selection matrix mapping actuated efforts to generalized forces (nv x nu).
     fn actuation(&self) -> DMatrix<f64>;
     /// World position of a named frame.
-    fn frame_position(&self, frame: &str, q: &DVector<f64>) -> Option<Vector3<f64>>;
+    fn frame_position(&self, frame: &str, q: &DVector<f64>) -> Result<Vector3<f64>, ModelError>;
     /// Jacobian of a frame's twist (6 x nv: angular rows first, world axes, linear rows = velocity
     /// of the frame origin).
-    fn frame_jacobian(&self, frame: &str, q: &DVector<f64>) -> Option<DMatrix<f64>>;
+    fn frame_jacobian(&self, frame: &str, q: &DVector<f64>) -> Result<DMatrix<f64>, ModelError>;
     /// Viscous damping coefficient per velocity coordinate (nv; default zeros). The passive force
     /// is `-damping .* v`.
     fn damping(&self) -> DVector<f64> {
@@ -94,38 +162,43 @@ pub trait RigidBody: Dynamics {
         frame: &str,
         q: &DVector<f64>,
         v: &DVector<f64>,
-    ) -> Option<(Vector3<f64>, Vector3<f64>)> {
+    ) -> Result<(Vector3<f64>, Vector3<f64>), ModelError> {
         let t = self.frame_jacobian(frame, q)? * v;
-        Some((
+        Ok((
             Vector3::new(t[0], t[1], t[2]),
             Vector3::new(t[3], t[4], t[5]),
         ))
     }
     /// `J'(q, v) v`: the frame's `(angular, linear)` acceleration at zero joint acceleration and
-    /// without gravity, world axes (default none).
+    /// without gravity, world axes (default unsupported).
     fn frame_acceleration_bias(
         &self,
         _frame: &str,
         _q: &DVector<f64>,
         _v: &DVector<f64>,
-    ) -> Option<(Vector3<f64>, Vector3<f64>)> {
-        None
+    ) -> Result<(Vector3<f64>, Vector3<f64>), ModelError> {
+        Err(ModelError::Unsupported("frame_acceleration_bias"))
     }
     /// Generalized Jacobian of a free-floating robot (6 x joint coordinates, `nv` minus the base's):
     /// the frame twist produced by joint
     /// rates at zero momentum, `J* = J_m - J_0 H_0^-1 H_0m`; equals the joint columns of
-    /// [`RigidBody::frame_jacobian`] for a fixed base (default none).
-    fn generalized_jacobian(&self, _frame: &str, _q: &DVector<f64>) -> Option<DMatrix<f64>> {
-        None
+    /// [`RigidBody::frame_jacobian`] for a fixed base (default unsupported).
+    fn generalized_jacobian(
+        &self,
+        _frame: &str,
+        _q: &DVector<f64>,
+    ) -> Result<DMatrix<f64>, ModelError> {
+        Err(ModelError::Unsupported("generalized_jacobian"))
     }
-    /// Time derivative of the generalized Jacobian along the motion `(q, v)` (default none).
+    /// Time derivative of the generalized Jacobian along the motion `(q, v)` (default
+    /// unsupported).
     fn generalized_jacobian_rate(
         &self,
         _frame: &str,
         _q: &DVector<f64>,
         _v: &DVector<f64>,
-    ) -> Option<DMatrix<f64>> {
-        None
+    ) -> Result<DMatrix<f64>, ModelError> {
+        Err(ModelError::Unsupported("generalized_jacobian_rate"))
     }
     /// Inverse dynamics `tau = M(q) a + h(q, v)` (nv), without passive joint forces.
     fn inverse_dynamics(
@@ -133,33 +206,36 @@ pub trait RigidBody: Dynamics {
         q: &DVector<f64>,
         v: &DVector<f64>,
         a: &DVector<f64>,
-    ) -> DVector<f64> {
-        self.mass_matrix(q) * a + self.bias(q, v)
+    ) -> Result<DVector<f64>, ModelError> {
+        Ok(self.mass_matrix(q)? * a + self.bias(q, v)?)
     }
     /// Forward dynamics `qdd = M(q)^-1 (tau - h(q, v))` (nv), without passive joint forces;
-    /// NaN if `M` is singular.
+    /// an error if `M` is not positive definite.
     fn forward_dynamics(
         &self,
         q: &DVector<f64>,
         v: &DVector<f64>,
         tau: &DVector<f64>,
-    ) -> DVector<f64> {
-        let rhs = tau - self.bias(q, v);
-        match self.mass_matrix(q).cholesky() {
-            Some(c) => c.solve(&rhs),
-            None => DVector::from_element(rhs.len(), f64::NAN),
+    ) -> Result<DVector<f64>, ModelError> {
+        let rhs = tau - self.bias(q, v)?;
+        match self.mass_matrix(q)?.cholesky() {
+            Some(c) => Ok(c.solve(&rhs)),
+            None => Err(ModelError::SingularMassMatrix(
+                "no Cholesky factor of M(q)".into(),
+            )),
         }
     }
-    /// Total momentum `(linear, angular about the world origin)`, world axes (default none).
+    /// Total momentum `(linear, angular about the world origin)`, world axes (default
+    /// unsupported).
     fn momentum(
         &self,
         _q: &DVector<f64>,
         _v: &DVector<f64>,
-    ) -> Option<(Vector3<f64>, Vector3<f64>)> {
-        None
+    ) -> Result<(Vector3<f64>, Vector3<f64>), ModelError> {
+        Err(ModelError::Unsupported("momentum"))
     }
-    /// Centre of mass in the world (default none).
-    fn center_of_mass(&self, _q: &DVector<f64>) -> Option<Vector3<f64>> {
-        None
+    /// Centre of mass in the world (default unsupported).
+    fn center_of_mass(&self, _q: &DVector<f64>) -> Result<Vector3<f64>, ModelError> {
+        Err(ModelError::Unsupported("center_of_mass"))
     }
 }

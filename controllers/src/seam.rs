@@ -93,6 +93,10 @@ pub enum SolveStatus {
     MaxIterations,
     /// The solver failed; the command is a fallback (shifted previous plan or a safe input).
     Fallback(String),
+    /// The controller's model could not be evaluated (non-finite state, singular mass matrix,
+    /// ...); the command is the controller's fallback. The reason names the error and the
+    /// fallback applied.
+    ModelError(String),
 }
 
 impl SolveStatus {
@@ -103,16 +107,19 @@ impl SolveStatus {
             SolveStatus::Solved => "solved",
             SolveStatus::MaxIterations => "max_iterations",
             SolveStatus::Fallback(_) => "fallback",
+            SolveStatus::ModelError(_) => "model_error",
         }
     }
 
-    /// Numeric code for the trajectory CSV: 0 n/a, 1 solved, 2 max iterations, 3 fallback.
+    /// Numeric code for the trajectory CSV: 0 n/a, 1 solved, 2 max iterations, 3 fallback,
+    /// 4 model error.
     pub fn code(&self) -> u8 {
         match self {
             SolveStatus::NotApplicable => 0,
             SolveStatus::Solved => 1,
             SolveStatus::MaxIterations => 2,
             SolveStatus::Fallback(_) => 3,
+            SolveStatus::ModelError(_) => 4,
         }
     }
 }
@@ -157,6 +164,9 @@ pub enum ControlError {
     /// The controller cannot go on (e.g. non-finite measurement).
     #[error("{0}")]
     Failed(String),
+    /// The model failed where the controller has no fallback (at construction, in a planner).
+    #[error("model: {0}")]
+    Model(#[from] crate::model::ModelError),
 }
 
 /// A controller stepped once per control period.

@@ -5,7 +5,7 @@
 use mpc_controllers::control::mpc::linear::LinearMpc;
 use mpc_controllers::control::nmpc::{Nmpc, NmpcFormulation, NmpcMode, NmpcSettings};
 use mpc_controllers::horizon::{DiscreteModel, Formulation, MpcInput, MpcProblem};
-use mpc_controllers::model::{Dynamics, Linearization};
+use mpc_controllers::model::{Dynamics, Linearization, ModelError};
 use mpc_controllers::models::CartPendulum;
 use mpc_controllers::solve::qp::QpSettings;
 use mpc_controllers::solve::riccati::discretize;
@@ -44,31 +44,45 @@ impl Dynamics for Lti {
     fn nu(&self) -> usize {
         1
     }
-    fn f(&self, x: &DVector<f64>, u: &DVector<f64>) -> DVector<f64> {
-        &self.ac * x + &self.bc * u
+    fn f(&self, x: &DVector<f64>, u: &DVector<f64>) -> Result<DVector<f64>, ModelError> {
+        Ok(&self.ac * x + &self.bc * u)
     }
-    fn step(&self, x: &DVector<f64>, u: &DVector<f64>, dt: f64) -> DVector<f64> {
-        assert!(
-            (dt - DT).abs() < 1e-15,
-            "the test model is discretised at DT"
-        );
-        &self.ad * x + &self.bd * u
+    fn step(
+        &self,
+        x: &DVector<f64>,
+        u: &DVector<f64>,
+        dt: f64,
+    ) -> Result<DVector<f64>, ModelError> {
+        Ok({
+            assert!(
+                (dt - DT).abs() < 1e-15,
+                "the test model is discretised at DT"
+            );
+            &self.ad * x + &self.bd * u
+        })
     }
-    fn linearize(&self, x: &DVector<f64>, u: &DVector<f64>, dt: Option<f64>) -> Linearization {
-        let (a, b, f0) = match dt {
-            Some(dt) => (self.ad.clone(), self.bd.clone(), self.step(x, u, dt)),
-            None => (self.ac.clone(), self.bc.clone(), self.f(x, u)),
-        };
-        Linearization {
-            a,
-            b,
-            c: self.c.clone(),
-            d: DMatrix::zeros(1, 1),
-            x0: x.clone(),
-            u0: u.clone(),
-            f0,
-            y0: self.output(x),
-        }
+    fn linearize(
+        &self,
+        x: &DVector<f64>,
+        u: &DVector<f64>,
+        dt: Option<f64>,
+    ) -> Result<Linearization, ModelError> {
+        Ok({
+            let (a, b, f0) = match dt {
+                Some(dt) => (self.ad.clone(), self.bd.clone(), self.step(x, u, dt)?),
+                None => (self.ac.clone(), self.bc.clone(), self.f(x, u)?),
+            };
+            Linearization {
+                a,
+                b,
+                c: self.c.clone(),
+                d: DMatrix::zeros(1, 1),
+                x0: x.clone(),
+                u0: u.clone(),
+                f0,
+                y0: self.output(x)?,
+            }
+        })
     }
     fn state_names(&self) -> Vec<String> {
         vec!["p".into(), "v".into(), "w".into()]
@@ -76,8 +90,8 @@ impl Dynamics for Lti {
     fn output_names(&self) -> Vec<String> {
         vec!["y".into()]
     }
-    fn output(&self, x: &DVector<f64>) -> DVector<f64> {
-        &self.c * x
+    fn output(&self, x: &DVector<f64>) -> Result<DVector<f64>, ModelError> {
+        Ok(&self.c * x)
     }
 }
 
@@ -246,7 +260,7 @@ fn converged_nmpc_on_a_linear_model_equals_linear_mpc() {
                     // Cold at step 0 (iterates like converged: two QPs on a linear model).
                     assert_eq!(cmd.diag.iterations, if step == 0 { 2 } else { 1 });
                 }
-                x = sys.step(&x, &cmd.u, DT);
+                x = sys.step(&x, &cmd.u, DT).unwrap();
                 u_prev = cmd.u.clone();
             }
         }
@@ -266,27 +280,39 @@ impl Dynamics for Paper000 {
     fn nu(&self) -> usize {
         1
     }
-    fn f(&self, _x: &DVector<f64>, _u: &DVector<f64>) -> DVector<f64> {
+    fn f(&self, _x: &DVector<f64>, _u: &DVector<f64>) -> Result<DVector<f64>, ModelError> {
         unreachable!("the NMPC uses the discrete step")
     }
-    fn step(&self, x: &DVector<f64>, u: &DVector<f64>, _dt: f64) -> DVector<f64> {
-        &self.a * x + &self.b * u
+    fn step(
+        &self,
+        x: &DVector<f64>,
+        u: &DVector<f64>,
+        _dt: f64,
+    ) -> Result<DVector<f64>, ModelError> {
+        Ok(&self.a * x + &self.b * u)
     }
-    fn linearize(&self, x: &DVector<f64>, u: &DVector<f64>, dt: Option<f64>) -> Linearization {
-        assert!(
-            dt.is_some(),
-            "all tracked names are states: no output Jacobian needed"
-        );
-        Linearization {
-            a: self.a.clone(),
-            b: self.b.clone(),
-            c: DMatrix::identity(4, 4),
-            d: DMatrix::zeros(4, 1),
-            x0: x.clone(),
-            u0: u.clone(),
-            f0: self.step(x, u, 0.05),
-            y0: x.clone(),
-        }
+    fn linearize(
+        &self,
+        x: &DVector<f64>,
+        u: &DVector<f64>,
+        dt: Option<f64>,
+    ) -> Result<Linearization, ModelError> {
+        Ok({
+            assert!(
+                dt.is_some(),
+                "all tracked names are states: no output Jacobian needed"
+            );
+            Linearization {
+                a: self.a.clone(),
+                b: self.b.clone(),
+                c: DMatrix::identity(4, 4),
+                d: DMatrix::zeros(4, 1),
+                x0: x.clone(),
+                u0: u.clone(),
+                f0: self.step(x, u, 0.05)?,
+                y0: x.clone(),
+            }
+        })
     }
     fn state_names(&self) -> Vec<String> {
         ["cart.q", "cart.v", "pole.q", "pole.v"]
@@ -450,7 +476,7 @@ fn run_cp(c: &mut Nmpc, x0: DVector<f64>, r: f64, steps: usize) -> Run {
     c.reset(&obs(&x));
     for k in 0..steps {
         let cmd = c.step(k as f64 * 0.05, &obs(&x), &pv).unwrap();
-        x = plant.step(&x, &cmd.u, 0.05);
+        x = plant.step(&x, &cmd.u, 0.05).unwrap();
         out.xs.push(x.clone());
         out.us.push(cmd.u[0]);
         out.kkt.push(cmd.diag.extra[0].1);
@@ -493,7 +519,7 @@ fn tight_input_bound_is_never_left() {
             assert_eq!(cmd.diag.status, SolveStatus::Solved, "{mode:?} step {k}");
             hit_lo |= u < -0.08 + 1e-6;
             hit_hi |= u > 0.05 - 1e-6;
-            x = sys.step(&x, &cmd.u, DT);
+            x = sys.step(&x, &cmd.u, DT).unwrap();
         }
         assert!(hit_lo && hit_hi, "{mode:?}: the bounds were never active");
     }
@@ -664,23 +690,33 @@ impl Dynamics for Flaky {
     fn nu(&self) -> usize {
         1
     }
-    fn f(&self, x: &DVector<f64>, u: &DVector<f64>) -> DVector<f64> {
+    fn f(&self, x: &DVector<f64>, u: &DVector<f64>) -> Result<DVector<f64>, ModelError> {
         self.inner.f(x, u)
     }
-    fn step(&self, x: &DVector<f64>, u: &DVector<f64>, dt: f64) -> DVector<f64> {
+    fn step(
+        &self,
+        x: &DVector<f64>,
+        u: &DVector<f64>,
+        dt: f64,
+    ) -> Result<DVector<f64>, ModelError> {
         if self.nan.get() {
-            DVector::from_element(4, f64::NAN)
+            Ok(DVector::from_element(4, f64::NAN))
         } else {
             self.inner.step(x, u, dt)
         }
     }
-    fn linearize(&self, x: &DVector<f64>, u: &DVector<f64>, dt: Option<f64>) -> Linearization {
-        let mut l = self.inner.linearize(x, u, dt);
+    fn linearize(
+        &self,
+        x: &DVector<f64>,
+        u: &DVector<f64>,
+        dt: Option<f64>,
+    ) -> Result<Linearization, ModelError> {
+        let mut l = self.inner.linearize(x, u, dt)?;
         if self.nan.get() {
             l.a[(1, 2)] = f64::NAN;
             l.f0[0] = f64::NAN;
         }
-        l
+        Ok(l)
     }
     fn state_names(&self) -> Vec<String> {
         self.inner.state_names()
@@ -714,9 +750,11 @@ fn a_nan_model_gives_fallbacks_not_panics() {
         assert_eq!(plan.shape(), (1, 30));
         assert_eq!(good.u[0], plan[(0, 0)]);
         // The plan is the model's: its first input takes the predicted x_0 to x_1.
-        let x1 = CartPendulum::default().step(&pred.column(0).into_owned(), &good.u, 0.05);
+        let x1 = CartPendulum::default()
+            .step(&pred.column(0).into_owned(), &good.u, 0.05)
+            .unwrap();
         assert!((x1 - pred.column(1)).amax() < 1e-6, "{mode:?}");
-        x = plant.step(&x, &good.u, 0.05);
+        x = plant.step(&x, &good.u, 0.05).unwrap();
         nan.set(true);
         for k in 1..=3 {
             let cmd = c.step(0.05 * k as f64, &obs(&x), &pv).unwrap();
@@ -730,7 +768,7 @@ fn a_nan_model_gives_fallbacks_not_panics() {
             assert_eq!(cmd.u[0], plan[(0, k)], "{mode:?}/{form:?}: step {k}");
             assert!(cmd.u[0].abs() <= 3.0);
             assert!(cmd.diag.predicted.is_none() && cmd.diag.planned_inputs.is_none());
-            x = plant.step(&x, &cmd.u, 0.05);
+            x = plant.step(&x, &cmd.u, 0.05).unwrap();
         }
         assert_eq!(c.fallback_steps(), 3);
         nan.set(false);
@@ -900,29 +938,43 @@ impl Dynamics for Pendulum {
     fn nu(&self) -> usize {
         1
     }
-    fn f(&self, x: &DVector<f64>, u: &DVector<f64>) -> DVector<f64> {
-        DVector::from_row_slice(&self.rhs(&[x[0], x[1]], u[0]))
+    fn f(&self, x: &DVector<f64>, u: &DVector<f64>) -> Result<DVector<f64>, ModelError> {
+        Ok(DVector::from_row_slice(&self.rhs(&[x[0], x[1]], u[0])))
     }
-    fn step(&self, x: &DVector<f64>, u: &DVector<f64>, dt: f64) -> DVector<f64> {
-        DVector::from_row_slice(&self.rk4(&[x[0], x[1]], u[0], dt).0)
+    fn step(
+        &self,
+        x: &DVector<f64>,
+        u: &DVector<f64>,
+        dt: f64,
+    ) -> Result<DVector<f64>, ModelError> {
+        Ok(DVector::from_row_slice(
+            &self.rk4(&[x[0], x[1]], u[0], dt).0,
+        ))
     }
-    fn linearize(&self, x: &DVector<f64>, u: &DVector<f64>, dt: Option<f64>) -> Linearization {
-        let xa = [x[0], x[1]];
-        let (f0, j) = match dt {
-            Some(dt) => self.rk4(&xa, u[0], dt),
-            None => (self.rhs(&xa, u[0]), self.jac(&xa)),
-        };
-        let (s, c) = x[0].sin_cos();
-        Linearization {
-            a: DMatrix::from_fn(2, 2, |r, c| j[r][c]),
-            b: DMatrix::from_fn(2, 1, |r, _| j[r][2]),
-            c: DMatrix::from_row_slice(2, 2, &[self.l * c, 0.0, self.l * s, 0.0]),
-            d: DMatrix::zeros(2, 1),
-            x0: x.clone(),
-            u0: u.clone(),
-            f0: DVector::from_row_slice(&f0),
-            y0: self.output(x),
-        }
+    fn linearize(
+        &self,
+        x: &DVector<f64>,
+        u: &DVector<f64>,
+        dt: Option<f64>,
+    ) -> Result<Linearization, ModelError> {
+        Ok({
+            let xa = [x[0], x[1]];
+            let (f0, j) = match dt {
+                Some(dt) => self.rk4(&xa, u[0], dt),
+                None => (self.rhs(&xa, u[0]), self.jac(&xa)),
+            };
+            let (s, c) = x[0].sin_cos();
+            Linearization {
+                a: DMatrix::from_fn(2, 2, |r, c| j[r][c]),
+                b: DMatrix::from_fn(2, 1, |r, _| j[r][2]),
+                c: DMatrix::from_row_slice(2, 2, &[self.l * c, 0.0, self.l * s, 0.0]),
+                d: DMatrix::zeros(2, 1),
+                x0: x.clone(),
+                u0: u.clone(),
+                f0: DVector::from_row_slice(&f0),
+                y0: self.output(x)?,
+            }
+        })
     }
     fn state_names(&self) -> Vec<String> {
         vec!["pend.q".into(), "pend.v".into()]
@@ -930,8 +982,11 @@ impl Dynamics for Pendulum {
     fn output_names(&self) -> Vec<String> {
         vec!["tip.x".into(), "tip.y".into()]
     }
-    fn output(&self, x: &DVector<f64>) -> DVector<f64> {
-        DVector::from_vec(vec![self.l * x[0].sin(), -self.l * x[0].cos()])
+    fn output(&self, x: &DVector<f64>) -> Result<DVector<f64>, ModelError> {
+        Ok(DVector::from_vec(vec![
+            self.l * x[0].sin(),
+            -self.l * x[0].cos(),
+        ]))
     }
 }
 
@@ -940,7 +995,7 @@ fn pendulum_jacobian_is_exact() {
     let p = Pendulum::new();
     let x = DVector::from_vec(vec![0.7, -1.3]);
     let u = DVector::from_vec(vec![2.0]);
-    let l = p.linearize(&x, &u, Some(0.05));
+    let l = p.linearize(&x, &u, Some(0.05)).unwrap();
     let h = 1e-6;
     for c in 0..3 {
         let (mut xp, mut xm, mut up, mut um) = (x.clone(), x.clone(), u.clone(), u.clone());
@@ -951,7 +1006,7 @@ fn pendulum_jacobian_is_exact() {
             up[0] += h;
             um[0] -= h;
         }
-        let fd = (p.step(&xp, &up, 0.05) - p.step(&xm, &um, 0.05)) / (2.0 * h);
+        let fd = (p.step(&xp, &up, 0.05).unwrap() - p.step(&xm, &um, 0.05).unwrap()) / (2.0 * h);
         let col = if c < 2 {
             l.a.column(c).into_owned()
         } else {
@@ -1010,7 +1065,7 @@ fn pendulum_tip_tracking_rti_and_converged() {
                 worst_kkt = worst_kkt.max(cmd.diag.extra[0].1);
             }
             us.push(cmd.u[0]);
-            x = plant.step(&x, &cmd.u, dt);
+            x = plant.step(&x, &cmd.u, dt).unwrap();
             if k >= 60 {
                 let th = th_ref(t + dt);
                 err += ((x[0].sin() - th.sin()).powi(2) + (x[0].cos() - th.cos()).powi(2)).sqrt();
@@ -1062,7 +1117,9 @@ fn held_moves_follow_the_feedforward_shape() {
     let pred = cmd.diag.predicted.unwrap();
     let mut x = x0.clone();
     for k in 0..8 {
-        x = model.step(&x, &DVector::from_element(1, uff(k)), DT);
+        x = model
+            .step(&x, &DVector::from_element(1, uff(k)), DT)
+            .unwrap();
         let e = (&x - pred.column(k + 1)).amax();
         assert!(e < 1e-9, "sample {}: predicted state off by {e}", k + 1);
     }
@@ -1095,7 +1152,7 @@ fn state_disturbance_removes_the_offset_of_an_unmodelled_force() {
     // The plant is the model plus a constant input force 0.3 the model does not know; y tracks a
     // constant 1. Without a disturbance model the steady state is biased; with `state` it is not.
     let model = Lti::new(DT);
-    let plant = |x: &DVector<f64>, u: &DVector<f64>| model.step(x, &u.add_scalar(0.3), DT);
+    let plant = |x: &DVector<f64>, u: &DVector<f64>| model.step(x, &u.add_scalar(0.3), DT).unwrap();
     let pv = Preview {
         dt: DT,
         values: vec![DVector::from_vec(vec![1.0, 0.0, 0.0]); 21],

@@ -5,7 +5,7 @@
 //!
 //! Run: `CARGO_TARGET_DIR=/work/target-plan cargo test --release -p mpc-controllers --test trajopt -- --nocapture`
 
-use mpc_controllers::model::{Dynamics, Linearization};
+use mpc_controllers::model::{Dynamics, Linearization, ModelError};
 use mpc_controllers::plan::{plan, solve_outputs, Method, Plan, PlanProblem, Target};
 use mpc_controllers::ControlError;
 use nalgebra::{DMatrix, DVector};
@@ -22,38 +22,50 @@ impl Dynamics for DoubleIntegrator {
     fn nu(&self) -> usize {
         1
     }
-    fn f(&self, x: &DVector<f64>, u: &DVector<f64>) -> DVector<f64> {
-        DVector::from_vec(vec![x[1], u[0]])
+    fn f(&self, x: &DVector<f64>, u: &DVector<f64>) -> Result<DVector<f64>, ModelError> {
+        Ok(DVector::from_vec(vec![x[1], u[0]]))
     }
-    fn step(&self, x: &DVector<f64>, u: &DVector<f64>, dt: f64) -> DVector<f64> {
-        DVector::from_vec(vec![
+    fn step(
+        &self,
+        x: &DVector<f64>,
+        u: &DVector<f64>,
+        dt: f64,
+    ) -> Result<DVector<f64>, ModelError> {
+        Ok(DVector::from_vec(vec![
             x[0] + x[1] * dt + 0.5 * u[0] * dt * dt,
             x[1] + u[0] * dt,
-        ])
+        ]))
     }
-    fn linearize(&self, x: &DVector<f64>, u: &DVector<f64>, dt: Option<f64>) -> Linearization {
-        let (a, b, f0) = match dt {
-            None => (
-                DMatrix::from_row_slice(2, 2, &[0.0, 1.0, 0.0, 0.0]),
-                DMatrix::from_row_slice(2, 1, &[0.0, 1.0]),
-                self.f(x, u),
-            ),
-            Some(h) => (
-                DMatrix::from_row_slice(2, 2, &[1.0, h, 0.0, 1.0]),
-                DMatrix::from_row_slice(2, 1, &[0.5 * h * h, h]),
-                self.step(x, u, h),
-            ),
-        };
-        Linearization {
-            a,
-            b,
-            c: DMatrix::identity(2, 2),
-            d: DMatrix::zeros(2, 1),
-            x0: x.clone(),
-            u0: u.clone(),
-            f0,
-            y0: x.clone(),
-        }
+    fn linearize(
+        &self,
+        x: &DVector<f64>,
+        u: &DVector<f64>,
+        dt: Option<f64>,
+    ) -> Result<Linearization, ModelError> {
+        Ok({
+            let (a, b, f0) = match dt {
+                None => (
+                    DMatrix::from_row_slice(2, 2, &[0.0, 1.0, 0.0, 0.0]),
+                    DMatrix::from_row_slice(2, 1, &[0.0, 1.0]),
+                    self.f(x, u)?,
+                ),
+                Some(h) => (
+                    DMatrix::from_row_slice(2, 2, &[1.0, h, 0.0, 1.0]),
+                    DMatrix::from_row_slice(2, 1, &[0.5 * h * h, h]),
+                    self.step(x, u, h)?,
+                ),
+            };
+            Linearization {
+                a,
+                b,
+                c: DMatrix::identity(2, 2),
+                d: DMatrix::zeros(2, 1),
+                x0: x.clone(),
+                u0: u.clone(),
+                f0,
+                y0: x.clone(),
+            }
+        })
     }
     fn state_names(&self) -> Vec<String> {
         vec!["p".into(), "v".into()]
@@ -92,7 +104,7 @@ impl Pendulum {
         };
         let stage = |xs: &DVector<f64>, sxs: &DMatrix<f64>| {
             let (a, b) = self.jac(xs);
-            (self.f(xs, u), &a * sxs + &b * &su)
+            (self.f(xs, u).unwrap(), &a * sxs + &b * &su)
         };
         let (k1, d1) = stage(x, &sx);
         let (k2, d2) = stage(&(x + &k1 * (h / 2.0)), &(&sx + &d1 * (h / 2.0)));
@@ -111,61 +123,77 @@ impl Dynamics for Pendulum {
     fn nu(&self) -> usize {
         1
     }
-    fn f(&self, x: &DVector<f64>, u: &DVector<f64>) -> DVector<f64> {
-        let ml2 = M * L * L;
-        DVector::from_vec(vec![x[1], (u[0] - B * x[1] - M * G * L * x[0].sin()) / ml2])
+    fn f(&self, x: &DVector<f64>, u: &DVector<f64>) -> Result<DVector<f64>, ModelError> {
+        Ok({
+            let ml2 = M * L * L;
+            DVector::from_vec(vec![x[1], (u[0] - B * x[1] - M * G * L * x[0].sin()) / ml2])
+        })
     }
-    fn step(&self, x: &DVector<f64>, u: &DVector<f64>, dt: f64) -> DVector<f64> {
-        let h = dt / self.substeps as f64;
-        let mut x = x.clone();
-        for _ in 0..self.substeps {
-            x = self.rk4(&x, u, h).0;
-        }
-        x
-    }
-    fn linearize(&self, x: &DVector<f64>, u: &DVector<f64>, dt: Option<f64>) -> Linearization {
-        let (a, b, f0) = match dt {
-            None => {
-                let (a, b) = self.jac(x);
-                (a, b, self.f(x, u))
+    fn step(
+        &self,
+        x: &DVector<f64>,
+        u: &DVector<f64>,
+        dt: f64,
+    ) -> Result<DVector<f64>, ModelError> {
+        Ok({
+            let h = dt / self.substeps as f64;
+            let mut x = x.clone();
+            for _ in 0..self.substeps {
+                x = self.rk4(&x, u, h).0;
             }
-            Some(dt) => {
-                let h = dt / self.substeps as f64;
-                let mut xk = x.clone();
-                let mut j = DMatrix::<f64>::identity(2, 3);
-                for _ in 0..self.substeps {
-                    let (xn, jn) = self.rk4(&xk, u, h);
-                    // chain: d xn / d(x0, u) = jn_x * j + [0, jn_u]
-                    let jx = jn.columns(0, 2).into_owned();
-                    let mut jnew = &jx * &j;
-                    for r in 0..2 {
-                        jnew[(r, 2)] += jn[(r, 2)];
-                    }
-                    j = jnew;
-                    xk = xn;
+            x
+        })
+    }
+    fn linearize(
+        &self,
+        x: &DVector<f64>,
+        u: &DVector<f64>,
+        dt: Option<f64>,
+    ) -> Result<Linearization, ModelError> {
+        Ok({
+            let (a, b, f0) = match dt {
+                None => {
+                    let (a, b) = self.jac(x);
+                    (a, b, self.f(x, u)?)
                 }
-                (
-                    j.columns(0, 2).into_owned(),
-                    j.columns(2, 1).into_owned(),
-                    xk,
-                )
+                Some(dt) => {
+                    let h = dt / self.substeps as f64;
+                    let mut xk = x.clone();
+                    let mut j = DMatrix::<f64>::identity(2, 3);
+                    for _ in 0..self.substeps {
+                        let (xn, jn) = self.rk4(&xk, u, h);
+                        // chain: d xn / d(x0, u) = jn_x * j + [0, jn_u]
+                        let jx = jn.columns(0, 2).into_owned();
+                        let mut jnew = &jx * &j;
+                        for r in 0..2 {
+                            jnew[(r, 2)] += jn[(r, 2)];
+                        }
+                        j = jnew;
+                        xk = xn;
+                    }
+                    (
+                        j.columns(0, 2).into_owned(),
+                        j.columns(2, 1).into_owned(),
+                        xk,
+                    )
+                }
+            };
+            let c = DMatrix::from_row_slice(
+                4,
+                2,
+                &[1.0, 0.0, 0.0, 1.0, L * x[0].cos(), 0.0, L * x[0].sin(), 0.0],
+            );
+            Linearization {
+                a,
+                b,
+                c,
+                d: DMatrix::zeros(4, 1),
+                x0: x.clone(),
+                u0: u.clone(),
+                f0,
+                y0: self.output(x)?,
             }
-        };
-        let c = DMatrix::from_row_slice(
-            4,
-            2,
-            &[1.0, 0.0, 0.0, 1.0, L * x[0].cos(), 0.0, L * x[0].sin(), 0.0],
-        );
-        Linearization {
-            a,
-            b,
-            c,
-            d: DMatrix::zeros(4, 1),
-            x0: x.clone(),
-            u0: u.clone(),
-            f0,
-            y0: self.output(x),
-        }
+        })
     }
     fn state_names(&self) -> Vec<String> {
         vec!["pole.q".into(), "pole.v".into()]
@@ -178,8 +206,13 @@ impl Dynamics for Pendulum {
             "tip.y".into(),
         ]
     }
-    fn output(&self, x: &DVector<f64>) -> DVector<f64> {
-        DVector::from_vec(vec![x[0], x[1], L * x[0].sin(), -L * x[0].cos()])
+    fn output(&self, x: &DVector<f64>) -> Result<DVector<f64>, ModelError> {
+        Ok(DVector::from_vec(vec![
+            x[0],
+            x[1],
+            L * x[0].sin(),
+            -L * x[0].cos(),
+        ]))
     }
 }
 
@@ -225,10 +258,10 @@ fn simulate(dy: &dyn Dynamics, plan: &Plan, x0: &DVector<f64>, dt: f64) -> DVect
         let u0 = plan.input_at(t + eps);
         let um = plan.input_at(t + h / 2.0);
         let u1 = plan.input_at(t + h - eps);
-        let k1 = dy.f(&x, &u0);
-        let k2 = dy.f(&(&x + &k1 * (h / 2.0)), &um);
-        let k3 = dy.f(&(&x + &k2 * (h / 2.0)), &um);
-        let k4 = dy.f(&(&x + &k3 * h), &u1);
+        let k1 = dy.f(&x, &u0).unwrap();
+        let k2 = dy.f(&(&x + &k1 * (h / 2.0)), &um).unwrap();
+        let k3 = dy.f(&(&x + &k2 * (h / 2.0)), &um).unwrap();
+        let k4 = dy.f(&(&x + &k3 * h), &u1).unwrap();
         x += (k1 + k2 * 2.0 + k3 * 2.0 + k4) * (h / 6.0);
     }
     x
@@ -414,7 +447,7 @@ fn pendulum_swing_shooting_and_collocation_agree() {
         }
         // Independent check: the input law simulated forward at a fine RK4 step.
         let xe = simulate(&dy, &p, &x0, 1e-3);
-        let ye = dy.output(&xe);
+        let ye = dy.output(&xe).unwrap();
         let miss = ((ye[2] - th.sin()).powi(2) + (ye[3] + th.cos()).powi(2)).sqrt();
         let off = ((ye[2] - y[2]).powi(2) + (ye[3] - y[3]).powi(2)).sqrt();
         println!(

@@ -9,7 +9,11 @@ use super::state::{
 };
 use super::tangent::JacobianWork;
 use super::{check_len, ModelError};
-use mpc_controllers::model::{Dynamics, Linearization, RigidBody};
+use crate::robot::RootJoint;
+use mpc_controllers::model::{
+    check_finite, check_len as seam_check_len, Dynamics, Linearization, ModelError as SeamError,
+    RigidBody,
+};
 use mpc_controllers::names::{self, FrameQuantity};
 use nalgebra::{DMatrix, DVector, Vector3};
 use num_dual::Dual64;
@@ -27,8 +31,9 @@ use std::sync::Mutex;
 /// quaternion normalisation, so it has no component along the quaternion's radial direction), and
 /// `C = dg/dx`, `D = 0`.
 ///
-/// The trait methods panic on wrong vector lengths (a programming error of the caller); the
-/// `try_*` methods return [`ModelError`] instead.
+/// The trait methods return the controllers crate's `ModelError` for wrong lengths, non-finite
+/// entries (naming the state), a zero base quaternion and the model's own errors; the `try_*`
+/// methods take slices and return this crate's [`ModelError`].
 pub struct RigidBodyModel {
     model: Model,
     settings: StepSettings,
@@ -375,10 +380,84 @@ impl RigidBodyModel {
     }
 }
 
-fn expect<T>(r: Result<T, ModelError>, what: &str) -> T {
-    match r {
-        Ok(v) => v,
-        Err(e) => panic!("RigidBodyModel::{what}: {e}"),
+impl RigidBodyModel {
+    /// The state's length and finiteness (naming the first bad entry), and for a floating root a
+    /// quaternion that can be normalised.
+    fn check_state(&self, x: &DVector<f64>) -> Result<(), SeamError> {
+        let nx = self.model.nq + self.model.nv;
+        seam_check_len("state", nx, x.len())?;
+        if let Some(i) = x.iter().position(|v| !v.is_finite()) {
+            return Err(SeamError::NonFinite {
+                what: format!("state {}", self.state_name(i)),
+                value: x[i],
+            });
+        }
+        if self.model.root == RootJoint::Floating {
+            // The root's q entries come first: position (3), then the quaternion (4).
+            let quat = 3..7;
+            if x.rows(quat.start, quat.len()).norm() == 0.0 {
+                let names: Vec<String> = quat.map(|i| self.state_name(i)).collect();
+                return Err(SeamError::Other(format!(
+                    "state {} is a zero quaternion: the base orientation needs a unit \
+                     quaternion (e.g. {} = 1)",
+                    names.join(", "),
+                    names[0]
+                )));
+            }
+        }
+        Ok(())
+    }
+
+    /// An input's length and finiteness.
+    fn check_input(&self, u: &DVector<f64>) -> Result<(), SeamError> {
+        seam_check_len("input", self.model.nu, u.len())?;
+        check_finite("input", u.as_slice())
+    }
+
+    fn state_name(&self, i: usize) -> String {
+        let nq = self.model.nq;
+        let name = if i < nq {
+            self.model.q_names.get(i)
+        } else {
+            self.model.v_names.get(i - nq)
+        };
+        name.cloned().unwrap_or_else(|| format!("entry {i}"))
+    }
+
+    /// `(q, v)` of a configuration and velocity checked as a state.
+    fn check_qv(&self, q: &DVector<f64>, v: Option<&DVector<f64>>) -> Result<(), SeamError> {
+        seam_check_len("q", self.model.nq, q.len())?;
+        check_finite("q", q.as_slice())?;
+        if let Some(v) = v {
+            seam_check_len("v", self.model.nv, v.len())?;
+            check_finite("v", v.as_slice())?;
+        }
+        Ok(())
+    }
+}
+
+/// A result checked finite: a finite state can still overflow in a step.
+fn finite_result(what: &str, v: DVector<f64>) -> Result<DVector<f64>, SeamError> {
+    check_finite(what, v.as_slice())?;
+    Ok(v)
+}
+
+impl From<ModelError> for SeamError {
+    fn from(e: ModelError) -> Self {
+        match e {
+            ModelError::Dimension {
+                what,
+                expected,
+                got,
+            } => SeamError::Dimension {
+                what,
+                expected,
+                got,
+            },
+            ModelError::Singular(m) => SeamError::SingularMassMatrix(m),
+            ModelError::UnknownFrame { name, .. } => SeamError::UnknownFrame(name),
+            other => SeamError::Other(other.to_string()),
+        }
     }
 }
 
@@ -389,28 +468,35 @@ impl Dynamics for RigidBodyModel {
     fn nu(&self) -> usize {
         self.model.nu
     }
-    fn f(&self, x: &DVector<f64>, u: &DVector<f64>) -> DVector<f64> {
-        expect(self.try_f(x.as_slice(), u.as_slice()), "f")
+    fn f(&self, x: &DVector<f64>, u: &DVector<f64>) -> Result<DVector<f64>, SeamError> {
+        self.check_state(x)?;
+        self.check_input(u)?;
+        finite_result("f(x, u)", self.try_f(x.as_slice(), u.as_slice())?)
     }
-    fn step(&self, x: &DVector<f64>, u: &DVector<f64>, dt: f64) -> DVector<f64> {
-        expect(self.try_step(x.as_slice(), u.as_slice(), dt), "step")
+    fn step(&self, x: &DVector<f64>, u: &DVector<f64>, dt: f64) -> Result<DVector<f64>, SeamError> {
+        self.check_state(x)?;
+        self.check_input(u)?;
+        finite_result("next state", self.try_step(x.as_slice(), u.as_slice(), dt)?)
     }
-    fn linearize(&self, x: &DVector<f64>, u: &DVector<f64>, dt: Option<f64>) -> Linearization {
-        expect(
-            self.try_linearize(x.as_slice(), u.as_slice(), dt),
-            "linearize",
-        )
+    fn linearize(
+        &self,
+        x: &DVector<f64>,
+        u: &DVector<f64>,
+        dt: Option<f64>,
+    ) -> Result<Linearization, SeamError> {
+        self.check_state(x)?;
+        self.check_input(u)?;
+        Ok(self.try_linearize(x.as_slice(), u.as_slice(), dt)?)
     }
     fn linearize_state(
         &self,
         x: &DVector<f64>,
         u: &DVector<f64>,
         dt: Option<f64>,
-    ) -> Linearization {
-        expect(
-            self.try_linearize_state(x.as_slice(), u.as_slice(), dt),
-            "linearize",
-        )
+    ) -> Result<Linearization, SeamError> {
+        self.check_state(x)?;
+        self.check_input(u)?;
+        Ok(self.try_linearize_state(x.as_slice(), u.as_slice(), dt)?)
     }
     fn state_names(&self) -> Vec<String> {
         self.model
@@ -423,8 +509,9 @@ impl Dynamics for RigidBodyModel {
     fn output_names(&self) -> Vec<String> {
         self.output_names.clone()
     }
-    fn output(&self, x: &DVector<f64>) -> DVector<f64> {
-        expect(self.try_outputs(x.as_slice()), "output")
+    fn output(&self, x: &DVector<f64>) -> Result<DVector<f64>, SeamError> {
+        self.check_state(x)?;
+        Ok(self.try_outputs(x.as_slice())?)
     }
 }
 
@@ -435,11 +522,13 @@ impl RigidBody for RigidBodyModel {
     fn nv(&self) -> usize {
         self.model.nv
     }
-    fn mass_matrix(&self, q: &DVector<f64>) -> DMatrix<f64> {
-        expect(self.try_mass_matrix(q.as_slice()), "mass_matrix")
+    fn mass_matrix(&self, q: &DVector<f64>) -> Result<DMatrix<f64>, SeamError> {
+        self.check_qv(q, None)?;
+        Ok(self.try_mass_matrix(q.as_slice())?)
     }
-    fn bias(&self, q: &DVector<f64>, v: &DVector<f64>) -> DVector<f64> {
-        expect(self.try_bias(q.as_slice(), v.as_slice()), "bias")
+    fn bias(&self, q: &DVector<f64>, v: &DVector<f64>) -> Result<DVector<f64>, SeamError> {
+        self.check_qv(q, Some(v))?;
+        Ok(self.try_bias(q.as_slice(), v.as_slice())?)
     }
     fn actuation(&self) -> DMatrix<f64> {
         let mut s = DMatrix::zeros(self.model.nv, self.model.nu);
@@ -454,75 +543,78 @@ impl RigidBody for RigidBodyModel {
     fn frame_names(&self) -> Vec<String> {
         self.model.frames.iter().map(|f| f.name.clone()).collect()
     }
-    fn frame_position(&self, frame: &str, q: &DVector<f64>) -> Option<Vector3<f64>> {
-        self.try_frame_position(frame, q.as_slice()).ok()
+    fn frame_position(&self, frame: &str, q: &DVector<f64>) -> Result<Vector3<f64>, SeamError> {
+        self.check_qv(q, None)?;
+        Ok(self.try_frame_position(frame, q.as_slice())?)
     }
     fn frame_velocity(
         &self,
         frame: &str,
         q: &DVector<f64>,
         v: &DVector<f64>,
-    ) -> Option<(Vector3<f64>, Vector3<f64>)> {
-        self.try_frame_velocity(frame, q.as_slice(), v.as_slice())
-            .ok()
+    ) -> Result<(Vector3<f64>, Vector3<f64>), SeamError> {
+        self.check_qv(q, Some(v))?;
+        Ok(self.try_frame_velocity(frame, q.as_slice(), v.as_slice())?)
     }
-    fn frame_jacobian(&self, frame: &str, q: &DVector<f64>) -> Option<DMatrix<f64>> {
-        self.try_frame_jacobian(frame, q.as_slice()).ok()
+    fn frame_jacobian(&self, frame: &str, q: &DVector<f64>) -> Result<DMatrix<f64>, SeamError> {
+        self.check_qv(q, None)?;
+        Ok(self.try_frame_jacobian(frame, q.as_slice())?)
     }
     fn frame_acceleration_bias(
         &self,
         frame: &str,
         q: &DVector<f64>,
         v: &DVector<f64>,
-    ) -> Option<(Vector3<f64>, Vector3<f64>)> {
-        self.try_frame_acceleration_bias(frame, q.as_slice(), v.as_slice())
-            .ok()
+    ) -> Result<(Vector3<f64>, Vector3<f64>), SeamError> {
+        self.check_qv(q, Some(v))?;
+        Ok(self.try_frame_acceleration_bias(frame, q.as_slice(), v.as_slice())?)
     }
-    fn generalized_jacobian(&self, frame: &str, q: &DVector<f64>) -> Option<DMatrix<f64>> {
-        self.try_generalized_jacobian(frame, q.as_slice()).ok()
+    fn generalized_jacobian(
+        &self,
+        frame: &str,
+        q: &DVector<f64>,
+    ) -> Result<DMatrix<f64>, SeamError> {
+        self.check_qv(q, None)?;
+        Ok(self.try_generalized_jacobian(frame, q.as_slice())?)
     }
     fn generalized_jacobian_rate(
         &self,
         frame: &str,
         q: &DVector<f64>,
         v: &DVector<f64>,
-    ) -> Option<DMatrix<f64>> {
-        self.try_generalized_jacobian_rate(frame, q.as_slice(), v.as_slice())
-            .ok()
+    ) -> Result<DMatrix<f64>, SeamError> {
+        self.check_qv(q, Some(v))?;
+        Ok(self.try_generalized_jacobian_rate(frame, q.as_slice(), v.as_slice())?)
     }
     fn inverse_dynamics(
         &self,
         q: &DVector<f64>,
         v: &DVector<f64>,
         a: &DVector<f64>,
-    ) -> DVector<f64> {
-        expect(
-            self.try_inverse_dynamics(q.as_slice(), v.as_slice(), a.as_slice()),
-            "inverse_dynamics",
-        )
+    ) -> Result<DVector<f64>, SeamError> {
+        self.check_qv(q, Some(v))?;
+        Ok(self.try_inverse_dynamics(q.as_slice(), v.as_slice(), a.as_slice())?)
     }
     fn forward_dynamics(
         &self,
         q: &DVector<f64>,
         v: &DVector<f64>,
         tau: &DVector<f64>,
-    ) -> DVector<f64> {
-        expect(
-            self.try_forward_dynamics(q.as_slice(), v.as_slice(), tau.as_slice()),
-            "forward_dynamics",
-        )
+    ) -> Result<DVector<f64>, SeamError> {
+        self.check_qv(q, Some(v))?;
+        Ok(self.try_forward_dynamics(q.as_slice(), v.as_slice(), tau.as_slice())?)
     }
-    fn momentum(&self, q: &DVector<f64>, v: &DVector<f64>) -> Option<(Vector3<f64>, Vector3<f64>)> {
-        Some(expect(
-            self.try_momentum(q.as_slice(), v.as_slice()),
-            "momentum",
-        ))
+    fn momentum(
+        &self,
+        q: &DVector<f64>,
+        v: &DVector<f64>,
+    ) -> Result<(Vector3<f64>, Vector3<f64>), SeamError> {
+        self.check_qv(q, Some(v))?;
+        Ok(self.try_momentum(q.as_slice(), v.as_slice())?)
     }
-    fn center_of_mass(&self, q: &DVector<f64>) -> Option<Vector3<f64>> {
-        Some(expect(
-            self.try_center_of_mass(q.as_slice()),
-            "center_of_mass",
-        ))
+    fn center_of_mass(&self, q: &DVector<f64>) -> Result<Vector3<f64>, SeamError> {
+        self.check_qv(q, None)?;
+        Ok(self.try_center_of_mass(q.as_slice())?)
     }
 }
 

@@ -131,6 +131,8 @@ pub struct Summary {
     pub overshoot: Option<f64>,
     pub steady_state_error: Option<f64>,
     pub fallback_steps: usize,
+    /// Steps whose command was the controller's fallback after a model error.
+    pub model_error_steps: usize,
     /// Largest deviation of the plant's momentum from its start value over the run (free-floating
     /// robots conserve it), read at the end of every control period.
     pub momentum_drift: MomentumDrift,
@@ -328,6 +330,7 @@ pub fn summarize(study: &Study, log: &RunLog) -> Summary {
         steady_state_error: first_step.as_ref().map(|s| s.steady_state_error),
         step_response: steps,
         fallback_steps: log.fallback_steps,
+        model_error_steps: log.model_error_steps,
         momentum_drift: MomentumDrift {
             linear: log.momentum_max_deviation.0,
             angular: log.momentum_max_deviation.1,
@@ -594,6 +597,9 @@ pub fn table_rows(s: &Summary) -> Vec<(String, String)> {
     );
     if s.fallback_steps > 0 {
         row("solver fallbacks", s.fallback_steps.to_string());
+    }
+    if s.model_error_steps > 0 {
+        row("model errors", s.model_error_steps.to_string());
     }
     for (k, v) in &s.controller_report {
         row(k, format!("{v:.6}"));

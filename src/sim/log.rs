@@ -9,7 +9,8 @@ pub enum RunStatus {
     Ok,
     /// A failure condition of the world was met (or the state became non-finite).
     Failed(String),
-    /// The controller returned an error or a non-finite effort.
+    /// The controller returned an error or a non-finite effort, or its model failed (the
+    /// fallback steps ran; the reason names the first model error).
     ControllerError(String),
 }
 
@@ -66,6 +67,8 @@ pub struct RunLog {
     pub period: f64,
     /// Steps whose command was a solver fallback.
     pub fallback_steps: usize,
+    /// Steps whose command was the controller's fallback after a model error.
+    pub model_error_steps: usize,
     /// Values the controller reports (tuned gains, settings).
     pub controller_report: Vec<(String, f64)>,
     /// What the plant could not model as asked (e.g. joint friction).

@@ -51,6 +51,12 @@ pub fn run(
             }
         }
     }
+    if let (RunStatus::Ok, Some(first)) = (&status, &run.first_model_error) {
+        status = RunStatus::ControllerError(format!(
+            "model error in {} steps, the first {first}",
+            run.model_error_steps
+        ));
+    }
     let wall_time = start.elapsed().as_secs_f64();
     Ok(run.finish(spec, status, wall_time))
 }
@@ -82,6 +88,9 @@ struct ClosedLoop<'a> {
     records: Vec<Record>,
     extra_names: Vec<String>,
     fallback_steps: usize,
+    model_error_steps: usize,
+    /// The first model error's reason and time.
+    first_model_error: Option<String>,
     momentum0: (Vector3<f64>, Vector3<f64>),
     momentum_dev: (f64, f64),
 }
@@ -113,6 +122,8 @@ impl<'a> ClosedLoop<'a> {
             records: Vec::with_capacity(scenario.steps),
             extra_names: Vec::new(),
             fallback_steps: 0,
+            model_error_steps: 0,
+            first_model_error: None,
             momentum_dev: (0.0, 0.0),
         }
     }
@@ -165,8 +176,15 @@ impl<'a> ClosedLoop<'a> {
         if self.extra_names.is_empty() && !cmd.diag.extra.is_empty() {
             self.extra_names = cmd.diag.extra.iter().map(|(n, _)| n.to_string()).collect();
         }
-        if matches!(cmd.diag.status, SolveStatus::Fallback(_)) {
-            self.fallback_steps += 1;
+        match &cmd.diag.status {
+            SolveStatus::Fallback(_) => self.fallback_steps += 1,
+            SolveStatus::ModelError(reason) => {
+                self.model_error_steps += 1;
+                if self.first_model_error.is_none() {
+                    self.first_model_error = Some(format!("at t = {t:.4} s: {reason}"));
+                }
+            }
+            _ => {}
         }
         let poses = self.plant.link_poses();
         let saturated = self.hold(k, cmd.u.as_slice());
@@ -251,6 +269,7 @@ impl<'a> ClosedLoop<'a> {
             wall_time,
             period: self.scenario.period,
             fallback_steps: self.fallback_steps,
+            model_error_steps: self.model_error_steps,
             controller_report: self.controller.report(),
             warnings: self.plant.warnings().to_vec(),
             momentum: [self.momentum0, self.plant.momentum()],

@@ -75,7 +75,7 @@ pub fn reference(samples: usize, period: f64) -> Vec<DVector<f64>> {
     let dt = period / sub as f64;
     for k in 0..samples {
         let mut r = x.clone().resize_vertically(14, 0.0);
-        r.rows_mut(10, 4).copy_from(&fine.output(&x));
+        r.rows_mut(10, 4).copy_from(&fine.output(&x).unwrap());
         out.push(r);
         for j in 0..sub {
             let t = k as f64 * period + j as f64 * dt;

@@ -17,6 +17,7 @@
 //! reference has them, otherwise velocity and acceleration come from central differences of the
 //! reference samples (preview and the previous sample), second order in the period.
 
+use crate::control::fault::Fault;
 use crate::control::settings::broadcast;
 use crate::model::RigidBody;
 use crate::seam::*;
@@ -213,17 +214,11 @@ impl InverseDynamics {
         q: &DVector<f64>,
         v: &DVector<f64>,
         a_d: &DVector<f64>,
-    ) -> Result<DVector<f64>, String> {
-        let m = self.model.mass_matrix(q);
-        let h = self.model.bias(q, v) + self.model.damping().component_mul(v);
-        let jac = self
-            .model
-            .frame_jacobian(&self.frame, q)
-            .ok_or("no frame Jacobian")?;
-        let (_, jdv) = self
-            .model
-            .frame_acceleration_bias(&self.frame, q, v)
-            .ok_or("the model gives no frame acceleration bias (J' v)")?;
+    ) -> Result<DVector<f64>, Fault> {
+        let m = self.model.mass_matrix(q)?;
+        let h = self.model.bias(q, v)? + self.model.damping().component_mul(v);
+        let jac = self.model.frame_jacobian(&self.frame, q)?;
+        let (_, jdv) = self.model.frame_acceleration_bias(&self.frame, q, v)?;
         let n = self.axes.len();
         let rows: Vec<usize> = self.axes.iter().map(|&a| 3 + a).collect();
         let sub = |r: &[usize], c: &[usize], src: &DMatrix<f64>| {
@@ -302,38 +297,38 @@ impl Controller for InverseDynamics {
         let q = obs.x.rows(0, nq).into_owned();
         let v = obs.x.rows(nq, nv).into_owned();
         let (p_ref, v_ref, a_ref) = self.reference(reference);
-        let p = self
-            .model
-            .frame_position(&self.frame, &q)
-            .ok_or_else(|| ControlError::Failed(format!("no frame '{}'", self.frame)))?;
-        let (_, vel) = self
-            .model
-            .frame_velocity(&self.frame, &q, &v)
-            .ok_or_else(|| ControlError::Failed(format!("no frame '{}'", self.frame)))?;
         let n = self.axes.len();
-        let a_d = DVector::from_fn(n, |i, _| {
-            let ax = self.axes[i];
-            a_ref[i] + self.kd[i] * (v_ref[i] - vel[ax]) + self.kp[i] * (p_ref[i] - p[ax])
-        });
         self.previous_ref = Some(match &self.vel_ref {
             Some(vi) => DVector::from_iterator(n, vi.iter().map(|&i| reference.at(0)[i])),
             None => p_ref.clone(),
         });
-        let (u, status) = match self.efforts(&q, &v, &a_d) {
+        let task = self.model.frame_position(&self.frame, &q).and_then(|p| {
+            let (_, vel) = self.model.frame_velocity(&self.frame, &q, &v)?;
+            Ok((p, vel))
+        });
+        let (result, err) = match task {
+            Ok((p, vel)) => {
+                let a_d = DVector::from_fn(n, |i, _| {
+                    let ax = self.axes[i];
+                    a_ref[i] + self.kd[i] * (v_ref[i] - vel[ax]) + self.kp[i] * (p_ref[i] - p[ax])
+                });
+                let err = (0..n)
+                    .map(|i| (p_ref[i] - p[self.axes[i]]).powi(2))
+                    .sum::<f64>()
+                    .sqrt();
+                (self.efforts(&q, &v, &a_d), err)
+            }
+            Err(e) => (Err(Fault::Model(e)), f64::NAN),
+        };
+        let zero = || DVector::zeros(self.actuated.len());
+        let (u, status) = match result {
             Ok(u) if u.iter().all(|x| x.is_finite()) => (u, SolveStatus::NotApplicable),
             Ok(_) => (
-                DVector::zeros(self.actuated.len()),
-                SolveStatus::Fallback("non-finite efforts; zero applied".into()),
+                zero(),
+                SolveStatus::Fallback("non-finite efforts; applied zero".into()),
             ),
-            Err(e) => (
-                DVector::zeros(self.actuated.len()),
-                SolveStatus::Fallback(format!("{e}; zero applied")),
-            ),
+            Err(fault) => (zero(), fault.status("zero")),
         };
-        let err = (0..n)
-            .map(|i| (p_ref[i] - p[self.axes[i]]).powi(2))
-            .sum::<f64>()
-            .sqrt();
         Ok(Command {
             u,
             diag: Diagnostics {

@@ -134,7 +134,14 @@ impl ResolvedModel {
                 }
                 let x0 = vec_or_zero(&ms.x0, d.nx(), "x0")?;
                 let u0 = vec_or_zero(&ms.u0, nu, "u0")?;
-                let lin = d.linearize(&x0, &u0, Some(dt));
+                let lin = d.linearize(&x0, &u0, Some(dt)).map_err(|e| {
+                    ControlError::Config(format!(
+                        "model.source = \"linearize\": the model cannot be linearized at \
+                         model.x0 = [{}], model.u0 = [{}]: {e}",
+                        join(&x0),
+                        join(&u0)
+                    ))
+                })?;
                 (
                     DiscreteModel::from_linearization(&lin),
                     d.state_names(),
@@ -240,4 +247,12 @@ impl ResolvedModel {
         }
         Ok(m)
     }
+}
+
+/// `v` as comma-separated values.
+fn join(v: &DVector<f64>) -> String {
+    v.iter()
+        .map(|x| x.to_string())
+        .collect::<Vec<_>>()
+        .join(", ")
 }

@@ -246,7 +246,7 @@ mod tests {
                 .u;
             assert!(u[0].abs() <= 1.5);
             saturated |= u[0].abs() == 1.5;
-            x = cp.step(&x, &u, 0.05);
+            x = cp.step(&x, &u, 0.05).unwrap();
         }
         assert!(saturated);
         assert!((x[0] - 0.5).abs() < 1e-3 && x[2].abs() < 1e-3, "{x}");

@@ -1,7 +1,8 @@
 //! Controllers, one module per family, each with its settings, and the pieces they share
-//! ([`settings`], [`linear_model`], [`state_reader`]).
+//! ([`settings`], [`linear_model`], [`state_reader`], [`fault`]).
 
 pub mod classic;
+pub mod fault;
 pub mod inverse_dynamics;
 pub mod linear_model;
 pub mod lqr;

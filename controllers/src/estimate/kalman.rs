@@ -13,7 +13,7 @@
 //!   with `N = 0` is eq. 22c (`L_n = A_n M_n`).
 
 use super::{Estimator, Measurement, Transition};
-use crate::model::Dynamics;
+use crate::model::{Dynamics, ModelError};
 use crate::solve::riccati::{dare, RiccatiError};
 use nalgebra::{DMatrix, DVector};
 
@@ -180,7 +180,11 @@ impl Estimator for Ekf {
 
     fn step(&mut self, sample: EkfSample<'_>) -> &DVector<f64> {
         if let Some((model, u)) = sample.transition {
-            self.predict(model, u);
+            if self.predict(model, u).is_err() {
+                // The fallback of a failed time update: hold the estimate, grow its covariance.
+                self.model_errors += 1;
+                self.inner.p += &self.inner.qn;
+            }
         }
         self.correct(sample.c, sample.y)
     }
@@ -200,6 +204,7 @@ fn steady_gain(p: &DMatrix<f64>, c: &DMatrix<f64>, rn: &DMatrix<f64>) -> Option<
 pub struct Ekf {
     inner: LinearKalman,
     dt: f64,
+    model_errors: u64,
 }
 
 impl Ekf {
@@ -214,6 +219,7 @@ impl Ekf {
         Ekf {
             inner: LinearKalman::time_varying(x0, p0, qn, rn),
             dt,
+            model_errors: 0,
         }
     }
 
@@ -233,13 +239,21 @@ impl Ekf {
         self.inner.correct(c, y, &off).0
     }
 
-    /// Time update through the nonlinear model with `u` held over `dt`.
-    pub fn predict(&mut self, model: &dyn Dynamics, u: &DVector<f64>) {
-        let lin = model.linearize(&self.inner.x, u, Some(self.dt));
-        let x_next = model.step(&self.inner.x, u, self.dt);
+    /// Time update through the nonlinear model with `u` held over `dt`. On a model error the
+    /// estimate is left as it was.
+    pub fn predict(&mut self, model: &dyn Dynamics, u: &DVector<f64>) -> Result<(), ModelError> {
+        let lin = model.linearize(&self.inner.x, u, Some(self.dt))?;
+        let x_next = model.step(&self.inner.x, u, self.dt)?;
         let p = &lin.a * &self.inner.p * lin.a.transpose() + &self.inner.qn;
         self.inner.p = (&p + p.transpose()) * 0.5;
         self.inner.x = x_next;
+        Ok(())
+    }
+
+    /// Time updates that failed on a model error (the estimate was held, its covariance grown
+    /// by `Qn`).
+    pub fn model_errors(&self) -> u64 {
+        self.model_errors
     }
 }
 
@@ -304,8 +318,8 @@ mod tests {
         let u = DVector::zeros(1);
         for _ in 0..30 {
             ekf.correct(&c, &(&c * &x));
-            ekf.predict(&cp, &u);
-            x = cp.step(&x, &u, dt);
+            ekf.predict(&cp, &u).unwrap();
+            x = cp.step(&x, &u, dt).unwrap();
         }
         ekf.correct(&c, &(&c * &x));
         assert!((ekf.state() - &x).norm() < 1e-2, "{} vs {}", ekf.state(), x);

@@ -8,7 +8,7 @@
 //! Linearised upright it is eq. 13 of the self-balancing robot paper (docs/references.md, 000):
 //! `A[1][2] = -m g / mc`, `A[3][2] = (mc + m) g / (mc l)`, `B = [0, 1/mc, 0, -1/(mc l)]`.
 
-use crate::model::{Dynamics, Linearization};
+use crate::model::{check_finite, check_len, Dynamics, Linearization, ModelError};
 use crate::solve::riccati::discretize;
 use nalgebra::{DMatrix, DVector};
 
@@ -180,6 +180,14 @@ impl CartPendulum {
     fn arr(x: &DVector<f64>) -> [f64; 4] {
         [x[0], x[1], x[2], x[3]]
     }
+
+    /// Lengths and finiteness of a state and an input.
+    fn check(x: &DVector<f64>, u: &DVector<f64>) -> Result<(), ModelError> {
+        check_len("state", 4, x.len())?;
+        check_len("input", 1, u.len())?;
+        check_finite("state", x.as_slice())?;
+        check_finite("input", u.as_slice())
+    }
 }
 
 impl Dynamics for CartPendulum {
@@ -191,24 +199,37 @@ impl Dynamics for CartPendulum {
         1
     }
 
-    fn f(&self, x: &DVector<f64>, u: &DVector<f64>) -> DVector<f64> {
-        DVector::from_row_slice(&self.rhs(x.as_slice(), u[0]))
+    fn f(&self, x: &DVector<f64>, u: &DVector<f64>) -> Result<DVector<f64>, ModelError> {
+        Self::check(x, u)?;
+        Ok(DVector::from_row_slice(&self.rhs(x.as_slice(), u[0])))
     }
 
-    fn step(&self, x: &DVector<f64>, u: &DVector<f64>, dt: f64) -> DVector<f64> {
-        DVector::from_row_slice(&self.rk4(&Self::arr(x), u[0], dt))
+    fn step(
+        &self,
+        x: &DVector<f64>,
+        u: &DVector<f64>,
+        dt: f64,
+    ) -> Result<DVector<f64>, ModelError> {
+        Self::check(x, u)?;
+        Ok(DVector::from_row_slice(&self.rk4(&Self::arr(x), u[0], dt)))
     }
 
     /// Exact Jacobians: of `f` (closed form) or of the RK4 step (its variational equations
     /// through the same stages, so `A`, `B` are the derivatives of [`Dynamics::step`] to
     /// round-off); `C = I`, `D = 0`.
-    fn linearize(&self, x: &DVector<f64>, u: &DVector<f64>, dt: Option<f64>) -> Linearization {
+    fn linearize(
+        &self,
+        x: &DVector<f64>,
+        u: &DVector<f64>,
+        dt: Option<f64>,
+    ) -> Result<Linearization, ModelError> {
+        Self::check(x, u)?;
         let x0 = Self::arr(x);
         let (f0, j) = match dt {
             Some(dt) => self.rk4_jac(&x0, u[0], dt),
             None => self.rhs_jac(&x0, u[0]),
         };
-        Linearization {
+        Ok(Linearization {
             a: DMatrix::from_fn(4, 4, |r, c| j[r][c]),
             b: DMatrix::from_fn(4, 1, |r, _| j[r][4]),
             c: DMatrix::identity(4, 4),
@@ -217,7 +238,7 @@ impl Dynamics for CartPendulum {
             u0: u.clone(),
             f0: DVector::from_row_slice(&f0),
             y0: x.clone(),
-        }
+        })
     }
 
     fn state_names(&self) -> Vec<String> {
@@ -235,12 +256,16 @@ mod tests {
     #[test]
     fn upright_linearization_is_paper_eq13() {
         let cp = CartPendulum::default();
-        let lin = cp.linearize(&DVector::zeros(4), &DVector::zeros(1), None);
+        let lin = cp
+            .linearize(&DVector::zeros(4), &DVector::zeros(1), None)
+            .unwrap();
         let (a, b) = cart_pendulum_linear_continuous();
         // The paper prints 4 significant digits.
         assert!((&lin.a - &a).abs().max() < 2e-3, "{}", lin.a);
         assert!((&lin.b - &b).abs().max() < 1e-4, "{}", lin.b);
-        let dl = cp.linearize(&DVector::zeros(4), &DVector::zeros(1), Some(0.05));
+        let dl = cp
+            .linearize(&DVector::zeros(4), &DVector::zeros(1), Some(0.05))
+            .unwrap();
         let (ad, bd, _) = discretize(&lin.a, &lin.b, &DVector::zeros(4), 0.05);
         assert!((&dl.a - ad).abs().max() < 1e-6 && (&dl.b - bd).abs().max() < 1e-6);
     }
@@ -263,10 +288,10 @@ mod tests {
             let u = DVector::from_element(1, 0.7 - 0.4 * k as f64);
             for dt in [None, Some(0.05), Some(0.013)] {
                 let eval = |x: &DVector<f64>, u: &DVector<f64>| match dt {
-                    Some(dt) => cp.step(x, u, dt),
-                    None => cp.f(x, u),
+                    Some(dt) => cp.step(x, u, dt).unwrap(),
+                    None => cp.f(x, u).unwrap(),
                 };
-                let lin = cp.linearize(&x, &u, dt);
+                let lin = cp.linearize(&x, &u, dt).unwrap();
                 assert_eq!(lin.f0, eval(&x, &u));
                 let central = |h: f64| {
                     let mut fd = DMatrix::zeros(4, 5);

@@ -107,14 +107,14 @@ impl Collocation<'_> {
         l0: &Linearization,
         l1: &Linearization,
         um: Option<&DVector<f64>>,
-    ) -> Blocks {
+    ) -> Result<Blocks, ModelError> {
         let h = self.c.h;
         let nx = self.c.nx;
         let eye = DMatrix::<f64>::identity(nx, nx);
         match um {
             Some(um) => {
                 let xm = (&l0.x0 + &l1.x0) * 0.5 + (&l0.f0 - &l1.f0) * (h / 8.0);
-                let lm = self.c.dyn_.linearize_state(&xm, um, None);
+                let lm = self.c.dyn_.linearize_state(&xm, um, None)?;
                 let def = &l1.x0 - &l0.x0 - (&l0.f0 + &lm.f0 * 4.0 + &l1.f0) * (h / 6.0);
                 let am4 = &lm.a * 4.0;
                 let jx0 = -&eye - (&l0.a + &am4 * (&eye * 0.5 + &l0.a * (h / 8.0))) * (h / 6.0);
@@ -122,7 +122,7 @@ impl Collocation<'_> {
                 let jx1 = &eye - (&l1.a + &am4 * (&eye * 0.5 - &l1.a * (h / 8.0))) * (h / 6.0);
                 let ju1 = -(&l1.b - &am4 * &l1.b * (h / 8.0)) * (h / 6.0);
                 let jum = -&lm.b * (4.0 * h / 6.0);
-                (def, jx0, ju0, jx1, ju1, Some(jum))
+                Ok((def, jx0, ju0, jx1, ju1, Some(jum)))
             }
             None => {
                 let def = &l1.x0 - &l0.x0 - (&l0.f0 + &l1.f0) * (h / 2.0);
@@ -130,7 +130,7 @@ impl Collocation<'_> {
                 let ju0 = -&l0.b * (h / 2.0);
                 let jx1 = &eye - &l1.a * (h / 2.0);
                 let ju1 = -&l1.b * (h / 2.0);
-                (def, jx0, ju0, jx1, ju1, None)
+                Ok((def, jx0, ju0, jx1, ju1, None))
             }
         }
     }
@@ -168,18 +168,21 @@ impl Transcription for ColTr<'_> {
         let x_first = s.x(z, 0);
         eq.extend((0..c.nx).map(|i| x_first[i] - c.x0[i]));
         let xs: Vec<DVector<f64>> = (0..c.knots).map(|k| s.x(z, k)).collect();
-        let fs: Vec<DVector<f64>> = (0..c.knots).map(|k| d.f(&xs[k], &s.u(z, k))).collect();
+        let fs: Vec<DVector<f64>> = (0..c.knots)
+            .map(|k| d.f(&xs[k], &s.u(z, k)))
+            .collect::<Result<_, _>>()
+            .ok()?;
         for k in 0..c.knots - 1 {
             let def = if s.simpson {
                 let xm = (&xs[k] + &xs[k + 1]) * 0.5 + (&fs[k] - &fs[k + 1]) * (h / 8.0);
-                let fm = d.f(&xm, &s.um(z, k));
+                let fm = d.f(&xm, &s.um(z, k)).ok()?;
                 &xs[k + 1] - &xs[k] - (&fs[k] + fm * 4.0 + &fs[k + 1]) * (h / 6.0)
             } else {
                 &xs[k + 1] - &xs[k] - (&fs[k] + &fs[k + 1]) * (h / 2.0)
             };
             eq.extend(def.iter());
         }
-        let y = d.output(&xs[c.knots - 1]);
+        let y = d.output(&xs[c.knots - 1]).ok()?;
         let mut ineq = Vec::new();
         c.terminal_values(&y, &mut ineq);
         (finite(&eq) && finite(&ineq)).then_some(Residuals { eq, ineq })
@@ -206,12 +209,13 @@ impl Transcription for ColTr<'_> {
                     d.linearize_state(&s.x(z, k), &s.u(z, k), None)
                 }
             })
-            .collect();
+            .collect::<Result<_, _>>()
+            .ok()?;
         for k in 0..c.knots - 1 {
             let (l0, l1) = (&lins[k], &lins[k + 1]);
             // Jacobian blocks of the defect w.r.t. x_k, u_k, x_{k+1}, u_{k+1} (and u_m).
             let um = s.simpson.then(|| s.um(z, k));
-            let (def, jx0, ju0, jx1, ju1, jum) = s.interval(l0, l1, um.as_ref());
+            let (def, jx0, ju0, jx1, ju1, jum) = s.interval(l0, l1, um.as_ref()).ok()?;
             for i in 0..nx {
                 let mut row = Vec::with_capacity(2 * (nx + nu) + nu);
                 row.extend((0..nx).map(|j| (s.xi(k) + j, jx0[(i, j)])));
@@ -281,7 +285,8 @@ impl Transcription for ColTr<'_> {
                             d.linearize(&x, &u, None)
                         } else {
                             d.linearize_state(&x, &u, None)
-                        };
+                        }
+                        .ok()?;
                         let mut g = DVector::zeros(nx + nu);
                         g.rows_mut(0, nx).copy_from(&(l.a.transpose() * &sigma));
                         g.rows_mut(nx, nu).copy_from(&(l.b.transpose() * &sigma));
@@ -312,18 +317,22 @@ impl Transcription for ColTr<'_> {
                 let v: Vec<f64> = idx.iter().map(|&i| z[i]).collect();
                 let grad = |v: &[f64]| -> Option<DVector<f64>> {
                     let b = nx + nu;
-                    let l0 = d.linearize_state(
-                        &DVector::from_column_slice(&v[..nx]),
-                        &DVector::from_column_slice(&v[nx..b]),
-                        None,
-                    );
-                    let l1 = d.linearize_state(
-                        &DVector::from_column_slice(&v[b..b + nx]),
-                        &DVector::from_column_slice(&v[b + nx..2 * b]),
-                        None,
-                    );
+                    let l0 = d
+                        .linearize_state(
+                            &DVector::from_column_slice(&v[..nx]),
+                            &DVector::from_column_slice(&v[nx..b]),
+                            None,
+                        )
+                        .ok()?;
+                    let l1 = d
+                        .linearize_state(
+                            &DVector::from_column_slice(&v[b..b + nx]),
+                            &DVector::from_column_slice(&v[b + nx..2 * b]),
+                            None,
+                        )
+                        .ok()?;
                     let um = DVector::from_column_slice(&v[2 * b..]);
-                    let (_, jx0, ju0, jx1, ju1, jum) = s.interval(&l0, &l1, Some(&um));
+                    let (_, jx0, ju0, jx1, ju1, jum) = s.interval(&l0, &l1, Some(&um)).ok()?;
                     let mut g = DVector::zeros(v.len());
                     g.rows_mut(0, nx).copy_from(&(jx0.transpose() * &lk));
                     g.rows_mut(nx, nu).copy_from(&(ju0.transpose() * &lk));
@@ -342,7 +351,7 @@ impl Transcription for ColTr<'_> {
                 let v: Vec<f64> = idx.iter().map(|&i| z[i]).collect();
                 let u = s.u(z, nk - 1);
                 let grad = |v: &[f64]| -> Option<DVector<f64>> {
-                    let l = d.linearize(&DVector::from_column_slice(v), &u, None);
+                    let l = d.linearize(&DVector::from_column_slice(v), &u, None).ok()?;
                     let mut g = DVector::zeros(nx);
                     for (r, &yi) in rows.iter().enumerate() {
                         for j in 0..nx {
@@ -362,7 +371,7 @@ impl Transcription for ColTr<'_> {
         let s = &self.col;
         let c = &s.c;
         let x: Vec<_> = (0..c.knots).map(|k| s.x(z, k)).collect();
-        let y = x.iter().map(|x| c.dyn_.output(x)).collect();
+        let y = outputs_or_nan(c.dyn_, &x);
         Plan {
             method: c.method,
             t: c.times(),

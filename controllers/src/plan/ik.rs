@@ -1,6 +1,6 @@
 //! Inverse kinematics through a model's outputs: a state whose named outputs take given values.
 
-use crate::model::Dynamics;
+use crate::model::{Dynamics, ModelError};
 use crate::ControlError;
 use nalgebra::{DMatrix, DVector};
 
@@ -48,17 +48,20 @@ pub fn solve_outputs(
         .collect::<Result<_, _>>()?;
     let u0 = DVector::zeros(dynamics.nu());
     let mut x = x_guess.clone();
-    let resid = |x: &DVector<f64>| -> DVector<f64> {
-        let y = dynamics.output(x);
-        DVector::from_iterator(rows.len(), rows.iter().map(|&(i, v)| y[i] - v))
+    let resid = |x: &DVector<f64>| -> Result<DVector<f64>, ModelError> {
+        let y = dynamics.output(x)?;
+        Ok(DVector::from_iterator(
+            rows.len(),
+            rows.iter().map(|&(i, v)| y[i] - v),
+        ))
     };
-    let mut r = resid(&x);
+    let mut r = resid(&x)?;
     let mut lambda = 1e-3;
     for _ in 0..max_iterations {
         if r.amax() <= tolerance {
             return Ok(x);
         }
-        let c = dynamics.linearize(&x, &u0, None).c;
+        let c = dynamics.linearize(&x, &u0, None)?.c;
         let j = DMatrix::from_fn(rows.len(), cols.len(), |a, b| c[(rows[a].0, cols[b])]);
         let jtj = j.transpose() * &j;
         let g = j.transpose() * &r;
@@ -77,7 +80,11 @@ pub fn solve_outputs(
             for (d, &ci) in cols.iter().enumerate() {
                 xn[ci] += dx[d];
             }
-            let rn = resid(&xn);
+            // A step to where the model fails counts as no decrease.
+            let Ok(rn) = resid(&xn) else {
+                lambda *= 10.0;
+                continue;
+            };
             if rn.iter().all(|v| v.is_finite()) && rn.norm() < r.norm() {
                 x = xn;
                 r = rn;

@@ -83,7 +83,7 @@ use shooting::*;
 use sqp::*;
 use transcription::*;
 
-use crate::model::{Dynamics, Linearization};
+use crate::model::{Dynamics, Linearization, ModelError};
 use crate::solve::qp::{QpBuilder, QpSettings, QpSolution, QpSolver, QpStatus};
 use crate::ControlError;
 use nalgebra::{DMatrix, DVector};

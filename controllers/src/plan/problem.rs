@@ -186,7 +186,8 @@ pub enum PlanStatus {
         /// The QP solver's status.
         qp: String,
     },
-    /// The dynamics or their derivatives were not finite at an iterate.
+    /// The dynamics or their derivatives were not finite at an iterate, or the model could not
+    /// be evaluated there.
     NonFinite {
         /// SQP iteration.
         iteration: usize,
@@ -219,7 +220,7 @@ impl std::fmt::Display for PlanStatus {
             PlanStatus::QpFailed { iteration, qp } => write!(f, "QP {qp} at iteration {iteration}"),
             PlanStatus::NonFinite { iteration } => write!(
                 f,
-                "non-finite dynamics or derivatives at iteration {iteration}"
+                "non-finite or failed dynamics or derivatives at iteration {iteration}"
             ),
             PlanStatus::QpSettings(e) => write!(f, "QP settings: {e}"),
         }

@@ -43,7 +43,7 @@ impl<'a> Shooting<'a> {
         for k in 0..c.knots - 1 {
             let u = self.u(z, k);
             for _ in 0..c.substeps {
-                let l = c.dyn_.linearize_state(&x, &u, Some(dt));
+                let l = c.dyn_.linearize_state(&x, &u, Some(dt)).ok()?;
                 x = l.f0;
                 lins.push((l.a, l.b));
             }
@@ -51,7 +51,7 @@ impl<'a> Shooting<'a> {
         if !finite(x.as_slice()) {
             return None;
         }
-        let cy = c.dyn_.linearize(&x, &DVector::zeros(nu), None).c;
+        let cy = c.dyn_.linearize(&x, &DVector::zeros(nu), None).ok()?.c;
         let mut sv = DMatrix::zeros(1, c.nx);
         for (r, t) in c.targets.iter().enumerate() {
             for j in 0..c.nx {
@@ -71,7 +71,8 @@ impl<'a> Shooting<'a> {
         }
         finite(g.as_slice()).then_some(g)
     }
-    /// Knot states (`knots` entries), or None when the simulation leaves the finite numbers.
+    /// Knot states (`knots` entries), or None when the simulation leaves the finite numbers or
+    /// the model fails.
     pub(super) fn simulate(&self, z: &[f64]) -> Option<Vec<DVector<f64>>> {
         let c = &self.c;
         let dt = c.h / c.substeps as f64;
@@ -81,7 +82,7 @@ impl<'a> Shooting<'a> {
         for k in 0..c.knots - 1 {
             let u = self.u(z, k);
             for _ in 0..c.substeps {
-                x = c.dyn_.step(&x, &u, dt);
+                x = c.dyn_.step(&x, &u, dt).ok()?;
             }
             if !finite(x.as_slice()) {
                 return None;
@@ -101,7 +102,7 @@ impl Transcription for ShootTr<'_> {
     }
     fn residuals(&self, z: &[f64]) -> Option<Residuals> {
         let xs = self.s.simulate(z)?;
-        let y = self.s.c.dyn_.output(&xs[xs.len() - 1]);
+        let y = self.s.c.dyn_.output(&xs[xs.len() - 1]).ok()?;
         let mut ineq = Vec::new();
         self.s.c.terminal_values(&y, &mut ineq);
         finite(&ineq).then_some(Residuals {
@@ -119,7 +120,7 @@ impl Transcription for ShootTr<'_> {
         for k in 0..c.knots - 1 {
             let u = self.s.u(z, k);
             for _ in 0..c.substeps {
-                let l = c.dyn_.linearize_state(&x, &u, Some(dt));
+                let l = c.dyn_.linearize_state(&x, &u, Some(dt)).ok()?;
                 x = l.f0;
                 lins.push((l.a, l.b));
             }
@@ -127,7 +128,7 @@ impl Transcription for ShootTr<'_> {
                 return None;
             }
         }
-        let lt = c.dyn_.linearize(&x, &DVector::zeros(nu), None);
+        let lt = c.dyn_.linearize(&x, &DVector::zeros(nu), None).ok()?;
         let mut ineq = Vec::new();
         c.terminal_values(&lt.y0, &mut ineq);
         // Backward: S = C_sel; for each substep (reverse) G_k += S B; S = S A.
@@ -182,7 +183,7 @@ impl Transcription for ShootTr<'_> {
             .s
             .simulate(z)
             .unwrap_or_else(|| vec![DVector::from_element(c.nx, f64::NAN); c.knots]);
-        let y = x.iter().map(|x| c.dyn_.output(x)).collect();
+        let y = outputs_or_nan(c.dyn_, &x);
         let mut u: Vec<_> = (0..c.knots - 1).map(|k| self.s.u(z, k)).collect();
         u.push(u[c.knots - 2].clone());
         Plan {

@@ -156,6 +156,18 @@ impl<'a> Common<'a> {
     }
 }
 
+/// The outputs at the states `xs`; NaN where the model cannot give them (a state the SQP left
+/// non-finite or degenerate, which the plan's status reports).
+pub(super) fn outputs_or_nan(d: &dyn Dynamics, xs: &[DVector<f64>]) -> Vec<DVector<f64>> {
+    let ny = d.output_names().len();
+    xs.iter()
+        .map(|x| {
+            d.output(x)
+                .unwrap_or_else(|_| DVector::from_element(ny, f64::NAN))
+        })
+        .collect()
+}
+
 pub(super) fn finite(v: &[f64]) -> bool {
     v.iter().all(|x| x.is_finite())
 }

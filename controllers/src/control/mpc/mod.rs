@@ -28,6 +28,7 @@ mod setup;
 
 pub use settings::{Adapt, EstimatorKind, EstimatorSettings, MpcSettings, Terminal};
 
+use crate::control::fault::Fault;
 use crate::control::linear_model::ResolvedModel;
 use crate::control::settings::broadcast;
 use crate::control::state_reader::StateReader;
@@ -36,7 +37,7 @@ use crate::estimate::disturbance::{Augmentation, Disturbance};
 use crate::estimate::kalman::{KalmanSample, LinearKalman};
 use crate::estimate::{Estimator, Measurement, Transition};
 use crate::horizon::{DiscreteModel, MpcInput};
-use crate::model::Dynamics;
+use crate::model::{Dynamics, ModelError};
 use crate::solve::riccati::dare;
 use crate::{
     Command, ControlError, Controller, Diagnostics, Observation, Preview, Signals, SolveStatus,
@@ -325,8 +326,8 @@ impl Mpc {
         xh: &DVector<f64>,
         dh: &DVector<f64>,
         d_prior: Option<DVector<f64>>,
-    ) -> (DiscreteModel, Option<String>) {
-        let mut fallback_reason: Option<String> = None;
+    ) -> (DiscreteModel, Option<Fault>) {
+        let mut fallback_reason: Option<Fault> = None;
         // Model of this step.
         let model = match self.step_model(xh) {
             Ok(m) => m,
@@ -350,7 +351,7 @@ impl Mpc {
         }
         if fallback_reason.is_none() {
             if let Err(e) = self.core.set_model(pred_model) {
-                fallback_reason = Some(e.to_string());
+                fallback_reason = Some(e.to_string().into());
             } else if self.adapt != Adapt::None {
                 if let Some((qx, rr)) = &self.dare_weights {
                     // Keep the previous terminal weight when the new model has no DARE solution.
@@ -383,8 +384,12 @@ impl Mpc {
     /// The filter's transition over this period with the applied `u` and the model of this step
     /// (without the disturbance in `e`: the filter adds it; through the nonlinear model for the
     /// EKF), taken in with the next measurement.
-    fn time_update(&mut self, model: &DiscreteModel, u: &DVector<f64>) {
+    ///
+    /// When the nonlinear model fails, the transition is the linear model's and the error is
+    /// returned (the step reports it).
+    fn time_update(&mut self, model: &DiscreteModel, u: &DVector<f64>) -> Option<ModelError> {
         let (mut a, mut b, mut e, _) = self.dist.augment(model);
+        let mut failed = None;
         if let (EstimatorKind::Ekf, Some(d), Some(kf)) =
             (self.kind, self.dynamics.as_deref(), self.kf.as_ref())
         {
@@ -395,14 +400,19 @@ impl Mpc {
             if self.dist.kind == Disturbance::Input {
                 u_eff += xa.rows(self.nx, self.nd);
             }
-            let lin = d.linearize(&xp, &u_eff, Some(self.dt));
-            let mut target = xa.clone();
-            target
-                .rows_mut(0, self.nx)
-                .copy_from(&d.step(&xp, &u_eff, self.dt));
-            let nominal = DiscreteModel::linear(lin.a, lin.b);
-            (a, b, _, _) = self.dist.augment(&nominal);
-            e = &target - &a * &xa - &b * u;
+            let nonlinear = d
+                .linearize(&xp, &u_eff, Some(self.dt))
+                .and_then(|lin| Ok((lin, d.step(&xp, &u_eff, self.dt)?)));
+            match nonlinear {
+                Ok((lin, next)) => {
+                    let mut target = xa.clone();
+                    target.rows_mut(0, self.nx).copy_from(&next);
+                    let nominal = DiscreteModel::linear(lin.a, lin.b);
+                    (a, b, _, _) = self.dist.augment(&nominal);
+                    e = &target - &a * &xa - &b * u;
+                }
+                Err(err) => failed = Some(err),
+            }
         }
         if self.kf.is_some() {
             self.pending = Some(Pending {
@@ -412,15 +422,16 @@ impl Mpc {
                 e,
             });
         }
+        failed
     }
 
     /// The model for this step (adaptation) at the filtered estimate `xh`.
-    fn step_model(&mut self, xh: &DVector<f64>) -> Result<DiscreteModel, String> {
+    fn step_model(&mut self, xh: &DVector<f64>) -> Result<DiscreteModel, Fault> {
         match self.adapt {
             Adapt::None => Ok(self.base.model.clone()),
             Adapt::Linearize => {
                 let d = self.dynamics.as_deref().ok_or("no dynamics")?;
-                let lin = d.linearize(xh, &self.u_prev, Some(self.dt));
+                let lin = d.linearize(xh, &self.u_prev, Some(self.dt))?;
                 let m = DiscreteModel::from_linearization(&lin);
                 if m.a
                     .iter()
@@ -555,7 +566,7 @@ impl Controller for Mpc {
                 self.plan_age = 0;
                 u0
             } else {
-                fallback_reason = Some(plan.status.describe());
+                fallback_reason = Some(plan.status.describe().into());
                 DVector::zeros(0)
             }
         } else {
@@ -572,13 +583,19 @@ impl Controller for Mpc {
             } else {
                 (self.safe.clone(), "safe input".to_string())
             };
-            status = SolveStatus::Fallback(format!("{reason}; applied {how}"));
+            status = reason.status(&how);
             u
         } else {
             u
         };
         let u = self.clamp(&u);
-        self.time_update(&model, &u);
+        if let Some(e) = self.time_update(&model, &u) {
+            if !matches!(status, SolveStatus::ModelError(_)) {
+                status = SolveStatus::ModelError(format!(
+                    "EKF time update: {e}; applied the linear model's transition"
+                ));
+            }
+        }
         self.u_prev = u.clone();
         diag.status = status;
         diag.solve_time = t0.elapsed();

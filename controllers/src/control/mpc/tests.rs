@@ -297,7 +297,7 @@ fn ampc_settles_the_nonlinear_cart_pendulum() {
         let mut c = Mpc::new(&signals(), &ampc_settings(adapt), Some(Box::new(cp))).unwrap();
         assert_eq!(c.name(), "ampc");
         let (xs, us, st) = run(&mut c, DVector::zeros(4), 1.0, 300, |x, u| {
-            plant.step(x, &DVector::from_element(1, u), PERIOD)
+            plant.step(x, &DVector::from_element(1, u), PERIOD).unwrap()
         });
         assert!(us.iter().all(|u| u.abs() <= 1.5));
         assert!(xs.iter().all(|x| x[2].abs() < 0.5), "{adapt}: fell over");
@@ -343,7 +343,9 @@ fn nonlinear_plant_zero_offset_under_0_2_n() {
         s.estimator.q_d = vec![1e-2];
         let mut c = Mpc::new(&signals(), &s, Some(Box::new(cp))).unwrap();
         let (xs, us, st) = run(&mut c, DVector::zeros(4), 1.0, 400, |x, u| {
-            plant.step(x, &DVector::from_element(1, u + 0.2), PERIOD)
+            plant
+                .step(x, &DVector::from_element(1, u + 0.2), PERIOD)
+                .unwrap()
         });
         assert!(us.iter().all(|u| u.abs() <= 1.5));
         assert!(

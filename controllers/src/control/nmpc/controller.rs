@@ -57,11 +57,15 @@ impl Controller for Nmpc {
         self.timing = [0.0; 3];
         let cold = self.guess.is_none();
         let guess = match self.guess.take() {
-            Some(prev) => self.shifted(&prev, &x0, &refs),
+            Some(prev) => Ok(self.shifted(&prev, &x0, &refs)),
             None => self.cold_start(&x0, &refs),
         };
+        let outcome = match guess {
+            Ok(guess) => self.sqp(guess, &refs, &u_prev, cold),
+            Err(e) => Err(Fault::Model(e)),
+        };
         let mut diag = Diagnostics::default();
-        let (u, kkt, qp_iters, cost, slack) = match self.sqp(guess, &refs, &u_prev, cold) {
+        let (u, kkt, qp_iters, cost, slack) = match outcome {
             Ok(SqpOutcome {
                 iterate: it,
                 status,
@@ -87,7 +91,7 @@ impl Controller for Nmpc {
                 self.guess = Some(it);
                 (u, kkt, qp_iters, cost, slack)
             }
-            Err(reason) => {
+            Err(failure) => {
                 self.fallbacks += 1;
                 self.plan_age += 1;
                 let (u, how) = if self.plan_age < self.plan.len() {
@@ -98,7 +102,7 @@ impl Controller for Nmpc {
                 } else {
                     (self.clamp(&refs.u[0]), "u_ref clamped".to_string())
                 };
-                diag.status = SolveStatus::Fallback(format!("{reason}; applied {how}"));
+                diag.status = failure.status(&how);
                 self.guess = None;
                 (u, f64::NAN, 0, f64::NAN, f64::NAN)
             }

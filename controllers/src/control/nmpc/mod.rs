@@ -85,8 +85,9 @@ mod sqp;
 
 pub use settings::{DisturbanceModel, NmpcFormulation, NmpcMode, NmpcSettings};
 
+use crate::control::fault::Fault;
 use crate::control::settings::broadcast;
-use crate::model::Dynamics;
+use crate::model::{Dynamics, ModelError};
 use crate::solve::dense_qp::{DenseQp, DenseQpSolver};
 use crate::solve::polish::polish;
 use crate::solve::qp::{DenseSolver, QpBuilder, QpSolution, QpSolver, QpStatus};
@@ -464,13 +465,15 @@ impl Nmpc {
     }
 
     /// The prediction model: the model's step plus the disturbance estimate.
-    fn predict(&self, x: &DVector<f64>, u: &DVector<f64>) -> DVector<f64> {
-        let f = self.dynamics.step(x, u, self.dt);
-        if self.disturbance == DisturbanceModel::None || f.len() != self.nx {
-            f
-        } else {
-            f + &self.d
-        }
+    fn predict(&self, x: &DVector<f64>, u: &DVector<f64>) -> Result<DVector<f64>, ModelError> {
+        let f = self.dynamics.step(x, u, self.dt)?;
+        Ok(
+            if self.disturbance == DisturbanceModel::None || f.len() != self.nx {
+                f
+            } else {
+                f + &self.d
+            },
+        )
     }
 
     /// Offsets and move bounds of this sample from the feed-forward preview. The held samples
@@ -500,10 +503,12 @@ impl Nmpc {
             return;
         }
         if let Some((xl, ul)) = &self.last {
-            let f = self.dynamics.step(xl, ul, self.dt);
-            if f.len() == self.nx && finite_v(&f) {
-                let g = self.disturbance_gain;
-                self.d = &self.d * (1.0 - g) + (x0 - f) * g;
+            // A failed step leaves the estimate; the sample's SQP reports the model error.
+            if let Ok(f) = self.dynamics.step(xl, ul, self.dt) {
+                if f.len() == self.nx && finite_v(&f) {
+                    let g = self.disturbance_gain;
+                    self.d = &self.d * (1.0 - g) + (x0 - f) * g;
+                }
             }
         }
     }
@@ -575,21 +580,25 @@ impl Nmpc {
     }
 
     /// Forward simulation of the moves from `x0`.
-    fn simulate(&self, x0: &DVector<f64>, u: &[DVector<f64>]) -> Vec<DVector<f64>> {
+    fn simulate(
+        &self,
+        x0: &DVector<f64>,
+        u: &[DVector<f64>],
+    ) -> Result<Vec<DVector<f64>>, ModelError> {
         let mut x = Vec::with_capacity(self.np + 1);
         x.push(x0.clone());
         for k in 0..self.np {
             let next = if finite_v(&x[k]) {
-                self.predict(&x[k], &self.input(u, k))
+                self.predict(&x[k], &self.input(u, k))?
             } else {
                 DVector::from_element(self.nx, f64::NAN)
             };
             x.push(next);
         }
-        x
+        Ok(x)
     }
 
-    fn cold_start(&self, x0: &DVector<f64>, refs: &Refs) -> Iterate {
+    fn cold_start(&self, x0: &DVector<f64>, refs: &Refs) -> Result<Iterate, ModelError> {
         let u: Vec<DVector<f64>> = (0..self.nc)
             .map(|j| {
                 refs.u[j].zip_zip_map(&self.move_lo[j], &self.move_hi[j], |v, lo, hi| {
@@ -597,10 +606,10 @@ impl Nmpc {
                 })
             })
             .collect();
-        Iterate {
-            x: self.simulate(x0, &u),
+        Ok(Iterate {
+            x: self.simulate(x0, &u)?,
             u,
-        }
+        })
     }
 
     fn shifted(&self, prev: &Iterate, x0: &DVector<f64>, refs: &Refs) -> Iterate {
@@ -613,9 +622,12 @@ impl Nmpc {
             u[nc - 1] += &refs.u[nc - 1] - &refs.u[nc - 2];
         }
         let mut x: Vec<DVector<f64>> = (0..=np).map(|k| prev.x[(k + 1).min(np)].clone()).collect();
-        let last = self.predict(&prev.x[np], &self.input(&u, np - 1));
-        if last.len() == self.nx && finite_v(&last) {
-            x[np] = last;
+        // A failed or non-finite prediction keeps the previous last state; the SQP's
+        // linearisation then reports the model error.
+        if let Ok(last) = self.predict(&prev.x[np], &self.input(&u, np - 1)) {
+            if last.len() == self.nx && finite_v(&last) {
+                x[np] = last;
+            }
         }
         x[0] = x0.clone();
         Iterate { x, u }
@@ -630,7 +642,7 @@ impl Nmpc {
     }
 
     /// Linearises dynamics, tracked and soft-bounded variables at the iterate.
-    fn linearize(&self, it: &Iterate) -> Result<Lin, String> {
+    fn linearize(&self, it: &Iterate) -> Result<Lin, Fault> {
         let np = self.np;
         if it.x.iter().chain(&it.u).any(|v| !finite_v(v)) {
             return Err("the iterate is not finite".into());
@@ -659,9 +671,9 @@ impl Nmpc {
             // The outputs of x_0 (the measurement) are not in the cost.
             let outputs = self.need_outputs && k > 0;
             let mut l = if outputs {
-                self.dynamics.linearize(&it.x[k], &u, Some(self.dt))
+                self.dynamics.linearize(&it.x[k], &u, Some(self.dt))?
             } else {
-                self.dynamics.linearize_state(&it.x[k], &u, Some(self.dt))
+                self.dynamics.linearize_state(&it.x[k], &u, Some(self.dt))?
             };
             if self.disturbance != DisturbanceModel::None && l.f0.len() == self.nx {
                 l.f0 += &self.d;
@@ -670,7 +682,7 @@ impl Nmpc {
                 return Err("the linearisation has the wrong dimensions".into());
             }
             if !(finite_m(&l.a) && finite_m(&l.b) && finite_v(&l.f0)) {
-                return Err(format!("the linearisation at sample {k} is not finite"));
+                return Err(format!("the linearisation at sample {k} is not finite").into());
             }
             if k == 0 {
                 lin.z.push(DVector::zeros(0));
@@ -689,7 +701,7 @@ impl Nmpc {
         if self.need_outputs {
             let l = self
                 .dynamics
-                .linearize(&it.x[np], &self.input(&it.u, np - 1), None);
+                .linearize(&it.x[np], &self.input(&it.u, np - 1), None)?;
             if !self.check_lin_dims(&l, true) {
                 return Err("the linearisation has the wrong dimensions".into());
             }
@@ -703,7 +715,7 @@ impl Nmpc {
                 && finite_v(&lin.s[k])
                 && finite_m(&lin.cs[k]))
             {
-                return Err(format!("the outputs at sample {k} are not finite"));
+                return Err(format!("the outputs at sample {k} are not finite").into());
             }
         }
         Ok(lin)

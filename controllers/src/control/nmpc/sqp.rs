@@ -95,14 +95,14 @@ impl Nmpc {
         let mut j = self.input_cost(&it.u, refs, u_prev);
         let mut defect = 0.0;
         for k in 0..self.np {
-            let f = self.predict(&it.x[k], &self.input(&it.u, k));
+            let f = self.predict(&it.x[k], &self.input(&it.u, k)).ok()?;
             if f.len() != self.nx {
                 return None;
             }
             defect += (f - &it.x[k + 1]).lp_norm(1);
             let x = &it.x[k + 1];
             let y = if self.need_outputs {
-                let y = self.dynamics.output(x);
+                let y = self.dynamics.output(x).ok()?;
                 if y.len() != self.ny {
                     return None;
                 }
@@ -134,16 +134,14 @@ impl Nmpc {
         }
     }
 
-    /// The SQP: returns the final iterate, status, SQP iterations, QP iterations, KKT residual,
-    /// model cost and largest slack; `Err` with a reason for a fallback.
-    #[allow(clippy::type_complexity)]
+    /// The SQP from the iterate `it`; `Err` with the reason for a fallback.
     pub(super) fn sqp(
         &mut self,
         mut it: Iterate,
         refs: &Refs,
         u_prev: &DVector<f64>,
         cold: bool,
-    ) -> Result<SqpOutcome, String> {
+    ) -> Result<SqpOutcome, Fault> {
         // RTI without a previous solution to shift iterates like `converged`.
         let rti = self.mode == NmpcMode::Rti && !cold;
         let max_iter = if rti { 1 } else { self.max_iter };

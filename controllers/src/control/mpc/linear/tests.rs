@@ -400,7 +400,9 @@ fn recursive_hessian_equals_the_product_of_the_maps() {
 fn steady_target_survives_an_inaccurate_svd() {
     use crate::model::Dynamics;
     let cp = crate::models::CartPendulum::default();
-    let lin = cp.linearize(&DVector::zeros(4), &DVector::zeros(1), Some(0.05));
+    let lin = cp
+        .linearize(&DVector::zeros(4), &DVector::zeros(1), Some(0.05))
+        .unwrap();
     let d = 0.2;
     let model = DiscreteModel {
         e: lin.b.column(0) * d,
