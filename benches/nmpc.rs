@@ -201,10 +201,13 @@ fn bench(c: &mut Criterion) {
     let x = refs[300].rows(0, 10).into_owned();
     let u = DVector::from_vec(vec![1.0, -0.5]);
     c.bench_function("nmpc_parts/satellite_stage_linearize", |b| {
-        b.iter(|| m.linearize(std::hint::black_box(&x), &u, Some(PERIOD)))
+        b.iter(|| {
+            m.linearize(std::hint::black_box(&x), &u, Some(PERIOD))
+                .unwrap()
+        })
     });
     c.bench_function("nmpc_parts/satellite_terminal_linearize", |b| {
-        b.iter(|| m.linearize(std::hint::black_box(&x), &u, None))
+        b.iter(|| m.linearize(std::hint::black_box(&x), &u, None).unwrap())
     });
     c.bench_function("nmpc_parts/satellite_step", |b| {
         b.iter(|| m.step(std::hint::black_box(&x), &u, PERIOD))
@@ -217,19 +220,12 @@ fn bench(c: &mut Criterion) {
             let cmd = l.step();
             t += cmd.diag.solve_time.as_secs_f64();
             it += cmd.diag.iterations as f64;
-            let get = |name: &str| {
-                cmd.diag
-                    .extra
-                    .iter()
-                    .find(|e| e.0 == name)
-                    .map_or(0.0, |e| e.1)
+            let get = |list: &[(&str, f64)], name: &str| {
+                list.iter().find(|e| e.0 == name).map_or(0.0, |e| e.1)
             };
-            qpit += get("qp_iterations");
-            for (p, name) in parts
-                .iter_mut()
-                .zip(["time_linearize", "time_qp", "time_line_search"])
-            {
-                *p += get(name);
+            qpit += get(&cmd.diag.extra, "qp_iterations");
+            for (p, name) in parts.iter_mut().zip(["linearize", "qp", "line_search"]) {
+                *p += get(&cmd.diag.timings, name);
             }
             l.advance(&cmd);
         }

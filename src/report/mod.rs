@@ -14,6 +14,7 @@ pub mod compare;
 pub mod figure;
 pub mod font;
 pub mod geometry;
+pub mod heatmap;
 pub mod html;
 pub mod plot;
 
@@ -131,6 +132,8 @@ pub struct Summary {
     pub overshoot: Option<f64>,
     pub steady_state_error: Option<f64>,
     pub fallback_steps: usize,
+    /// Steps whose command was the controller's fallback after a model error.
+    pub model_error_steps: usize,
     /// Largest deviation of the plant's momentum from its start value over the run (free-floating
     /// robots conserve it), read at the end of every control period.
     pub momentum_drift: MomentumDrift,
@@ -328,6 +331,7 @@ pub fn summarize(study: &Study, log: &RunLog) -> Summary {
         steady_state_error: first_step.as_ref().map(|s| s.steady_state_error),
         step_response: steps,
         fallback_steps: log.fallback_steps,
+        model_error_steps: log.model_error_steps,
         momentum_drift: MomentumDrift {
             linear: log.momentum_max_deviation.0,
             angular: log.momentum_max_deviation.1,
@@ -455,11 +459,21 @@ pub fn trajectory_csv(log: &RunLog) -> Vec<u8> {
     w.into_inner().unwrap_or_default()
 }
 
-/// `solve_times.csv`: wall time of each controller step (varies run to run).
+/// `solve_times.csv`: wall time of each controller step and of the parts the controller times
+/// (`ctrl.<name>_s`); these vary run to run, which is why they are not in `trajectory.csv`.
 pub fn solve_times_csv(log: &RunLog) -> Vec<u8> {
-    let mut s = String::from("t,solve_time_s\n");
+    let mut s = String::from("t,solve_time_s");
+    for n in &log.timing_names {
+        s.push_str(&format!(",ctrl.{n}_s"));
+    }
+    s.push('\n');
     for r in &log.records {
-        s.push_str(&format!("{},{}\n", num(r.t), num(r.solve_time)));
+        s.push_str(&format!("{},{}", num(r.t), num(r.solve_time)));
+        for i in 0..log.timing_names.len() {
+            let v = r.timings.get(i).copied().unwrap_or(f64::NAN);
+            s.push_str(&format!(",{}", num(v)));
+        }
+        s.push('\n');
     }
     s.into_bytes()
 }
@@ -594,6 +608,9 @@ pub fn table_rows(s: &Summary) -> Vec<(String, String)> {
     );
     if s.fallback_steps > 0 {
         row("solver fallbacks", s.fallback_steps.to_string());
+    }
+    if s.model_error_steps > 0 {
+        row("model errors", s.model_error_steps.to_string());
     }
     for (k, v) in &s.controller_report {
         row(k, format!("{v:.6}"));

@@ -6,8 +6,10 @@
 
 mod description;
 pub mod mismatch;
+pub mod package;
 mod root;
 mod urdf;
+pub mod xml_limits;
 
 pub use description::*;
 pub use root::RootJoint;

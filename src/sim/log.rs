@@ -9,7 +9,8 @@ pub enum RunStatus {
     Ok,
     /// A failure condition of the world was met (or the state became non-finite).
     Failed(String),
-    /// The controller returned an error or a non-finite effort.
+    /// The controller returned an error or a non-finite effort, or its model failed (the
+    /// fallback steps ran; the reason names the first model error).
     ControllerError(String),
 }
 
@@ -45,6 +46,8 @@ pub struct Record {
     pub poses: Vec<Isometry3<f64>>,
     /// Wall time of the controller step (s); not part of the deterministic trajectory.
     pub solve_time: f64,
+    /// The controller's own wall-clock parts of the step (s), layout [`RunLog::timing_names`].
+    pub timings: Vec<f64>,
 }
 
 /// Everything a run produced, as plain data.
@@ -60,12 +63,16 @@ pub struct RunLog {
     /// Link names of the plant's robot, in description order (the layout of [`Record::poses`]).
     pub links: Vec<String>,
     pub extra_names: Vec<String>,
+    /// Names of the controller's step timings (`solve_times.csv` columns `ctrl.<name>`).
+    pub timing_names: Vec<String>,
     pub records: Vec<Record>,
     pub status: RunStatus,
     pub wall_time: f64,
     pub period: f64,
     /// Steps whose command was a solver fallback.
     pub fallback_steps: usize,
+    /// Steps whose command was the controller's fallback after a model error.
+    pub model_error_steps: usize,
     /// Values the controller reports (tuned gains, settings).
     pub controller_report: Vec<(String, f64)>,
     /// What the plant could not model as asked (e.g. joint friction).

@@ -51,6 +51,12 @@ pub fn run(
             }
         }
     }
+    if let (RunStatus::Ok, Some(first)) = (&status, &run.first_model_error) {
+        status = RunStatus::ControllerError(format!(
+            "model error in {} steps, the first {first}",
+            run.model_error_steps
+        ));
+    }
     let wall_time = start.elapsed().as_secs_f64();
     Ok(run.finish(spec, status, wall_time))
 }
@@ -81,7 +87,11 @@ struct ClosedLoop<'a> {
     preview_len: usize,
     records: Vec<Record>,
     extra_names: Vec<String>,
+    timing_names: Vec<String>,
     fallback_steps: usize,
+    model_error_steps: usize,
+    /// The first model error's reason and time.
+    first_model_error: Option<String>,
     momentum0: (Vector3<f64>, Vector3<f64>),
     momentum_dev: (f64, f64),
 }
@@ -112,7 +122,10 @@ impl<'a> ClosedLoop<'a> {
             preview_len,
             records: Vec::with_capacity(scenario.steps),
             extra_names: Vec::new(),
+            timing_names: Vec::new(),
             fallback_steps: 0,
+            model_error_steps: 0,
+            first_model_error: None,
             momentum_dev: (0.0, 0.0),
         }
     }
@@ -165,8 +178,23 @@ impl<'a> ClosedLoop<'a> {
         if self.extra_names.is_empty() && !cmd.diag.extra.is_empty() {
             self.extra_names = cmd.diag.extra.iter().map(|(n, _)| n.to_string()).collect();
         }
-        if matches!(cmd.diag.status, SolveStatus::Fallback(_)) {
-            self.fallback_steps += 1;
+        if self.timing_names.is_empty() && !cmd.diag.timings.is_empty() {
+            self.timing_names = cmd
+                .diag
+                .timings
+                .iter()
+                .map(|(n, _)| n.to_string())
+                .collect();
+        }
+        match &cmd.diag.status {
+            SolveStatus::Fallback(_) => self.fallback_steps += 1,
+            SolveStatus::ModelError(reason) => {
+                self.model_error_steps += 1;
+                if self.first_model_error.is_none() {
+                    self.first_model_error = Some(format!("at t = {t:.4} s: {reason}"));
+                }
+            }
+            _ => {}
         }
         let poses = self.plant.link_poses();
         let saturated = self.hold(k, cmd.u.as_slice());
@@ -179,6 +207,7 @@ impl<'a> ClosedLoop<'a> {
             status: cmd.diag.status.code(),
             iterations: cmd.diag.iterations,
             extra: cmd.diag.extra.iter().map(|(_, v)| *v).collect(),
+            timings: cmd.diag.timings.iter().map(|(_, v)| *v).collect(),
             poses,
             u: cmd.u,
             solve_time,
@@ -246,11 +275,13 @@ impl<'a> ClosedLoop<'a> {
             joints: self.plant.actuated_names(),
             links: self.plant.link_names(),
             extra_names: self.extra_names,
+            timing_names: self.timing_names,
             records: self.records,
             status,
             wall_time,
             period: self.scenario.period,
             fallback_steps: self.fallback_steps,
+            model_error_steps: self.model_error_steps,
             controller_report: self.controller.report(),
             warnings: self.plant.warnings().to_vec(),
             momentum: [self.momentum0, self.plant.momentum()],
