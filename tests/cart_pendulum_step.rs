@@ -189,7 +189,7 @@ fn zero_offset_under_a_constant_push_with_the_disturbance_model() {
     let path = dir.path().join("pushed.toml");
     std::fs::write(&path, text).unwrap();
     for (kind, sse_measured) in [
-        (ControllerKind::Mpc, 4.62e-12),
+        (ControllerKind::Mpc, 8.59e-11),
         (ControllerKind::Ampc, 1.54e-9),
     ] {
         let set = vec![

@@ -118,8 +118,8 @@ fn every_preset_meets_its_error_and_momentum_bounds() {
     let cart_ref = reference(&CART_PENDULUM);
     // (preset, satellite joint error bound, cart-pendulum joint error bound)
     for (preset, sat_bound, cart_bound) in [
-        (Preset::Fast, 5e-3, 3e-3),
-        (Preset::Default, 1.1e-3, 5e-4),
+        (Preset::Fast, 1.1e-3, 5e-4),
+        (Preset::Default, 3e-4, 2e-4),
         (Preset::Fidelity, 1e-4, 1e-4),
     ] {
         let (q, dp, dl) = plant_run(&SATELLITE, preset);

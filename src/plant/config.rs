@@ -110,12 +110,12 @@ pub struct ExternalWrench {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Preset {
-    /// One rapier substep per physics step: quick looks and sweeps.
+    /// Four rapier substeps per physics step: quick looks and sweeps.
     Fast,
-    /// Four substeps per physics step.
+    /// Sixteen substeps per physics step.
     #[default]
     Default,
-    /// Forty substeps per physics step: about a tenth of the default's error.
+    /// Thirty-two substeps per physics step: half the default's error.
     Fidelity,
 }
 
@@ -124,9 +124,9 @@ impl Preset {
     /// world with or without a ground.
     pub fn settings(self, ground: bool) -> (usize, SolverOptions) {
         let iterations = match self {
-            Preset::Fast => 1,
-            Preset::Default => 4,
-            Preset::Fidelity => 40,
+            Preset::Fast => 4,
+            Preset::Default => 16,
+            Preset::Fidelity => 32,
         };
         let options = SolverOptions {
             stabilization_iterations: usize::from(ground),
