@@ -108,7 +108,7 @@ impl Loop {
     }
 
     fn advance(&mut self, cmd: &Command) {
-        self.x = self.plant.step(&self.x, &cmd.u, PERIOD);
+        self.x = self.plant.step(&self.x, &cmd.u, PERIOD).expect("the plant model steps");
         self.k += 1;
         if self.k + 10 >= self.refs.len() {
             self.restart();

@@ -98,7 +98,7 @@ fn square_path_on_the_model_within_a_millimetre() {
         worst = worst.max(e);
         sum += e;
         n += 1;
-        x = model.step(&x, &cmd.u, period);
+        x = model.step(&x, &cmd.u, period).unwrap();
     }
     let mean = sum / n as f64;
     println!("square on the model: mean {mean:.3e} m, max {worst:.3e} m");

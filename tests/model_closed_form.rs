@@ -54,7 +54,7 @@ fn cart_pendulum_matches_closed_form() {
         // the pole is passive (no effort limit): u drives the cart only; no damping in this URDF
         assert_eq!(rb.nu(), 1);
         let x = DVector::from_iterator(4, q.iter().chain(v.iter()).copied());
-        let xd = rb.f(&x, &tau.rows(0, 1).into_owned());
+        let xd = rb.f(&x, &tau.rows(0, 1).into_owned()).unwrap();
         let qdd = rb
             .forward_dynamics(&q, &v, &DVector::from_vec(vec![tau[0], 0.0]))
             .unwrap();
@@ -109,7 +109,7 @@ fn simple_pendulum_with_damping() {
     for _ in 0..20 {
         let x = DVector::from_vec(vec![rng.uniform(-3.0, 3.0), rng.uniform(-4.0, 4.0)]);
         let u = DVector::from_vec(vec![rng.uniform(-10.0, 10.0)]);
-        let xd = rb.f(&x, &u);
+        let xd = rb.f(&x, &u).unwrap();
         let expected = (u[0] - b * x[1] - m * G * l * x[0].sin()) / j;
         assert!((xd[0] - x[1]).abs() < 1e-15);
         assert!(
@@ -132,7 +132,7 @@ fn simple_pendulum_with_damping() {
     let e0 = energy(&x);
     let mut last = e0;
     for _ in 0..400 {
-        x = rb.step(&x, &DVector::zeros(1), 0.01);
+        x = rb.step(&x, &DVector::zeros(1), 0.01).unwrap();
         let e = energy(&x);
         assert!(e <= last + 1e-9, "energy rose from {last} to {e}");
         last = e;

@@ -89,7 +89,7 @@ fn pendulum_plant_mass_and_length_scale() {
     // (m l^2 + I) qdd = u - b v - m g l sin q with m = 0.9, l = 1.1
     let (m, l, i, b) = (0.9, 1.1, 1e-5, 0.3);
     let x = DVector::from_vec(vec![0.7, -0.4]);
-    let xd = rb.f(&x, &DVector::from_vec(vec![1.5]));
+    let xd = rb.f(&x, &DVector::from_vec(vec![1.5])).unwrap();
     let expect = (1.5 - b * x[1] - m * 9.81 * l * x[0].sin()) / (m * l * l + i);
     assert!((xd[1] - expect).abs() < 1e-10, "{} vs {expect}", xd[1]);
     // the bob frame moved out with the length scale

@@ -104,7 +104,7 @@ fn forward(m: &RigidBodyModel, plan: &Plan, x0: &DVector<f64>, dt: f64) -> DVect
     let mut x = x0.clone();
     for k in 0..n {
         let u = plan.input_at((k as f64 + 0.5) * h);
-        x = m.step(&x, &u, h);
+        x = m.step(&x, &u, h).unwrap();
     }
     m.output(&x).unwrap()
 }

@@ -160,6 +160,7 @@ fn a_missing_mesh_names_the_uri_and_every_place_searched() {
         gravity: Vector3::new(0.0, 0.0, -9.81),
         dt: 1e-3,
         solver_iterations: 4,
+        solver: Default::default(),
         ground,
     };
     assert!(Plant::new(&robot, &cfg(None), &InitialState::zero(1)).is_ok());

@@ -85,7 +85,7 @@ pub fn reference(samples: usize, period: f64) -> Vec<DVector<f64>> {
                 -1.2 + 0.5 * ramp * (0.7 * t).sin(),
             ];
             let u = DVector::from_fn(2, |i, _| 5.0 * (target[i] - x[3 + i]) - 2.0 * x[8 + i]);
-            x = fine.step(&x, &u, dt);
+            x = fine.step(&x, &u, dt).expect("the reference model steps");
         }
     }
     out
