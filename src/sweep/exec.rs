@@ -322,7 +322,8 @@ mod tests {
         let tmp = tempfile::tempdir().unwrap();
         let opts = Options {
             jobs: Some(2),
-            case_timeout: Some(Duration::from_millis(300)),
+            // Long enough for a panic's backtrace to be printed on a loaded machine.
+            case_timeout: Some(Duration::from_millis(2000)),
             out: Some(tmp.path().to_path_buf()),
             ..Options::default()
         };
@@ -330,7 +331,7 @@ mod tests {
         let rows = run_cases(&cases(), &controllers, &opts, |case, dir| {
             match case.index {
                 1 => panic!("case one breaks"),
-                2 => std::thread::sleep(Duration::from_secs(3)),
+                2 => std::thread::sleep(Duration::from_secs(8)),
                 _ => {}
             }
             let dir = dir.expect("a folder with opts.out");
