@@ -87,6 +87,7 @@ struct ClosedLoop<'a> {
     preview_len: usize,
     records: Vec<Record>,
     extra_names: Vec<String>,
+    timing_names: Vec<String>,
     fallback_steps: usize,
     model_error_steps: usize,
     /// The first model error's reason and time.
@@ -121,6 +122,7 @@ impl<'a> ClosedLoop<'a> {
             preview_len,
             records: Vec::with_capacity(scenario.steps),
             extra_names: Vec::new(),
+            timing_names: Vec::new(),
             fallback_steps: 0,
             model_error_steps: 0,
             first_model_error: None,
@@ -176,6 +178,14 @@ impl<'a> ClosedLoop<'a> {
         if self.extra_names.is_empty() && !cmd.diag.extra.is_empty() {
             self.extra_names = cmd.diag.extra.iter().map(|(n, _)| n.to_string()).collect();
         }
+        if self.timing_names.is_empty() && !cmd.diag.timings.is_empty() {
+            self.timing_names = cmd
+                .diag
+                .timings
+                .iter()
+                .map(|(n, _)| n.to_string())
+                .collect();
+        }
         match &cmd.diag.status {
             SolveStatus::Fallback(_) => self.fallback_steps += 1,
             SolveStatus::ModelError(reason) => {
@@ -197,6 +207,7 @@ impl<'a> ClosedLoop<'a> {
             status: cmd.diag.status.code(),
             iterations: cmd.diag.iterations,
             extra: cmd.diag.extra.iter().map(|(_, v)| *v).collect(),
+            timings: cmd.diag.timings.iter().map(|(_, v)| *v).collect(),
             poses,
             u: cmd.u,
             solve_time,
@@ -264,6 +275,7 @@ impl<'a> ClosedLoop<'a> {
             joints: self.plant.actuated_names(),
             links: self.plant.link_names(),
             extra_names: self.extra_names,
+            timing_names: self.timing_names,
             records: self.records,
             status,
             wall_time,
