@@ -142,3 +142,43 @@ fn reports_load_and_play_in_chromium() {
     check(&browser, "cart_pendulum_step", &["--set", "sim.duration=4"]);
     sat.join().expect("satellite_rendezvous report");
 }
+
+/// A sweep folder's page: the same template with heat maps and linked tables; it loads with no
+/// error and every heat-map cell links to its case's run report, which exists.
+#[test]
+fn a_sweep_page_loads_in_chromium() {
+    let Some(browser) = chromium() else {
+        if std::env::var_os("CI").is_some() {
+            panic!("chromium is required in CI (.ci/run installs Debian's chromium)");
+        }
+        eprintln!("skipped: no chromium (/usr/bin/chromium); `apt-get install chromium` to run it");
+        return;
+    };
+    let art = Path::new(env!("CARGO_TARGET_TMPDIR")).join("report_browser/sweep");
+    let _ = std::fs::remove_dir_all(&art);
+    let world = Path::new(env!("CARGO_MANIFEST_DIR")).join("worlds/cart_pendulum_step.toml");
+    let run = Command::new(env!("CARGO_BIN_EXE_mpc-testbed"))
+        .arg("sweep")
+        .arg(&world)
+        .args(["--controllers", "lqr,mpc", "--set", "sim.duration=1"])
+        .args(["--grid", "model.mismatch.mass=0.9:1.1:2"])
+        .args(["--grid", "plant.mismatch.mass=0.9:1.1:2", "--out"])
+        .arg(&art)
+        .output()
+        .unwrap();
+    assert!(run.status.code().is_some_and(|c| c <= 1), "{run:?}");
+    let shot = art.join("screenshot.png");
+    let (dom, log) = load(&browser, &art.join("report.html"), "", Some(&shot), 2000);
+    assert_eq!(attr(&dom, "data-ready").as_deref(), Some("1"), "{log}");
+    assert_eq!(attr(&dom, "data-errors").as_deref(), Some("0"), "{dom}");
+    let console: Vec<&str> = log.lines().filter(|l| l.contains(":CONSOLE")).collect();
+    assert!(console.is_empty(), "console messages {console:?}");
+    let cells = dom.matches("style=\"background: rgb(").count();
+    assert_eq!(cells, 8, "2 x 2 cells per controller");
+    for case in ["c0000", "c0003"] {
+        let link = format!("cases/{case}/mpc/report.html");
+        assert!(dom.contains(&link), "{link} not linked");
+        assert!(art.join(&link).is_file(), "{link} missing");
+    }
+    assert_eq!(&std::fs::read(&shot).unwrap()[1..4], b"PNG");
+}

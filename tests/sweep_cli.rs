@@ -75,7 +75,10 @@ fn check_complete(dir: &Path) {
         assert_eq!(status(i), expected, "{row:?}");
     }
     for e in r.iter().filter(|x| x[5] == "error") {
-        assert!(e[6].contains("mass") && e[6].contains("positive"), "{e:?}");
+        assert!(
+            e[6].contains("model.mismatch") && e[6].contains("mass must be"),
+            "{e:?}"
+        );
     }
     for case in keys.iter().map(|k| &k.0) {
         assert!(dir.join("cases").join(case).join("case.json").is_file());
