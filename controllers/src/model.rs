@@ -116,6 +116,12 @@ pub trait Dynamics {
     ) -> Result<Linearization, ModelError> {
         self.linearize(x, u, dt)
     }
+    /// The state an operating point defaults to when a setting gives none (default zeros). A
+    /// model whose state holds a unit quaternion gives the identity there: zeros are no
+    /// orientation.
+    fn neutral_state(&self) -> DVector<f64> {
+        DVector::zeros(self.nx())
+    }
     /// Names of the state entries (e.g. `pole.q`, `pole.v`), used to match measured signals.
     fn state_names(&self) -> Vec<String>;
     /// Names of the outputs `y = g(x)` (default: the state names, `y = x`).

@@ -498,6 +498,12 @@ impl Dynamics for RigidBodyModel {
         self.check_input(u)?;
         Ok(self.try_linearize_state(x.as_slice(), u.as_slice(), dt)?)
     }
+    fn neutral_state(&self) -> DVector<f64> {
+        let mut x = DVector::zeros(self.model.nq + self.model.nv);
+        x.rows_mut(0, self.model.nq)
+            .copy_from(&self.model.neutral());
+        x
+    }
     fn state_names(&self) -> Vec<String> {
         self.model
             .q_names

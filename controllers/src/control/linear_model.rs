@@ -24,7 +24,8 @@ pub enum ModelSource {
 pub struct ModelSettings {
     /// `linearize` or `matrices`.
     pub source: ModelSource,
-    /// Operating-point state (default zeros). For `linearize` the linearization point.
+    /// Operating-point state. For `linearize` the linearization point (default the model's
+    /// neutral state: zeros with an identity base quaternion); for `matrices` default zeros.
     #[serde(default)]
     pub x0: Vec<f64>,
     /// Operating-point input (default zeros).
@@ -89,6 +90,9 @@ pub struct ResolvedModel {
     pub output_names: Vec<String>,
     /// Output rows.
     pub c: DMatrix<f64>,
+    /// Constant term of each output row, `y = c x + offset`: for the model's own outputs
+    /// (`linearize`), `g(x0) - C x0` of the output map's linearisation; zero for given rows.
+    pub offset: DVector<f64>,
     /// Operating-point state.
     pub x0: DVector<f64>,
     /// Operating-point input.
@@ -119,6 +123,11 @@ impl ResolvedModel {
                 )))
             }
         };
+        let mut outputs = Outputs {
+            names: ms.outputs.clone(),
+            rows: ms.c.clone(),
+            offset: vec![0.0; ms.c.len()],
+        };
         let (model, state_names, x0, u0) = match ms.source {
             ModelSource::Linearize => {
                 let d = dynamics.ok_or_else(|| {
@@ -132,7 +141,11 @@ impl ResolvedModel {
                         d.nu()
                     )));
                 }
-                let x0 = vec_or_zero(&ms.x0, d.nx(), "x0")?;
+                let x0 = if ms.x0.is_empty() {
+                    d.neutral_state()
+                } else {
+                    vec_or_zero(&ms.x0, d.nx(), "x0")?
+                };
                 let u0 = vec_or_zero(&ms.u0, nu, "u0")?;
                 let lin = d.linearize(&x0, &u0, Some(dt)).map_err(|e| {
                     ControlError::Config(format!(
@@ -142,12 +155,16 @@ impl ResolvedModel {
                         join(&u0)
                     ))
                 })?;
-                (
-                    DiscreteModel::from_linearization(&lin),
-                    d.state_names(),
-                    x0,
-                    u0,
-                )
+                let states = d.state_names();
+                // The model's task-space outputs, linearised: y = y0 + C (x - x0).
+                for (i, name) in d.output_names().iter().enumerate() {
+                    if !states.contains(name) && !outputs.names.contains(name) {
+                        outputs.names.push(name.clone());
+                        outputs.rows.push(lin.c.row(i).iter().copied().collect());
+                        outputs.offset.push(lin.y0[i] - (lin.c.row(i) * &x0)[0]);
+                    }
+                }
+                (DiscreteModel::from_linearization(&lin), states, x0, u0)
             }
             ModelSource::Matrices => {
                 let a = rows_to_matrix(&ms.a, None, "model.a")?;
@@ -192,13 +209,18 @@ impl ResolvedModel {
             }
         };
         let nx = model.a.nrows();
-        let c = rows_to_matrix(&ms.c, Some(nx), "model.c")?;
-        if c.nrows() != ms.outputs.len() {
+        if ms.c.len() != ms.outputs.len() {
             return Err(ControlError::Config(format!(
                 "model.c has {} rows but {} output names",
-                c.nrows(),
+                ms.c.len(),
                 ms.outputs.len()
             )));
+        }
+        let c = rows_to_matrix(&outputs.rows, Some(nx), "model.c")?;
+        if outputs.offset.iter().any(|v| !v.is_finite()) {
+            return Err(ControlError::Config(
+                "model.x0: the model's outputs are not finite there".into(),
+            ));
         }
         if model
             .a
@@ -214,8 +236,9 @@ impl ResolvedModel {
         Ok(ResolvedModel {
             model,
             state_names,
-            output_names: ms.outputs.clone(),
+            output_names: outputs.names,
             c,
+            offset: DVector::from_vec(outputs.offset),
             x0,
             u0,
         })
@@ -238,6 +261,19 @@ impl ResolvedModel {
         )))
     }
 
+    /// The constant term of a named output or state (zero for a state).
+    pub fn offset_of(&self, name: &str) -> f64 {
+        self.output_names
+            .iter()
+            .position(|s| s == name)
+            .map_or(0.0, |i| self.offset[i])
+    }
+
+    /// The constant terms of named rows ([`ResolvedModel::offset_of`]).
+    pub fn offsets(&self, names: &[String]) -> DVector<f64> {
+        DVector::from_iterator(names.len(), names.iter().map(|n| self.offset_of(n)))
+    }
+
     /// Stacks named rows.
     pub fn rows(&self, names: &[String]) -> Result<DMatrix<f64>, ControlError> {
         let nx = self.state_names.len();
@@ -247,6 +283,13 @@ impl ResolvedModel {
         }
         Ok(m)
     }
+}
+
+/// Output rows being gathered: the settings' rows, then the model's own outputs.
+struct Outputs {
+    names: Vec<String>,
+    rows: Vec<Vec<f64>>,
+    offset: Vec<f64>,
 }
 
 /// `v` as comma-separated values.

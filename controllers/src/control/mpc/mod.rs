@@ -80,6 +80,11 @@ pub struct Mpc {
     // Tracking.
     ref_idx: Vec<Option<usize>>,
     z_default: DVector<f64>,
+    /// Output maps of the tracked and soft-bounded rows: `z = Cz x + affine` ([`OutputMap`]).
+    track_map: OutputMap,
+    soft_map: OutputMap,
+    /// Constant terms of the estimator's measured rows (model outputs among them).
+    meas_offset: DVector<f64>,
     dare_weights: Option<(DMatrix<f64>, DMatrix<f64>)>,
     // Adaptation.
     adapt: Adapt,
@@ -157,7 +162,14 @@ impl Mpc {
             .iter()
             .map(|n| signals.reference_index(n).ok())
             .collect();
-        let z_default = &prob.cz * &base.x0;
+        let track_map = OutputMap::new(&base, &track, dynamics.as_deref());
+        let soft_map = OutputMap::new(&base, &soft_names, dynamics.as_deref());
+        let meas_offset = if s.estimator.measured.is_empty() {
+            DVector::zeros(nx)
+        } else {
+            base.offsets(&s.estimator.measured)
+        };
+        let z_default = &prob.cz * &base.x0 + &track_map.affine;
         let (u_min, u_max) = (prob.u_min.clone(), prob.u_max.clone());
         let core = LinearMpc::new(prob, base.model.clone(), s.qp.clone())?;
         let estimator = match s.adapt {
@@ -191,6 +203,9 @@ impl Mpc {
             z_ref_buf: Vec::new(),
             ref_idx,
             z_default,
+            track_map,
+            soft_map,
+            meas_offset,
             dare_weights,
             adapt: s.adapt,
             estimator,
@@ -508,7 +523,7 @@ impl Controller for Mpc {
         let (xh, dh) = match self.kf.as_mut() {
             None => (x_meas.clone(), DVector::zeros(0)),
             Some(kf) => {
-                let offset = DVector::zeros(y_m.len());
+                let offset = self.meas_offset.clone();
                 let transition = self.pending.as_ref().map(|p| Transition {
                     a: &p.a,
                     b: &p.b,
@@ -533,8 +548,16 @@ impl Controller for Mpc {
         let (model, mut fallback_reason) = self.prediction_model(&xh, &dh, d_prior);
         let np = self.core.problem().np;
         let z_ref = self.reference_samples(reference, np);
-        let z_off = &self.dist.cd_z * &dh;
-        let soft_off = &self.dist.cd_s * &dh;
+        if self.adapt == Adapt::Linearize {
+            // The output map relinearised with the model: exact at the estimate.
+            if let Some(d) = self.dynamics.as_deref() {
+                let p = self.core.problem();
+                self.track_map.relinearize(d, &p.cz, &xh);
+                self.soft_map.relinearize(d, &p.soft_c, &xh);
+            }
+        }
+        let z_off = &self.dist.cd_z * &dh + &self.track_map.affine;
+        let soft_off = &self.dist.cd_s * &dh + &self.soft_map.affine;
         let mut diag = Diagnostics::default();
         let mut slack = 0.0;
         let u = if fallback_reason.is_none() {
@@ -616,6 +639,50 @@ impl Controller for Mpc {
             ("fallback_steps".into(), self.fallbacks as f64),
             ("qp_setups".into(), self.core.qp_solver().rebuilds() as f64),
         ]
+    }
+}
+
+/// Named rows `z = C x + affine` of the prediction: states (affine 0) and the model's task-space
+/// outputs, whose constant term comes from the output map's linearisation. `ampc` with
+/// `adapt = "linearize"` moves it to the current estimate each step (`g(xh) - C xh`, the slope
+/// `C` kept from the start: the horizon problem's rows are fixed).
+struct OutputMap {
+    affine: DVector<f64>,
+    /// For each row that is a model output, its index in `Dynamics::output`.
+    outputs: Vec<Option<usize>>,
+}
+
+impl OutputMap {
+    fn new(base: &ResolvedModel, names: &[String], dynamics: Option<&dyn Dynamics>) -> Self {
+        let model_outputs = dynamics.map(|d| d.output_names()).unwrap_or_default();
+        let states = &base.state_names;
+        OutputMap {
+            affine: base.offsets(names),
+            outputs: names
+                .iter()
+                .map(|n| {
+                    let is_output = base.output_names.contains(n) && !states.contains(n);
+                    is_output
+                        .then(|| model_outputs.iter().position(|m| m == n))
+                        .flatten()
+                })
+                .collect(),
+        }
+    }
+
+    /// `affine = g(x) - C x` on the output rows; unchanged where the model cannot evaluate `g`.
+    fn relinearize(&mut self, d: &dyn Dynamics, c: &DMatrix<f64>, x: &DVector<f64>) {
+        if self.outputs.iter().all(Option::is_none) {
+            return;
+        }
+        let Ok(y) = d.output(x) else {
+            return;
+        };
+        for (i, k) in self.outputs.iter().enumerate() {
+            if let Some(k) = k {
+                self.affine[i] = y[*k] - (c.row(i) * x)[0];
+            }
+        }
     }
 }
 
