@@ -8,7 +8,7 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 use serde::Serialize;
 
-/// One map: the value at (x[i], y[j]) is `z[j][i]` (none: the run failed).
+/// One map: the value at (`x[i]`, `y[j]`) is `z[j][i]` (none: the run failed).
 #[derive(Debug, Clone, Serialize)]
 pub struct HeatMap {
     pub title: String,
@@ -142,7 +142,8 @@ fn map<'a, DB: DrawingBackend>(
         .margin(10)
         .x_label_area_size(44)
         .y_label_area_size(64)
-        .build_cartesian_2d((0..nx).into_segmented(), (0..ny).into_segmented())?;
+        // A discrete i32 range includes its end: 0..n-1 gives n cells.
+        .build_cartesian_2d((0..nx - 1).into_segmented(), (0..ny - 1).into_segmented())?;
     // A label at the centre of each cell.
     let tick = |labels: &[String], v: &SegmentValue<i32>| match v {
         SegmentValue::CenterOf(i) => labels.get(*i as usize).cloned().unwrap_or_default(),

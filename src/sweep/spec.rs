@@ -51,14 +51,11 @@ impl Axis {
     }
 }
 
-/// A number as override text: the shortest text that reads back to the same f64.
+/// A number as override text: the shortest text that reads back to the same f64. A whole number
+/// has no decimal point, so that it suits an integer key (`controller.mpc.np=10:30:3`) as well
+/// as a float one (TOML integers read as floats).
 fn number(v: f64) -> String {
-    // A whole number keeps a decimal point, so a float key reads it as the float it is.
-    if v.fract() == 0.0 && v.abs() < 1e15 {
-        format!("{v:.1}")
-    } else {
-        format!("{v}")
-    }
+    format!("{v}")
 }
 
 /// A distribution a Monte Carlo sweep draws a key from.
@@ -445,9 +442,9 @@ mod tests {
         ]);
         let cases = d.cases();
         assert_eq!(cases.len(), 9);
-        assert_eq!(cases[1].overrides(), ["a.b=0.0", "c=[1, 2]"]);
+        assert_eq!(cases[1].overrides(), ["a.b=0", "c=[1, 2]"]);
         assert_eq!(cases[5].overrides(), ["a.b=0.5", "c=\"p,q\""]);
-        assert_eq!(cases[8].overrides(), ["a.b=1.0", "c=\"p,q\""]);
+        assert_eq!(cases[8].overrides(), ["a.b=1", "c=\"p,q\""]);
         assert_eq!(cases[8].id, "c0008");
     }
 
