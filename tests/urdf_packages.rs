@@ -149,7 +149,7 @@ fn a_missing_mesh_names_the_uri_and_every_place_searched() {
     let robot = load_urdf(&urdf, &options(paths)).unwrap();
     let model = Model::new(&robot, RootJoint::Fixed).unwrap();
     assert_eq!(model.nv, 1);
-    assert_eq!((model.total_mass() - 1.0).abs() < 1e-12, true);
+    assert!((model.total_mass() - 1.0).abs() < 1e-12);
     let tool = model.frame_index("tool").unwrap();
     assert!(model.frames[tool].extra);
 
