@@ -11,10 +11,11 @@
 //! [`Profile`]); [`solve`] (QP solvers, Riccati); [`estimate`] (state and model estimation);
 //! [`control`] (one module per controller); [`plan`] (trajectory optimisation); [`models`]
 //! (analytic models for tests and benchmarks); [`iomodel`] (input-output models of the classic
-//! family).
+//! family); `testing` (feature `test-util`: test doubles of the model seam).
 #![warn(missing_docs)]
 
 pub mod control;
+mod defaults;
 pub mod estimate;
 pub mod horizon;
 pub mod iomodel;
@@ -25,6 +26,8 @@ pub mod plan;
 mod seam;
 mod signal;
 pub mod solve;
+#[cfg(feature = "test-util")]
+pub mod testing;
 
 pub use seam::*;
 pub use signal::{Interpolation, Profile};

@@ -25,6 +25,18 @@ pub struct Preview {
 }
 
 impl Preview {
+    /// `Err(ControlError::Dimension)` for a preview without samples (a misuse of the seam:
+    /// [`Preview::at`] needs one).
+    pub fn check_not_empty(&self) -> Result<(), ControlError> {
+        if self.values.is_empty() {
+            Err(ControlError::Dimension(
+                "the reference preview is empty".into(),
+            ))
+        } else {
+            Ok(())
+        }
+    }
+
     /// Reference at sample `k`, holding the last sample beyond the preview.
     pub fn at(&self, k: usize) -> &DVector<f64> {
         &self.values[k.min(self.values.len() - 1)]

@@ -9,10 +9,9 @@ use mpc_controllers::model::{Dynamics, Linearization, ModelError};
 use mpc_controllers::models::CartPendulum;
 use mpc_controllers::solve::qp::QpSettings;
 use mpc_controllers::solve::riccati::discretize;
+use mpc_controllers::testing::{FailingModel, Failure};
 use mpc_controllers::{Controller, Observation, Preview, Signals, SolveStatus};
 use nalgebra::{DMatrix, DVector};
-use std::cell::Cell;
-use std::rc::Rc;
 
 const DT: f64 = 0.1;
 
@@ -677,52 +676,6 @@ fn feedforward_gives_u_ref_and_the_guess() {
     }
 }
 
-/// The cart-pendulum whose model turns NaN while a flag is set.
-struct Flaky {
-    inner: CartPendulum,
-    nan: Rc<Cell<bool>>,
-}
-
-impl Dynamics for Flaky {
-    fn nx(&self) -> usize {
-        4
-    }
-    fn nu(&self) -> usize {
-        1
-    }
-    fn f(&self, x: &DVector<f64>, u: &DVector<f64>) -> Result<DVector<f64>, ModelError> {
-        self.inner.f(x, u)
-    }
-    fn step(
-        &self,
-        x: &DVector<f64>,
-        u: &DVector<f64>,
-        dt: f64,
-    ) -> Result<DVector<f64>, ModelError> {
-        if self.nan.get() {
-            Ok(DVector::from_element(4, f64::NAN))
-        } else {
-            self.inner.step(x, u, dt)
-        }
-    }
-    fn linearize(
-        &self,
-        x: &DVector<f64>,
-        u: &DVector<f64>,
-        dt: Option<f64>,
-    ) -> Result<Linearization, ModelError> {
-        let mut l = self.inner.linearize(x, u, dt)?;
-        if self.nan.get() {
-            l.a[(1, 2)] = f64::NAN;
-            l.f0[0] = f64::NAN;
-        }
-        Ok(l)
-    }
-    fn state_names(&self) -> Vec<String> {
-        self.inner.state_names()
-    }
-}
-
 #[test]
 fn a_nan_model_gives_fallbacks_not_panics() {
     for (mode, form) in [
@@ -730,13 +683,9 @@ fn a_nan_model_gives_fallbacks_not_panics() {
         (NmpcMode::Converged, NmpcFormulation::Condensed),
         (NmpcMode::Converged, NmpcFormulation::Sparse),
     ] {
-        let nan = Rc::new(Cell::new(false));
         let mut s = cp_settings(mode, "");
         s.formulation = form;
-        let model = Flaky {
-            inner: CartPendulum::default(),
-            nan: nan.clone(),
-        };
+        let (model, nan) = FailingModel::new(CartPendulum::default());
         let mut c = Nmpc::new(&cp_signals(3.0), &s, Box::new(model)).unwrap();
         let plant = CartPendulum::default();
         let pv = cp_reference(0.0, c.preview_len());
@@ -755,7 +704,7 @@ fn a_nan_model_gives_fallbacks_not_panics() {
             .unwrap();
         assert!((x1 - pred.column(1)).amax() < 1e-6, "{mode:?}");
         x = plant.step(&x, &good.u, 0.05).unwrap();
-        nan.set(true);
+        nan.set(Failure::Nan);
         for k in 1..=3 {
             let cmd = c.step(0.05 * k as f64, &obs(&x), &pv).unwrap();
             let want = format!("previous plan shifted by {k}");
@@ -771,7 +720,7 @@ fn a_nan_model_gives_fallbacks_not_panics() {
             x = plant.step(&x, &cmd.u, 0.05).unwrap();
         }
         assert_eq!(c.fallback_steps(), 3);
-        nan.set(false);
+        nan.set(Failure::None);
         let cmd = c.step(0.2, &obs(&x), &pv).unwrap();
         assert_eq!(cmd.diag.status, SolveStatus::Solved, "{mode:?}: recovers");
         assert!(c
@@ -779,11 +728,8 @@ fn a_nan_model_gives_fallbacks_not_panics() {
             .iter()
             .any(|(k, v)| k == "fallback_steps" && *v == 3.0));
         // A model NaN from the first step on: u_ref (0) clamped.
-        let nan2 = Rc::new(Cell::new(true));
-        let model = Flaky {
-            inner: CartPendulum::default(),
-            nan: nan2,
-        };
+        let (model, nan2) = FailingModel::new(CartPendulum::default());
+        nan2.set(Failure::Nan);
         let mut c = Nmpc::new(&cp_signals(3.0), &s, Box::new(model)).unwrap();
         let cmd = c.step(0.0, &obs(&x), &pv).unwrap();
         assert!(

@@ -150,11 +150,7 @@ impl Controller for Lqr {
         reference: &Preview,
     ) -> Result<Command, ControlError> {
         let t0 = Instant::now();
-        if reference.values.is_empty() {
-            return Err(ControlError::Dimension(
-                "the reference preview is empty".into(),
-            ));
-        }
+        reference.check_not_empty()?;
         let x = self.state.read(obs)?;
         let r = reference.at(0);
         let x_t = DVector::from_iterator(

@@ -18,6 +18,11 @@ pub(crate) fn default_horizon() -> usize {
     20
 }
 
+/// Serde default of the classic predictive controllers' output horizon `N2` (steps).
+pub(crate) fn classic_horizon() -> usize {
+    10
+}
+
 /// A vector from a broadcastable list.
 pub(crate) fn broadcast(v: &[f64], n: usize, what: &str) -> Result<DVector<f64>, ControlError> {
     match v.len() {

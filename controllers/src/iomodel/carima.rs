@@ -10,13 +10,11 @@
 //! (Wood-Berry, Shell) and models identified one input-output pair at a time.
 
 use super::{check_finite, check_monic, poly, ModelError};
+use crate::defaults::one;
 use serde::{Deserialize, Serialize};
 
 fn one_poly() -> Vec<f64> {
     vec![1.0]
-}
-fn one() -> usize {
-    1
 }
 
 /// `z^-d B(z^-1) / A(z^-1)`.

@@ -18,8 +18,9 @@
 use super::prediction::{
     apply_increments, dynamic_matrix, push_front, Core, Free, Horizon, Layout, MoveOptimizer,
 };
-use super::reference;
 use super::settings::{Constraints, PerChannel, QpMethod, ReferenceSettings, SignalMap, Wiring};
+use crate::control::settings::classic_horizon;
+use crate::defaults::one;
 use crate::iomodel::StepResponse;
 use crate::solve::qp::QpSettings;
 use crate::{Command, ControlError, Controller, Observation, Preview, Signals};
@@ -27,12 +28,6 @@ use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
 use std::time::Instant;
 
-fn one() -> usize {
-    1
-}
-fn ten() -> usize {
-    10
-}
 fn three() -> usize {
     3
 }
@@ -56,7 +51,7 @@ pub struct DmcSettings {
     #[serde(default = "one")]
     pub n1: usize,
     /// Last costed sample, the prediction horizon (default 10).
-    #[serde(default = "ten")]
+    #[serde(default = "classic_horizon")]
     pub n2: usize,
     /// Free moves per input, the control horizon (default 3).
     #[serde(default = "three")]
@@ -273,26 +268,16 @@ impl Controller for Dmc {
         reference: &Preview,
     ) -> Result<Command, ControlError> {
         let t0 = Instant::now();
-        if reference.values.is_empty() {
-            return Err(ControlError::Dimension(
-                "the reference preview is empty".into(),
-            ));
-        }
+        reference.check_not_empty()?;
         self.wiring.read(obs, &mut self.y)?;
         let lay = self.layout;
         let (h, nrow) = (lay.horizon, lay.horizon.rows());
         for i in 0..lay.outputs {
             self.hist[i] = self.y[i];
             let w = &mut self.core.w.as_mut_slice()[i * nrow..(i + 1) * nrow];
-            let wiring = &self.wiring;
-            reference::filtered(
-                self.alpha,
-                self.y[i],
-                |j| wiring.reference(reference, j, i),
-                h.n1,
-                h.n2,
-                w,
-            );
+            let (alpha, y) = (self.alpha, self.y[i]);
+            self.wiring
+                .filtered_reference(reference, i, alpha, y, h.n1..=h.n2, w);
         }
         let moves = self.core.moves(
             Free::Map {

@@ -13,7 +13,6 @@
 //! `N` is the only tuning; it must be at least the delay (`alpha_0 = g_N != 0`).
 
 use super::prediction::push_front;
-use super::reference;
 use super::settings::{Constraints, ReferenceSettings, SignalMap, Wiring};
 use crate::iomodel::{Carima, Predictor, TransferFunction};
 use crate::{
@@ -162,24 +161,19 @@ impl Controller for Ehac {
         reference: &Preview,
     ) -> Result<Command, ControlError> {
         let t0 = Instant::now();
-        if reference.values.is_empty() {
-            return Err(ControlError::Dimension(
-                "the reference preview is empty".into(),
-            ));
-        }
+        reference.check_not_empty()?;
         self.wiring.read(obs, &mut self.y)?;
         if !self.started {
             self.started = true;
             self.y_hist.fill(self.y[0]);
         }
         push_front(&mut self.y_hist, self.y[0]);
-        let wiring = &self.wiring;
-        reference::filtered(
+        self.wiring.filtered_reference(
+            reference,
+            0,
             self.alpha,
             self.y[0],
-            |j| wiring.reference(reference, j, 0),
-            self.n,
-            self.n,
+            self.n..=self.n,
             &mut self.w,
         );
         let kf: f64 = self.kf.iter().zip(&self.y_hist).map(|(a, b)| a * b).sum();

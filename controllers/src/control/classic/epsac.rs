@@ -27,8 +27,9 @@
 //! moves are GPC's with the same `N1`, `N2`, `Nu`, `lambda`.
 
 use super::prediction::{apply_increments, push_front, Core, Free, Horizon, Layout, MoveOptimizer};
-use super::reference;
 use super::settings::{Constraints, QpMethod, ReferenceSettings, SignalMap, Wiring};
+use crate::control::settings::classic_horizon;
+use crate::defaults::one;
 use crate::iomodel::{check_monic, poly, ModelError, Rls, RlsSettings, TransferFunction};
 use crate::solve::qp::QpSettings;
 use crate::{Command, ControlError, Controller, Observation, Preview, Signals};
@@ -41,12 +42,6 @@ fn one_poly() -> Vec<f64> {
 }
 fn delta() -> Vec<f64> {
     poly::DELTA.to_vec()
-}
-fn ten() -> usize {
-    10
-}
-fn one() -> usize {
-    1
 }
 fn yes() -> bool {
     true
@@ -68,7 +63,7 @@ pub struct EpsacSettings {
     #[serde(default)]
     pub n1: Option<usize>,
     /// Last costed sample (default 10).
-    #[serde(default = "ten")]
+    #[serde(default = "classic_horizon")]
     pub n2: usize,
     /// Free moves (default 1: constant future control).
     #[serde(default = "one")]
@@ -339,11 +334,7 @@ impl Controller for Epsac {
         reference: &Preview,
     ) -> Result<Command, ControlError> {
         let t0 = Instant::now();
-        if reference.values.is_empty() {
-            return Err(ControlError::Dimension(
-                "the reference preview is empty".into(),
-            ));
-        }
+        reference.check_not_empty()?;
         self.wiring.read(obs, &mut self.y)?;
         self.adapt_model()?;
         self.started = true;
@@ -392,13 +383,12 @@ impl Controller for Epsac {
                 self.core.f[j - h.n1] = xv + nv;
             }
         }
-        let wiring = &self.wiring;
-        reference::filtered(
+        self.wiring.filtered_reference(
+            reference,
+            0,
             self.alpha,
             self.y[0],
-            |j| wiring.reference(reference, j, 0),
-            h.n1,
-            n2,
+            h.n1..=n2,
             self.core.w.as_mut_slice(),
         );
         let moves = self.core.moves(Free::Given, &self.u_prev);

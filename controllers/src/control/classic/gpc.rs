@@ -22,8 +22,9 @@
 use super::prediction::{
     apply_increments, dynamic_matrix, push_front, Core, Free, Horizon, Layout, MoveOptimizer,
 };
-use super::reference;
 use super::settings::{Constraints, PerChannel, QpMethod, ReferenceSettings, SignalMap, Wiring};
+use crate::control::settings::classic_horizon;
+use crate::defaults::one;
 use crate::iomodel::{check_monic, poly, Carima, Predictor};
 use crate::solve::qp::QpSettings;
 use crate::{Command, ControlError, Controller, Observation, Preview, Signals};
@@ -31,12 +32,6 @@ use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
 use std::time::Instant;
 
-fn one() -> usize {
-    1
-}
-fn ten() -> usize {
-    10
-}
 fn three() -> usize {
     3
 }
@@ -57,7 +52,7 @@ pub struct GpcSettings {
     #[serde(default = "one")]
     pub n1: usize,
     /// Last costed sample `N2` (default 10).
-    #[serde(default = "ten")]
+    #[serde(default = "classic_horizon")]
     pub n2: usize,
     /// Free moves per input `Nu` (default 3).
     #[serde(default = "three")]
@@ -362,11 +357,7 @@ impl Controller for Gpc {
         reference: &Preview,
     ) -> Result<Command, ControlError> {
         let t0 = Instant::now();
-        if reference.values.is_empty() {
-            return Err(ControlError::Dimension(
-                "the reference preview is empty".into(),
-            ));
-        }
+        reference.check_not_empty()?;
         self.wiring.read(obs, &mut self.y)?;
         let d = &self.design;
         let lay = d.layout;
@@ -390,15 +381,9 @@ impl Controller for Gpc {
             }
             push_front(&mut hist[off..off + len], yf);
             let w = &mut self.core.w.as_mut_slice()[i * nrow..(i + 1) * nrow];
-            let wiring = &self.wiring;
-            reference::filtered(
-                self.alpha,
-                self.y[i],
-                |j| wiring.reference(reference, j, i),
-                h.n1,
-                h.n2,
-                w,
-            );
+            let (alpha, y) = (self.alpha, self.y[i]);
+            self.wiring
+                .filtered_reference(reference, i, alpha, y, h.n1..=h.n2, w);
         }
         let moves = self.core.moves(
             Free::Map {

@@ -25,8 +25,8 @@
 
 use super::dmc::settle_tolerance;
 use super::prediction::{dynamic_matrix, push_front, Core, Free, Horizon, Layout, MoveOptimizer};
-use super::reference;
 use super::settings::{Constraints, PerChannel, ReferenceSettings, SignalMap, Wiring};
+use crate::control::settings::classic_horizon;
 use crate::iomodel::ImpulseResponse;
 use crate::{
     Command, ControlError, Controller, Diagnostics, Observation, Preview, Signals, SolveStatus,
@@ -35,9 +35,6 @@ use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
 use std::time::Instant;
 
-fn ten() -> usize {
-    10
-}
 fn lambda_default() -> PerChannel {
     PerChannel::All(0.1)
 }
@@ -55,7 +52,7 @@ pub struct MacSettings {
     /// The impulse-response model.
     pub model: ImpulseResponse,
     /// Prediction horizon `P` (costed samples `1 ..= P`, inputs `u(t) .. u(t+P-1)`; default 10).
-    #[serde(default = "ten")]
+    #[serde(default = "classic_horizon")]
     pub n2: usize,
     /// Input weight `lambda` per input (default 0.1; `lambda > 0` leaves an offset).
     #[serde(default = "lambda_default")]
@@ -243,11 +240,7 @@ impl Controller for Mac {
         reference: &Preview,
     ) -> Result<Command, ControlError> {
         let t0 = Instant::now();
-        if reference.values.is_empty() {
-            return Err(ControlError::Dimension(
-                "the reference preview is empty".into(),
-            ));
-        }
+        reference.check_not_empty()?;
         self.wiring.read(obs, &mut self.y)?;
         let lay = self.layout;
         let (ny, n, nrow) = (lay.outputs, self.n, lay.horizon.rows());
@@ -270,15 +263,9 @@ impl Controller for Mac {
                 disturbance = nf;
             }
             let w = &mut self.core.w.as_mut_slice()[i * nrow..(i + 1) * nrow];
-            let wiring = &self.wiring;
-            reference::filtered(
-                self.alpha,
-                self.y[i],
-                |j| wiring.reference(reference, j, i),
-                1,
-                lay.horizon.n2,
-                w,
-            );
+            let (alpha, y) = (self.alpha, self.y[i]);
+            self.wiring
+                .filtered_reference(reference, i, alpha, y, 1..=lay.horizon.n2, w);
         }
         self.started = true;
         let moves = self.core.moves(

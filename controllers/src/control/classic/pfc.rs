@@ -272,11 +272,7 @@ impl Controller for Pfc {
         reference: &Preview,
     ) -> Result<Command, ControlError> {
         let t0 = Instant::now();
-        if reference.values.is_empty() {
-            return Err(ControlError::Dimension(
-                "the reference preview is empty".into(),
-            ));
-        }
+        reference.check_not_empty()?;
         self.wiring.read(obs, &mut self.y)?;
         let ym = self.c.dot(&self.x);
         super::prediction::push_front(&mut self.ym, ym);

@@ -336,6 +336,21 @@ impl Wiring {
         Ok(())
     }
 
+    /// The filtered reference trajectory of output `i` (measured deviation `y`, filter `alpha`)
+    /// over the horizon samples `rows` into `out` (see [`super::reference::filtered`]).
+    pub fn filtered_reference(
+        &self,
+        preview: &Preview,
+        i: usize,
+        alpha: f64,
+        y: f64,
+        rows: std::ops::RangeInclusive<usize>,
+        out: &mut [f64],
+    ) {
+        let (n1, n2) = rows.into_inner();
+        super::reference::filtered(alpha, y, |j| self.reference(preview, j, i), n1, n2, out);
+    }
+
     /// Reference of output `i` at preview sample `k`, minus the operating point (the operating
     /// point itself when the reference has no channel of that name).
     #[inline]

@@ -81,6 +81,8 @@ pub struct Mpc {
     ref_idx: Vec<Option<usize>>,
     z_default: DVector<f64>,
     dare_weights: Option<(DMatrix<f64>, DMatrix<f64>)>,
+    /// Adapted steps whose model gave no usable DARE terminal weight (the previous one kept).
+    terminal_kept: u64,
     // Adaptation.
     adapt: Adapt,
     estimator: Option<ModelEstimator>,
@@ -192,6 +194,7 @@ impl Mpc {
             ref_idx,
             z_default,
             dare_weights,
+            terminal_kept: 0,
             adapt: s.adapt,
             estimator,
             estimation: s.estimation.clone(),
@@ -354,10 +357,14 @@ impl Mpc {
                 fallback_reason = Some(e.to_string().into());
             } else if self.adapt != Adapt::None {
                 if let Some((qx, rr)) = &self.dare_weights {
-                    // Keep the previous terminal weight when the new model has no DARE solution.
+                    // Keep the previous terminal weight when the new model has no DARE solution
+                    // or the core refuses it; counted in the report.
                     let m = self.core.model();
-                    if let Ok(p) = dare(&m.a, &m.b, qx, rr) {
-                        let _ = self.core.set_terminal(Some(p));
+                    let updated = dare(&m.a, &m.b, qx, rr)
+                        .ok()
+                        .is_some_and(|p| self.core.set_terminal(Some(p)).is_ok());
+                    if !updated {
+                        self.terminal_kept += 1;
                     }
                 }
             }
@@ -491,11 +498,7 @@ impl Controller for Mpc {
         reference: &Preview,
     ) -> Result<Command, ControlError> {
         let t0 = Instant::now();
-        if reference.values.is_empty() {
-            return Err(ControlError::Dimension(
-                "the reference preview is empty".into(),
-            ));
-        }
+        reference.check_not_empty()?;
         let x_meas = self.state.read(obs)?;
         if !self.started {
             self.start(&x_meas)?;
@@ -615,6 +618,7 @@ impl Controller for Mpc {
             ("steps".into(), self.steps as f64),
             ("fallback_steps".into(), self.fallbacks as f64),
             ("qp_setups".into(), self.core.qp_solver().rebuilds() as f64),
+            ("terminal_kept".into(), self.terminal_kept as f64),
         ]
     }
 }

@@ -28,11 +28,7 @@ impl Controller for Nmpc {
         reference: &Preview,
     ) -> Result<Command, ControlError> {
         let t0 = Instant::now();
-        if reference.values.is_empty() {
-            return Err(ControlError::Dimension(
-                "the reference preview is empty".into(),
-            ));
-        }
+        reference.check_not_empty()?;
         if obs.x.is_empty() {
             return Err(ControlError::Config(
                 "nmpc needs the model state (Observation::x is empty)".into(),
