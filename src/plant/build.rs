@@ -145,6 +145,7 @@ fn insert_colliders(
 fn insert_joints(
     world: &mut PhysicsWorld,
     desc: &RobotDescription,
+    cfg: &PlantConfig,
     links: &Links,
     bodies: &[Body],
 ) -> (Vec<PlantJoint>, Vec<f64>) {
@@ -164,7 +165,11 @@ fn insert_joints(
         let mut gj = GenericJointBuilder::new(mask)
             .local_frame1(pose(&frame1))
             .local_frame2(pose(&frame2))
-            .contacts_enabled(false);
+            .contacts_enabled(false)
+            .softness(SpringCoefficients::new(
+                cfg.solver.joint_frequency,
+                cfg.solver.joint_damping_ratio,
+            ));
         if let (Some(lo), Some(hi)) = (jt.limits.lower, jt.limits.upper) {
             if jt.kind != JointKind::Continuous {
                 gj = gj.limits(axis, [lo, hi]);
@@ -208,10 +213,14 @@ impl Plant {
         let mut world = PhysicsWorld::new();
         world.gravity = vec(&cfg.gravity);
         world.integration_parameters.dt = cfg.dt;
-        world.integration_parameters.num_solver_iterations = cfg.solver_iterations.max(1);
+        let ip = &mut world.integration_parameters;
+        ip.num_solver_iterations = cfg.solver_iterations.max(1);
+        ip.num_internal_pgs_iterations = cfg.solver.pgs_iterations.max(1);
+        ip.num_internal_stabilization_iterations = cfg.solver.stabilization_iterations;
+        ip.warmstart_joints = cfg.solver.warmstart_joints;
         let bodies = insert_bodies(&mut world, desc, cfg, &links, &primary)?;
         insert_colliders(&mut world, desc, cfg, &links, &bodies)?;
-        let (joints, friction_values) = insert_joints(&mut world, desc, &links, &bodies);
+        let (joints, friction_values) = insert_joints(&mut world, desc, cfg, &links, &bodies);
         let actuated_ids = desc.actuated_joints();
         let actuated = desc
             .moving_joints()
@@ -308,6 +317,8 @@ enum MeshError {
     },
     #[error("mesh '{}': no convex hull (fewer than 4 points, or flat)", path.display())]
     NoHull { path: std::path::PathBuf },
+    #[error("collision {0}; a plant with a ground collides every collision shape, so the mesh is needed (or remove [physics.ground])")]
+    Missing(crate::robot::Unresolved),
 }
 
 fn collider_for(g: &Geometry) -> Result<ColliderBuilder, MeshError> {
@@ -316,11 +327,12 @@ fn collider_for(g: &Geometry) -> Result<ColliderBuilder, MeshError> {
         Geometry::Cylinder { radius, length } => ColliderBuilder::cylinder(length / 2.0, *radius),
         Geometry::Capsule { radius, length } => ColliderBuilder::capsule_z(length / 2.0, *radius),
         Geometry::Sphere { radius } => ColliderBuilder::ball(*radius),
-        Geometry::Mesh { path, scale } => {
+        Geometry::Mesh { path, scale, .. } => {
+            let path = path.as_ref().map_err(|u| MeshError::Missing(u.clone()))?;
             let scene = mesh_loader::Loader::default()
                 .load(path)
                 .map_err(|e| MeshError::Load {
-                    path: path.clone(),
+                    path: path.to_path_buf(),
                     message: e.to_string(),
                 })?;
             let points: Vec<Vector> = scene
@@ -335,8 +347,9 @@ fn collider_for(g: &Geometry) -> Result<ColliderBuilder, MeshError> {
                     )
                 })
                 .collect();
-            ColliderBuilder::convex_hull(&points)
-                .ok_or_else(|| MeshError::NoHull { path: path.clone() })?
+            ColliderBuilder::convex_hull(&points).ok_or_else(|| MeshError::NoHull {
+                path: path.to_path_buf(),
+            })?
         }
     })
 }

@@ -42,9 +42,20 @@ pub struct Table {
 #[derive(Debug, Clone, Serialize)]
 #[serde(tag = "kind", rename_all = "snake_case")]
 pub enum Section {
-    Table { title: String, table: Table },
+    Table {
+        title: String,
+        table: Table,
+    },
     Replay(Replay),
     Figure(Figure),
+    /// A sweep's heat maps (cells link to their runs).
+    HeatMaps(super::heatmap::HeatMaps),
+    /// A table whose first cell in row `i` links to `links[i]` (relative to the page).
+    Links {
+        title: String,
+        table: Table,
+        links: Vec<String>,
+    },
 }
 
 /// The page's data.
@@ -209,8 +220,13 @@ pub fn render(page: &Page) -> String {
 
 /// Writes `dir/report.html` of `runs`.
 pub fn write(dir: &Path, runs: &Runs, table: &Table) -> Result<(), WriteError> {
-    write_file(
-        &dir.join("report.html"),
-        render(&page(runs, table)).as_bytes(),
-    )
+    let page = page(runs, table);
+    for section in &page.sections {
+        if let Section::Replay(r) = section {
+            for w in r.links.iter().flat_map(|l| &l.unread) {
+                eprintln!("warning: report.html: {w}");
+            }
+        }
+    }
+    write_file(&dir.join("report.html"), render(&page).as_bytes())
 }

@@ -2,10 +2,11 @@
 //! copies, physics and timing, the initial state, effort limits and the world's reference; then
 //! the name checks of [`super::check`].
 
+use super::limits;
 use super::schema::{InitialTable, PlantKind};
 use super::source::locate;
 use super::{Scenario, WorldError, WorldFile};
-use crate::plant::{Ground, InitialState, LinearPlant, PlantConfig, SignalLayout};
+use crate::plant::{Ground, InitialState, LinearPlant, PlantConfig, SignalLayout, SolverOptions};
 use crate::robot::{
     load_urdf, rpy_to_rotation, Inertial, Link, LoadOptions, RobotDescription, RootJoint,
 };
@@ -212,9 +213,22 @@ impl Checker<'_> {
                 format!("must be a positive number of seconds, got {}", p.dt),
             ));
         }
-        if p.solver_iterations == 0 {
+        let (preset_iterations, preset) = p.preset.settings(p.ground.is_some());
+        let solver_iterations = p.solver_iterations.unwrap_or(preset_iterations);
+        if solver_iterations == 0 {
             return Err(self.err("physics.solver_iterations", "must be at least 1"));
         }
+        if p.pgs_iterations == Some(0) {
+            return Err(self.err("physics.pgs_iterations", "must be at least 1"));
+        }
+        let solver = SolverOptions {
+            pgs_iterations: p.pgs_iterations.unwrap_or(preset.pgs_iterations),
+            stabilization_iterations: p
+                .stabilization_iterations
+                .unwrap_or(preset.stabilization_iterations),
+            warmstart_joints: p.warmstart_joints.unwrap_or(preset.warmstart_joints),
+            ..preset
+        };
         if let Some(g) = &p.ground {
             self.finite("physics.ground", &[g.height, g.friction])?;
             if g.friction < 0.0 {
@@ -225,7 +239,8 @@ impl Checker<'_> {
             root: w.root(),
             gravity: Vector3::from(p.gravity),
             dt: p.dt,
-            solver_iterations: p.solver_iterations,
+            solver_iterations,
+            solver,
             ground: p.ground.as_ref().map(|g| Ground {
                 height: g.height,
                 friction: g.friction,
@@ -264,6 +279,19 @@ impl Checker<'_> {
         }
         if w.model.substeps == 0 {
             return Err(self.err("model.substeps", "must be at least 1"));
+        }
+        let (periods, physics_steps) = (s.duration / s.control_period, s.duration / dt);
+        if periods > limits::MAX_CONTROL_STEPS || physics_steps > limits::MAX_PHYSICS_STEPS {
+            return Err(self.err(
+                "sim.duration",
+                format!(
+                    "{} s is {periods:.3e} control periods and {physics_steps:.3e} physics steps, \
+                     beyond the limits of {:e} and {:e}",
+                    s.duration,
+                    limits::MAX_CONTROL_STEPS,
+                    limits::MAX_PHYSICS_STEPS
+                ),
+            ));
         }
         Ok(Timing {
             period: s.control_period,
