@@ -50,10 +50,10 @@ fn a_huge_disturbance_mid_run_ends_failed_with_complete_files() {
         panic!("{:?}", log.status)
     };
     assert!(
-        reason.contains("non-finite") || reason.contains("> 1"),
+        reason.contains("non-finite") || reason.contains(" > "),
         "{reason}"
     );
-    // Every control period up to the one the state left the finite numbers in.
+    // Every control period up to the one the state left its bounds in.
     let period = study.scenario().period;
     let last = log.records.last().unwrap().t;
     assert!(last >= 0.5 - 1e-9 && last < 0.5 + 2.0 * period, "{last}");
@@ -175,12 +175,14 @@ fn floating_root_linearised_at_an_all_zero_state_is_an_input_error() {
     let dir = tempfile::tempdir().unwrap();
     let world = dir.path().join("floating_mpc.toml");
     let urdf = root().join("assets/planar_satellite.urdf");
+    // q: base position, quaternion, two joints; v: base twist, two joints.
+    let zeros = vec!["0.0"; 9 + 8].join(", ");
     std::fs::write(
         &world,
         format!(
             "name = \"floating_mpc\"\n[robot]\nurdf = {urdf:?}\nroot = \"floating\"\n\
              [physics]\ngravity = [0.0, 0.0, 0.0]\n[sim]\nduration = 0.1\ncontrol_period = 0.01\n\
-             [controller]\nkind = \"lqr\"\n[controller.lqr]\nmodel = {{ source = \"linearize\" }}\n\
+             [controller]\nkind = \"lqr\"\n[controller.lqr]\nmodel = {{ source = \"linearize\", x0 = [{zeros}] }}\n\
              q = [1.0]\nr = [1.0]\n"
         ),
     )
