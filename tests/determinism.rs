@@ -2,21 +2,13 @@
 //! gives a byte-identical `trajectory.csv` when run twice (wall-clock timings live in
 //! `solve_times.csv`, not in the trajectory).
 
+mod common;
+
+use common::world_files;
 use mpc_testbed::report::trajectory_csv;
 use mpc_testbed::study::Study;
 use mpc_testbed::world::ControllerKind;
-use std::path::{Path, PathBuf};
-
-fn world_files() -> Vec<PathBuf> {
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("worlds");
-    let mut files: Vec<PathBuf> = std::fs::read_dir(dir)
-        .unwrap()
-        .map(|e| e.unwrap().path())
-        .filter(|p| p.extension().is_some_and(|e| e == "toml"))
-        .collect();
-    files.sort();
-    files
-}
+use std::path::Path;
 
 #[test]
 fn every_world_and_controller_gives_the_same_trajectory_twice() {

@@ -24,12 +24,7 @@ fn worlds_dir() -> PathBuf {
 /// against the cap of 100).
 #[test]
 fn every_world_loads_and_runs_its_default_controller() {
-    let mut files: Vec<PathBuf> = std::fs::read_dir(worlds_dir())
-        .unwrap()
-        .map(|e| e.unwrap().path())
-        .filter(|p| p.extension().is_some_and(|e| e == "toml"))
-        .collect();
-    files.sort();
+    let files = common::world_files();
     assert!(files.len() >= 10, "{files:?}");
     for file in &files {
         let s = Study::load(file, mpc_testbed::world::NO_OVERRIDES)

@@ -10,6 +10,18 @@ use mpc_testbed::study::Study;
 use mpc_testbed::world::ControllerKind;
 use std::path::{Path, PathBuf};
 
+/// Every world file shipped in `worlds/`, sorted.
+pub fn world_files() -> Vec<PathBuf> {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("worlds");
+    let mut files: Vec<PathBuf> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|e| e == "toml"))
+        .collect();
+    files.sort();
+    files
+}
+
 /// Root of the repository.
 pub fn root() -> &'static Path {
     Path::new(env!("CARGO_MANIFEST_DIR"))

@@ -35,3 +35,13 @@ pub use problem::{DiscreteModel, Formulation, MpcInput, MpcProblem};
 /// in it (an Np = 10^6 horizon would ask for terabytes), and published predictive controllers
 /// use tens to a few hundred samples.
 pub const MAX_HORIZON: usize = 2000;
+
+/// Refuses a horizon `n` beyond [`MAX_HORIZON`]; `what` names it in the message (e.g. `np`).
+pub fn check_length(what: &str, n: usize) -> Result<(), crate::ControlError> {
+    if n > MAX_HORIZON {
+        return Err(crate::ControlError::Config(format!(
+            "{what} = {n} is beyond the longest horizon of {MAX_HORIZON} samples"
+        )));
+    }
+    Ok(())
+}

@@ -176,13 +176,7 @@ impl MpcProblem {
                 self.np, self.nc
             )));
         }
-        if self.np > super::MAX_HORIZON {
-            return Err(ControlError::Config(format!(
-                "np = {} is beyond the longest horizon of {} samples",
-                self.np,
-                super::MAX_HORIZON
-            )));
-        }
+        super::check_length("np", self.np)?;
         let dim = |what: &str, ok: bool| {
             if ok {
                 Ok(())

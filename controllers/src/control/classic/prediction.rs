@@ -55,12 +55,7 @@ impl Horizon {
                 "{prefix}.nu: must be >= 1, got {nu}"
             )));
         }
-        if n2 > crate::horizon::MAX_HORIZON {
-            return Err(ControlError::Config(format!(
-                "{prefix}.n2: N2 = {n2} is beyond the longest horizon of {} samples",
-                crate::horizon::MAX_HORIZON
-            )));
-        }
+        crate::horizon::check_length(&format!("{prefix}.n2: N2"), n2)?;
         if nu > n2 {
             return Err(ControlError::Config(format!(
                 "{prefix}.nu: Nu = {nu} exceeds N2 = {n2} (moves after the last costed sample have no effect; need Nu <= N2)"

@@ -334,12 +334,7 @@ impl Nmpc {
                 "nmpc: need np >= 1 and 1 <= nc <= np (np = {np}, nc = {nc})"
             )));
         }
-        if np > crate::horizon::MAX_HORIZON {
-            return Err(ControlError::Config(format!(
-                "nmpc: np = {np} is beyond the longest horizon of {} samples",
-                crate::horizon::MAX_HORIZON
-            )));
-        }
+        crate::horizon::check_length("nmpc: np", np)?;
         let state_names = dynamics.state_names();
         let output_names = dynamics.output_names();
         if state_names.len() != nx {
