@@ -15,9 +15,7 @@
 //! An unstable or integrating plant has no settled step response: [`StepResponse::check_settled`]
 //! rejects it (`dmc.model.settling`).
 
-use super::prediction::{
-    apply_increments, dynamic_matrix, push_front, Core, Free, Horizon, Layout, MoveOptimizer,
-};
+use super::prediction::{dynamic_matrix, push_front, Core, Free, Horizon, Layout, MoveOptimizer};
 use super::settings::{Constraints, PerChannel, QpMethod, ReferenceSettings, SignalMap, Wiring};
 use crate::control::settings::classic_horizon;
 use crate::defaults::one;
@@ -26,7 +24,6 @@ use crate::solve::qp::QpSettings;
 use crate::{Command, ControlError, Controller, Observation, Preview, Signals};
 use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
-use std::time::Instant;
 
 fn three() -> usize {
     3
@@ -267,9 +264,7 @@ impl Controller for Dmc {
         obs: &Observation,
         reference: &Preview,
     ) -> Result<Command, ControlError> {
-        let t0 = Instant::now();
-        reference.check_not_empty()?;
-        self.wiring.read(obs, &mut self.y)?;
+        let t0 = self.wiring.observe(obs, reference, &mut self.y)?;
         let lay = self.layout;
         let (h, nrow) = (lay.horizon, lay.horizon.rows());
         for i in 0..lay.outputs {
@@ -279,20 +274,16 @@ impl Controller for Dmc {
             self.wiring
                 .filtered_reference(reference, i, alpha, y, h.n1..=h.n2, w);
         }
-        let moves = self.core.moves(
+        let diag = self.core.step_incremental(
+            &self.wiring,
             Free::Map {
                 phi: &self.phi,
                 gain_phi: &self.gain_phi,
                 h: &self.hist,
             },
-            &self.u_prev,
-        );
-        let u_before = self.u_prev.clone();
-        apply_increments(
-            &self.wiring,
-            &moves.first,
             &mut self.u_prev,
             &mut self.applied,
+            t0,
         );
         let ny = lay.outputs;
         for l in 0..lay.inputs {
@@ -302,7 +293,6 @@ impl Controller for Dmc {
                 self.applied[l],
             );
         }
-        let diag = self.core.diagnostics(&self.wiring, moves, &u_before, t0);
         Ok(Command {
             u: self.wiring.command(&self.u_prev),
             diag,
@@ -310,16 +300,6 @@ impl Controller for Dmc {
     }
 
     fn report(&self) -> Vec<(String, f64)> {
-        vec![
-            ("n2".into(), self.layout.horizon.n2 as f64),
-            ("nu".into(), self.layout.horizon.nu as f64),
-            ("steps".into(), self.core.steps as f64),
-            ("fallback_steps".into(), self.core.fallbacks as f64),
-            ("qp_skipped".into(), self.core.opt.qp_skipped() as f64),
-            (
-                "active_set_failures".into(),
-                self.core.opt.active_set_failures() as f64,
-            ),
-        ]
+        self.core.report(self.layout.horizon)
     }
 }

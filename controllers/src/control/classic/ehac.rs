@@ -19,7 +19,6 @@ use crate::{
     Command, ControlError, Controller, Diagnostics, Observation, Preview, Signals, SolveStatus,
 };
 use serde::{Deserialize, Serialize};
-use std::time::Instant;
 
 /// Which moves reach the point.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
@@ -160,9 +159,7 @@ impl Controller for Ehac {
         obs: &Observation,
         reference: &Preview,
     ) -> Result<Command, ControlError> {
-        let t0 = Instant::now();
-        reference.check_not_empty()?;
-        self.wiring.read(obs, &mut self.y)?;
+        let t0 = self.wiring.observe(obs, reference, &mut self.y)?;
         if !self.started {
             self.started = true;
             self.y_hist.fill(self.y[0]);

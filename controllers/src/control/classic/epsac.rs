@@ -35,7 +35,6 @@ use crate::solve::qp::QpSettings;
 use crate::{Command, ControlError, Controller, Observation, Preview, Signals};
 use nalgebra::DMatrix;
 use serde::{Deserialize, Serialize};
-use std::time::Instant;
 
 fn one_poly() -> Vec<f64> {
     vec![1.0]
@@ -333,9 +332,7 @@ impl Controller for Epsac {
         obs: &Observation,
         reference: &Preview,
     ) -> Result<Command, ControlError> {
-        let t0 = Instant::now();
-        reference.check_not_empty()?;
-        self.wiring.read(obs, &mut self.y)?;
+        let t0 = self.wiring.observe(obs, reference, &mut self.y)?;
         self.adapt_model()?;
         self.started = true;
         let (a, bd, c, d) = (&self.a, &self.bd, &self.c, &self.d);

@@ -19,9 +19,7 @@
 //! `k_j` the gain row over `j = N1 .. N2` (`t_j = 0` for `j < N1`); with `T = 1` the reference
 //! term is `sum_j t_j w(t+j)`. `S(1) = T(1) sum_j k_j`: no offset for a constant setpoint.
 
-use super::prediction::{
-    apply_increments, dynamic_matrix, push_front, Core, Free, Horizon, Layout, MoveOptimizer,
-};
+use super::prediction::{dynamic_matrix, push_front, Core, Free, Horizon, Layout, MoveOptimizer};
 use super::settings::{Constraints, PerChannel, QpMethod, ReferenceSettings, SignalMap, Wiring};
 use crate::control::settings::classic_horizon;
 use crate::defaults::one;
@@ -30,7 +28,6 @@ use crate::solve::qp::QpSettings;
 use crate::{Command, ControlError, Controller, Observation, Preview, Signals};
 use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
-use std::time::Instant;
 
 fn three() -> usize {
     3
@@ -356,9 +353,7 @@ impl Controller for Gpc {
         obs: &Observation,
         reference: &Preview,
     ) -> Result<Command, ControlError> {
-        let t0 = Instant::now();
-        reference.check_not_empty()?;
-        self.wiring.read(obs, &mut self.y)?;
+        let t0 = self.wiring.observe(obs, reference, &mut self.y)?;
         let d = &self.design;
         let lay = d.layout;
         let (h, nrow) = (lay.horizon, lay.horizon.rows());
@@ -385,20 +380,16 @@ impl Controller for Gpc {
             self.wiring
                 .filtered_reference(reference, i, alpha, y, h.n1..=h.n2, w);
         }
-        let moves = self.core.moves(
+        let diag = self.core.step_incremental(
+            &self.wiring,
             Free::Map {
                 phi: &d.phi,
                 gain_phi: &d.gain_phi,
                 h: &self.hist,
             },
-            &self.u_prev,
-        );
-        let u_before = self.u_prev.clone();
-        apply_increments(
-            &self.wiring,
-            &moves.first,
             &mut self.u_prev,
             &mut self.applied,
+            t0,
         );
         let hist = self.hist.as_mut_slice();
         for (i, p) in d.predictors.iter().enumerate() {
@@ -415,7 +406,6 @@ impl Controller for Gpc {
                 push_front(&mut hist[off..off + len], v);
             }
         }
-        let diag = self.core.diagnostics(&self.wiring, moves, &u_before, t0);
         Ok(Command {
             u: self.wiring.command(&self.u_prev),
             diag,
@@ -423,18 +413,6 @@ impl Controller for Gpc {
     }
 
     fn report(&self) -> Vec<(String, f64)> {
-        let h = self.design.layout.horizon;
-        vec![
-            ("n1".into(), h.n1 as f64),
-            ("n2".into(), h.n2 as f64),
-            ("nu".into(), h.nu as f64),
-            ("steps".into(), self.core.steps as f64),
-            ("fallback_steps".into(), self.core.fallbacks as f64),
-            ("qp_skipped".into(), self.core.opt.qp_skipped() as f64),
-            (
-                "active_set_failures".into(),
-                self.core.opt.active_set_failures() as f64,
-            ),
-        ]
+        self.core.report(self.design.layout.horizon)
     }
 }

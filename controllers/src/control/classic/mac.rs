@@ -33,7 +33,6 @@ use crate::{
 };
 use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
-use std::time::Instant;
 
 fn lambda_default() -> PerChannel {
     PerChannel::All(0.1)
@@ -239,9 +238,7 @@ impl Controller for Mac {
         obs: &Observation,
         reference: &Preview,
     ) -> Result<Command, ControlError> {
-        let t0 = Instant::now();
-        reference.check_not_empty()?;
-        self.wiring.read(obs, &mut self.y)?;
+        let t0 = self.wiring.observe(obs, reference, &mut self.y)?;
         let lay = self.layout;
         let (ny, n, nrow) = (lay.outputs, self.n, lay.horizon.rows());
         let mut disturbance = 0.0;

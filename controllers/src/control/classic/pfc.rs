@@ -32,7 +32,6 @@ use crate::{
 };
 use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
-use std::time::Instant;
 
 /// PFC's internal model (`[controller.pfc.model]`, `kind = "first_order"` or `"state_space"`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -271,9 +270,7 @@ impl Controller for Pfc {
         obs: &Observation,
         reference: &Preview,
     ) -> Result<Command, ControlError> {
-        let t0 = Instant::now();
-        reference.check_not_empty()?;
-        self.wiring.read(obs, &mut self.y)?;
+        let t0 = self.wiring.observe(obs, reference, &mut self.y)?;
         let ym = self.c.dot(&self.x);
         super::prediction::push_front(&mut self.ym, ym);
         let theta = self.delay;

@@ -584,6 +584,40 @@ pub(crate) fn apply_increments(
 }
 
 impl Core {
+    /// The incremental step DMC and GPC share: the moves for `free`, the first ones applied with
+    /// anti-windup (`u_prev` becomes the applied input, `applied` the applied moves), and the
+    /// step's diagnostics.
+    pub fn step_incremental(
+        &mut self,
+        wiring: &Wiring,
+        free: Free<'_>,
+        u_prev: &mut [f64],
+        applied: &mut [f64],
+        t0: std::time::Instant,
+    ) -> crate::Diagnostics {
+        let moves = self.moves(free, u_prev);
+        let u_before = u_prev.to_vec();
+        apply_increments(wiring, &moves.first, u_prev, applied);
+        self.diagnostics(wiring, moves, &u_before, t0)
+    }
+
+    /// The report rows of a controller with a move problem: its horizon, steps, fallbacks and
+    /// the optimiser's counters.
+    pub fn report(&self, horizon: Horizon) -> Vec<(String, f64)> {
+        vec![
+            ("n1".into(), horizon.n1 as f64),
+            ("n2".into(), horizon.n2 as f64),
+            ("nu".into(), horizon.nu as f64),
+            ("steps".into(), self.steps as f64),
+            ("fallback_steps".into(), self.fallbacks as f64),
+            ("qp_skipped".into(), self.opt.qp_skipped() as f64),
+            (
+                "active_set_failures".into(),
+                self.opt.active_set_failures() as f64,
+            ),
+        ]
+    }
+
     /// The step's diagnostics for an incremental controller (moves from `u_before`).
     pub fn diagnostics(
         &self,

@@ -317,6 +317,20 @@ impl Wiring {
         })
     }
 
+    /// The start of a step: the reference must reach at least one sample, the measured outputs
+    /// minus the operating point go into `y`; the step's start time (for its solve time).
+    pub fn observe(
+        &self,
+        obs: &Observation,
+        reference: &Preview,
+        y: &mut [f64],
+    ) -> Result<std::time::Instant, ControlError> {
+        let t0 = std::time::Instant::now();
+        reference.check_not_empty()?;
+        self.read(obs, y)?;
+        Ok(t0)
+    }
+
     /// Measured outputs minus the operating point, into `out`.
     pub fn read(&self, obs: &Observation, out: &mut [f64]) -> Result<(), ControlError> {
         for (o, (&i, y0)) in out.iter_mut().zip(self.y_idx.iter().zip(&self.y0)) {
