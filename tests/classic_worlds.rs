@@ -298,3 +298,52 @@ fn macgregor_t_filter_smooths_the_moves_and_rejects_the_load() {
         6e-3,
     );
 }
+
+/// The hanging pendulum tracks the reference that the open-loop input `sin(2 pi t)` N m made
+/// (sampled every 0.01 s). Past the start-up and before the reference's end enters the
+/// preview (t in [1, 5.5] s), a controller that tracks it applies that input: its held effort
+/// over `[t, t + 0.02]` against the sine at the interval's middle. Each classic controller
+/// predicts with a model identified on the rapier plant (data/classic/pendulum_*_model.toml);
+/// mpc, on the rigid-body model, is the reference point.
+#[test]
+fn pendulum_classic_controllers_apply_the_input_that_made_the_reference() {
+    let study = load("pendulum_classic.toml", &[]);
+    // (controller, measured max |u - sin|, measured mean |q - ref|)
+    let cases = [
+        (ControllerKind::Gpc, 0.0348, 1.05e-4),
+        (ControllerKind::Dmc, 0.0354, 1.25e-4),
+        (ControllerKind::Mac, 0.0318, 1.92e-5),
+        (ControllerKind::Pfc, 0.0363, 1.09e-4),
+        (ControllerKind::Epsac, 0.0349, 1.04e-4),
+        (ControllerKind::Ehac, 0.0430, 2.56e-4),
+        (ControllerKind::Mpc, 0.0348, 1.04e-4),
+    ];
+    for (kind, du, de) in cases {
+        let (log, _) = run_ok(&study, kind);
+        let q = col(&log, "pendulum.q");
+        let j = log
+            .reference
+            .iter()
+            .position(|n| n == "pendulum.q")
+            .unwrap();
+        let u = effort(&log, "pendulum");
+        let (mut worst, mut err, mut n) = (0.0_f64, 0.0, 0);
+        for (k, rec) in log.records.iter().enumerate() {
+            if !(1.0..=5.5).contains(&rec.t) {
+                continue;
+            }
+            let sine = (2.0 * std::f64::consts::PI * (rec.t + 0.01)).sin();
+            worst = worst.max((u[k] - sine).abs());
+            err += (q[k] - rec.reference[j]).abs();
+            n += 1;
+        }
+        let name = kind.name();
+        at_most(&format!("{name}: max |u - sin|"), worst, du, 2.0 * du);
+        at_most(
+            &format!("{name}: mean |q - ref|"),
+            err / n as f64,
+            de,
+            2.0 * de,
+        );
+    }
+}

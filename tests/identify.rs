@@ -58,14 +58,8 @@ fn the_hanging_pendulum_steps_like_its_linearisation() {
     );
     let id = identify(study.scenario(), study.rig()).unwrap();
     let g = &id.model.step_response.as_ref().unwrap().g[0][0];
-    // I q'' = u - m g l q - b q', I = m l^2 + 1e-5, m g l = 9.8, b = 0.3; output q.
-    let (inertia, mgl, b) = (1.0 + 1e-5, 9.8, 0.3);
-    let ss = StateSpace {
-        a: DMatrix::from_row_slice(2, 2, &[0.0, 1.0, -mgl / inertia, -b / inertia]),
-        b: DMatrix::from_row_slice(2, 1, &[0.0, 1.0 / inertia]),
-        c: DMatrix::from_row_slice(1, 2, &[1.0, 0.0]),
-    };
-    let expect = ss
+    let mgl = 9.8;
+    let expect = hanging_pendulum()
         .zoh(0.01)
         .unwrap()
         .transfer_function(0, 0, 0)
@@ -84,5 +78,73 @@ fn the_hanging_pendulum_steps_like_its_linearisation() {
         (gain * mgl - 1.0).abs(),
         2.7e-3,
         6e-3,
+    );
+}
+
+/// The pendulum's linearisation about the bottom, `I q'' = u - m g l q - b q'`, as a state
+/// space with output `q` (I = m l^2 + the URDF's 1e-5 kg m^2, m g l = 9.8, b = 0.3).
+fn hanging_pendulum() -> StateSpace {
+    let (inertia, mgl, b) = (1.0 + 1e-5, 9.8, 0.3);
+    StateSpace {
+        a: DMatrix::from_row_slice(2, 2, &[0.0, 1.0, -mgl / inertia, -b / inertia]),
+        b: DMatrix::from_row_slice(2, 1, &[0.0, 1.0 / inertia]),
+        c: DMatrix::from_row_slice(1, 2, &[1.0, 0.0]),
+    }
+}
+
+#[test]
+fn an_arx_experiment_on_the_pendulum_recovers_its_zero_order_hold_transfer_function() {
+    let study = common::load(
+        "pendulum_classic.toml",
+        &[
+            r#"identify.experiment={ kind = "arx", size = 0.5, na = 2, nb = 2, delay = 1, dwell = 5 }"#,
+        ],
+    );
+    let id = identify(study.scenario(), study.rig()).unwrap();
+    let tf = id.model.transfer_function.as_ref().unwrap();
+    let exact = hanging_pendulum()
+        .zoh(0.02)
+        .unwrap()
+        .transfer_function(0, 0, 0);
+    assert_eq!((tf.a.len(), tf.b.len(), tf.delay), (3, 2, exact.delay));
+    // Poles: A's coefficients against those of (z - e^(s1 T)) (z - e^(s2 T)).
+    at_most(
+        "ARX denominator vs the zero-order hold's",
+        max_diff(&tf.a, &exact.a),
+        2.5e-6,
+        1e-5,
+    );
+    let scale = exact.b.iter().fold(0.0_f64, |m, v| m.max(v.abs()));
+    at_most(
+        "ARX numerator vs the zero-order hold's (relative)",
+        max_diff(&tf.b, &exact.b) / scale,
+        3.4e-3,
+        7e-3,
+    );
+    let text = std::fs::read_to_string(world_path("data/classic/pendulum_arx_model.toml")).unwrap();
+    assert_eq!(
+        text,
+        id.model.to_toml().unwrap(),
+        "rerun identify and copy its model.toml"
+    );
+}
+
+#[test]
+fn the_pendulum_classic_step_model_is_this_worlds_experiment() {
+    let study = common::load("pendulum_classic.toml", &[]);
+    let id = identify(study.scenario(), study.rig()).unwrap();
+    let text =
+        std::fs::read_to_string(world_path("data/classic/pendulum_step_model.toml")).unwrap();
+    assert_eq!(
+        text,
+        id.model.to_toml().unwrap(),
+        "rerun identify and copy its model.toml"
+    );
+    let gain = id.model.fit["gain"];
+    at_most(
+        "static gain vs 1 / (m g l)",
+        (gain * 9.8 - 1.0).abs(),
+        2.6e-4,
+        1e-3,
     );
 }
