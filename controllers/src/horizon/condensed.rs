@@ -2,7 +2,7 @@
 //! (optionally prestabilised by a feedback `K`), a dense QP in the moves and the slacks.
 
 use super::kernels::{gemv_cm, gemv_t_cm, move_hessian};
-use super::problem::{DiscreteModel, MpcInput, MpcProblem};
+use super::problem::{DiscreteModel, MpcInput, MpcProblem, StageModels};
 use crate::solve::dense_qp::DenseQp;
 use nalgebra::{DMatrix, DVector};
 
@@ -148,14 +148,33 @@ impl Condensed {
 
 /// Builds the maps and the model-dependent matrices of the condensed QP (see [`Condensed`]) into
 /// `c` (buffers of [`Condensed::new`] for the same problem): decision variables `v` (`Nc nu`),
-/// then the slacks (`Np ns`).
+/// then the slacks (`Np ns`). One model and no weight schedule take the Toeplitz path below;
+/// per-stage models or a schedule the time-varying recursion of
+/// [`super::time_varying::build_condensed_tv`] (same QP; `K` from the first stage's model).
+pub(crate) fn build_condensed(
+    c: &mut Condensed,
+    p: &MpcProblem,
+    models: &StageModels,
+    weight_x: &DMatrix<f64>,
+    prestabilised: bool,
+) {
+    match models {
+        StageModels::Constant(m) if !p.has_schedule() => {
+            build_invariant(c, p, m, weight_x, prestabilised)
+        }
+        _ => super::time_varying::build_condensed_tv(c, p, models, weight_x, prestabilised),
+    }
+    fill_rows(c, p);
+}
+
+/// The condensing of one time-invariant model without a weight schedule.
 ///
 /// With `U_t = -K x_t + v_t` (`t < Nc`) on a time-invariant model the move responses are
 /// Toeplitz: column block `s` of `Sx_t` is `W_x(t-1-s)` (`t <= Nc`) and that of `Su_t` is
 /// `W_u(t-s)`, with `[W_x(k); W_u(k)] = F^k [B; I]`, `F = [[A - BK, 0], [-K, 0]]` (the
 /// transition of `[x; U_prev]` under the moves); held moves after `Nc` give
 /// `Sx_{t+1} = A Sx_t + B Su_{Nc-1}`. The Hessian comes from [`move_hessian`].
-pub(crate) fn build_condensed(
+fn build_invariant(
     c: &mut Condensed,
     p: &MpcProblem,
     m: &DiscreteModel,
@@ -215,7 +234,12 @@ pub(crate) fn build_condensed(
         tail[0].gemm(1.0, &m.b, &c.su[nc - 1], 1.0);
     }
     move_hessian(p, m, &c.k, &acl, weight_x, &wx, &wu, &mut c.qp.h);
-    // Rows (the slack columns were set by `Condensed::new`).
+}
+
+/// The constraint rows of the moves from the maps `c.sx`, `c.su` (the slack columns were set by
+/// [`Condensed::new`]).
+pub(crate) fn fill_rows(c: &mut Condensed, p: &MpcProblem) {
+    let (nx, nu, nv) = (p.nx(), p.nu(), p.nc * p.nu());
     let (sx, su) = (&c.sx, &c.su);
     let mrows = c.rows.len();
     let g = c.qp.g.as_mut_slice();
@@ -260,7 +284,7 @@ pub(crate) fn build_condensed(
 pub(crate) fn refresh_condensed(
     c: &mut Condensed,
     p: &MpcProblem,
-    m: &DiscreteModel,
+    models: &StageModels,
     cqt: &DMatrix<f64>,
     inp: &MpcInput,
 ) {
@@ -275,7 +299,7 @@ pub(crate) fn refresh_condensed(
         fx,
         fu,
     } = c;
-    let (a, b, e, ks) = (m.a.as_slice(), m.b.as_slice(), m.e.as_slice(), k.as_slice());
+    let ks = k.as_slice();
     let sub = |out: &mut [f64], x: &[f64], y: &[f64]| {
         for (o, (xv, yv)) in out.iter_mut().zip(x.iter().zip(y)) {
             *o = xv - yv;
@@ -291,6 +315,8 @@ pub(crate) fn refresh_condensed(
             gemv_cm(&mut du, ks, &dx, false);
             sub(fu[t].as_mut_slice(), inp.u_target.as_slice(), &du);
         }
+        let m = models.at(t);
+        let (a, b, e) = (m.a.as_slice(), m.b.as_slice(), m.e.as_slice());
         let (head, tail) = fx.split_at_mut(t + 1);
         let next = tail[0].as_mut_slice();
         gemv_cm(next, a, head[t].as_slice(), false);
@@ -323,7 +349,7 @@ pub(crate) fn refresh_condensed(
         }
         // Sx_t is zero beyond its first min(t, Nc) blocks.
         let cols = t.min(nc) * nu;
-        gemv_t_cm(&mut g[..cols], sx[t].as_slice(), &grad, 1.0);
+        gemv_t_cm(&mut g[..cols], sx[t].as_slice(), &grad, p.stage_scale(t));
     }
     let has_rdu = p.r_du.iter().any(|&v| v != 0.0);
     let mut w = vec![0.0; nu];

@@ -29,7 +29,9 @@ mod problem;
 pub(crate) mod sparse;
 pub mod time_varying;
 
-pub use problem::{DiscreteModel, Formulation, MpcInput, MpcProblem};
+pub use problem::{
+    exponential_schedule, DiscreteModel, Formulation, MpcInput, MpcProblem, StageModels,
+};
 
 /// Longest prediction horizon any controller accepts, in samples: the condensed forms are dense
 /// in it (an Np = 10^6 horizon would ask for terabytes), and published predictive controllers

@@ -125,6 +125,68 @@ pub struct MpcProblem {
     pub slack_l2: f64,
     /// QP formulation.
     pub formulation: Formulation,
+    /// Scale of the tracking weight per sample: the weight of `z_k - r_k` (and the terminal
+    /// term at `k = Np`) is `weight_schedule[k - 1]` times `Q` (or `P`), `k = 1..=Np`. Empty for
+    /// all ones. E.g. [`exponential_schedule`] gives the `diag(Q, 2 Q, .., 2^(Np-1) P)` of an
+    /// exponentially weighted MPC.
+    pub weight_schedule: Vec<f64>,
+}
+
+/// The schedule `base^(k-1)`, `k = 1..=np` (see [`MpcProblem::weight_schedule`]).
+pub fn exponential_schedule(np: usize, base: f64) -> Vec<f64> {
+    (0..np).map(|k| base.powi(k as i32)).collect()
+}
+
+/// The model of each sample of the horizon: one for all (the common case, never copied per
+/// stage) or `A_k, B_k, e_k` for `k = 0..Np-1` (a linear time-varying prediction, e.g. along a
+/// reference trajectory): `x_{k+1} = A_k x_k + B_k u_k + e_k`.
+#[derive(Debug, Clone, PartialEq)]
+pub enum StageModels {
+    /// The same model at every sample.
+    Constant(DiscreteModel),
+    /// One model per sample, `Np` of them.
+    PerStage(Vec<DiscreteModel>),
+}
+
+impl StageModels {
+    /// The model of the step from sample `k` to `k + 1`.
+    pub fn at(&self, k: usize) -> &DiscreteModel {
+        match self {
+            StageModels::Constant(m) => m,
+            StageModels::PerStage(ms) => &ms[k],
+        }
+    }
+
+    /// The model of the first step (the current one).
+    pub fn first(&self) -> &DiscreteModel {
+        self.at(0)
+    }
+
+    pub(crate) fn check(&self, np: usize, nx: usize, nu: usize) -> Result<(), ControlError> {
+        match self {
+            StageModels::Constant(m) => m.check(nx, nu),
+            StageModels::PerStage(ms) => {
+                if ms.len() != np {
+                    return Err(ControlError::Dimension(format!(
+                        "{} stage models for a horizon of np = {np}",
+                        ms.len()
+                    )));
+                }
+                for (k, m) in ms.iter().enumerate() {
+                    m.check(nx, nu).map_err(|e| match e {
+                        ControlError::Dimension(s) => {
+                            ControlError::Dimension(format!("stage model {k}: {s}"))
+                        }
+                        ControlError::Failed(s) => {
+                            ControlError::Failed(format!("stage model {k}: {s}"))
+                        }
+                        other => other,
+                    })?;
+                }
+                Ok(())
+            }
+        }
+    }
 }
 
 impl MpcProblem {
@@ -151,7 +213,18 @@ impl MpcProblem {
             slack_l1: 1e5,
             slack_l2: 0.0,
             formulation: Formulation::Sparse,
+            weight_schedule: Vec::new(),
         }
+    }
+
+    /// The scale of the tracking (or terminal) weight at sample `k`, `1..=Np`.
+    pub(crate) fn stage_scale(&self, k: usize) -> f64 {
+        self.weight_schedule.get(k - 1).copied().unwrap_or(1.0)
+    }
+
+    /// Whether a weight schedule other than all ones is set.
+    pub(crate) fn has_schedule(&self) -> bool {
+        self.weight_schedule.iter().any(|&s| s != 1.0)
     }
 
     pub(crate) fn nx(&self) -> usize {
@@ -224,6 +297,23 @@ impl MpcProblem {
                     self.du_min[i], self.du_max[i]
                 )));
             }
+        }
+        if !self.weight_schedule.is_empty() && self.weight_schedule.len() != self.np {
+            return Err(ControlError::Dimension(format!(
+                "mpc: weight schedule has {} entries for np = {}",
+                self.weight_schedule.len(),
+                self.np
+            )));
+        }
+        if let Some((k, s)) = self
+            .weight_schedule
+            .iter()
+            .enumerate()
+            .find(|(_, s)| !(s.is_finite() && **s >= 0.0))
+        {
+            return Err(ControlError::Config(format!(
+                "mpc: weight schedule entry {k} is {s}, must be finite and >= 0"
+            )));
         }
         if self
             .soft_lo

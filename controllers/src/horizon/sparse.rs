@@ -1,7 +1,7 @@
 //! The sparse (multiple-shooting) form of a horizon problem: moves, states and slacks as
 //! variables, the model as equality rows, a block-diagonal Hessian.
 
-use super::problem::{DiscreteModel, MpcInput, MpcProblem};
+use super::problem::{MpcInput, MpcProblem, StageModels};
 use crate::solve::qp::QpBuilder;
 use nalgebra::DMatrix;
 
@@ -82,12 +82,13 @@ pub(crate) fn slack_terms(p: &MpcProblem, b: &mut QpBuilder, eps0: usize) {
     }
 }
 
-/// The sparse (multiple-shooting) QP of `p` on `model` for `inp`: decision variables `U`
-/// (`Nc nu`), `x_1..x_Np`, the slacks; `weight_x = Cz' Q Cz`, `cqt = Cz' Q`. With `values_only`
+/// The sparse (multiple-shooting) QP of `p` on `models` for `inp`: decision variables `U`
+/// (`Nc nu`), `x_1..x_Np`, the slacks; `weight_x = Cz' Q Cz`, `cqt = Cz' Q` (scaled per sample
+/// by the weight schedule). With `values_only`
 /// only the vectors are assembled (the matrices of the same model are kept by the caller).
 pub(crate) fn assemble_sparse(
     p: &MpcProblem,
-    model: &DiscreteModel,
+    models: &StageModels,
     weight_x: &DMatrix<f64>,
     cqt: &DMatrix<f64>,
     inp: &MpcInput,
@@ -108,18 +109,20 @@ pub(crate) fn assemble_sparse(
             (Some(pt), true) => (pt, -(pt * &inp.x_target)),
             _ => (weight_x, cqt * (&inp.z_off - &inp.z_ref[k - 1])),
         };
+        let scale = 2.0 * p.stage_scale(k);
         for c in 0..nx {
-            b.lin(xi(k) + c, 2.0 * g[c]);
+            b.lin(xi(k) + c, scale * g[c]);
             for r in 0..=c {
-                b.hess(xi(k) + r, xi(k) + c, 2.0 * w[(r, c)]);
+                b.hess(xi(k) + r, xi(k) + c, scale * w[(r, c)]);
             }
         }
     }
-    // Dynamics: x_k - A x_{k-1} - B U_b(k-1) = e (+ A x0 for k = 1).
-    let (a, bm) = (&model.a, &model.b);
-    let ax0 = a * &inp.x0;
+    // Dynamics: x_k - A_{k-1} x_{k-1} - B_{k-1} U_b(k-1) = e_{k-1} (+ A_0 x0 for k = 1).
+    let ax0 = &models.first().a * &inp.x0;
     for k in 1..=np {
         let j = (k - 1).min(p.nc - 1);
+        let model = models.at(k - 1);
+        let (a, bm) = (&model.a, &model.b);
         for i in 0..nx {
             let mut row = vec![(xi(k) + i, 1.0)];
             if k > 1 {

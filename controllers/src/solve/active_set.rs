@@ -12,6 +12,8 @@
 //! Failure (a step without bound: infeasible or a degenerate pair of sides; the change limit)
 //! is reported as `Err` and the caller falls back to the interior point.
 
+use super::dense_qp::DenseQp;
+use super::qp::{QpSolution, QpStatus};
 use nalgebra::{DMatrix, DVector};
 
 /// The factor of the fixed Hessian and the workspace of one solve.
@@ -173,6 +175,22 @@ impl ActiveSet {
         }
     }
 
+    /// `x = -H^-1 c` from the factor (`H^-1 = J0 J0'`).
+    pub fn unconstrained_minimiser(&self, c: &DVector<f64>, x: &mut DVector<f64>) {
+        let t = self.j0.tr_mul(c);
+        x.gemv(-1.0, &self.j0, &t, 0.0);
+    }
+
+    /// The signed multiplier of each of `m` rows after a solve, as the dense interior point
+    /// gives them: upper side positive, lower side negative, zero when inactive.
+    pub fn row_multipliers(&self, m: usize) -> Vec<f64> {
+        let mut z = vec![0.0; m];
+        for (&(r, sign), &u) in self.active.iter().zip(&self.u) {
+            z[r] = -sign * u;
+        }
+        z
+    }
+
     /// Adds a side with `d = J' n` in `self.d`: rotates `d[q..]` onto `d[q]` (columns of `J`
     /// alike) and appends `d[0..=q]` as the new column of `R`.
     fn add_side(&mut self, side: (usize, f64), mult: f64) {
@@ -224,6 +242,35 @@ impl ActiveSet {
             self.r[(i, q - 1)] = 0.0;
         }
     }
+}
+
+/// Solves `qp` with `aset`, the factor of its Hessian: the solution with the signed row
+/// multipliers, the active-set changes as iterations; `Err` as [`ActiveSet::solve`] (the caller
+/// falls back to the interior point). At most `4 (n + m) + 20` changes.
+pub fn solve_dense(aset: &mut ActiveSet, qp: &DenseQp) -> Result<QpSolution, String> {
+    let (n, m) = (qp.h.nrows(), qp.g.nrows());
+    if aset.j0.nrows() != n || qp.g.ncols() != n {
+        return Err(format!(
+            "active set: factor of size {} for a QP in {n} variables",
+            aset.j0.nrows()
+        ));
+    }
+    let mut x = DVector::zeros(n);
+    aset.unconstrained_minimiser(&qp.c, &mut x);
+    let max_changes = (4 * (n + m) + 20) as u32;
+    let changes = aset.solve(&qp.g, &qp.lo, &qp.hi, &mut x, max_changes)?;
+    if x.iter().any(|v| !v.is_finite()) {
+        return Err("active set: non-finite solution".into());
+    }
+    let objective = 0.5 * x.dot(&(&qp.h * &x)) + qp.c.dot(&x);
+    Ok(QpSolution {
+        z: aset.row_multipliers(m),
+        x: x.as_slice().to_vec(),
+        status: QpStatus::Solved,
+        objective,
+        iterations: changes,
+        solve_time: 0.0,
+    })
 }
 
 /// `(J_a, J_b) <- (c J_a + s J_b, -s J_a + c J_b)`.

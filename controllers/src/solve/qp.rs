@@ -53,6 +53,12 @@ pub enum DenseSolver {
     InteriorPoint,
     /// Clarabel on the dense problem (fixed pattern, data updated in place).
     Clarabel,
+    /// The dual active set of [`crate::solve::active_set`] (Goldfarb and Idnani) from the
+    /// unconstrained minimiser, exact to round-off; the factor of the Hessian is kept while the
+    /// QP's matrices do not change (linear MPC on a fixed model). When the Hessian is not
+    /// positive definite (slacks without a quadratic penalty) or the method fails, the QP goes
+    /// to the interior point, as `interior_point` does.
+    ActiveSet,
 }
 
 impl Default for QpSettings {

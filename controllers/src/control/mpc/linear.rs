@@ -5,7 +5,8 @@
 use crate::horizon::condensed::{build_condensed, refresh_condensed, Condensed};
 use crate::horizon::kernels::gemv_cm;
 use crate::horizon::sparse::assemble_sparse;
-use crate::horizon::{DiscreteModel, Formulation, MpcInput, MpcProblem};
+use crate::horizon::{DiscreteModel, Formulation, MpcInput, MpcProblem, StageModels};
+use crate::solve::active_set::{self, ActiveSet};
 use crate::solve::dense_qp::{DenseQp, DenseQpSolver};
 use crate::solve::qp::{DenseSolver, Qp, QpSettings, QpSolution, QpSolver, QpStatus};
 use crate::ControlError;
@@ -26,8 +27,8 @@ pub struct MpcPlan {
     pub iterations: u32,
     /// QP objective (of the scaled QP: `2 J` less a constant that depends on the formulation).
     pub objective: f64,
-    /// Which solver produced the status: `"clarabel"` or `"interior_point"` (a dense solve that
-    /// fell back to Clarabel reports `"clarabel"`).
+    /// Which solver produced the status: `"clarabel"`, `"interior_point"` or `"active_set"` (a
+    /// dense solve that fell back reports the solver that gave the answer).
     pub solver: &'static str,
 }
 
@@ -42,7 +43,7 @@ pub struct MpcPlan {
 /// solution, `K = 0` (plain condensing). `K` changes the conditioning only, never the optimum.
 pub struct LinearMpc {
     prob: MpcProblem,
-    model: DiscreteModel,
+    models: StageModels,
     qp: QpSolver,
     dense_solver: DenseQpSolver,
     target_pinv: DMatrix<f64>,
@@ -57,6 +58,11 @@ pub struct LinearMpc {
     matrices_current: bool,
     dense_fallbacks: u64,
     matrix_builds: u64,
+    /// The active-set factor of the condensed Hessian (`None` until built, or not positive
+    /// definite); `aset_tried` once built for the current matrices.
+    aset: Option<ActiveSet>,
+    aset_tried: bool,
+    aset_fallbacks: u64,
 }
 
 const TARGET_DYN_WEIGHT: f64 = 1e4;
@@ -77,7 +83,7 @@ impl LinearMpc {
             qp: QpSolver::new(qp)?,
             target_pinv: target_pinv(&prob, &model),
             prob,
-            model,
+            models: StageModels::Constant(model),
             condensed: None,
             spare: None,
             weight_x,
@@ -86,6 +92,9 @@ impl LinearMpc {
             matrices_current: false,
             dense_fallbacks: 0,
             matrix_builds: 0,
+            aset: None,
+            aset_tried: false,
+            aset_fallbacks: 0,
         })
     }
 
@@ -94,9 +103,14 @@ impl LinearMpc {
         &self.prob
     }
 
-    /// The current model.
+    /// The current model (the first stage's with per-stage models).
     pub fn model(&self) -> &DiscreteModel {
-        &self.model
+        self.models.first()
+    }
+
+    /// The models of the horizon.
+    pub fn stage_models(&self) -> &StageModels {
+        &self.models
     }
 
     /// The Clarabel solver (settings, rebuild count).
@@ -128,13 +142,32 @@ impl LinearMpc {
     /// Replaces the model (adaptive MPC, disturbance estimates in `e`); the caches are rebuilt
     /// when `A` or `B` change.
     pub fn set_model(&mut self, model: DiscreteModel) -> Result<(), ControlError> {
-        model.check(self.prob.nx(), self.prob.nu())?;
-        if model.a != self.model.a || model.b != self.model.b {
-            self.target_pinv = target_pinv(&self.prob, &model);
+        self.set_stage_models(StageModels::Constant(model))
+    }
+
+    /// Replaces the models of the horizon: one for all samples or `A_k, B_k, e_k` per sample
+    /// (a linear time-varying prediction, `Np` models). The steady-state target
+    /// ([`Self::target`]) and the prestabilising gain use the first. The caches are rebuilt when
+    /// an `A_k` or `B_k` changes.
+    pub fn set_stage_models(&mut self, models: StageModels) -> Result<(), ControlError> {
+        models.check(self.prob.np, self.prob.nx(), self.prob.nu())?;
+        let matrices_moved = match (&models, &self.models) {
+            (StageModels::Constant(m), StageModels::Constant(o)) => m.a != o.a || m.b != o.b,
+            (StageModels::PerStage(ms), StageModels::PerStage(os)) => {
+                ms.iter().zip(os).any(|(m, o)| m.a != o.a || m.b != o.b)
+            }
+            _ => true,
+        };
+        if matrices_moved {
+            let first = models.first();
+            let cur = self.models.first();
+            if first.a != cur.a || first.b != cur.b {
+                self.target_pinv = target_pinv(&self.prob, first);
+            }
             self.retire_condensed();
             self.matrices_current = false;
         }
-        self.model = model;
+        self.models = models;
         Ok(())
     }
 
@@ -156,8 +189,16 @@ impl LinearMpc {
         Ok(())
     }
 
+    /// How many active-set solves (`qp.dense_solver = "active_set"`) went to the interior point
+    /// (Hessian not positive definite, or the method failed).
+    pub fn active_set_fallbacks(&self) -> u64 {
+        self.aset_fallbacks
+    }
+
     /// Marks the condensed QP stale, keeping its buffers for the next build.
     fn retire_condensed(&mut self) {
+        self.aset = None;
+        self.aset_tried = false;
         if let Some(c) = self.condensed.take() {
             self.spare = Some(c);
         }
@@ -175,7 +216,7 @@ impl LinearMpc {
         let (nx, nu) = (self.prob.nx(), self.prob.nu());
         let mut rhs = DVector::zeros(nx + self.prob.nz());
         rhs.rows_mut(0, nx)
-            .copy_from(&(-(&self.model.e + w) * TARGET_DYN_WEIGHT));
+            .copy_from(&(-(&self.models.first().e + w) * TARGET_DYN_WEIGHT));
         rhs.rows_mut(nx, self.prob.nz()).copy_from(&(r - z_off));
         let sol = &self.target_pinv * rhs;
         (sol.rows(0, nx).into_owned(), sol.rows(nx, nu).into_owned())
@@ -218,7 +259,7 @@ impl LinearMpc {
         }
         let builder = assemble_sparse(
             &self.prob,
-            &self.model,
+            &self.models,
             &self.weight_x,
             &self.cqt,
             inp,
@@ -261,32 +302,38 @@ impl LinearMpc {
                 Some(c) => c,
                 None => Condensed::new(&self.prob),
             };
-            build_condensed(&mut c, &self.prob, &self.model, &self.weight_x, prestab);
+            build_condensed(&mut c, &self.prob, &self.models, &self.weight_x, prestab);
             self.condensed = Some(c);
             self.matrix_builds += 1;
         }
         let Some(c) = self.condensed.as_mut() else {
             unreachable!("built above")
         };
-        refresh_condensed(c, &self.prob, &self.model, &self.cqt, inp);
+        refresh_condensed(c, &self.prob, &self.models, &self.cqt, inp);
         let (fx, fu) = (&c.fx, &c.fu);
-        let clarabel = |qp: &mut QpSolver, last: &mut Option<Qp>, dense: &DenseQp| {
-            let sparse = dense.to_sparse();
-            let sol = qp.solve(&sparse);
-            *last = Some(sparse);
-            sol
-        };
-        let (sol, solver) = match self.qp.settings().dense_solver {
-            DenseSolver::InteriorPoint => {
-                let sol = self.dense_solver.solve(&c.qp);
-                if matches!(sol.status, QpStatus::MaxIterations | QpStatus::Failed(_)) {
-                    self.dense_fallbacks += 1;
-                    (clarabel(&mut self.qp, &mut self.last_qp, &c.qp), "clarabel")
-                } else {
-                    (sol, "interior_point")
-                }
+        let mut via_active_set = None;
+        if self.qp.settings().dense_solver == DenseSolver::ActiveSet {
+            if !self.aset_tried {
+                self.aset = ActiveSet::new(&c.qp.h);
+                self.aset_tried = true;
             }
-            DenseSolver::Clarabel => (clarabel(&mut self.qp, &mut self.last_qp, &c.qp), "clarabel"),
+            via_active_set = self
+                .aset
+                .as_mut()
+                .and_then(|a| active_set::solve_dense(a, &c.qp).ok());
+            if via_active_set.is_none() {
+                self.aset_fallbacks += 1;
+            }
+        }
+        let (sol, solver) = match via_active_set {
+            Some(sol) => (sol, "active_set"),
+            None => solve_dense_qp(
+                &c.qp,
+                &mut self.dense_solver,
+                &mut self.qp,
+                &mut self.last_qp,
+                &mut self.dense_fallbacks,
+            ),
         };
         let Some(mut plan) = plan_of(&sol, solver) else {
             return failed_plan(&sol, solver);
@@ -326,6 +373,35 @@ impl LinearMpc {
             .collect();
         plan.slack_max = sol.x[nv..].iter().fold(0.0_f64, |m, &v| m.max(v));
         plan
+    }
+}
+
+/// A dense QP by the interior point (Clarabel when it ends unconverged, counted in
+/// `fallbacks`) or by Clarabel, per the settings; the solution and the solver's name. The
+/// sparse form handed to Clarabel is kept in `last`.
+fn solve_dense_qp(
+    dense: &DenseQp,
+    ipm: &mut DenseQpSolver,
+    qp: &mut QpSolver,
+    last: &mut Option<Qp>,
+    fallbacks: &mut u64,
+) -> (QpSolution, &'static str) {
+    let only_clarabel = qp.settings().dense_solver == DenseSolver::Clarabel;
+    let mut clarabel = || {
+        let sparse = dense.to_sparse();
+        let sol = qp.solve(&sparse);
+        *last = Some(sparse);
+        (sol, "clarabel")
+    };
+    if only_clarabel {
+        return clarabel();
+    }
+    let sol = ipm.solve(dense);
+    if matches!(sol.status, QpStatus::MaxIterations | QpStatus::Failed(_)) {
+        *fallbacks += 1;
+        clarabel()
+    } else {
+        (sol, "interior_point")
     }
 }
 
@@ -399,3 +475,6 @@ fn target_pinv(p: &MpcProblem, m: &DiscreteModel) -> DMatrix<f64> {
 
 #[cfg(test)]
 mod tests;
+
+#[cfg(test)]
+mod stage_tests;

@@ -95,6 +95,7 @@ pub(super) fn problem(
         slack_l1: s.slack_weight,
         slack_l2: s.slack_weight_quadratic,
         formulation: s.formulation,
+        weight_schedule: Vec::new(),
     };
     Ok(Problem {
         prob,

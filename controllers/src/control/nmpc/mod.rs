@@ -87,6 +87,7 @@ pub use settings::{DisturbanceModel, NmpcFormulation, NmpcMode, NmpcSettings};
 
 use crate::control::fault::Fault;
 use crate::control::settings::broadcast;
+use crate::horizon::{DiscreteModel, StageModels};
 use crate::model::{Dynamics, ModelError};
 use crate::solve::dense_qp::{DenseQp, DenseQpSolver};
 use crate::solve::polish::polish;
@@ -113,11 +114,9 @@ struct Iterate {
 
 /// The linearisation of the problem at an iterate.
 struct Lin {
-    /// `A_k`, `B_k`, k = 0..Np-1.
-    a: Vec<DMatrix<f64>>,
-    b: Vec<DMatrix<f64>>,
-    /// Defects `c_k = F(x_k, u_k) - x_{k+1}`, k = 0..Np-1.
-    c: Vec<DVector<f64>>,
+    /// `A_k`, `B_k` and the defects `c_k = F(x_k, u_k) - x_{k+1}` as the affine terms,
+    /// k = 0..Np-1: the linearised dynamics `dx_{k+1} = A_k dx_k + B_k du_k + c_k`.
+    models: StageModels,
     /// Tracked values and Jacobians at `x_k`, k = 0..=Np (index 0 unused).
     z: Vec<DVector<f64>>,
     cz: Vec<DMatrix<f64>>,
@@ -648,10 +647,9 @@ impl Nmpc {
         if it.x.iter().chain(&it.u).any(|v| !finite_v(v)) {
             return Err("the iterate is not finite".into());
         }
+        let mut stages = Vec::with_capacity(np);
         let mut lin = Lin {
-            a: Vec::with_capacity(np),
-            b: Vec::with_capacity(np),
-            c: Vec::with_capacity(np),
+            models: StageModels::PerStage(Vec::new()),
             z: Vec::with_capacity(np + 1),
             cz: Vec::with_capacity(np + 1),
             s: Vec::with_capacity(np + 1),
@@ -695,10 +693,13 @@ impl Nmpc {
             } else {
                 push_vars(&mut lin, &it.x[k], None, &empty_c);
             }
-            lin.c.push(&l.f0 - &it.x[k + 1]);
-            lin.a.push(l.a);
-            lin.b.push(l.b);
+            stages.push(DiscreteModel {
+                e: &l.f0 - &it.x[k + 1],
+                a: l.a,
+                b: l.b,
+            });
         }
+        lin.models = StageModels::PerStage(stages);
         if self.need_outputs {
             let l = self
                 .dynamics

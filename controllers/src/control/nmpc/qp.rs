@@ -2,7 +2,8 @@
 //! point with its polish, or Clarabel).
 
 use super::*;
-use crate::horizon::time_varying::{sensitivities, Sensitivities};
+use crate::horizon::time_varying::{add_stage_cost, free_response, move_responses};
+use crate::solve::active_set::ActiveSet;
 use crate::solve::dense_qp::solve_with_clarabel;
 
 impl Nmpc {
@@ -108,12 +109,13 @@ impl Nmpc {
         for k in 0..np {
             let j = self.blk(k);
             for i in 0..nx {
+                let m = lin.models.at(k);
                 let mut row = vec![(xi(k + 1) + i, 1.0)];
                 if k > 0 {
-                    row.extend((0..nx).map(|l| (xi(k) + l, -lin.a[k][(i, l)])));
+                    row.extend((0..nx).map(|l| (xi(k) + l, -m.a[(i, l)])));
                 }
-                row.extend((0..nu).map(|l| (j * nu + l, -lin.b[k][(i, l)])));
-                b.eq(row, lin.c[k][i]);
+                row.extend((0..nu).map(|l| (j * nu + l, -m.b[(i, l)])));
+                b.eq(row, m.e[i]);
             }
         }
         for j in 0..nc {
@@ -170,7 +172,12 @@ impl Nmpc {
         let (nu, np, nc, ns) = (self.nu, self.np, self.nc, self.ns());
         let nv = nc * nu;
         let n = nv + np * ns;
-        let Sensitivities { sx, fx } = sensitivities(&lin.a, &lin.b, &lin.c, nc, |k| self.blk(k));
+        let (nx, nz) = (self.nx, self.track.len());
+        let mut sx = vec![DMatrix::zeros(nx, nv); np + 1];
+        let mut su = vec![DMatrix::zeros(nu, nv); nc];
+        move_responses(&lin.models, &DMatrix::zeros(nu, nx), nc, &mut sx, &mut su);
+        let mut fx = vec![DVector::zeros(nx); np + 1];
+        free_response(&lin.models, &mut fx);
         let mut h = DMatrix::<f64>::zeros(n, n);
         let mut g = DVector::<f64>::zeros(n);
         let (hu, gu) = self.input_terms(it, refs, u_prev);
@@ -182,16 +189,17 @@ impl Nmpc {
         }
         g.rows_mut(0, nv).copy_from(&gu);
         {
-            let mut hv = h.view_mut((0, 0), (nv, nv));
+            let mut hv = DMatrix::<f64>::zeros(nv, nv);
             let mut gv = DVector::<f64>::zeros(nv);
+            let mut wm = DMatrix::zeros(nz, nv);
             for k in 1..=np {
-                let q = self.qk(k);
-                let m = &lin.cz[k] * &sx[k]; // nz x nv
-                let a = &lin.z[k] - &refs.z[k] + &lin.cz[k] * &fx[k];
-                let qm = DMatrix::from_diagonal(q) * &m;
-                hv.gemm(2.0, &m.transpose(), &qm, 1.0);
-                gv.gemv_tr(2.0, &m, &a.component_mul(q), 1.0);
+                let m = &lin.cz[k] * &sx[k];
+                let r = &lin.z[k] - &refs.z[k] + &lin.cz[k] * &fx[k];
+                let w = DMatrix::from_diagonal(self.qk(k));
+                add_stage_cost(&mut hv, &mut gv, &m, &w, &r, 1.0, &mut wm);
             }
+            let mut hview = h.view_mut((0, 0), (nv, nv));
+            hview += hv;
             let mut gview = g.rows_mut(0, nv);
             gview += gv;
         }
@@ -257,25 +265,37 @@ impl Nmpc {
             qp.lo[i] = lo;
             qp.hi[i] = hi;
         }
-        let sol = match self.dense_solver {
-            DenseSolver::InteriorPoint => {
-                let sol = self.dense.solve(&qp);
-                if matches!(sol.status, QpStatus::MaxIterations | QpStatus::Failed(_)) {
-                    self.dense_fallbacks += 1;
-                    solve_with_clarabel(&qp, &mut self.qp)
-                } else {
-                    sol
-                }
-            }
-            DenseSolver::Clarabel => solve_with_clarabel(&qp, &mut self.qp),
+        // The Hessian changes with every linearisation: the active set factors it per QP.
+        let exact = match self.dense_solver {
+            DenseSolver::ActiveSet => ActiveSet::new(&qp.h)
+                .and_then(|mut a| crate::solve::active_set::solve_dense(&mut a, &qp).ok()),
+            _ => None,
         };
-        check_solution(&sol)?;
-        let x = match polish(&qp, &sol.x, &sol.z) {
-            Some(x) => {
-                self.polished += 1;
-                x
-            }
-            None => DVector::from_column_slice(&sol.x),
+        let (x, iterations) = if let Some(sol) = exact {
+            check_solution(&sol)?;
+            (DVector::from_column_slice(&sol.x), sol.iterations)
+        } else {
+            let sol = match self.dense_solver {
+                DenseSolver::Clarabel => solve_with_clarabel(&qp, &mut self.qp),
+                DenseSolver::InteriorPoint | DenseSolver::ActiveSet => {
+                    let sol = self.dense.solve(&qp);
+                    if matches!(sol.status, QpStatus::MaxIterations | QpStatus::Failed(_)) {
+                        self.dense_fallbacks += 1;
+                        solve_with_clarabel(&qp, &mut self.qp)
+                    } else {
+                        sol
+                    }
+                }
+            };
+            check_solution(&sol)?;
+            let x = match polish(&qp, &sol.x, &sol.z) {
+                Some(x) => {
+                    self.polished += 1;
+                    x
+                }
+                None => DVector::from_column_slice(&sol.x),
+            };
+            (x, sol.iterations)
         };
         let v = x.rows(0, nv).into_owned();
         let du = (0..nc).map(|j| v.rows(j * nu, nu).into_owned()).collect();
@@ -285,7 +305,7 @@ impl Nmpc {
             du,
             dx,
             eps_max,
-            iterations: sol.iterations,
+            iterations,
         })
     }
 }

@@ -176,7 +176,7 @@ impl Nmpc {
                 continue;
             }
             // Line search on the L1 merit.
-            let c_l1: f64 = lin.c.iter().map(|c| c.lp_norm(1)).sum();
+            let c_l1: f64 = (0..self.np).map(|k| lin.models.at(k).e.lp_norm(1)).sum();
             let m0 = self.model_cost(&it, &lin, &step, 0.0, refs, u_prev);
             let md = self.model_cost(&it, &lin, &step, 1.0, refs, u_prev);
             let pred_cost = m0 - md;
