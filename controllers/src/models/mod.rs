@@ -2,5 +2,7 @@
 //! (docs/references.md says which paper each comes from).
 
 mod cart_pendulum;
+mod unicycle;
 
 pub use cart_pendulum::{cart_pendulum_linear, cart_pendulum_linear_continuous, CartPendulum};
+pub use unicycle::{Unicycle, UnicycleMethod};
