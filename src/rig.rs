@@ -9,10 +9,12 @@ use crate::model::{Model, ModelError, RigidBodyModel, StepSettings};
 use crate::plant::linear::LinearPlantError;
 use crate::plant::{
     InitialState, LinearPlant, LinearPlantSpec, Plant, PlantConfig, PlantError, SignalLayout,
+    WheelDrive,
 };
 use crate::robot::{RobotDescription, RootJoint};
-use crate::world::{Scenario, WorldError};
+use crate::world::{ModelKind, Scenario, WorldError};
 use mpc_controllers::model::Dynamics;
+use mpc_controllers::models::Unicycle;
 use mpc_controllers::Signals;
 use nalgebra::{DVector, Vector3};
 
@@ -46,8 +48,22 @@ impl StateMap {
 /// The controller's model and how to read its state off the signals.
 #[derive(Debug, Clone)]
 pub struct ControllerModel {
+    /// The rigid-body model of the model robot.
     pub model: RigidBodyModel,
+    /// The kinematic model the controllers use instead (`model.kind = "unicycle"`).
+    pub kinematic: Option<Unicycle>,
+    /// Measured signals -> the state of the model the controllers use.
     pub state_map: StateMap,
+}
+
+impl ControllerModel {
+    /// The model the controllers predict with: the kinematic one when the world has one.
+    pub fn dynamics(&self) -> Box<dyn Dynamics> {
+        match &self.kinematic {
+            Some(u) => Box::new(u.clone()),
+            None => Box::new(self.model.clone()),
+        }
+    }
 }
 
 /// How to build the plant of a world: a fresh one at the initial state for every use.
@@ -61,6 +77,8 @@ pub struct PlantRecipe {
     pub effort_limits: Vec<f64>,
     /// The linear plant that runs instead of the robot (`[plant] kind = "linear"`).
     pub linear: Option<LinearPlantSpec>,
+    /// The differential drive between the inputs `(v, omega)` and the wheel torques.
+    pub drive: Option<WheelDrive>,
 }
 
 impl PlantRecipe {
@@ -83,7 +101,11 @@ impl PlantRecipe {
             ));
         }
         let mut plant = Plant::new(&self.robot, &self.config, &self.initial)?;
-        for (k, lim) in self.effort_limits.iter().enumerate() {
+        let limits = match &self.drive {
+            Some(d) => &d.wheel_limits,
+            None => &self.effort_limits,
+        };
+        for (k, lim) in limits.iter().enumerate() {
             plant.set_effort_limit(k, *lim);
         }
         Ok(plant)
@@ -141,6 +163,7 @@ impl Rig {
             initial: scenario.initial.clone(),
             effort_limits: scenario.effort_limits.clone(),
             linear: scenario.linear().cloned(),
+            drive: scenario.drive.clone(),
         };
         let models = ModelRecipe {
             root: scenario.plant.root,
@@ -183,6 +206,11 @@ impl Rig {
     /// A new plant at the world's initial state, with its effort limits (a robot world's).
     pub fn plant(&self) -> Result<Plant, PlantError> {
         self.plant.build()
+    }
+
+    /// The differential drive of the plant (`None` without `[plant.drive]`).
+    pub fn drive(&self) -> Option<&WheelDrive> {
+        self.plant.drive.as_ref()
     }
 
     /// A new linear plant at rest (`None` for a robot world).
@@ -244,7 +272,19 @@ fn controller_model(
         base.with_outputs(outputs)
             .map_err(|e| scenario.error("model.outputs", e.to_string()))?
     };
-    let state_map = StateMap::new(&model.state_names(), layout)
-        .map_err(|e| scenario.error("robot.root", e.to_string()))?;
-    Ok(ControllerModel { model, state_map })
+    let kinematic = match scenario.world.model.kind {
+        ModelKind::RigidBody => None,
+        ModelKind::Unicycle => Some(Unicycle::new(scenario.world.model.integrator)),
+    };
+    let names = match &kinematic {
+        Some(u) => u.state_names(),
+        None => model.state_names(),
+    };
+    let state_map =
+        StateMap::new(&names, layout).map_err(|e| scenario.error("robot.root", e.to_string()))?;
+    Ok(ControllerModel {
+        model,
+        kinematic,
+        state_map,
+    })
 }

@@ -256,3 +256,57 @@ fn hostile_sizes_on_a_real_world_exit_2() {
         );
     }
 }
+
+/// The driven robot's own checks, on the shipped mobile world: a wheel joint that is not
+/// continuous, a caster without collision geometry, a reference shorter than the run.
+#[test]
+fn bad_mobile_robot_exits_2_naming_the_key() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let world = root.join("worlds/mobile_nmpc_n10.toml");
+    let good = std::fs::read_to_string(root.join("assets/diff_drive.urdf")).unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let revolute = good.replacen(
+        "<joint name=\"left_wheel\" type=\"continuous\">",
+        "<joint name=\"left_wheel\" type=\"revolute\">",
+        1,
+    );
+    let revolute = revolute.replacen(
+        "<limit effort=\"1.5\" velocity=\"20\"/>",
+        "<limit lower=\"-3\" upper=\"3\" effort=\"1.5\" velocity=\"20\"/>",
+        1,
+    );
+    let ball = "<collision><geometry><sphere radius=\"0.025\"/></geometry></collision>";
+    assert!(good.contains(ball));
+    let no_caster = good.replace(ball, "");
+    for (file, text) in [("revolute.urdf", &revolute), ("no_caster.urdf", &no_caster)] {
+        std::fs::write(dir.path().join(file), text).unwrap();
+    }
+    let urdf = |f: &str| format!("robot.urdf={}", dir.path().join(f).display());
+    for (set, expect) in [
+        (
+            urdf("revolute.urdf"),
+            vec!["plant.drive.left", "'left_wheel'", "Revolute", "continuous"],
+        ),
+        (
+            urdf("no_caster.urdf"),
+            vec!["plant.drive.casters[0]", "'caster_ball'", "no <collision>"],
+        ),
+        (
+            "sim.duration=80".to_string(),
+            vec!["reference.base.x", "ends at t = 72", "sim.duration = 80"],
+        ),
+    ] {
+        let out = Command::new(env!("CARGO_BIN_EXE_mpc-testbed"))
+            .arg("run")
+            .arg(&world)
+            .args(["--set", &set, "--out"])
+            .arg(dir.path().join("out"))
+            .output()
+            .unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{set}: {stderr}");
+        for e in expect {
+            assert!(stderr.contains(e), "{set}: '{e}' not in {stderr}");
+        }
+    }
+}

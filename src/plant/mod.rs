@@ -39,12 +39,14 @@ pub mod linear;
 mod signals;
 mod state;
 mod step;
+pub mod wheel_speed;
 
 pub use config::{
     ExternalWrench, Ground, InitialState, PlantConfig, PlantError, Preset, SolverOptions,
 };
 pub use linear::{LinearPlant, LinearPlantSpec};
 pub use signals::SignalLayout;
+pub use wheel_speed::{DriveSpec, WheelDrive, WheelSpeedLoop, DRIVE_INPUTS};
 
 use crate::robot::{JointKind, RobotDescription, RootJoint};
 use friction::Friction;

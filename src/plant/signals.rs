@@ -5,7 +5,8 @@
 //! Names (grammar in [`mpc_controllers::names`]): `<joint>.q`, `<joint>.v` for every moving
 //! joint; for a floating or planar root `base.x|y|z|qw|qx|qy|qz` (pose of the base link frame,
 //! world) and `base.vx|vy|vz|wx|wy|wz` (world-frame velocity of the base frame origin and angular
-//! velocity), plus `base.yaw` for a planar root (continuous across +-pi, like the joint angles);
+//! velocity), plus `base.yaw` (rotation about world z, continuous across +-pi like the joint
+//! angles: a planar root's angle, a floating root's heading);
 //! for every extra frame `<frame>.x|y|z|vx|vy|vz`; for every link listed in `[sensors] links`,
 //! `<link>.x|y|z|qw|qx|qy|qz`.
 
@@ -63,9 +64,7 @@ impl SignalLayout {
             for (i, c) in Coord::ANGULAR_VELOCITY.into_iter().enumerate() {
                 layout.add(names::base(c), Source::Angular(r, i));
             }
-            if root == RootJoint::Planar {
-                layout.add(names::base(Coord::Yaw), Source::Yaw);
-            }
+            layout.add(names::base(Coord::Yaw), Source::Yaw);
         }
         for f in desc.frames() {
             let name = &desc.links[f].name;

@@ -50,6 +50,9 @@ pub struct LinkMismatch {
     pub com_shift: [f64; 3],
     /// Scale of the damping of the joint whose child this link is.
     pub damping: f64,
+    /// Scale of the link's collision and visual geometry (radii, lengths, box sizes, mesh
+    /// scales, and the shapes' offsets from the link frame): e.g. a smaller wheel.
+    pub shape: f64,
 }
 
 impl Default for LinkMismatch {
@@ -61,6 +64,7 @@ impl Default for LinkMismatch {
             inertia_follows_length: false,
             com_shift: [0.0; 3],
             damping: 1.0,
+            shape: 1.0,
         }
     }
 }
@@ -97,6 +101,7 @@ impl Mismatch {
                 ("inertia", m.inertia, scale.inertia, false),
                 ("length", m.length, scale.length, false),
                 ("damping", m.damping, scale.damping, true),
+                ("shape", m.shape, scale.shape, false),
             ] {
                 let in_range = |x: f64| (lo..=hi).contains(&x) || (zero_ok && x == 0.0);
                 if !(v.is_finite() && in_range(v)) {
@@ -166,7 +171,29 @@ impl Mismatch {
             if let Some(j) = robot.links[li].parent_joint {
                 out.joints[j].damping *= damping;
             }
+            let shape = self.all.shape * own.shape;
+            if shape != 1.0 {
+                let link = &mut out.links[li];
+                for sh in link.collisions.iter_mut().chain(link.visuals.iter_mut()) {
+                    scale_shape(sh, shape);
+                }
+            }
         }
         out
+    }
+}
+
+/// Scales a shape's dimensions and its offset from the link frame by `k`.
+fn scale_shape(shape: &mut super::description::Shape, k: f64) {
+    use super::description::Geometry;
+    shape.origin.translation.vector *= k;
+    match &mut shape.geometry {
+        Geometry::Box { size } => *size *= k,
+        Geometry::Cylinder { radius, length } | Geometry::Capsule { radius, length } => {
+            *radius *= k;
+            *length *= k;
+        }
+        Geometry::Sphere { radius } => *radius *= k,
+        Geometry::Mesh { scale, .. } => *scale *= k,
     }
 }

@@ -10,7 +10,6 @@ use mpc_controllers::control::mpc::Mpc;
 use mpc_controllers::control::nmpc::Nmpc;
 use mpc_controllers::control::open_loop::{FeedForward, OpenLoop};
 use mpc_controllers::control::pid::Pid;
-use mpc_controllers::model::Dynamics;
 use mpc_controllers::{Command, ControlError, Controller, Observation, Preview, Signals};
 
 /// A controller ready to run, and how to fill its `Observation::x`.
@@ -40,7 +39,7 @@ pub fn build(
     let mut model = || -> Result<_, WorldError> {
         let m = rig.model()?;
         state_map = Some(m.state_map.clone());
-        Ok(Box::new(m.model.clone()))
+        Ok(m)
     };
     let controller: Box<dyn Controller> = match spec {
         ControllerSpec::OpenLoop(table) => {
@@ -55,16 +54,25 @@ pub fn build(
         }
         ControllerSpec::Feedforward => Box::new(FeedForward::new(signals).map_err(cfg_err)?),
         ControllerSpec::Pid(table) => Box::new(Pid::new(signals, &table.loops).map_err(cfg_err)?),
-        ControllerSpec::Nmpc(s) => Box::new(Nmpc::new(signals, s, model()?).map_err(cfg_err)?),
+        ControllerSpec::Nmpc(s) => {
+            Box::new(Nmpc::new(signals, s, model()?.dynamics()).map_err(cfg_err)?)
+        }
         ControllerSpec::InverseDynamics(s) => {
-            Box::new(InverseDynamics::new(signals, s, model()?).map_err(cfg_err)?)
+            let m = model()?;
+            if m.kinematic.is_some() {
+                return Err(scenario.error(
+                    "model.kind",
+                    "inverse_dynamics needs the rigid-body model (model.kind = \"rigid_body\")",
+                ));
+            }
+            Box::new(InverseDynamics::new(signals, s, Box::new(m.model.clone())).map_err(cfg_err)?)
         }
         ControllerSpec::Lqr(s) => {
-            let m = model()?;
-            Box::new(Lqr::new(signals, s, Some(m.as_ref() as &dyn Dynamics)).map_err(cfg_err)?)
+            let m = model()?.dynamics();
+            Box::new(Lqr::new(signals, s, Some(m.as_ref())).map_err(cfg_err)?)
         }
         ControllerSpec::Mpc(s) | ControllerSpec::Ampc(s) => {
-            Box::new(Mpc::new(signals, s, Some(model()? as Box<dyn Dynamics>)).map_err(cfg_err)?)
+            Box::new(Mpc::new(signals, s, Some(model()?.dynamics())).map_err(cfg_err)?)
         }
         ControllerSpec::Dmc(s) => Box::new(Dmc::new(signals, s).map_err(cfg_err)?),
         ControllerSpec::Mac(s) => Box::new(Mac::new(signals, s).map_err(cfg_err)?),

@@ -67,10 +67,15 @@ pub fn new_plant(scenario: &Scenario, rig: &Rig) -> Result<Box<dyn SimPlant>, Wo
         Some(p) => Ok(Box::new(p.map_err(|e| {
             scenario.error(&format!("plant.linear.{}", e.key), e.message)
         })?)),
-        None => Ok(Box::new(
-            rig.plant()
-                .map_err(|e| scenario.error("robot", e.to_string()))?,
-        )),
+        None => {
+            let plant = rig
+                .plant()
+                .map_err(|e| scenario.error("robot", e.to_string()))?;
+            Ok(match rig.drive() {
+                Some(d) => Box::new(plants::DrivenPlant::new(plant, d.clone())),
+                None => Box::new(plant),
+            })
+        }
     }
 }
 

@@ -2,7 +2,7 @@
 //! robot ([`Plant`]) and by the linear plant ([`LinearPlant`]).
 
 use super::disturb::Disturbances;
-use crate::plant::{LinearPlant, Plant, SignalLayout};
+use crate::plant::{LinearPlant, Plant, SignalLayout, WheelDrive, WheelSpeedLoop, DRIVE_INPUTS};
 use nalgebra::{DVector, Isometry3, Vector3};
 
 /// A plant the closed loop can step.
@@ -82,5 +82,61 @@ impl SimPlant for LinearPlant {
     }
     fn link_poses(&self) -> Vec<Isometry3<f64>> {
         Vec::new()
+    }
+}
+
+/// A robot driven through its wheel-velocity loops: the inputs are `(v, omega)`
+/// ([`crate::plant::wheel_speed`]), the loops run at every physics step.
+pub struct DrivenPlant {
+    plant: Plant,
+    wheels: WheelSpeedLoop,
+}
+
+impl DrivenPlant {
+    /// `plant` at its initial state, its loops at rest.
+    pub fn new(plant: Plant, drive: WheelDrive) -> Self {
+        DrivenPlant {
+            plant,
+            wheels: WheelSpeedLoop::new(drive),
+        }
+    }
+
+    /// The robot.
+    pub fn plant(&self) -> &Plant {
+        &self.plant
+    }
+
+    /// The wheel-speed references of the last step (left, right; rad/s).
+    pub fn wheel_references(&self) -> [f64; 2] {
+        self.wheels.reference()
+    }
+}
+
+impl SimPlant for DrivenPlant {
+    fn read(&self, layout: &SignalLayout) -> DVector<f64> {
+        layout.read(&self.plant)
+    }
+    fn substep(&mut self, u: &[f64], ts: f64, dt: f64, disturbances: &mut Disturbances) -> bool {
+        let [l, r] = self.wheels.drive().state;
+        let v = self.plant.v();
+        let (efforts, saturated) = self.wheels.efforts(u, [v[l], v[r]], dt);
+        let wrenches = disturbances.at(&mut self.plant, ts, dt);
+        let clipped = self.plant.step(&efforts, &wrenches).iter().any(|s| *s);
+        saturated || clipped
+    }
+    fn momentum(&self) -> (Vector3<f64>, Vector3<f64>) {
+        self.plant.momentum()
+    }
+    fn actuated_names(&self) -> Vec<String> {
+        DRIVE_INPUTS.map(String::from).to_vec()
+    }
+    fn warnings(&self) -> &[String] {
+        self.plant.warnings()
+    }
+    fn link_names(&self) -> Vec<String> {
+        SimPlant::link_names(&self.plant)
+    }
+    fn link_poses(&self) -> Vec<Isometry3<f64>> {
+        self.plant.link_poses()
     }
 }

@@ -11,6 +11,7 @@
 
 mod check;
 pub mod controller;
+mod drive;
 pub mod identify;
 pub mod limits;
 pub mod model_file;
@@ -77,8 +78,12 @@ pub struct Scenario {
     pub model_robot: RobotDescription,
     pub plant: PlantConfig,
     pub initial: InitialState,
-    /// Effort bound of each actuated joint (URDF, or `[plant.effort_limit]`).
+    /// Bound of each input: the effort of each actuated joint (URDF, or `[plant.effort_limit]`),
+    /// or with a drive its `v_max`, `omega_max`.
     pub effort_limits: Vec<f64>,
+    /// The differential drive of `[plant.drive]`: the inputs are then `(v, omega)`
+    /// ([`crate::plant::DRIVE_INPUTS`]).
+    pub drive: Option<crate::plant::WheelDrive>,
     /// The plant's signals (measured channels and the logged true state).
     pub signals: SignalLayout,
     /// Standard deviation of the measurement noise per signal.
@@ -200,6 +205,9 @@ impl Scenario {
 
     /// Names of the actuated joints (a linear plant's inputs), in effort order.
     pub fn actuated(&self) -> Vec<String> {
+        if self.drive.is_some() {
+            return crate::plant::DRIVE_INPUTS.map(String::from).to_vec();
+        }
         if let Some(spec) = self.linear() {
             return spec.inputs.clone();
         }

@@ -10,6 +10,7 @@ use crate::plant::{Ground, InitialState, LinearPlant, PlantConfig, SignalLayout,
 use crate::robot::{
     load_urdf, rpy_to_rotation, Inertial, Link, LoadOptions, RobotDescription, RootJoint,
 };
+use mpc_controllers::Profile;
 use nalgebra::{Isometry3, Matrix3, Translation3, Vector3};
 use std::path::{Path, PathBuf};
 
@@ -77,12 +78,24 @@ impl Checker<'_> {
         let plant = self.physics(&w)?;
         let timing = self.timing(&w)?;
         let initial = self.initial(&w, &robots.robot)?;
-        let effort_limits = self.effort_limits(&w, &robots.plant)?;
+        let joint_limits = self.effort_limits(&w, &robots.plant)?;
+        let drive = self.drive(&w, &robots.robot, &robots.plant, &joint_limits)?;
+        if w.model.kind == super::ModelKind::Unicycle && drive.is_none() {
+            return Err(self.err(
+                "model.kind",
+                "a unicycle model's inputs are (v, omega): it needs a driven robot ([plant.drive])",
+            ));
+        }
+        let effort_limits = match &drive {
+            Some(d) => vec![d.v_max, d.omega_max],
+            None => joint_limits,
+        };
         let mut reference = Vec::new();
         for (sig, spec) in super::flatten(&w.reference) {
             let p = spec
                 .to_profile(&self.dir())
                 .map_err(|e| self.err(&format!("reference.{sig}"), e.to_string()))?;
+            self.covers_run(&sig, &p, &timing)?;
             reference.push((sig, p));
         }
         let signals = match (&w.plant.kind, &w.plant.linear) {
@@ -98,6 +111,7 @@ impl Checker<'_> {
             plant,
             initial,
             effort_limits,
+            drive,
             noise: vec![0.0; signals.len()],
             delay: vec![0; signals.len()],
             signals,
@@ -358,6 +372,22 @@ impl Checker<'_> {
             q,
             v,
         })
+    }
+
+    /// A tabulated reference must reach the run's last control sample: past its end it would
+    /// hold its last value, which no reference file means.
+    fn covers_run(&self, sig: &str, p: &Profile, timing: &Timing) -> Result<(), WorldError> {
+        let Profile::Table { times, .. } = p else {
+            return Ok(());
+        };
+        let last_sample = (timing.steps.saturating_sub(1)) as f64 * timing.period;
+        match times.last() {
+            Some(&end) if end + 1e-9 * timing.period.max(1.0) < last_sample => Err(self.err(
+                &format!("reference.{sig}"),
+                format!("the reference ends at t = {end} s, before the run's last control sample at t = {last_sample} s (sim.duration = {} s)", timing.period * timing.steps as f64),
+            )),
+            _ => Ok(()),
+        }
     }
 
     fn effort_limits(

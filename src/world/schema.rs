@@ -294,6 +294,10 @@ pub struct PlantTable {
     pub linear: Option<crate::plant::LinearPlantSpec>,
     #[serde(default)]
     pub mismatch: Mismatch,
+    /// A differential drive (`[plant.drive]`): the inputs become `(v, omega)`, turned into wheel
+    /// torques by a wheel-velocity loop on the plant.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub drive: Option<crate::plant::DriveSpec>,
     /// Effort bound per joint (N or N m), overriding the URDF's `<limit effort>`.
     #[serde(default)]
     pub effort_limit: BTreeMap<String, f64>,
@@ -313,6 +317,12 @@ pub enum PlantKind {
 #[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct ModelTable {
+    /// What the controller's model is (default `rigid_body`, built from the URDF).
+    #[serde(default)]
+    pub kind: ModelKind,
+    /// Discretisation of a `unicycle` model (default `euler`; `rk4`).
+    #[serde(default)]
+    pub integrator: mpc_controllers::models::UnicycleMethod,
     #[serde(default)]
     pub mismatch: Mismatch,
     /// Outputs `y = g(x)` of the controller's model, by name: a state (`joint1.q`) or a frame
@@ -324,6 +334,18 @@ pub struct ModelTable {
     pub substeps: usize,
 }
 
+/// The controller's model of a world.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Deserialize, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ModelKind {
+    /// The robot's rigid-body dynamics from the URDF (after `[model.mismatch]`).
+    #[default]
+    RigidBody,
+    /// The unicycle kinematics of a driven robot ([`mpc_controllers::models::Unicycle`]): state
+    /// `base.x`, `base.y`, `base.yaw`, inputs `(v, omega)`; needs `[plant.drive]`.
+    Unicycle,
+}
+
 fn one() -> usize {
     1
 }
@@ -331,6 +353,8 @@ fn one() -> usize {
 impl Default for ModelTable {
     fn default() -> Self {
         ModelTable {
+            kind: ModelKind::default(),
+            integrator: Default::default(),
             mismatch: Mismatch::default(),
             outputs: Vec::new(),
             substeps: 1,
