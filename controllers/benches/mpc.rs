@@ -6,6 +6,8 @@
 //!   point; `prestabilised_clarabel`: the same dense QP handed to Clarabel.
 //! - `mpc_solve/prestabilised_new_model`: the same after a model change every solve (the maps and
 //!   the Hessian rebuilt, as in ampc).
+//! - `mpc_solve/*_active_set`: the same dense QP by the dual active set (the Hessian's factor
+//!   kept across solves).
 //! - `mpc_solve/*_no_refinement`: the same with Clarabel's iterative refinement off.
 //! - `mpc_solve/sparse_new_solver`: the same with a new Clarabel solver set up every solve.
 //! - `qp_floor/diagonal_n30_m60`: Clarabel on a diagonal QP with 30 variables and 60 bound rows
@@ -14,7 +16,7 @@
 //! - `mpc_step`: one `Controller::step` of `mpc` (no estimator), Np = 30.
 //! - `ampc_step`: one `Controller::step` of `ampc` (`adapt = "linearize"`): linearise the
 //!   analytic nonlinear cart-pendulum, LTV Kalman correction and prediction, DARE terminal weight,
-//!   QP; Np = 30.
+//!   QP; Np = 30. `*_active_set`: the same with `qp.dense_solver = "active_set"`.
 use criterion::{criterion_group, criterion_main, Criterion};
 use mpc_controllers::control::mpc::linear::LinearMpc;
 use mpc_controllers::control::mpc::{Mpc, MpcSettings};
@@ -71,9 +73,9 @@ fn signals() -> Signals {
     }
 }
 
-fn settings(adapt: &str) -> MpcSettings {
+fn settings(adapt: &str, dense_solver: &str) -> MpcSettings {
     let text = format!(
-        "adapt = \"{adapt}\"\nnp = {NP}\ntrack = [\"cart.q\", \"pole.q\"]\nq = [1, 1]\nr = [0.1]\nr_du = [1]\nterminal = \"dare\"\n[model]\nsource = \"linearize\"\n"
+        "adapt = \"{adapt}\"\nnp = {NP}\ntrack = [\"cart.q\", \"pole.q\"]\nq = [1, 1]\nr = [0.1]\nr_du = [1]\nterminal = \"dare\"\n[model]\nsource = \"linearize\"\n[qp]\ndense_solver = \"{dense_solver}\"\n"
     );
     toml::from_str(&text).unwrap()
 }
@@ -88,7 +90,17 @@ fn bench(c: &mut Criterion) {
         dense_solver: DenseSolver::Clarabel,
         ..Default::default()
     };
+    let aset = QpSettings {
+        dense_solver: DenseSolver::ActiveSet,
+        ..Default::default()
+    };
     let variants = [
+        (
+            "prestabilised_active_set",
+            Formulation::Prestabilised,
+            aset.clone(),
+        ),
+        ("condensed_active_set", Formulation::Condensed, aset),
         (
             "prestabilised",
             Formulation::Prestabilised,
@@ -188,10 +200,15 @@ fn bench(c: &mut Criterion) {
             x: DVector::zeros(0),
         }
     };
-    for (name, adapt) in [("mpc_step", "none"), ("ampc_step", "linearize")] {
+    for (name, adapt, solver) in [
+        ("mpc_step", "none", "interior_point"),
+        ("ampc_step", "linearize", "interior_point"),
+        ("mpc_step_active_set", "none", "active_set"),
+        ("ampc_step_active_set", "linearize", "active_set"),
+    ] {
         let mut ctrl = Mpc::new(
             &signals(),
-            &settings(adapt),
+            &settings(adapt, solver),
             Some(Box::new(CartPendulum::default())),
         )
         .unwrap();

@@ -37,8 +37,9 @@ pub struct QpSettings {
     pub iterative_refinement: bool,
     /// Clarabel's Ruiz equilibration of the data (default true).
     pub equilibrate: bool,
-    /// Solver of the dense QPs of the condensed formulations (default `interior_point`). The
-    /// sparse formulation always uses Clarabel.
+    /// Solver of the dense QPs of the condensed formulations (default `interior_point`;
+    /// `active_set` is the fastest on the condensed MPC and NMPC problems measured in
+    /// docs/performance.md). The sparse formulation always uses Clarabel.
     pub dense_solver: DenseSolver,
 }
 

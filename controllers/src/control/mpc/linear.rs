@@ -478,3 +478,6 @@ mod tests;
 
 #[cfg(test)]
 mod stage_tests;
+
+#[cfg(test)]
+mod solver_tests;

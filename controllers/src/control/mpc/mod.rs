@@ -88,6 +88,11 @@ pub struct Mpc {
     dare_weights: Option<(DMatrix<f64>, DMatrix<f64>)>,
     /// Adapted steps whose model gave no usable DARE terminal weight (the previous one kept).
     terminal_kept: u64,
+    /// The model `(A, B)` of the last DARE solve and the change that calls for a new one.
+    dare_model: Option<(DMatrix<f64>, DMatrix<f64>)>,
+    dare_tolerance: f64,
+    /// Adapted steps that kept the terminal weight, the model having moved less than that.
+    dare_skipped: u64,
     // Adaptation.
     adapt: Adapt,
     estimator: Option<ModelEstimator>,
@@ -178,6 +183,12 @@ impl Mpc {
             Adapt::Estimate => Some(ModelEstimator::new(&base.model, s.estimation.clone())?),
             _ => None,
         };
+        if !(s.dare_tolerance.is_finite() && s.dare_tolerance >= 0.0) {
+            return Err(ControlError::Config(format!(
+                "dare_tolerance = {} must be finite and >= 0",
+                s.dare_tolerance
+            )));
+        }
         let safe = match &s.safe_input {
             Some(v) => broadcast(v, nu, "safe_input")?,
             None => base.u0.clone(),
@@ -210,6 +221,9 @@ impl Mpc {
             meas_offset,
             dare_weights,
             terminal_kept: 0,
+            dare_model: None,
+            dare_tolerance: s.dare_tolerance,
+            dare_skipped: 0,
             adapt: s.adapt,
             estimator,
             estimation: s.estimation.clone(),
@@ -375,11 +389,23 @@ impl Mpc {
                     // Keep the previous terminal weight when the new model has no DARE solution
                     // or the core refuses it; counted in the report.
                     let m = self.core.model();
-                    let updated = dare(&m.a, &m.b, qx, rr)
-                        .ok()
-                        .is_some_and(|p| self.core.set_terminal(Some(p)).is_ok());
-                    if !updated {
-                        self.terminal_kept += 1;
+                    let rel = |x: &DMatrix<f64>, y: &DMatrix<f64>| {
+                        (x - y).norm() / y.norm().max(f64::MIN_POSITIVE)
+                    };
+                    let moved = self
+                        .dare_model
+                        .as_ref()
+                        .is_none_or(|(a, b)| rel(&m.a, a) + rel(&m.b, b) > self.dare_tolerance);
+                    if !moved {
+                        self.dare_skipped += 1;
+                    } else {
+                        let solved = dare(&m.a, &m.b, qx, rr).ok();
+                        let model = (m.a.clone(), m.b.clone());
+                        if solved.is_some_and(|p| self.core.set_terminal(Some(p)).is_ok()) {
+                            self.dare_model = Some(model);
+                        } else {
+                            self.terminal_kept += 1;
+                        }
                     }
                 }
             }
@@ -642,6 +668,7 @@ impl Controller for Mpc {
             ("fallback_steps".into(), self.fallbacks as f64),
             ("qp_setups".into(), self.core.qp_solver().rebuilds() as f64),
             ("terminal_kept".into(), self.terminal_kept as f64),
+            ("dare_skipped".into(), self.dare_skipped as f64),
         ]
     }
 }

@@ -161,6 +161,13 @@ pub struct MpcSettings {
     /// Online model estimation (`adapt = "estimate"`).
     #[serde(default)]
     pub estimation: EstimationSettings,
+    /// `ampc` with `terminal = "dare"`: the terminal weight is solved again only when the model
+    /// moved by more than this since the last solve, measured as
+    /// `|A - A_d|_F / |A_d|_F + |B - B_d|_F / |B_d|_F` against the model `(A_d, B_d)` of the last
+    /// DARE (default 0: every model change). The weight kept meanwhile changes the plan, not
+    /// the constraints.
+    #[serde(default)]
+    pub dare_tolerance: f64,
 }
 
 fn d_slack() -> f64 {

@@ -33,11 +33,12 @@
 //! set to the measurement (the measurement change shows up as the defect of the first interval).
 //! The QP is posed condensed (states eliminated through the sensitivities
 //! `S_{k+1} = A_k S_k + B_k E_j`: a dense QP in the `Nc nu` moves and the slacks, solved by the
-//! dense interior point or Clarabel per `qp.dense_solver`) or sparse (the multiple-shooting QP
+//! dual active set, the dense interior point or Clarabel per `qp.dense_solver`) or sparse (the multiple-shooting QP
 //! with the dynamics as equality rows, Clarabel, its factorisation pattern kept across solves);
 //! see [`NmpcFormulation`] for the measurement behind the default. The QP objective is `J`
 //! less a constant (Hessian `2 W`, gradient `2 W res`, slacks `rho`), the convention of
-//! [`crate::control::mpc::linear::LinearMpc`]. A condensed QP's interior-point solution is polished: the active set
+//! [`crate::control::mpc::linear::LinearMpc`]. The active set's solution is exact to round-off; a
+//! condensed QP's interior-point solution is polished: the active set
 //! it suggests is solved exactly (a few corrections allowed) and kept when it passes the KKT
 //! checks, which removes the interior point's offsets from weakly active rows (else a noise floor
 //! of ~1e-6 in the SQP step).

@@ -58,6 +58,9 @@ fn unconstrained_with_dare_terminal_equals_lqr() {
         (Formulation::Prestabilised, 200, DenseSolver::InteriorPoint),
         (Formulation::Prestabilised, 30, DenseSolver::Clarabel),
         (Formulation::Prestabilised, 200, DenseSolver::Clarabel),
+        (Formulation::Condensed, 10, DenseSolver::ActiveSet),
+        (Formulation::Prestabilised, 30, DenseSolver::ActiveSet),
+        (Formulation::Prestabilised, 200, DenseSolver::ActiveSet),
     ];
     for (form, np, dense_solver) in cases {
         let mut prob = MpcProblem::unconstrained(np, DMatrix::identity(4, 4), q.clone(), r.clone());
@@ -563,6 +566,7 @@ fn unconverged_dense_solves_fall_back_to_clarabel_and_say_so() {
     prob.u_max[0] = 1.5;
     let settings = QpSettings {
         max_iter: 3,
+        dense_solver: DenseSolver::InteriorPoint,
         ..Default::default()
     };
     let mut mpc = LinearMpc::new(
