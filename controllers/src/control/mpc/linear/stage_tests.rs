@@ -72,7 +72,7 @@ fn stacked_least_squares(p: &MpcProblem, ms: &[DiscreteModel], inp: &MpcInput) -
     let residuals = |u: &DVector<f64>| {
         let x = simulate(u);
         let mut r = Vec::new();
-        for k in 1..=np {
+        for (k, xk) in x.iter().enumerate().skip(1) {
             let s = p.stage_scale(k);
             let w = if k == np {
                 p.terminal.as_ref().unwrap()
@@ -85,7 +85,7 @@ fn stacked_least_squares(p: &MpcProblem, ms: &[DiscreteModel], inp: &MpcInput) -
                 &inp.z_ref[k - 1]
             };
             for i in 0..4 {
-                r.push((s * w[(i, i)]).sqrt() * (x[k][i] - target[i]));
+                r.push((s * w[(i, i)]).sqrt() * (xk[i] - target[i]));
             }
         }
         for k in 0..np {
