@@ -15,11 +15,15 @@ const RADIUS: f64 = 0.05;
 
 /// The robot under constant `(v, omega)` commands for `duration` s on ground friction `mu`.
 fn open_loop(v: f64, omega: f64, mu: f64, duration: f64) -> RunLog {
+    open_loop_in(WORLD, v, omega, mu, duration)
+}
+
+fn open_loop_in(world: &str, v: f64, omega: f64, mu: f64, duration: f64) -> RunLog {
     let d = format!("sim.duration={duration}");
     let f = format!("physics.ground.friction={mu}");
     let pv = format!("controller.open_loop.v={{ kind = \"constant\", value = {v} }}");
     let pw = format!("controller.open_loop.omega={{ kind = \"constant\", value = {omega} }}");
-    let study = load(WORLD, &[d.as_str(), f.as_str(), pv.as_str(), pw.as_str()]);
+    let study = load(world, &[d.as_str(), f.as_str(), pv.as_str(), pw.as_str()]);
     study.run(ControllerKind::OpenLoop).unwrap()
 }
 
@@ -210,4 +214,28 @@ fn nmpc_converges_from_the_offset_start() {
         3.1e-2,
         6e-2,
     );
+}
+
+/// The mismatch world's plant: wheels 5 % smaller and 5 % further apart than the drive believes,
+/// so it drives at 0.95 v and turns at 0.95 / 1.05 omega (rolling geometry), where the nominal
+/// plant drives at v (within its 0.34 % sinkage) and turns at omega.
+#[test]
+fn mismatched_wheels_drive_slower_and_turn_less() {
+    let mean_tail = |v: &[f64]| v[20..].iter().sum::<f64>() / (v.len() - 20) as f64;
+    let ratio = |world: &str| {
+        let straight = open_loop_in(world, 0.3, 0.0, 0.8, 4.0);
+        let turn = open_loop_in(world, 0.0, 0.5, 0.8, 4.0);
+        (
+            mean_tail(&speed(&straight)) / 0.3,
+            mean_tail(&col(&turn, "base.wz")) / 0.5,
+        )
+    };
+    let (v_nom, w_nom) = ratio(WORLD);
+    let (v_mm, w_mm) = ratio("mobile_nmpc_n10_mismatch.toml");
+    println!(
+        "speed ratio {v_nom:.4} nominal, {v_mm:.4} mismatch; turn ratio {w_nom:.4}, {w_mm:.4}"
+    );
+    assert!((v_nom - 1.0).abs() < 0.01 && (w_nom - 1.0).abs() < 0.01);
+    assert!((v_mm / v_nom - 0.95).abs() < 0.005, "{v_mm}");
+    assert!((w_mm / w_nom - 0.95 / 1.05).abs() < 0.01, "{w_mm}");
 }
