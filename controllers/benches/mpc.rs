@@ -48,6 +48,7 @@ fn input(k: usize) -> MpcInput {
     // A state that makes the bound active for part of the horizon; varied per call.
     let s = 1.0 + 0.01 * (k % 7) as f64;
     MpcInput {
+        u_ref: Vec::new(),
         x0: DVector::from_vec(vec![-0.5 * s, 0.0, 0.05 * s, 0.0]),
         u_prev: DVector::zeros(1),
         z_ref: vec![DVector::zeros(4); NP],

@@ -220,6 +220,7 @@ fn converged_nmpc_on_a_linear_model_equals_linear_mpc() {
                     .map(|k| pv.at(k).rows(0, 2).into_owned())
                     .collect();
                 let inp = MpcInput {
+                    u_ref: Vec::new(),
                     x0: x.clone(),
                     u_prev: u_prev.clone(),
                     x_target: &cz_pinv * &z_ref[c.np - 1],
@@ -378,6 +379,7 @@ fn converged_nmpc_equals_linear_mpc_with_active_hard_and_soft_bounds() {
         for step in 0..8 {
             let cmd = c.step(0.05 * step as f64, &obs(&x), &pv).unwrap();
             let inp = MpcInput {
+                u_ref: Vec::new(),
                 x0: x.clone(),
                 u_prev: u_prev.clone(),
                 z_ref: vec![DVector::from_vec(vec![1.0, 0.0, 0.0, 0.0]); 30],

@@ -360,7 +360,7 @@ pub(crate) fn refresh_condensed(
             1.0
         };
         let cols = (j + 1) * nu;
-        sub(&mut du, fu[j].as_slice(), inp.u_target.as_slice());
+        sub(&mut du, fu[j].as_slice(), inp.u_goal(j, nc, np).as_slice());
         gemv_cm(&mut w, p.r.as_slice(), &du, false);
         gemv_t_cm(&mut g[..cols], su[j].as_slice(), &w, mult);
         if has_rdu {

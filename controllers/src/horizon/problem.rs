@@ -354,4 +354,25 @@ pub struct MpcInput {
     pub x_target: DVector<f64>,
     /// Input target `u_T`.
     pub u_target: DVector<f64>,
+    /// Input reference per sample `k = 0..Np-1` for the weight `R` on `u_k - u_ref,k` (e.g. the
+    /// reference robot's inputs of a linear time-varying MPC); empty = `u_T` at every sample.
+    pub u_ref: Vec<DVector<f64>>,
+}
+
+impl MpcInput {
+    /// What `R` pulls move `j` towards: `u_ref,j`, or for the last free move (held over samples
+    /// `nc-1..np-1`) the mean of those samples' `u_ref` (the same gradient as their sum); `u_T`
+    /// without `u_ref`.
+    pub(crate) fn u_goal(&self, j: usize, nc: usize, np: usize) -> DVector<f64> {
+        if self.u_ref.is_empty() {
+            return self.u_target.clone();
+        }
+        if j + 1 < nc {
+            return self.u_ref[j].clone();
+        }
+        let held = &self.u_ref[nc - 1..np];
+        held.iter()
+            .fold(DVector::zeros(self.u_target.len()), |a, u| a + u)
+            / held.len() as f64
+    }
 }

@@ -14,7 +14,7 @@ pub(crate) fn input_terms(p: &MpcProblem, b: &mut QpBuilder, inp: &MpcInput, wit
         } else {
             1.0
         };
-        let g = -(&p.r * &inp.u_target) * w;
+        let g = -(&p.r * inp.u_goal(j, p.nc, p.np)) * w;
         for i in 0..nu {
             b.lin(j * nu + i, 2.0 * g[i]);
             if with_hessian {

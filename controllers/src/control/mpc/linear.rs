@@ -233,7 +233,9 @@ impl LinearMpc {
             && inp.z_off.len() == nz
             && inp.soft_off.len() == ns
             && inp.x_target.len() == nx
-            && inp.u_target.len() == nu;
+            && inp.u_target.len() == nu
+            && (inp.u_ref.is_empty()
+                || (inp.u_ref.len() == np && inp.u_ref.iter().all(|u| u.len() == nu)));
         if !ok {
             return Err(ControlError::Dimension(
                 "mpc input sizes do not match the problem".into(),

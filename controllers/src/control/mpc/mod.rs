@@ -23,6 +23,7 @@
 //! period's transition kept for the next step.
 
 pub mod linear;
+mod reference;
 mod settings;
 mod setup;
 
@@ -36,7 +37,7 @@ use crate::estimate::adapt::{EstimationSettings, ModelEstimator, StateTransition
 use crate::estimate::disturbance::{Augmentation, Disturbance};
 use crate::estimate::kalman::{KalmanSample, LinearKalman};
 use crate::estimate::{Estimator, Measurement, Transition};
-use crate::horizon::{DiscreteModel, MpcInput};
+use crate::horizon::{DiscreteModel, MpcInput, StageModels};
 use crate::model::{Dynamics, ModelError};
 use crate::solve::riccati::dare;
 use crate::{
@@ -44,6 +45,7 @@ use crate::{
 };
 use linear::LinearMpc;
 use nalgebra::{DMatrix, DVector};
+use reference::{ReferenceLinearization, Stages};
 use std::time::Instant;
 
 /// The estimator's transition over the last period (augmented `A`, `B`, `e`, applied `u`).
@@ -90,6 +92,10 @@ pub struct Mpc {
     terminal_kept: u64,
     // Adaptation.
     adapt: Adapt,
+    /// `adapt = "reference"`: where the reference states and inputs are.
+    reference_lin: Option<ReferenceLinearization>,
+    /// `adapt = "reference"`: this step's first stage model.
+    ltv_first: Option<DiscreteModel>,
     estimator: Option<ModelEstimator>,
     estimation: EstimationSettings,
     prev_post: Option<DVector<f64>>,
@@ -127,9 +133,10 @@ impl Mpc {
         let dt = signals.period;
         let base = ResolvedModel::new(&s.model, dynamics.as_deref(), nu, dt)?;
         let nx = base.state_names.len();
-        if s.adapt == Adapt::Linearize && dynamics.is_none() {
+        if matches!(s.adapt, Adapt::Linearize | Adapt::Reference) && dynamics.is_none() {
             return Err(ControlError::Config(
-                "adapt = \"linearize\" needs the controller's dynamics model".into(),
+                "adapt = \"linearize\" or \"reference\" needs the controller's dynamics model"
+                    .into(),
             ));
         }
         if let Some(d) = dynamics.as_deref() {
@@ -154,6 +161,14 @@ impl Mpc {
             s.state.clone()
         };
         let state = StateReader::new(signals, &state_names, nx)?;
+        let reference_lin = match s.adapt {
+            Adapt::Reference => Some(ReferenceLinearization::new(
+                signals,
+                &base.state_names,
+                &s.feedforward,
+            )?),
+            _ => None,
+        };
         let setup::Estimation {
             kind,
             meas_idx,
@@ -184,10 +199,10 @@ impl Mpc {
         };
         let safe = safe.zip_zip_map(&u_min, &u_max, |v, lo, hi| v.clamp(lo, hi));
         let mut me = Mpc {
-            name: if s.adapt == Adapt::None {
-                "mpc"
-            } else {
-                "ampc"
+            name: match s.adapt {
+                Adapt::None => "mpc",
+                Adapt::Reference => "lmpc",
+                _ => "ampc",
             },
             core,
             dynamics,
@@ -211,6 +226,8 @@ impl Mpc {
             dare_weights,
             terminal_kept: 0,
             adapt: s.adapt,
+            reference_lin,
+            ltv_first: None,
             estimator,
             estimation: s.estimation.clone(),
             prev_post: None,
@@ -447,6 +464,18 @@ impl Mpc {
         failed
     }
 
+    /// `adapt = "reference"`: the stage models along the preview (`None` in the other modes);
+    /// the first is kept for [`Self::step_model`].
+    fn reference_stages(&mut self, preview: &Preview, np: usize) -> Result<Option<Stages>, Fault> {
+        self.ltv_first = None;
+        let (Some(rl), Some(d)) = (&self.reference_lin, self.dynamics.as_deref()) else {
+            return Ok(None);
+        };
+        let st = rl.stages(d, preview, np, self.dt)?;
+        self.ltv_first = Some(st.models[0].clone());
+        Ok(Some(st))
+    }
+
     /// The model for this step (adaptation) at the filtered estimate `xh`.
     fn step_model(&mut self, xh: &DVector<f64>) -> Result<DiscreteModel, Fault> {
         match self.adapt {
@@ -465,6 +494,7 @@ impl Mpc {
                 }
                 Ok(m)
             }
+            Adapt::Reference => Ok(self.ltv_first.clone().ok_or("no reference linearisation")?),
             Adapt::Estimate => {
                 let est = self.estimator.as_mut().ok_or("no estimator")?;
                 if let Some(prev) = &self.prev_post {
@@ -548,8 +578,23 @@ impl Controller for Mpc {
             }
         };
         let mut status = SolveStatus::Solved;
-        let (model, mut fallback_reason) = self.prediction_model(&xh, &dh, d_prior);
         let np = self.core.problem().np;
+        let ltv = self.reference_stages(reference, np);
+        let (model, mut fallback_reason) = self.prediction_model(&xh, &dh, d_prior);
+        let ltv = match (ltv, fallback_reason.is_none()) {
+            (Ok(Some(st)), true) => {
+                let models = StageModels::PerStage(st.models);
+                if let Err(e) = self.core.set_stage_models(models) {
+                    fallback_reason = Some(e.to_string().into());
+                }
+                Some((st.x_end, st.u_ref))
+            }
+            (Err(e), _) => {
+                fallback_reason = Some(e);
+                None
+            }
+            _ => None,
+        };
         let z_ref = self.reference_samples(reference, np);
         if self.adapt == Adapt::Linearize {
             // The output map relinearised with the model: exact at the estimate.
@@ -564,10 +609,17 @@ impl Controller for Mpc {
         let mut diag = Diagnostics::default();
         let mut slack = 0.0;
         let u = if fallback_reason.is_none() {
-            let (x_t, u_t) = self
-                .core
-                .target(&z_ref[np - 1], &z_off, &DVector::zeros(self.nx));
+            let (x_t, u_t, u_ref) = match ltv {
+                Some((x_end, u_ref)) => (x_end, u_ref[np - 1].clone(), u_ref),
+                None => {
+                    let (x, u) = self
+                        .core
+                        .target(&z_ref[np - 1], &z_off, &DVector::zeros(self.nx));
+                    (x, u, Vec::new())
+                }
+            };
             let inp = MpcInput {
+                u_ref,
                 x0: xh,
                 u_prev: self.u_prev.clone(),
                 z_ref,

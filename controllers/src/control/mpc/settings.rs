@@ -30,6 +30,12 @@ pub enum Adapt {
     Linearize,
     /// Estimate `[A B e]` online from the state estimates ([`crate::estimate::adapt`]).
     Estimate,
+    /// Linear time-varying MPC about the reference (paper 004's LMPC): the dynamics linearised
+    /// at every sample's reference state (the reference channels of the model's state names)
+    /// and reference input (`feedforward`), `A_k, B_k, e_k` per sample, `R` on `u_k - u_ref,k`.
+    /// In the error `x - x_ref`, `u - u_ref` this is the paper's error-form QP, its bounds
+    /// `u_min - u_ref <= u - u_ref <= u_max - u_ref` being the absolute bounds.
+    Reference,
 }
 
 /// State estimator kind.
@@ -155,9 +161,18 @@ pub struct MpcSettings {
     /// clamped into the hard bounds).
     #[serde(default)]
     pub safe_input: Option<Vec<f64>>,
-    /// Model adaptation (`none` for `mpc`; `linearize` or `estimate` for `ampc`).
+    /// Model adaptation (`none` for `mpc`; `linearize` or `estimate` for `ampc`; `reference`:
+    /// linear time-varying about the reference).
     #[serde(default)]
     pub adapt: Adapt,
+    /// Reference channels giving `u_ref` (one per actuated input, in actuated order), needed by
+    /// `adapt = "reference"`; empty (default) otherwise.
+    #[serde(default)]
+    pub feedforward: Vec<String>,
+    /// Exponential weighting: the tracking weight at sample `k = 1..Np` is `weight_growth^(k-1)`
+    /// times `Q` (paper 004's `diag(2^0 Q, .., 2^(N-1) P)` with 2); default none (all ones).
+    #[serde(default)]
+    pub weight_growth: Option<f64>,
     /// Online model estimation (`adapt = "estimate"`).
     #[serde(default)]
     pub estimation: EstimationSettings,

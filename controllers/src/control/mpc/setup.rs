@@ -95,7 +95,15 @@ pub(super) fn problem(
         slack_l1: s.slack_weight,
         slack_l2: s.slack_weight_quadratic,
         formulation: s.formulation,
-        weight_schedule: Vec::new(),
+        weight_schedule: match s.weight_growth {
+            Some(g) if g.is_finite() && g > 0.0 => crate::horizon::exponential_schedule(s.np, g),
+            Some(g) => {
+                return Err(ControlError::Config(format!(
+                    "mpc.weight_growth: must be a positive finite number, got {g}"
+                )))
+            }
+            None => Vec::new(),
+        },
     };
     Ok(Problem {
         prob,
@@ -128,7 +136,7 @@ pub(super) fn estimation(
     // Estimator.
     let kind = match (s.estimator.kind, s.adapt, s.disturbance) {
         (Some(k), _, _) => k,
-        (None, Adapt::None, Disturbance::None) => EstimatorKind::None,
+        (None, Adapt::None | Adapt::Reference, Disturbance::None) => EstimatorKind::None,
         (None, Adapt::None, _) => EstimatorKind::Kalman,
         (None, _, _) => EstimatorKind::Ltv,
     };

@@ -14,6 +14,7 @@ const FORMS: [Formulation; 3] = [
 
 fn input(x0: DVector<f64>, np: usize, u_prev: f64) -> MpcInput {
     MpcInput {
+        u_ref: Vec::new(),
         x0,
         u_prev: DVector::from_element(1, u_prev),
         z_ref: (0..np)

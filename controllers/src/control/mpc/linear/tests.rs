@@ -7,6 +7,7 @@ use crate::solve::riccati::lqr;
 
 fn input(x0: DVector<f64>, np: usize, nz: usize) -> MpcInput {
     MpcInput {
+        u_ref: Vec::new(),
         x0,
         u_prev: DVector::zeros(1),
         z_ref: vec![DVector::zeros(nz); np],
@@ -165,6 +166,7 @@ fn soft_bounds_violated_only_with_slack() {
         );
         // From inside the bound, nothing is violated and the slack stays zero.
         let inp2 = MpcInput {
+            u_ref: Vec::new(),
             x0: DVector::from_vec(vec![0.01, 0.0, 0.0, 0.0]),
             ..inp.clone()
         };
@@ -510,6 +512,7 @@ fn prestabilised_dense_equals_clarabel_and_sparse() {
             let z_off = DVector::from_vec(vec![0.01, -0.005]);
             let (x_target, u_target) = ipm.target(&z_ref[29], &z_off, &DVector::zeros(4));
             let inp = MpcInput {
+                u_ref: Vec::new(),
                 x0,
                 u_prev: DVector::from_element(1, 0.3 * (s * 0.9).sin()),
                 z_ref,
