@@ -262,7 +262,7 @@ fn hostile_sizes_on_a_real_world_exit_2() {
 #[test]
 fn bad_mobile_robot_exits_2_naming_the_key() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-    let world = root.join("worlds/mobile_nmpc_n10.toml");
+    let world = root.join("worlds/mobile_n10.toml");
     let good = std::fs::read_to_string(root.join("assets/diff_drive.urdf")).unwrap();
     let dir = tempfile::tempdir().unwrap();
     let revolute = good.replacen(

@@ -10,7 +10,7 @@ use mpc_testbed::sim::RunLog;
 use mpc_testbed::world::ControllerKind;
 use nalgebra::DVector;
 
-const WORLD: &str = "mobile_nmpc_n10.toml";
+const WORLD: &str = "mobile_n10.toml";
 const RADIUS: f64 = 0.05;
 
 /// The robot under constant `(v, omega)` commands for `duration` s on ground friction `mu`.
@@ -231,7 +231,7 @@ fn mismatched_wheels_drive_slower_and_turn_less() {
         )
     };
     let (v_nom, w_nom) = ratio(WORLD);
-    let (v_mm, w_mm) = ratio("mobile_nmpc_n10_mismatch.toml");
+    let (v_mm, w_mm) = ratio("mobile_n10_mismatch.toml");
     println!(
         "speed ratio {v_nom:.4} nominal, {v_mm:.4} mismatch; turn ratio {w_nom:.4}, {w_mm:.4}"
     );

@@ -3,15 +3,17 @@
 //! omega_r = 0.6 sin(2 pi t / 35), from (0, 0, 0)), the robot from (0, -1, pi/2), Q = diag(1, 1,
 //! 0.5), R = 0.1 I on u - u_r, |v| <= 0.6, |omega| <= 1.5; N = 5, 10, 15.
 //!
-//! - criterion `unicycle/nmpc_n{N}`: a step of `nmpc` (converged SQP, KKT 1e-6), each timed step
-//!   a step of a closed loop against the model (warm start as in a run; the loop restarts from
-//!   the offset start every 700 steps).
+//! - criterion `unicycle/nmpc_n{N}`: a step of `nmpc` (converged SQP, KKT 1e-6);
+//!   `unicycle/lmpc_n{N}`: a step of `mpc` with `adapt = "reference"` (N linearisations, one
+//!   condensed QP on the dense interior point). Each timed step is a step of a closed loop against
+//!   the model (warm start as in a run; the loop restarts from the offset start every 700 steps).
 //! - after criterion: over whole 70 s loops, the median and p99 of the step's wall time and the
 //!   mean SQP iterations per step, printed as the table of docs/performance.md.
 //!
 //! Run: `cargo bench -p mpc-controllers --bench unicycle -- --warm-up-time 1 --measurement-time 3`.
 
 use criterion::{criterion_group, criterion_main, Criterion};
+use mpc_controllers::control::mpc::{Mpc, MpcSettings};
 use mpc_controllers::control::nmpc::{Nmpc, NmpcMode, NmpcSettings};
 use mpc_controllers::model::Dynamics;
 use mpc_controllers::models::{Unicycle, UnicycleMethod};
@@ -82,6 +84,30 @@ fn nmpc(n: usize) -> Box<dyn Controller> {
     )
 }
 
+fn lmpc(n: usize) -> Box<dyn Controller> {
+    let s: MpcSettings = toml::from_str(&format!(
+        r#"
+        adapt = "reference"
+        np = {n}
+        formulation = "condensed"
+        track = ["base.x", "base.y", "base.yaw"]
+        q = [1.0, 1.0, 0.5]
+        r = [0.1, 0.1]
+        feedforward = ["v.u", "omega.u"]
+        u_min = [-0.6, -1.5]
+        u_max = [0.6, 1.5]
+        [model]
+        source = "linearize"
+        "#
+    ))
+    .unwrap();
+    let m = Box::new(Unicycle::new(UnicycleMethod::Euler));
+    Box::new(Mpc::new(&signals(), &s, Some(m)).unwrap())
+}
+
+type Make = fn(usize) -> Box<dyn Controller>;
+const CONTROLLERS: [(&str, Make); 2] = [("nmpc", nmpc), ("lmpc", lmpc)];
+
 /// A closed loop of a controller against the Euler unicycle along the reference.
 struct Loop {
     c: Box<dyn Controller>,
@@ -146,15 +172,17 @@ const HORIZONS: [usize; 3] = [5, 10, 15];
 fn bench(c: &mut Criterion) {
     let refs = reference();
     let mut g = c.benchmark_group("unicycle");
-    for n in HORIZONS {
-        let mut l = Loop::new(nmpc(n), n, refs.clone());
-        g.bench_function(format!("nmpc_n{n}"), |b| b.iter(|| l.step()));
+    for (name, make) in CONTROLLERS {
+        for n in HORIZONS {
+            let mut l = Loop::new(make(n), n, refs.clone());
+            g.bench_function(format!("{name}_n{n}"), |b| b.iter(|| l.step()));
+        }
     }
     g.finish();
     println!("\n| controller | N | median (us) | p99 (us) | iterations per step |");
     println!("|---|---|---|---|---|");
-    for n in HORIZONS {
-        let mut l = Loop::new(nmpc(n), n, refs.clone());
+    for ((name, make), n) in CONTROLLERS.iter().flat_map(|c| HORIZONS.map(|n| (*c, n))) {
+        let mut l = Loop::new(make(n), n, refs.clone());
         let mut times = Vec::new();
         let mut iters = 0u64;
         for _ in 0..3 * STEPS {
@@ -165,7 +193,7 @@ fn bench(c: &mut Criterion) {
         times.sort_by(f64::total_cmp);
         let q = |p: f64| times[((times.len() - 1) as f64 * p).round() as usize] * 1e6;
         println!(
-            "| nmpc | {n} | {:.1} | {:.1} | {:.2} |",
+            "| {name} | {n} | {:.1} | {:.1} | {:.2} |",
             q(0.5),
             q(0.99),
             iters as f64 / times.len() as f64

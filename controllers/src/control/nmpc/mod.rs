@@ -156,8 +156,8 @@ pub struct Nmpc {
     track: Vec<Sel>,
     ref_idx: Vec<Option<usize>>,
     ff_idx: Option<Vec<usize>>,
-    q: DVector<f64>,
-    qt: DVector<f64>,
+    /// The weight of sample `k = 1..Np` at index `k - 1` (`q`, `qt` at `Np`, times the growth).
+    q_stages: Vec<DVector<f64>>,
     r: DVector<f64>,
     rdu: DVector<f64>,
     soft: Vec<Sel>,
@@ -362,6 +362,18 @@ impl Nmpc {
         let rdu = broadcast(&s.r_du, nu, "nmpc.r_du")?;
         nonneg(&q, "q")?;
         nonneg(&qt, "q_terminal")?;
+        let growth = match s.weight_growth {
+            None => 1.0,
+            Some(g) if g.is_finite() && g > 0.0 => g,
+            Some(g) => {
+                return Err(ControlError::Config(format!(
+                    "nmpc.weight_growth: must be a positive finite number, got {g}"
+                )))
+            }
+        };
+        let q_stages = (1..=np)
+            .map(|k| if k == np { &qt } else { &q } * growth.powi(k as i32 - 1))
+            .collect();
         nonneg(&r, "r")?;
         nonneg(&rdu, "r_du")?;
         let (u_min, u_max) = input_bounds(s, signals)?;
@@ -393,8 +405,7 @@ impl Nmpc {
             track,
             ref_idx,
             ff_idx,
-            q,
-            qt,
+            q_stages,
             r,
             rdu,
             soft_lo: DVector::from_iterator(s.soft.len(), s.soft.iter().map(|b| b.min)),
@@ -724,11 +735,7 @@ impl Nmpc {
     }
 
     fn qk(&self, k: usize) -> &DVector<f64> {
-        if k == self.np {
-            &self.qt
-        } else {
-            &self.q
-        }
+        &self.q_stages[k - 1]
     }
 
     fn u_prev_or(&self, refs: &Refs) -> DVector<f64> {

@@ -56,6 +56,10 @@ pub struct NmpcSettings {
     /// Weights on the tracked variables at `Np` (default `q`).
     #[serde(default)]
     pub q_terminal: Option<Vec<f64>>,
+    /// Exponential weighting: the weight at `k = 1..Np` is `weight_growth^(k-1)` times `q` (at
+    /// `Np`, `q_terminal`): paper 004's `diag(2^0 Q, .., 2^(N-1) P)` with 2. Default none.
+    #[serde(default)]
+    pub weight_growth: Option<f64>,
     /// Weights on `u - u_ref` (diagonal; default 0).
     #[serde(default = "crate::control::settings::zero_weights")]
     pub r: Vec<f64>,
@@ -151,6 +155,7 @@ impl Default for NmpcSettings {
             track: Vec::new(),
             q: crate::control::settings::unit_weights(),
             q_terminal: None,
+            weight_growth: None,
             r: crate::control::settings::zero_weights(),
             r_du: crate::control::settings::zero_weights(),
             feedforward: Vec::new(),
