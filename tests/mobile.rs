@@ -239,3 +239,47 @@ fn mismatched_wheels_drive_slower_and_turn_less() {
     assert!((v_mm / v_nom - 0.95).abs() < 0.005, "{v_mm}");
     assert!((w_mm / w_nom - 0.95 / 1.05).abs() < 0.01, "{w_mm}");
 }
+
+/// The time after which the position error stays below 5 cm, and the mean position error over
+/// the run and after 10 s.
+fn tracking(world: &str, kind: ControllerKind) -> (f64, f64, f64) {
+    let (log, _) = common::run_ok(&load(world, &[]), kind);
+    let (pos, _) = errors(&log);
+    let settled = (0..pos.len())
+        .find(|&k| pos[k..].iter().all(|e| *e < 0.05))
+        .map_or(f64::INFINITY, |k| log.records[k].t);
+    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
+    (settled, mean(&pos), mean(&pos[100..]))
+}
+
+/// Paper 004's claims beside ours: the linearised controller tracks as well as the nonlinear one
+/// once it is near the reference, and is worse on the way there from the offset start (its
+/// model is the linearisation about the reference); the exponential weight speeds the nonlinear
+/// controller's convergence.
+#[test]
+fn lmpc_tracks_near_the_reference_and_the_exponential_weight_speeds_nmpc() {
+    let nmpc = tracking(WORLD, ControllerKind::Nmpc);
+    let lmpc = tracking(WORLD, ControllerKind::Mpc);
+    let nmpc_exp = tracking("mobile_n10_exp.toml", ControllerKind::Nmpc);
+    println!("(settled s, mean m, mean after 10 s m): nmpc {nmpc:?}, lmpc {lmpc:?}, nmpc exp {nmpc_exp:?}");
+    at_most(
+        "lmpc N=10: mean position error after 10 s (m)",
+        lmpc.2,
+        5.5e-3,
+        1.1e-2,
+    );
+    at_most("lmpc N=10: time to stay within 5 cm (s)", lmpc.0, 9.4, 15.0);
+    assert!(
+        lmpc.1 > nmpc.1,
+        "lmpc's mean error over the run {} vs nmpc's {}",
+        lmpc.1,
+        nmpc.1
+    );
+    at_most(
+        "nmpc N=10 exponential weight: time to stay within 5 cm (s)",
+        nmpc_exp.0,
+        2.1,
+        4.5,
+    );
+    assert!(nmpc_exp.0 < nmpc.0);
+}
