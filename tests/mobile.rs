@@ -10,16 +10,20 @@ use mpc_testbed::sim::RunLog;
 use mpc_testbed::world::ControllerKind;
 use nalgebra::DVector;
 
-const WORLD: &str = "mobile_nmpc_n10.toml";
+const WORLD: &str = "mobile_n10.toml";
 const RADIUS: f64 = 0.05;
 
 /// The robot under constant `(v, omega)` commands for `duration` s on ground friction `mu`.
 fn open_loop(v: f64, omega: f64, mu: f64, duration: f64) -> RunLog {
+    open_loop_in(WORLD, v, omega, mu, duration)
+}
+
+fn open_loop_in(world: &str, v: f64, omega: f64, mu: f64, duration: f64) -> RunLog {
     let d = format!("sim.duration={duration}");
     let f = format!("physics.ground.friction={mu}");
     let pv = format!("controller.open_loop.v={{ kind = \"constant\", value = {v} }}");
     let pw = format!("controller.open_loop.omega={{ kind = \"constant\", value = {omega} }}");
-    let study = load(WORLD, &[d.as_str(), f.as_str(), pv.as_str(), pw.as_str()]);
+    let study = load(world, &[d.as_str(), f.as_str(), pv.as_str(), pw.as_str()]);
     study.run(ControllerKind::OpenLoop).unwrap()
 }
 
@@ -210,4 +214,72 @@ fn nmpc_converges_from_the_offset_start() {
         3.1e-2,
         6e-2,
     );
+}
+
+/// The mismatch world's plant: wheels 5 % smaller and 5 % further apart than the drive believes,
+/// so it drives at 0.95 v and turns at 0.95 / 1.05 omega (rolling geometry), where the nominal
+/// plant drives at v (within its 0.34 % sinkage) and turns at omega.
+#[test]
+fn mismatched_wheels_drive_slower_and_turn_less() {
+    let mean_tail = |v: &[f64]| v[20..].iter().sum::<f64>() / (v.len() - 20) as f64;
+    let ratio = |world: &str| {
+        let straight = open_loop_in(world, 0.3, 0.0, 0.8, 4.0);
+        let turn = open_loop_in(world, 0.0, 0.5, 0.8, 4.0);
+        (
+            mean_tail(&speed(&straight)) / 0.3,
+            mean_tail(&col(&turn, "base.wz")) / 0.5,
+        )
+    };
+    let (v_nom, w_nom) = ratio(WORLD);
+    let (v_mm, w_mm) = ratio("mobile_n10_mismatch.toml");
+    println!(
+        "speed ratio {v_nom:.4} nominal, {v_mm:.4} mismatch; turn ratio {w_nom:.4}, {w_mm:.4}"
+    );
+    assert!((v_nom - 1.0).abs() < 0.01 && (w_nom - 1.0).abs() < 0.01);
+    assert!((v_mm / v_nom - 0.95).abs() < 0.005, "{v_mm}");
+    assert!((w_mm / w_nom - 0.95 / 1.05).abs() < 0.01, "{w_mm}");
+}
+
+/// The time after which the position error stays below 5 cm, and the mean position error over
+/// the run and after 10 s.
+fn tracking(world: &str, kind: ControllerKind) -> (f64, f64, f64) {
+    let (log, _) = common::run_ok(&load(world, &[]), kind);
+    let (pos, _) = errors(&log);
+    let settled = (0..pos.len())
+        .find(|&k| pos[k..].iter().all(|e| *e < 0.05))
+        .map_or(f64::INFINITY, |k| log.records[k].t);
+    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
+    (settled, mean(&pos), mean(&pos[100..]))
+}
+
+/// Paper 004's claims beside ours: the linearised controller tracks as well as the nonlinear one
+/// once it is near the reference, and is worse on the way there from the offset start (its
+/// model is the linearisation about the reference); the exponential weight speeds the nonlinear
+/// controller's convergence.
+#[test]
+fn lmpc_tracks_near_the_reference_and_the_exponential_weight_speeds_nmpc() {
+    let nmpc = tracking(WORLD, ControllerKind::Nmpc);
+    let lmpc = tracking(WORLD, ControllerKind::Mpc);
+    let nmpc_exp = tracking("mobile_n10_exp.toml", ControllerKind::Nmpc);
+    println!("(settled s, mean m, mean after 10 s m): nmpc {nmpc:?}, lmpc {lmpc:?}, nmpc exp {nmpc_exp:?}");
+    at_most(
+        "lmpc N=10: mean position error after 10 s (m)",
+        lmpc.2,
+        5.5e-3,
+        1.1e-2,
+    );
+    at_most("lmpc N=10: time to stay within 5 cm (s)", lmpc.0, 9.4, 15.0);
+    assert!(
+        lmpc.1 > nmpc.1,
+        "lmpc's mean error over the run {} vs nmpc's {}",
+        lmpc.1,
+        nmpc.1
+    );
+    at_most(
+        "nmpc N=10 exponential weight: time to stay within 5 cm (s)",
+        nmpc_exp.0,
+        2.1,
+        4.5,
+    );
+    assert!(nmpc_exp.0 < nmpc.0);
 }
