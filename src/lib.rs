@@ -37,6 +37,7 @@
 //! # Ok(())
 //! # }
 //! ```
+pub mod bounded;
 pub mod design;
 pub mod identify;
 pub mod model;

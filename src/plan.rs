@@ -68,7 +68,9 @@ impl Table {
             file: path.to_path_buf(),
             problem,
         };
-        let mut r = csv::Reader::from_path(path).map_err(|e| fail(format!("cannot read: {e}")))?;
+        let bytes = crate::bounded::read(path, crate::bounded::MAX_DATA_BYTES)
+            .map_err(|e| fail(format!("cannot read: {e}")))?;
+        let mut r = csv::Reader::from_reader(bytes.as_slice());
         let header: Vec<String> = r
             .headers()
             .map_err(|e| fail(e.to_string()))?

@@ -442,6 +442,27 @@ fn finite_result(what: &str, v: DVector<f64>) -> Result<DVector<f64>, SeamError>
     Ok(v)
 }
 
+/// A matrix result checked finite (a mass matrix, a Jacobian).
+fn finite_matrix(what: &str, m: DMatrix<f64>) -> Result<DMatrix<f64>, SeamError> {
+    check_finite(what, m.as_slice())?;
+    Ok(m)
+}
+
+/// A linearization whose every matrix and operating-point vector is finite.
+fn finite_linearization(l: Linearization) -> Result<Linearization, SeamError> {
+    for (what, v) in [
+        ("linearization A", l.a.as_slice()),
+        ("linearization B", l.b.as_slice()),
+        ("linearization C", l.c.as_slice()),
+        ("linearization D", l.d.as_slice()),
+        ("linearization f0", l.f0.as_slice()),
+        ("linearization y0", l.y0.as_slice()),
+    ] {
+        check_finite(what, v)?;
+    }
+    Ok(l)
+}
+
 impl From<ModelError> for SeamError {
     fn from(e: ModelError) -> Self {
         match e {
@@ -486,7 +507,7 @@ impl Dynamics for RigidBodyModel {
     ) -> Result<Linearization, SeamError> {
         self.check_state(x)?;
         self.check_input(u)?;
-        Ok(self.try_linearize(x.as_slice(), u.as_slice(), dt)?)
+        finite_linearization(self.try_linearize(x.as_slice(), u.as_slice(), dt)?)
     }
     fn linearize_state(
         &self,
@@ -496,7 +517,7 @@ impl Dynamics for RigidBodyModel {
     ) -> Result<Linearization, SeamError> {
         self.check_state(x)?;
         self.check_input(u)?;
-        Ok(self.try_linearize_state(x.as_slice(), u.as_slice(), dt)?)
+        finite_linearization(self.try_linearize_state(x.as_slice(), u.as_slice(), dt)?)
     }
     fn neutral_state(&self) -> DVector<f64> {
         let mut x = DVector::zeros(self.model.nq + self.model.nv);
@@ -517,7 +538,7 @@ impl Dynamics for RigidBodyModel {
     }
     fn output(&self, x: &DVector<f64>) -> Result<DVector<f64>, SeamError> {
         self.check_state(x)?;
-        Ok(self.try_outputs(x.as_slice())?)
+        finite_result("outputs", self.try_outputs(x.as_slice())?)
     }
 }
 
@@ -530,11 +551,11 @@ impl RigidBody for RigidBodyModel {
     }
     fn mass_matrix(&self, q: &DVector<f64>) -> Result<DMatrix<f64>, SeamError> {
         self.check_qv(q, None)?;
-        Ok(self.try_mass_matrix(q.as_slice())?)
+        finite_matrix("mass matrix", self.try_mass_matrix(q.as_slice())?)
     }
     fn bias(&self, q: &DVector<f64>, v: &DVector<f64>) -> Result<DVector<f64>, SeamError> {
         self.check_qv(q, Some(v))?;
-        Ok(self.try_bias(q.as_slice(), v.as_slice())?)
+        finite_result("bias h(q, v)", self.try_bias(q.as_slice(), v.as_slice())?)
     }
     fn actuation(&self) -> DMatrix<f64> {
         let mut s = DMatrix::zeros(self.model.nv, self.model.nu);

@@ -253,6 +253,7 @@ impl Plant {
             warnings: Vec::new(),
             friction,
             yaw: 0.0,
+            non_finite: None,
         };
         plant.set_state(init)?;
         Ok(plant)
@@ -330,6 +331,7 @@ fn collider_for(g: &Geometry) -> Result<ColliderBuilder, MeshError> {
         Geometry::Mesh { path, scale, .. } => {
             let path = path.as_ref().map_err(|u| MeshError::Missing(u.clone()))?;
             let scene = mesh_loader::Loader::default()
+                .custom_reader(crate::bounded::read_mesh)
                 .load(path)
                 .map_err(|e| MeshError::Load {
                     path: path.to_path_buf(),

@@ -93,6 +93,8 @@ pub struct Plant {
     /// Yaw of the base link frame, continuous (unwrapped every physics step, like the joint
     /// angles): a base that turns past +-pi keeps counting.
     yaw: f64,
+    /// The first body the physics engine found non-finite and disabled (link name, time).
+    non_finite: Option<String>,
 }
 
 impl Plant {
@@ -145,5 +147,12 @@ impl Plant {
     /// Physics step (s).
     pub fn dt(&self) -> f64 {
         self.world.integration_parameters.dt
+    }
+
+    /// The first body whose pose or velocity became non-finite (NaN or infinite), as `link
+    /// <name> at t = <s> s`. The engine then disables the body and zeroes its velocity, so the
+    /// readings stay finite but frozen: this is how a run sees it.
+    pub fn non_finite(&self) -> Option<&str> {
+        self.non_finite.as_deref()
     }
 }

@@ -47,6 +47,9 @@ impl Plant {
         self.world.step();
         let dt = self.world.integration_parameters.dt;
         self.time += dt;
+        if self.non_finite.is_none() {
+            self.non_finite = self.quarantined();
+        }
         if let Some(mut f) = self.friction.take() {
             f.after_step(|k| self.joint_velocity(k), dt);
             self.friction = Some(f);
@@ -132,6 +135,17 @@ impl Plant {
                 self.world.bodies[ph].add_torque(vec(&(-axis * effort)), false);
             }
         }
+    }
+
+    /// The link of the first body the engine quarantined in the last step (non-finite state).
+    fn quarantined(&self) -> Option<String> {
+        let handle = *self.world.quarantine().bodies().first()?;
+        let bi = self.bodies.iter().position(|b| b.handle == handle)?;
+        let link = self.links.iter().position(|(b, _)| *b == bi)?;
+        Some(format!(
+            "link {} at t = {:.4} s",
+            self.desc.links[link].name, self.time
+        ))
     }
 
     /// Applies an impulse (N s) at a point of a link (link frame) and an angular impulse (N m s),

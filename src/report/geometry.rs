@@ -127,6 +127,7 @@ fn mesh_bounds(
     scale: &Vector3<f64>,
 ) -> Result<(Vector3<f64>, Vector3<f64>), String> {
     let scene = mesh_loader::Loader::default()
+        .custom_reader(crate::bounded::read_mesh)
         .load(path)
         .map_err(|e| format!("mesh '{}': {e}", path.display()))?;
     let mut lo = Vector3::repeat(f64::INFINITY);

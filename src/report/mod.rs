@@ -134,6 +134,9 @@ pub struct Summary {
     pub fallback_steps: usize,
     /// Steps whose command was the controller's fallback after a model error.
     pub model_error_steps: usize,
+    /// How often the world's `[faults]` acted (left out when none did).
+    #[serde(skip_serializing_if = "crate::sim::FaultCounts::is_empty")]
+    pub faults: crate::sim::FaultCounts,
     /// Largest deviation of the plant's momentum from its start value over the run (free-floating
     /// robots conserve it), read at the end of every control period.
     pub momentum_drift: MomentumDrift,
@@ -332,6 +335,7 @@ pub fn summarize(study: &Study, log: &RunLog) -> Summary {
         step_response: steps,
         fallback_steps: log.fallback_steps,
         model_error_steps: log.model_error_steps,
+        faults: log.faults.clone(),
         momentum_drift: MomentumDrift {
             linear: log.momentum_max_deviation.0,
             angular: log.momentum_max_deviation.1,
@@ -611,6 +615,16 @@ pub fn table_rows(s: &Summary) -> Vec<(String, String)> {
     }
     if s.model_error_steps > 0 {
         row("model errors", s.model_error_steps.to_string());
+    }
+    if !s.faults.is_empty() {
+        let f = &s.faults;
+        row(
+            "faults",
+            format!(
+                "deadline misses {}, actuator fault steps {}, sensor fault steps {}",
+                f.deadline_misses, f.actuator_fault_steps, f.sensor_fault_steps
+            ),
+        );
     }
     for (k, v) in &s.controller_report {
         row(k, format!("{v:.6}"));

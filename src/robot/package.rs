@@ -136,7 +136,9 @@ fn package_dirs(
 
 /// The package's name in `dir/package.xml`, if that file exists and names one.
 fn package_name(dir: &Path) -> Option<String> {
-    let text = std::fs::read_to_string(dir.join("package.xml")).ok()?;
+    let text =
+        crate::bounded::read_to_string(&dir.join("package.xml"), crate::bounded::MAX_TEXT_BYTES)
+            .ok()?;
     let doc = roxmltree::Document::parse(&text).ok()?;
     let name = doc
         .root_element()

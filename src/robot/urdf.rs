@@ -50,7 +50,8 @@ pub fn load_urdf(path: &Path, options: &LoadOptions) -> Result<RobotDescription,
             super::xml_limits::MAX_URDF_BYTES
         )));
     }
-    let text = std::fs::read_to_string(path).map_err(|e| io(e.to_string()))?;
+    let text = crate::bounded::read_to_string(path, super::xml_limits::MAX_URDF_BYTES)
+        .map_err(|e| io(e.to_string()))?;
     parse_urdf_str(&text, path, options)
 }
 
@@ -69,6 +70,17 @@ pub fn parse_urdf_str(
         return Err(parse_err(message));
     }
     let doc = roxmltree::Document::parse(text).map_err(|e| parse_err(e.to_string()))?;
+    let links = doc
+        .root_element()
+        .children()
+        .filter(|n| n.has_tag_name("link"))
+        .count();
+    if links > super::xml_limits::MAX_URDF_LINKS {
+        return Err(parse_err(format!(
+            "{links} links, more than the limit of {}",
+            super::xml_limits::MAX_URDF_LINKS
+        )));
+    }
     let facts = XmlFacts::collect(&doc);
     let robot = urdf_rs::read_from_string(text).map_err(|e| parse_err(e.to_string()))?;
     let dir = path.parent().map(Path::to_path_buf).unwrap_or_default();

@@ -7,6 +7,10 @@ pub const MAX_URDF_BYTES: u64 = 64 * 1024 * 1024;
 /// Deepest element nesting accepted (URDF needs 5: robot / link / visual / geometry / mesh).
 pub const MAX_XML_DEPTH: usize = 64;
 
+/// Most links accepted (public robot descriptions have well under 100; each link is a body of
+/// the plant and of the model).
+pub const MAX_URDF_LINKS: usize = 1000;
+
 /// The first limit the text breaks, as a message; `None` when it is within both.
 ///
 /// A scan of the markup only: comments, CDATA, processing instructions and declarations are

@@ -73,6 +73,8 @@ pub struct RunLog {
     pub fallback_steps: usize,
     /// Steps whose command was the controller's fallback after a model error.
     pub model_error_steps: usize,
+    /// How often the world's `[faults]` acted.
+    pub faults: super::FaultCounts,
     /// Values the controller reports (tuned gains, settings).
     pub controller_report: Vec<(String, f64)>,
     /// What the plant could not model as asked (e.g. joint friction).

@@ -4,16 +4,19 @@
 
 mod disturb;
 pub mod factory;
+pub mod faults;
 mod log;
 pub mod plants;
 pub mod sensors;
 
 pub use disturb::Disturbances;
+pub use faults::FaultCounts;
 pub use log::{Record, RunLog, RunStatus};
 
 use crate::rig::{Rig, StateMap};
 use crate::world::{ControllerSpec, Scenario, WorldError};
 use factory::Built;
+use faults::FaultState;
 use mpc_controllers::{Command, Controller, Observation, Preview, Profile, SolveStatus};
 use nalgebra::{DVector, Vector3};
 use plants::SimPlant;
@@ -84,6 +87,7 @@ struct ClosedLoop<'a> {
     state_map: Option<StateMap>,
     sensors: Sensors,
     disturbances: Disturbances<'a>,
+    faults: FaultState<'a>,
     preview_len: usize,
     records: Vec<Record>,
     extra_names: Vec<String>,
@@ -119,6 +123,7 @@ impl<'a> ClosedLoop<'a> {
                 scenario.world.sim.seed,
             ),
             disturbances: Disturbances::new(&scenario.disturbances),
+            faults: FaultState::new(&scenario.faults, rig.effort_limits().len(), scenario.period),
             preview_len,
             records: Vec::with_capacity(scenario.steps),
             extra_names: Vec::new(),
@@ -153,7 +158,8 @@ impl<'a> ClosedLoop<'a> {
     fn period(&mut self, k: usize, truth: DVector<f64>) -> Result<DVector<f64>, RunStatus> {
         let period = self.scenario.period;
         let t = k as f64 * period;
-        let measured = self.sensors.measure(&truth);
+        let mut measured = self.sensors.measure(&truth);
+        self.faults.sense(t, &mut measured);
         let obs = Observation {
             x: self
                 .state_map
@@ -174,7 +180,8 @@ impl<'a> ClosedLoop<'a> {
         let t0 = Instant::now();
         let result = self.controller.step(t, &obs, &preview);
         let solve_time = t0.elapsed().as_secs_f64();
-        let cmd = self.checked(result, t)?;
+        let mut cmd = self.checked(result, t)?;
+        cmd.u = self.faults.deadline(k, cmd.u);
         if self.extra_names.is_empty() && !cmd.diag.extra.is_empty() {
             self.extra_names = cmd.diag.extra.iter().map(|(n, _)| n.to_string()).collect();
         }
@@ -197,7 +204,8 @@ impl<'a> ClosedLoop<'a> {
             _ => {}
         }
         let poses = self.plant.link_poses();
-        let saturated = self.hold(k, cmd.u.as_slice());
+        let applied = self.faults.actuate(t, &cmd.u);
+        let saturated = self.hold(k, applied.as_slice());
         self.records.push(Record {
             t,
             truth,
@@ -217,6 +225,9 @@ impl<'a> ClosedLoop<'a> {
         self.momentum_dev.0 = self.momentum_dev.0.max((p - self.momentum0.0).norm());
         self.momentum_dev.1 = self.momentum_dev.1.max((l - self.momentum0.1).norm());
         let t_end = t + period;
+        if let Some(at) = self.plant.non_finite() {
+            return Err(RunStatus::Failed(format!("non-finite plant state: {at}")));
+        }
         if let Some(s) = self.non_finite(&truth, t_end) {
             return Err(s);
         }
@@ -282,6 +293,7 @@ impl<'a> ClosedLoop<'a> {
             period: self.scenario.period,
             fallback_steps: self.fallback_steps,
             model_error_steps: self.model_error_steps,
+            faults: self.faults.counts,
             controller_report: self.controller.report(),
             warnings: self.plant.warnings().to_vec(),
             momentum: [self.momentum0, self.plant.momentum()],

@@ -25,6 +25,10 @@ pub trait SimPlant {
     /// Drops the disturbances the plant itself carries (an identification experiment runs
     /// without them); the world's `[[disturbance]]` tables are the caller's to apply or not.
     fn drop_own_disturbances(&mut self) {}
+    /// Where the plant's own state became non-finite (what and when), if it did.
+    fn non_finite(&self) -> Option<String> {
+        None
+    }
 }
 
 impl SimPlant for Plant {
@@ -53,6 +57,9 @@ impl SimPlant for Plant {
     }
     fn link_poses(&self) -> Vec<Isometry3<f64>> {
         Plant::link_poses(self)
+    }
+    fn non_finite(&self) -> Option<String> {
+        Plant::non_finite(self).map(str::to_string)
     }
 }
 

@@ -6,3 +6,8 @@ pub const MAX_CONTROL_STEPS: f64 = 1e7;
 
 /// Most physics steps in one run (`sim.duration / physics.dt`).
 pub const MAX_PHYSICS_STEPS: f64 = 1e9;
+
+/// Most rapier solver iterations (substeps) per physics step, and most PGS and stabilisation
+/// iterations per substep: the presets use at most a few dozen; each iteration costs a pass over
+/// every joint, so a million would stall a run without a message.
+pub const MAX_SOLVER_ITERATIONS: usize = 1000;

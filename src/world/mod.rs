@@ -11,6 +11,7 @@
 
 mod check;
 pub mod controller;
+pub mod faults;
 pub mod identify;
 pub mod limits;
 pub mod model_file;
@@ -87,6 +88,8 @@ pub struct Scenario {
     pub delay: Vec<usize>,
     pub failure: Vec<FailureBound>,
     pub disturbances: Vec<Disturbance>,
+    /// `[faults]` resolved.
+    pub faults: faults::Faults,
     /// Control period (s) and physics steps per period.
     pub period: f64,
     pub substeps: usize,
@@ -101,12 +104,15 @@ pub struct Scenario {
 impl Scenario {
     /// Loads a world file with `key.path=value` overrides applied.
     pub fn load<S: AsRef<str>>(path: &Path, overrides: &[S]) -> Result<Scenario, WorldError> {
-        let text = std::fs::read_to_string(path).map_err(|e| WorldError {
-            file: path.to_path_buf(),
-            line: None,
-            key: "(file)".into(),
-            message: format!("cannot read: {e}"),
-        })?;
+        let text =
+            crate::bounded::read_to_string(path, crate::bounded::MAX_TEXT_BYTES).map_err(|e| {
+                WorldError {
+                    file: path.to_path_buf(),
+                    line: None,
+                    key: "(file)".into(),
+                    message: format!("cannot read: {e}"),
+                }
+            })?;
         Scenario::from_text(&text, path, overrides)
     }
 
@@ -183,11 +189,26 @@ impl Scenario {
     }
 
     /// The spec of controller `kind` from its `[controller.<kind>]` table.
+    /// With `faults.solver_iterations`, the controller's QP solver is capped at that many
+    /// iterations (a controller without one is an error).
     pub fn controller(&self, kind: ControllerKind) -> Result<ControllerSpec, WorldError> {
-        self.world.controller.spec(kind).ok_or_else(|| {
+        let mut spec = self.world.controller.spec(kind).ok_or_else(|| {
             let key = format!("controller.{kind}");
             self.error(&key, format!("the world has no [{key}] table"))
-        })
+        })?;
+        if let Some(n) = self.faults.solver_iterations {
+            match &mut spec {
+                ControllerSpec::Mpc(s) | ControllerSpec::Ampc(s) => s.qp.max_iter = n,
+                ControllerSpec::Nmpc(s) => s.qp.max_iter = n,
+                _ => return Err(self.error(
+                    "faults.solver_iterations",
+                    format!(
+                        "the {kind} controller has no QP solver to cap (mpc, ampc and nmpc have)"
+                    ),
+                )),
+            }
+        }
+        Ok(spec)
     }
 
     /// The linear plant's spec, for a world with `[plant] kind = "linear"`.

@@ -73,7 +73,7 @@ pub struct ModelFileError {
 impl ModelFile {
     /// Reads and parses a model file.
     pub fn read(path: &Path) -> Result<ModelFile, String> {
-        let text = std::fs::read_to_string(path)
+        let text = crate::bounded::read_to_string(path, crate::bounded::MAX_TEXT_BYTES)
             .map_err(|e| format!("cannot read {}: {e}", path.display()))?;
         let de =
             toml::Deserializer::parse(&text).map_err(|e| format!("{}: {e}", path.display()))?;

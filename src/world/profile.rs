@@ -105,7 +105,9 @@ pub fn read_csv_column(path: &Path, column: &str) -> Result<(Vec<f64>, Vec<f64>)
         file: path.to_path_buf(),
         message,
     };
-    let mut r = csv::Reader::from_path(path).map_err(|e| fail(e.to_string()))?;
+    let bytes = crate::bounded::read(path, crate::bounded::MAX_DATA_BYTES)
+        .map_err(|e| fail(e.to_string()))?;
+    let mut r = csv::Reader::from_reader(bytes.as_slice());
     let headers = r.headers().map_err(|e| fail(e.to_string()))?.clone();
     let find = |name: &str| {
         headers

@@ -89,6 +89,16 @@ impl Checker<'_> {
             (PlantKind::Linear, Some(spec)) => SignalLayout::linear(spec),
             _ => SignalLayout::new(&robots.plant, w.root(), &w.sensors.links),
         };
+        let actuated: Vec<String> = match (&w.plant.kind, &w.plant.linear) {
+            (PlantKind::Linear, Some(spec)) => spec.inputs.clone(),
+            _ => robots
+                .plant
+                .actuated_joints()
+                .iter()
+                .map(|&j| robots.plant.joints[j].name.clone())
+                .collect(),
+        };
+        let faults = self.faults(&w.faults, &actuated, &effort_limits, signals.names())?;
         let mut scenario = Scenario {
             name,
             file: self.file.to_path_buf(),
@@ -103,6 +113,7 @@ impl Checker<'_> {
             signals,
             failure: Vec::new(),
             disturbances: Vec::new(),
+            faults,
             period: timing.period,
             substeps: timing.substeps,
             steps: timing.steps,
@@ -215,11 +226,25 @@ impl Checker<'_> {
         }
         let (preset_iterations, preset) = p.preset.settings(p.ground.is_some());
         let solver_iterations = p.solver_iterations.unwrap_or(preset_iterations);
-        if solver_iterations == 0 {
-            return Err(self.err("physics.solver_iterations", "must be at least 1"));
-        }
-        if p.pgs_iterations == Some(0) {
-            return Err(self.err("physics.pgs_iterations", "must be at least 1"));
+        let max = limits::MAX_SOLVER_ITERATIONS;
+        for (key, n, min) in [
+            ("physics.solver_iterations", Some(solver_iterations), 1),
+            ("physics.pgs_iterations", p.pgs_iterations, 1),
+            (
+                "physics.stabilization_iterations",
+                p.stabilization_iterations,
+                0,
+            ),
+        ] {
+            match n {
+                Some(n) if n < min => {
+                    return Err(self.err(key, format!("must be at least {min}, got {n}")))
+                }
+                Some(n) if n > max => {
+                    return Err(self.err(key, format!("must be at most {max}, got {n}")))
+                }
+                _ => {}
+            }
         }
         let solver = SolverOptions {
             pgs_iterations: p.pgs_iterations.unwrap_or(preset.pgs_iterations),

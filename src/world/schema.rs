@@ -58,6 +58,9 @@ pub struct WorldFile {
     pub disturbances: Vec<DisturbanceSpec>,
     #[serde(default)]
     pub failure: FailureTable,
+    /// Faults injected on purpose (`[faults]`, see [`super::faults`]).
+    #[serde(default, skip_serializing_if = "super::faults::FaultsTable::is_empty")]
+    pub faults: super::faults::FaultsTable,
     /// A manoeuvre planned by trajectory optimisation before the run; its trajectory becomes
     /// reference channels (see `crate::plan`).
     #[serde(default)]

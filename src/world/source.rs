@@ -101,9 +101,15 @@ pub fn apply_overrides<S: AsRef<str>>(
         .map_err(|e: toml_edit::TomlError| fail("(document)", e.to_string()))?;
     for o in overrides {
         let o = o.as_ref();
+        // Errors about the override's form name it whole (its key may be empty).
+        let whole = if o.trim().is_empty() {
+            "(empty override)".to_string()
+        } else {
+            format!("--set {o}")
+        };
         let (key, value) = o
             .split_once('=')
-            .ok_or_else(|| fail(o, "an override is written key.path=value".into()))?;
+            .ok_or_else(|| fail(&whole, "an override is written key.path=value".into()))?;
         let key = key.trim();
         let value: toml_edit::Value = value
             .trim()
@@ -111,7 +117,7 @@ pub fn apply_overrides<S: AsRef<str>>(
             .unwrap_or_else(|_| toml_edit::Value::from(value.trim()));
         let parts: Vec<&str> = key.split('.').collect();
         if parts.iter().any(|p| p.is_empty()) {
-            return Err(fail(key, "empty key segment in override".into()));
+            return Err(fail(&whole, "empty key segment in override".into()));
         }
         let mut table = doc.as_table_mut() as &mut dyn toml_edit::TableLike;
         for p in &parts[..parts.len() - 1] {

@@ -541,6 +541,12 @@ impl Controller for Mpc {
                         offset: &offset,
                     },
                 });
+                if let Some(i) = s.iter().position(|v| !v.is_finite()) {
+                    return Err(ControlError::Failed(format!(
+                        "non-finite estimator state: entry {i} of the Kalman estimate is {}",
+                        s[i]
+                    )));
+                }
                 (
                     s.rows(0, self.nx).into_owned(),
                     s.rows(self.nx, self.nd).into_owned(),
