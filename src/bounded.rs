@@ -27,7 +27,7 @@ pub fn read(path: &Path, max: u64) -> std::io::Result<Vec<u8>> {
     if file.metadata()?.is_dir() {
         return Err(std::io::Error::new(
             std::io::ErrorKind::InvalidInput,
-            "is a directory, not a file",
+            "is a folder, not a file",
         ));
     }
     let mut bytes = Vec::new();

@@ -40,6 +40,7 @@
 pub mod bounded;
 pub mod design;
 pub mod identify;
+pub mod interrupt;
 pub mod model;
 pub mod plan;
 pub mod plant;

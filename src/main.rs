@@ -253,6 +253,8 @@ enum Failure {
     Input(String),
     /// The run failed: exit 1.
     Run(String),
+    /// SIGINT or SIGTERM stopped the run (its files are written): exit 130.
+    Interrupted(String),
 }
 
 fn main() -> ExitCode {
@@ -269,8 +271,15 @@ fn main() -> ExitCode {
         let only = matches!(cli.command, Command::Sweep(_)).then_some("sweep");
         progress::install(Box::new(Bars { only }));
     }
+    if let Err(e) = mpc_testbed::interrupt::install() {
+        eprintln!("warning: SIGINT and SIGTERM keep their default action: {e}");
+    }
     match execute(cli.command) {
         Ok(()) => ExitCode::SUCCESS,
+        Err(Failure::Interrupted(m)) => {
+            eprintln!("interrupted: {m}");
+            ExitCode::from(130)
+        }
         Err(Failure::Input(m)) => {
             eprintln!("error: {m}");
             ExitCode::from(2)
@@ -422,7 +431,7 @@ fn run(
     let log = study.run(kind).map_err(input)?;
     let summary = report::summarize(&study, &log);
     let dir = out.unwrap_or_else(|| PathBuf::from("runs").join(format!("{}-{kind}", study.name())));
-    report::write_run(&dir, &study, &log, &summary)
+    report::write_run_folder(&dir, &study, &log, &summary)
         .map_err(|e| Failure::Input(format!("{}: cannot write results: {e}", dir.display())))?;
     if json {
         println!(
@@ -435,6 +444,7 @@ fn run(
     }
     match log.status {
         sim::RunStatus::Ok => Ok(()),
+        sim::RunStatus::Interrupted(ref r) => Err(Failure::Interrupted(r.clone())),
         ref s => Err(Failure::Run(s.text())),
     }
 }

@@ -162,6 +162,30 @@ fn cases() -> Vec<Case> {
         world_case("linear plant with a robot", format!("[robot]\nurdf = \"bad.urdf\"\nroot = \"fixed\"\n{}", gpc("")), &["robot", "takes no [robot]"]),
         world_case("continuous element not strictly proper", gpc("").replace("[plant.linear]\n", "[plant.linear]\ncontinuous = true\n").replace("b = [0.4, 0.6]\na = [1.0, -0.8]\n\n[reference", "num = [1.0, 1.0]\nden = [2.0, 1.0]\n\n[reference"), &["plant.linear.tf.0.num", "strictly proper"]),
         world_case("dead time not a whole number of steps", gpc("").replace("[plant.linear]\n", "[plant.linear]\ncontinuous = true\n").replace("b = [0.4, 0.6]\na = [1.0, -0.8]\n\n[reference", "num = [1.0]\nden = [2.0, 1.0]\ndead_time = 1.5\n\n[reference"), &["plant.linear.tf.0.dead_time", "whole number"]),
+        world_case("fault on a joint that is not actuated", world("", "[[faults.actuator]]\njoint = \"ghost\"\nkind = \"dead\"\n"), &["faults.actuator[0].joint", "not an actuated joint"]),
+        world_case("saturation fault above the effort limit", world("", "[[faults.actuator]]\njoint = \"j\"\nkind = \"saturated\"\nvalue = 9.0\n"), &["faults.actuator[0].value", "below the joint's effort limit"]),
+        world_case("saturation fault without its bound", world("", "[[faults.actuator]]\njoint = \"j\"\nkind = \"saturated\"\n"), &["faults.actuator[0].value", "needs the bound"]),
+        world_case("dead actuator given a value", world("", "[[faults.actuator]]\njoint = \"j\"\nkind = \"dead\"\nvalue = 1.0\n"), &["faults.actuator[0].value", "leave value out"]),
+        world_case("stuck actuator at a non-finite effort", world("", "[[faults.actuator]]\njoint = \"j\"\nkind = \"stuck\"\nvalue = nan\n"), &["faults.actuator[0].value", "finite effort"]),
+        world_case("fault starting at a negative time", world("", "[[faults.actuator]]\njoint = \"j\"\nkind = \"dead\"\nstart = -1.0\n"), &["faults.actuator[0].start", "finite time >= 0"]),
+        world_case("sensor fault of an unknown signal", world("", "[[faults.sensor]]\nsignal = \"k.q\"\nkind = \"dropout\"\n"), &["faults.sensor[0].signal", "not a signal of the plant"]),
+        world_case("sensor bias without a value", world("", "[[faults.sensor]]\nsignal = \"j.q\"\nkind = \"bias\"\n"), &["faults.sensor[0].value", "needs value"]),
+        world_case("sensor delay beyond its limit", world("", "[[faults.sensor]]\nsignal = \"j.q\"\nkind = \"delay\"\nsamples = 1000000\n"), &["faults.sensor[0].samples", "1..=10000"]),
+        world_case("sensor spike every 0 readings", world("", "[[faults.sensor]]\nsignal = \"j.q\"\nkind = \"spike\"\nvalue = 1.0\nevery = 0\n"), &["faults.sensor[0].every", "at least 1"]),
+        world_case("sensor fault of zero length", world("", "[[faults.sensor]]\nsignal = \"j.q\"\nkind = \"dropout\"\nduration = 0.0\n"), &["faults.sensor[0].duration", "positive time"]),
+        world_case("unknown fault kind", world("", "[[faults.sensor]]\nsignal = \"j.q\"\nkind = \"melted\"\n"), &["faults", "unknown variant `melted`"]),
+        world_case("deadline every 0 steps", world("", "[faults]\ndeadline_every = 0\n"), &["faults.deadline_every", "at least 1"]),
+        world_case("solver cap on a controller without a solver", world("", "[faults]\nsolver_iterations = 1\n"), &["faults.solver_iterations", "no QP solver"]),
+        world_case("physics solver iterations beyond the limit", world("", "").replace("dt = 0.001", "dt = 0.001\nsolver_iterations = 100000000"), &["physics.solver_iterations", "at most 1000"]),
+        world_case("PGS iterations of zero", world("", "").replace("dt = 0.001", "dt = 0.001\npgs_iterations = 0"), &["physics.pgs_iterations", "at least 1"]),
+        world_case("URDF that is a device with no end", world("", "").replace("\"bad.urdf\"", "\"/dev/zero\""), &["/dev/zero", "longer than the limit"]),
+        world_case("URDF that is a folder", world("", "").replace("\"bad.urdf\"", "\"/\""), &["robot.urdf", "folder"]),
+        world_case("reference CSV that never ends", world("", "[reference.j.q]\nkind = \"csv\"\nfile = \"/dev/zero\"\ncolumn = \"j.q\"\n"), &["reference.j.q", "longer than the limit"]),
+        urdf_case("more links than the limit", (0..1001).map(|i| link(&format!("l{i}"))).collect::<String>(), &["1001 links", "limit of 1000"]),
+        world_case("plan longer than the limit", world("", "[plan]\nduration = 1e300\n[plan.terminal]\nj.q = 0.5\n"), &["plan.duration", "beyond the limit"]),
+        world_case("tuning experiment longer than the limit", world("", "[controller.pid.tune]\nloop = 0\namplitude = 0.3\nduration = 1e300\n"), &["controller.pid.tune.duration", "beyond the limit"]),
+        world_case("dead time of 1e308 s", gpc("").replace("[plant.linear]\n", "[plant.linear]\ncontinuous = true\n").replace("b = [0.4, 0.6]\na = [1.0, -0.8]\n\n[reference", "num = [1.0]\nden = [2.0, 1.0]\ndead_time = 1e308\n\n[reference"), &["plant.linear.tf.0.dead_time", "more than the limit of 1e6"]),
+        Case { name: "empty override", urdf: good_urdf(), world: world("", ""), args: vec!["--set", "="], expect: vec!["--set =", "empty key segment"] },
         Case { name: "override without '='", urdf: good_urdf(), world: world("", ""), args: vec!["--set", "sim.duration"], expect: vec!["sim.duration", "key.path=value"] },
         Case { name: "override with a wrong type", urdf: good_urdf(), world: world("", ""), args: vec!["--set", "sim.control_period=fast"], expect: vec!["sim.control_period", "invalid type"] },
     ]
@@ -171,8 +195,8 @@ fn cases() -> Vec<Case> {
 fn bad_files_exit_2_with_a_clear_message() {
     let cases = cases();
     assert!(
-        cases.len() >= 25,
-        "the table must hold at least 25 cases, has {}",
+        cases.len() >= 80,
+        "the table must hold at least 80 cases, has {}",
         cases.len()
     );
     let mut failures = Vec::new();
@@ -254,5 +278,59 @@ fn hostile_sizes_on_a_real_world_exit_2() {
             !dir.path().join("out").exists(),
             "{set}: left output behind"
         );
+    }
+}
+
+/// The driven robot's own checks, on the shipped mobile world: a wheel joint that is not
+/// continuous, a caster without collision geometry, a reference shorter than the run.
+#[test]
+fn bad_mobile_robot_exits_2_naming_the_key() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let world = root.join("worlds/mobile_nmpc_n10.toml");
+    let good = std::fs::read_to_string(root.join("assets/diff_drive.urdf")).unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let revolute = good.replacen(
+        "<joint name=\"left_wheel\" type=\"continuous\">",
+        "<joint name=\"left_wheel\" type=\"revolute\">",
+        1,
+    );
+    let revolute = revolute.replacen(
+        "<limit effort=\"1.5\" velocity=\"20\"/>",
+        "<limit lower=\"-3\" upper=\"3\" effort=\"1.5\" velocity=\"20\"/>",
+        1,
+    );
+    let ball = "<collision><geometry><sphere radius=\"0.025\"/></geometry></collision>";
+    assert!(good.contains(ball));
+    let no_caster = good.replace(ball, "");
+    for (file, text) in [("revolute.urdf", &revolute), ("no_caster.urdf", &no_caster)] {
+        std::fs::write(dir.path().join(file), text).unwrap();
+    }
+    let urdf = |f: &str| format!("robot.urdf={}", dir.path().join(f).display());
+    for (set, expect) in [
+        (
+            urdf("revolute.urdf"),
+            vec!["plant.drive.left", "'left_wheel'", "Revolute", "continuous"],
+        ),
+        (
+            urdf("no_caster.urdf"),
+            vec!["plant.drive.casters[0]", "'caster_ball'", "no <collision>"],
+        ),
+        (
+            "sim.duration=80".to_string(),
+            vec!["reference.base.x", "ends at t = 72", "sim.duration = 80"],
+        ),
+    ] {
+        let out = Command::new(env!("CARGO_BIN_EXE_mpc-testbed"))
+            .arg("run")
+            .arg(&world)
+            .args(["--set", &set, "--out"])
+            .arg(dir.path().join("out"))
+            .output()
+            .unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{set}: {stderr}");
+        for e in expect {
+            assert!(stderr.contains(e), "{set}: '{e}' not in {stderr}");
+        }
     }
 }

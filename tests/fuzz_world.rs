@@ -126,3 +126,27 @@ fn kept_regression_worlds_never_panic() {
         check_world(w, &text, &[], true);
     }
 }
+
+#[test]
+fn kept_regression_set_strings_fail_with_a_message() {
+    for path in fuzz::regressions("txt") {
+        let text = std::fs::read_to_string(&path).unwrap();
+        for line in text
+            .lines()
+            .filter(|l| !l.starts_with('#') && !l.is_empty())
+        {
+            let (name, set) = line
+                .split_once('\t')
+                .unwrap_or_else(|| panic!("{}: no tab in '{line}'", path.display()));
+            let w = worlds()
+                .iter()
+                .position(|(p, _)| p.file_name().is_some_and(|f| f == name))
+                .unwrap_or_else(|| panic!("{}: no world {name}", path.display()));
+            let (file, world) = &worlds()[w];
+            match Scenario::from_text(world, file, &[set]) {
+                Err(e) => check_error(&e, file),
+                Ok(_) => panic!("{line}: loaded"),
+            }
+        }
+    }
+}

@@ -159,13 +159,24 @@ fn rows(key: &str, r: &[Vec<f64>]) -> Result<DMatrix<f64>, LinearPlantError> {
     Ok(DMatrix::from_fn(n, m, |i, j| r[i][j]))
 }
 
+/// Most physics steps of one dead time (the plant keeps that many past inputs).
+pub const MAX_DEAD_STEPS: f64 = 1e6;
+
 /// Whole physics steps of a dead time.
 fn dead_steps(key: &str, t: f64, dt: f64) -> Result<usize, LinearPlantError> {
     let k = (t / dt).round();
-    if !(t.is_finite() && t >= 0.0) || (t / dt - k).abs() > 1e-6 {
+    // Written to be false for NaN too (an infinite t / dt gives inf - inf).
+    let whole = (t / dt - k).abs() <= 1e-6;
+    if !(t.is_finite() && t >= 0.0 && whole) {
         return Err(lerr(
             key,
             format!("must be >= 0 and a whole number of physics steps ({dt} s), got {t}"),
+        ));
+    }
+    if k > MAX_DEAD_STEPS {
+        return Err(lerr(
+            key,
+            format!("{t} s is {k:e} physics steps, more than the limit of {MAX_DEAD_STEPS:e}"),
         ));
     }
     Ok(k as usize)

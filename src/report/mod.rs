@@ -17,6 +17,7 @@ pub mod geometry;
 pub mod heatmap;
 pub mod html;
 pub mod plot;
+pub mod publish;
 
 use crate::sim::RunLog;
 use crate::study::Study;
@@ -503,6 +504,16 @@ pub fn write_file(path: &Path, bytes: &[u8]) -> Result<(), WriteError> {
         path: path.to_path_buf(),
         source,
     })
+}
+
+/// [`write_run`] into a folder that appears whole or not at all ([`publish::publish`]).
+pub fn write_run_folder(
+    dir: &Path,
+    study: &Study,
+    log: &RunLog,
+    summary: &Summary,
+) -> Result<(), WriteError> {
+    publish::publish(dir, |tmp| write_run(tmp, study, log, summary))
 }
 
 /// Writes the run folder `dir` (see the module docs) of a run of `study`.

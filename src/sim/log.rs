@@ -12,6 +12,8 @@ pub enum RunStatus {
     /// The controller returned an error or a non-finite effort, or its model failed (the
     /// fallback steps ran; the reason names the first model error).
     ControllerError(String),
+    /// SIGINT or SIGTERM asked the run to stop (the reason names the signal and the time).
+    Interrupted(String),
 }
 
 impl RunStatus {
@@ -21,6 +23,7 @@ impl RunStatus {
             RunStatus::Ok => "ok".into(),
             RunStatus::Failed(r) => format!("failed: {r}"),
             RunStatus::ControllerError(r) => format!("controller_error: {r}"),
+            RunStatus::Interrupted(r) => format!("interrupted: {r}"),
         }
     }
 }

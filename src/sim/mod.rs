@@ -45,6 +45,13 @@ pub fn run(
     if status == RunStatus::Ok {
         for k in 0..scenario.steps {
             progress.set(k as u64);
+            if let Some(signal) = crate::interrupt::requested() {
+                status = RunStatus::Interrupted(format!(
+                    "{signal} at t = {:.4} s",
+                    k as f64 * scenario.period
+                ));
+                break;
+            }
             match run.period(k, truth) {
                 Ok(next) => truth = next,
                 Err(end) => {
@@ -70,10 +77,15 @@ pub fn new_plant(scenario: &Scenario, rig: &Rig) -> Result<Box<dyn SimPlant>, Wo
         Some(p) => Ok(Box::new(p.map_err(|e| {
             scenario.error(&format!("plant.linear.{}", e.key), e.message)
         })?)),
-        None => Ok(Box::new(
-            rig.plant()
-                .map_err(|e| scenario.error("robot", e.to_string()))?,
-        )),
+        None => {
+            let plant = rig
+                .plant()
+                .map_err(|e| scenario.error("robot", e.to_string()))?;
+            Ok(match rig.drive() {
+                Some(d) => Box::new(plants::DrivenPlant::new(plant, d.clone())),
+                None => Box::new(plant),
+            })
+        }
     }
 }
 

@@ -217,6 +217,9 @@ impl Checker<'_> {
                 return Err(self.err("plan.coast", "must be a time >= 0"));
             }
         }
+        let covered = p.duration + p.coast.unwrap_or(p.duration);
+        super::limits::periods_within(covered, s.period, super::limits::MAX_PLAN_PERIODS)
+            .map_err(|m| self.err("plan.duration", format!("with plan.coast: {m}")))?;
         if let Some(list) = &p.reference {
             let mut columns: Vec<String> = states.to_vec();
             columns.extend(s.world.model.outputs.iter().cloned());
@@ -283,6 +286,12 @@ impl Checker<'_> {
             }
             if let Some(t) = &pid.tune {
                 self.tune(t, &pid.loops)?;
+                super::limits::periods_within(
+                    t.duration,
+                    s.period,
+                    super::limits::MAX_CONTROL_STEPS,
+                )
+                .map_err(|m| self.err("controller.pid.tune.duration", m))?;
             }
         }
         Ok(())
@@ -320,6 +329,8 @@ impl Checker<'_> {
                 ),
             ));
         }
+        super::limits::periods_within(id.duration, s.period, super::limits::MAX_CONTROL_STEPS)
+            .map_err(|m| self.err("identify.duration", m))?;
         if !(id.hold.is_finite() && id.hold >= 0.0 && id.u0.is_finite()) {
             return Err(self.err("identify.hold", "hold must be >= 0 and u0 finite"));
         }

@@ -10,6 +10,7 @@ use crate::plant::{Ground, InitialState, LinearPlant, PlantConfig, SignalLayout,
 use crate::robot::{
     load_urdf, rpy_to_rotation, Inertial, Link, LoadOptions, RobotDescription, RootJoint,
 };
+use mpc_controllers::Profile;
 use nalgebra::{Isometry3, Matrix3, Translation3, Vector3};
 use std::path::{Path, PathBuf};
 
@@ -77,28 +78,30 @@ impl Checker<'_> {
         let plant = self.physics(&w)?;
         let timing = self.timing(&w)?;
         let initial = self.initial(&w, &robots.robot)?;
-        let effort_limits = self.effort_limits(&w, &robots.plant)?;
+        let joint_limits = self.effort_limits(&w, &robots.plant)?;
+        let drive = self.drive(&w, &robots.robot, &robots.plant, &joint_limits)?;
+        if w.model.kind == super::ModelKind::Unicycle && drive.is_none() {
+            return Err(self.err(
+                "model.kind",
+                "a unicycle model's inputs are (v, omega): it needs a driven robot ([plant.drive])",
+            ));
+        }
+        let effort_limits = match &drive {
+            Some(d) => vec![d.v_max, d.omega_max],
+            None => joint_limits,
+        };
         let mut reference = Vec::new();
         for (sig, spec) in super::flatten(&w.reference) {
             let p = spec
                 .to_profile(&self.dir())
                 .map_err(|e| self.err(&format!("reference.{sig}"), e.to_string()))?;
+            self.covers_run(&sig, &p, &timing)?;
             reference.push((sig, p));
         }
         let signals = match (&w.plant.kind, &w.plant.linear) {
             (PlantKind::Linear, Some(spec)) => SignalLayout::linear(spec),
             _ => SignalLayout::new(&robots.plant, w.root(), &w.sensors.links),
         };
-        let actuated: Vec<String> = match (&w.plant.kind, &w.plant.linear) {
-            (PlantKind::Linear, Some(spec)) => spec.inputs.clone(),
-            _ => robots
-                .plant
-                .actuated_joints()
-                .iter()
-                .map(|&j| robots.plant.joints[j].name.clone())
-                .collect(),
-        };
-        let faults = self.faults(&w.faults, &actuated, &effort_limits, signals.names())?;
         let mut scenario = Scenario {
             name,
             file: self.file.to_path_buf(),
@@ -108,12 +111,13 @@ impl Checker<'_> {
             plant,
             initial,
             effort_limits,
+            drive,
             noise: vec![0.0; signals.len()],
             delay: vec![0; signals.len()],
             signals,
             failure: Vec::new(),
             disturbances: Vec::new(),
-            faults,
+            faults: Default::default(),
             period: timing.period,
             substeps: timing.substeps,
             steps: timing.steps,
@@ -122,6 +126,12 @@ impl Checker<'_> {
             text: String::new(),
         };
         self.check_names(&mut scenario)?;
+        scenario.faults = self.faults(
+            &scenario.world.faults,
+            &scenario.actuated(),
+            &scenario.effort_limits,
+            scenario.signals.names(),
+        )?;
         Ok(scenario)
     }
 
@@ -383,6 +393,22 @@ impl Checker<'_> {
             q,
             v,
         })
+    }
+
+    /// A tabulated reference must reach the run's last control sample: past its end it would
+    /// hold its last value, which no reference file means.
+    fn covers_run(&self, sig: &str, p: &Profile, timing: &Timing) -> Result<(), WorldError> {
+        let Profile::Table { times, .. } = p else {
+            return Ok(());
+        };
+        let last_sample = (timing.steps.saturating_sub(1)) as f64 * timing.period;
+        match times.last() {
+            Some(&end) if end + 1e-9 * timing.period.max(1.0) < last_sample => Err(self.err(
+                &format!("reference.{sig}"),
+                format!("the reference ends at t = {end} s, before the run's last control sample at t = {last_sample} s (sim.duration = {} s)", timing.period * timing.steps as f64),
+            )),
+            _ => Ok(()),
+        }
     }
 
     fn effort_limits(
