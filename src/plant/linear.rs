@@ -176,7 +176,7 @@ fn dead_steps(key: &str, t: f64, dt: f64) -> Result<usize, LinearPlantError> {
     if k > MAX_DEAD_STEPS {
         return Err(lerr(
             key,
-            format!("{t} s is {k:e} physics steps, more than the limit of {MAX_DEAD_STEPS:e}"),
+            format!("{t:e} s is {k:e} physics steps, more than the limit of {MAX_DEAD_STEPS:e}"),
         ));
     }
     Ok(k as usize)
