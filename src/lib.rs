@@ -37,8 +37,10 @@
 //! # Ok(())
 //! # }
 //! ```
+pub mod bounded;
 pub mod design;
 pub mod identify;
+pub mod interrupt;
 pub mod model;
 pub mod plan;
 pub mod plant;

@@ -117,6 +117,7 @@ impl Checker<'_> {
             signals,
             failure: Vec::new(),
             disturbances: Vec::new(),
+            faults: Default::default(),
             period: timing.period,
             substeps: timing.substeps,
             steps: timing.steps,
@@ -125,6 +126,12 @@ impl Checker<'_> {
             text: String::new(),
         };
         self.check_names(&mut scenario)?;
+        scenario.faults = self.faults(
+            &scenario.world.faults,
+            &scenario.actuated(),
+            &scenario.effort_limits,
+            scenario.signals.names(),
+        )?;
         Ok(scenario)
     }
 
@@ -229,11 +236,25 @@ impl Checker<'_> {
         }
         let (preset_iterations, preset) = p.preset.settings(p.ground.is_some());
         let solver_iterations = p.solver_iterations.unwrap_or(preset_iterations);
-        if solver_iterations == 0 {
-            return Err(self.err("physics.solver_iterations", "must be at least 1"));
-        }
-        if p.pgs_iterations == Some(0) {
-            return Err(self.err("physics.pgs_iterations", "must be at least 1"));
+        let max = limits::MAX_SOLVER_ITERATIONS;
+        for (key, n, min) in [
+            ("physics.solver_iterations", Some(solver_iterations), 1),
+            ("physics.pgs_iterations", p.pgs_iterations, 1),
+            (
+                "physics.stabilization_iterations",
+                p.stabilization_iterations,
+                0,
+            ),
+        ] {
+            match n {
+                Some(n) if n < min => {
+                    return Err(self.err(key, format!("must be at least {min}, got {n}")))
+                }
+                Some(n) if n > max => {
+                    return Err(self.err(key, format!("must be at most {max}, got {n}")))
+                }
+                _ => {}
+            }
         }
         let solver = SolverOptions {
             pgs_iterations: p.pgs_iterations.unwrap_or(preset.pgs_iterations),
