@@ -10,6 +10,8 @@
 //!   the samples before `|g| > 2 % K`, and the time constant from the first sample past half of
 //!   `K` (exact for a first-order-plus-dead-time plant).
 //! - `impulse`: `h_k = (y(t0 + k) - y0) / size`, the step response its running sum.
+//! - `switching`: a balancing robot's closed-loop experiment and two-state tilt model
+//!   ([`crate::tilt_identify`]).
 //! - `arx`: a pseudo-random binary sequence, then [`fit_arx`] on the deviations; the step and
 //!   impulse responses of the fitted model (when it is stable).
 
@@ -44,6 +46,7 @@ fn excitation(e: &Experiment, n: usize) -> Vec<f64> {
     match e {
         Experiment::Step { size } => vec![*size; n],
         Experiment::Impulse { size } => (0..n).map(|k| if k == 0 { *size } else { 0.0 }).collect(),
+        Experiment::Switching(_) => vec![0.0; n],
         Experiment::Arx {
             size, dwell, seed, ..
         } => {
@@ -66,6 +69,9 @@ pub fn identify(scenario: &Scenario, rig: &Rig) -> Result<Identified, WorldError
     let Some(spec) = &scenario.world.identify else {
         return Err(scenario.error("identify", "the world has no [identify] table"));
     };
+    if let Experiment::Switching(sw) = &spec.experiment {
+        return crate::tilt_identify::identify(scenario, rig, spec, sw);
+    }
     let period = scenario.period;
     let hold = (spec.hold / period).round() as usize;
     let n = (spec.duration / period).round() as usize;
@@ -98,6 +104,7 @@ pub fn identify(scenario: &Scenario, rig: &Rig) -> Result<Identified, WorldError
         );
         let mut disturbances = Disturbances::new(&none);
         let mut u = vec![0.0; rig.actuated().len()];
+        let mut delay = crate::sim::InputDelay::new(scenario.world.plant.input_delay);
         let mut before = Vec::new();
         for k in 0..hold + n + 1 {
             let y = sensors.measure(&plant.read(rig.layout()))[i];
@@ -111,9 +118,10 @@ pub fn identify(scenario: &Scenario, rig: &Rig) -> Result<Identified, WorldError
                 y_sum[k - hold] += y;
             }
             u[j] = spec.u0 + if k >= hold { du[k - hold] } else { 0.0 };
+            let applied = delay.apply(&u);
             for sub in 0..scenario.substeps {
                 let ts = (k * scenario.substeps + sub) as f64 * scenario.plant.dt;
-                plant.substep(&u, ts, scenario.plant.dt, &mut disturbances);
+                plant.substep(&applied, ts, scenario.plant.dt, &mut disturbances);
             }
         }
         let tail = &before[before.len() - (before.len() / 10).max(1)..];
@@ -169,6 +177,13 @@ pub fn identify(scenario: &Scenario, rig: &Rig) -> Result<Identified, WorldError
                 responses(scenario, spec, &mut model, g, false)?;
             }
             model.transfer_function = Some(fit.model);
+        }
+        Experiment::Switching(_) => {
+            return Err(err(
+                scenario,
+                "experiment",
+                "switching is identified on its own path",
+            ))
         }
     }
     Ok(Identified {

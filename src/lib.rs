@@ -49,5 +49,6 @@ pub mod robot;
 pub mod sim;
 pub mod study;
 pub mod sweep;
+pub mod tilt_identify;
 pub mod tune;
 pub mod world;

@@ -218,12 +218,13 @@ fn identify(world: &Path, out: Option<PathBuf>, set: &[String]) -> Result<(), Fa
     let has = |b: bool, name: &str| if b { format!("{name} ") } else { String::new() };
     let m = &id.model;
     println!(
-        "  {:<24} {}{}{}{}",
+        "  {:<24} {}{}{}{}{}",
         "sections",
         has(m.step_response.is_some(), "step_response"),
         has(m.impulse_response.is_some(), "impulse_response"),
         has(m.transfer_function.is_some(), "transfer_function"),
-        has(m.first_order.is_some(), "first_order")
+        has(m.first_order.is_some(), "first_order"),
+        has(m.tilt.is_some(), "tilt")
     );
     println!("  {:<24} {}", "written", dir.display());
     Ok(())

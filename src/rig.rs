@@ -59,6 +59,8 @@ pub struct PlantRecipe {
     pub initial: InitialState,
     /// Effort bound per actuated joint.
     pub effort_limits: Vec<f64>,
+    /// The DC motor of each actuated joint that has one.
+    pub motors: Vec<Option<crate::plant::motor::DcMotor>>,
     /// The linear plant that runs instead of the robot (`[plant] kind = "linear"`).
     pub linear: Option<LinearPlantSpec>,
 }
@@ -85,6 +87,11 @@ impl PlantRecipe {
         let mut plant = Plant::new(&self.robot, &self.config, &self.initial)?;
         for (k, lim) in self.effort_limits.iter().enumerate() {
             plant.set_effort_limit(k, *lim);
+        }
+        for (k, m) in self.motors.iter().enumerate() {
+            if let Some(m) = m {
+                plant.set_motor(k, *m);
+            }
         }
         Ok(plant)
     }
@@ -140,6 +147,7 @@ impl Rig {
             config: scenario.plant.clone(),
             initial: scenario.initial.clone(),
             effort_limits: scenario.effort_limits.clone(),
+            motors: scenario.motors.clone(),
             linear: scenario.linear().cloned(),
         };
         let models = ModelRecipe {

@@ -10,6 +10,7 @@
 //! | `base.x\|y\|z`, `base.qw\|qx\|qy\|qz` | world pose of the root link frame (floating or planar root) |
 //! | `base.vx\|vy\|vz`, `base.wx\|wy\|wz` | world velocity of the root frame origin, angular velocity |
 //! | `base.yaw` | planar root: rotation about the world z axis, continuous across +-pi |
+//! | `base.pitch` | floating root: tilt of the base's z axis towards world x (a balancing robot's tilt) |
 //! | `<frame>.x\|y\|z`, `<frame>.vx\|vy\|vz` | world position and velocity of a frame origin |
 //! | `<link>.x\|y\|z\|qw\|qx\|qy\|qz` | world pose of a link frame |
 //!
@@ -82,6 +83,9 @@ pub enum Coord {
     Wz,
     /// Yaw of a planar base, continuous.
     Yaw,
+    /// Pitch of a floating base: the angle of its z axis from world z towards world x, in the
+    /// plane of both (a balancing robot's tilt, positive leaning towards +x).
+    Pitch,
 }
 
 impl Coord {
@@ -94,7 +98,7 @@ impl Coord {
     /// `wx`, `wy`, `wz`.
     pub const ANGULAR_VELOCITY: [Coord; 3] = [Coord::Wx, Coord::Wy, Coord::Wz];
 
-    const ALL: [Coord; 14] = [
+    const ALL: [Coord; 15] = [
         Coord::X,
         Coord::Y,
         Coord::Z,
@@ -109,6 +113,7 @@ impl Coord {
         Coord::Wy,
         Coord::Wz,
         Coord::Yaw,
+        Coord::Pitch,
     ];
 
     /// The suffix, e.g. `x`, `qw`, `vy`, `yaw`.
@@ -128,6 +133,7 @@ impl Coord {
             Coord::Wy => "wy",
             Coord::Wz => "wz",
             Coord::Yaw => "yaw",
+            Coord::Pitch => "pitch",
         }
     }
 

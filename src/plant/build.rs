@@ -103,6 +103,9 @@ fn insert_colliders(
     let Some(g) = cfg.ground else {
         return Ok(());
     };
+    if cfg.root != RootJoint::Fixed {
+        wheels_collide(desc)?;
+    }
     for (li, link) in desc.links.iter().enumerate() {
         let (bi, in_body) = links[li];
         for shape in &link.collisions {
@@ -137,6 +140,26 @@ fn insert_colliders(
         Some(ground),
     );
     Ok(())
+}
+
+/// On a mobile robot (free root) with a ground, the child of every continuous joint is a wheel
+/// the robot stands on: without collision geometry it would sink through the ground unnoticed.
+fn wheels_collide(desc: &RobotDescription) -> Result<(), PlantError> {
+    let bare = desc
+        .joints
+        .iter()
+        .find(|j| j.kind == JointKind::Continuous && desc.links[j.child].collisions.is_empty());
+    match bare {
+        Some(j) => Err(PlantError::Link {
+            file: desc.source.display().to_string(),
+            link: desc.links[j.child].name.clone(),
+            message: format!(
+                "the wheel on continuous joint '{}' has no <collision>: on a free-root robot with [physics.ground] a wheel needs collision geometry to stand on the ground",
+                j.name
+            ),
+        }),
+        None => Ok(()),
+    }
 }
 
 /// One impulse joint per moving URDF joint (its x axis along the joint axis, limits where the
@@ -252,6 +275,7 @@ impl Plant {
             time: 0.0,
             warnings: Vec::new(),
             friction,
+            motors: vec![None; actuated_ids.len()],
             yaw: 0.0,
         };
         plant.set_state(init)?;

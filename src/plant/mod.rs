@@ -36,6 +36,7 @@ mod conserved;
 mod convert;
 mod friction;
 pub mod linear;
+pub mod motor;
 mod signals;
 mod state;
 mod step;
@@ -90,6 +91,8 @@ pub struct Plant {
     warnings: Vec<String>,
     /// Coulomb joint friction (`None` when no joint has any).
     friction: Option<Friction>,
+    /// The DC motor of each actuated joint that has one (its effort is then a drive command).
+    motors: Vec<Option<motor::MotorState>>,
     /// Yaw of the base link frame, continuous (unwrapped every physics step, like the joint
     /// angles): a base that turns past +-pi keeps counting.
     yaw: f64,
@@ -125,6 +128,19 @@ impl Plant {
     /// Overrides the effort limit of actuated joint `a` (e.g. a world's bound on the input).
     pub fn set_effort_limit(&mut self, a: usize, limit: f64) {
         self.joints[self.actuated[a]].effort_limit = limit;
+    }
+
+    /// Puts a DC motor between actuated joint `a` and its effort, which becomes the motor's drive
+    /// command (see [`motor`]).
+    pub fn set_motor(&mut self, a: usize, m: motor::DcMotor) {
+        if a < self.motors.len() {
+            self.motors[a] = Some(motor::MotorState::new(m));
+        }
+    }
+
+    /// Armature current of actuated joint `a`'s motor (A), if it has one.
+    pub fn motor_current(&self, a: usize) -> Option<f64> {
+        self.motors.get(a)?.as_ref().map(|m| m.current)
     }
 
     /// How the root link is attached.

@@ -5,7 +5,8 @@
 //! Names (grammar in [`mpc_controllers::names`]): `<joint>.q`, `<joint>.v` for every moving
 //! joint; for a floating or planar root `base.x|y|z|qw|qx|qy|qz` (pose of the base link frame,
 //! world) and `base.vx|vy|vz|wx|wy|wz` (world-frame velocity of the base frame origin and angular
-//! velocity), plus `base.yaw` for a planar root (continuous across +-pi, like the joint angles);
+//! velocity), plus `base.yaw` for a planar root (continuous across +-pi, like the joint angles)
+//! and `base.pitch` for a floating one;
 //! for every extra frame `<frame>.x|y|z|vx|vy|vz`; for every link listed in `[sensors] links`,
 //! `<link>.x|y|z|qw|qx|qy|qz`.
 
@@ -24,6 +25,8 @@ enum Source {
     Angular(usize, usize),
     /// The base's continuous yaw ([`Plant::base_yaw`]).
     Yaw,
+    /// The tilt of a floating base's z axis towards world x.
+    Pitch,
     /// Output `i` of a linear plant.
     Output(usize),
 }
@@ -65,6 +68,9 @@ impl SignalLayout {
             }
             if root == RootJoint::Planar {
                 layout.add(names::base(Coord::Yaw), Source::Yaw);
+            }
+            if root == RootJoint::Floating {
+                layout.add(names::base(Coord::Pitch), Source::Pitch);
             }
         }
         for f in desc.frames() {
@@ -155,6 +161,11 @@ impl SignalLayout {
                 Source::Linear(l, i) => plant.link_twist(l).0[i],
                 Source::Angular(l, i) => plant.link_twist(l).1[i],
                 Source::Yaw => plant.base_yaw(),
+                Source::Pitch => {
+                    let z =
+                        plant.link_pose(plant.description().root).rotation * nalgebra::Vector3::z();
+                    z.x.atan2(z.z)
+                }
                 Source::Output(_) => f64::NAN,
             }),
         )

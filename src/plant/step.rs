@@ -1,4 +1,5 @@
-//! One physics step: joint efforts (saturated), damping and Coulomb friction as internal
+//! One physics step: joint efforts (saturated; through the joint's DC motor where it has one),
+//! damping and Coulomb friction as internal
 //! wrenches, external wrenches and impulses, then the engine's step and the unwrapped readings.
 
 use super::convert::*;
@@ -23,6 +24,13 @@ impl Plant {
             let lim = self.joints[k].effort_limit;
             applied[k] = demand.clamp(-lim, lim);
             saturated[a] = applied[k] != demand;
+            if self.motors[a].is_some() {
+                let speed = self.joint_velocity(k);
+                let dt = self.world.integration_parameters.dt;
+                if let Some(m) = &mut self.motors[a] {
+                    applied[k] = m.torque(applied[k], speed, dt);
+                }
+            }
         }
         let mut totals: Vec<f64> = applied
             .into_iter()

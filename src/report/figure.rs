@@ -102,7 +102,7 @@ pub fn unit(name: &str, robot: Option<&RobotDescription>) -> &'static str {
             Coord::X | Coord::Y | Coord::Z => "m",
             Coord::Vx | Coord::Vy | Coord::Vz => "m/s",
             Coord::Wx | Coord::Wy | Coord::Wz => "rad/s",
-            Coord::Yaw => "rad",
+            Coord::Yaw | Coord::Pitch => "rad",
             Coord::Qw | Coord::Qx | Coord::Qy | Coord::Qz => "",
         },
         None => "",

@@ -10,6 +10,7 @@ use mpc_controllers::control::mpc::Mpc;
 use mpc_controllers::control::nmpc::Nmpc;
 use mpc_controllers::control::open_loop::{FeedForward, OpenLoop};
 use mpc_controllers::control::pid::Pid;
+use mpc_controllers::control::tilt_mpc::TiltMpc;
 use mpc_controllers::model::Dynamics;
 use mpc_controllers::{Command, ControlError, Controller, Observation, Preview, Signals};
 
@@ -72,6 +73,7 @@ pub fn build(
         ControllerSpec::Epsac(s) => Box::new(Epsac::new(signals, s).map_err(cfg_err)?),
         ControllerSpec::Ehac(s) => Box::new(Ehac::new(signals, s).map_err(cfg_err)?),
         ControllerSpec::Gpc(s) => Box::new(Gpc::new(signals, s).map_err(cfg_err)?),
+        ControllerSpec::TiltMpc(s) => Box::new(TiltMpc::new(signals, s).map_err(cfg_err)?),
     };
     let controller = if report.is_empty() {
         controller

@@ -2,12 +2,14 @@
 //! (zero-order hold) over the physics substeps, log. A run ends at its duration or at a failure
 //! condition; either way the log so far is kept and the status says which.
 
+mod delay;
 mod disturb;
 pub mod factory;
 mod log;
 pub mod plants;
 pub mod sensors;
 
+pub use delay::InputDelay;
 pub use disturb::Disturbances;
 pub use log::{Record, RunLog, RunStatus};
 
@@ -84,6 +86,7 @@ struct ClosedLoop<'a> {
     state_map: Option<StateMap>,
     sensors: Sensors,
     disturbances: Disturbances<'a>,
+    input_delay: InputDelay,
     preview_len: usize,
     records: Vec<Record>,
     extra_names: Vec<String>,
@@ -119,6 +122,7 @@ impl<'a> ClosedLoop<'a> {
                 scenario.world.sim.seed,
             ),
             disturbances: Disturbances::new(&scenario.disturbances),
+            input_delay: InputDelay::new(scenario.world.plant.input_delay),
             preview_len,
             records: Vec::with_capacity(scenario.steps),
             extra_names: Vec::new(),
@@ -251,9 +255,10 @@ impl<'a> ClosedLoop<'a> {
         }
     }
 
-    /// Holds `u` over the physics substeps of period `k`, with the disturbances; true if the
-    /// plant saturated an effort.
+    /// Holds `u` (after the world's input delay) over the physics substeps of period `k`, with
+    /// the disturbances; true if the plant saturated an effort.
     fn hold(&mut self, k: usize, u: &[f64]) -> bool {
+        let u = &self.input_delay.apply(u)[..];
         let substeps = self.scenario.substeps;
         let dt = self.scenario.plant.dt;
         let mut saturated = false;

@@ -279,7 +279,9 @@ impl Checker<'_> {
                         ),
                     ));
                 }
-                known_joint(&format!("{key}.joint"), &l.joint)?;
+                if l.inner.is_empty() {
+                    known_joint(&format!("{key}.joint"), &l.joint)?;
+                }
             }
             if let Some(t) = &pid.tune {
                 self.tune(t, &pid.loops)?;

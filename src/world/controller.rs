@@ -11,6 +11,7 @@ use mpc_controllers::control::lqr::LqrSettings;
 use mpc_controllers::control::mpc::MpcSettings;
 use mpc_controllers::control::nmpc::NmpcSettings;
 use mpc_controllers::control::pid::PidLoop;
+use mpc_controllers::control::tilt_mpc::TiltMpcSettings;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 
@@ -48,11 +49,14 @@ pub enum ControllerKind {
     Ehac,
     /// Generalized Predictive Control on a CARIMA model (`[controller.gpc]`).
     Gpc,
+    /// The analytic predictive tilt law of a balancing robot on its two-state model
+    /// (`[controller.tilt_mpc]`).
+    TiltMpc,
 }
 
 impl ControllerKind {
     /// Every kind, in the order above.
-    pub const ALL: [ControllerKind; 14] = [
+    pub const ALL: [ControllerKind; 15] = [
         ControllerKind::OpenLoop,
         ControllerKind::Feedforward,
         ControllerKind::Pid,
@@ -67,6 +71,7 @@ impl ControllerKind {
         ControllerKind::Epsac,
         ControllerKind::Ehac,
         ControllerKind::Gpc,
+        ControllerKind::TiltMpc,
     ];
 
     /// The classic predictive kinds (input-output models, no rigid-body model).
@@ -96,6 +101,7 @@ impl ControllerKind {
             ControllerKind::Epsac => "epsac",
             ControllerKind::Ehac => "ehac",
             ControllerKind::Gpc => "gpc",
+            ControllerKind::TiltMpc => "tilt_mpc",
         }
     }
 
@@ -192,6 +198,9 @@ pub struct ControllerTable {
     /// GPC (CARIMA model, `T` filter).
     #[serde(default)]
     pub gpc: Option<GpcSettings>,
+    /// The predictive tilt law (two-state model with input delay, optional speed loop).
+    #[serde(default)]
+    pub tilt_mpc: Option<TiltMpcSettings>,
 }
 
 impl ControllerTable {
@@ -214,6 +223,7 @@ impl ControllerTable {
             ControllerKind::Epsac => ControllerSpec::Epsac(self.epsac.clone()?),
             ControllerKind::Ehac => ControllerSpec::Ehac(self.ehac.clone()?),
             ControllerKind::Gpc => ControllerSpec::Gpc(self.gpc.clone()?),
+            ControllerKind::TiltMpc => ControllerSpec::TiltMpc(self.tilt_mpc.clone()?),
         })
     }
 
@@ -234,6 +244,7 @@ impl ControllerTable {
             ControllerSpec::Epsac(s) => self.epsac = Some(s),
             ControllerSpec::Ehac(s) => self.ehac = Some(s),
             ControllerSpec::Gpc(s) => self.gpc = Some(s),
+            ControllerSpec::TiltMpc(s) => self.tilt_mpc = Some(s),
         }
     }
 }
@@ -271,6 +282,8 @@ pub enum ControllerSpec {
     Ehac(EhacSettings),
     /// GPC.
     Gpc(GpcSettings),
+    /// The predictive tilt law.
+    TiltMpc(TiltMpcSettings),
 }
 
 impl ControllerSpec {
@@ -291,6 +304,7 @@ impl ControllerSpec {
             ControllerSpec::Epsac(_) => ControllerKind::Epsac,
             ControllerSpec::Ehac(_) => ControllerKind::Ehac,
             ControllerSpec::Gpc(_) => ControllerKind::Gpc,
+            ControllerSpec::TiltMpc(_) => ControllerKind::TiltMpc,
         }
     }
 
@@ -404,6 +418,9 @@ pub enum TuneSpecError {
     /// The setpoint is not finite.
     #[error("the setpoint must be finite")]
     Setpoint,
+    /// The loops form a cascade (`inner`), which the relay experiment does not take apart.
+    #[error("the relay experiment tunes loops that drive joints directly; these loops form a cascade (inner)")]
+    Cascade,
 }
 
 impl TuneSpec {
@@ -423,6 +440,9 @@ impl TuneSpec {
         }
         if self.setpoint.is_some_and(|v| !v.is_finite()) {
             return Err(TuneSpecError::Setpoint);
+        }
+        if loops.iter().any(|l| !l.inner.is_empty()) {
+            return Err(TuneSpecError::Cascade);
         }
         Ok(())
     }

@@ -73,10 +73,90 @@ pub enum Experiment {
         #[serde(default = "one_u64")]
         seed: u64,
     },
+    /// The balancing robot's switching experiment and the two-state tilt model with input delay
+    /// (`crate::tilt_identify`).
+    Switching(Switching),
 }
 
 fn one_u64() -> u64 {
     1
+}
+
+/// `[identify.experiment] kind = "switching"`: the closed-loop experiment of Okulski &
+/// Lawrynczuk (2018) for a balancing robot, and the PD experiment that gives validation data.
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct Switching {
+    /// Command while the robot tilts further away (sign of the tilt rate = side of the switch).
+    pub high: f64,
+    /// Command while it returns.
+    pub low: f64,
+    /// Hysteresis of the switch (rad): the side flips when the switching variable passes it.
+    pub hysteresis: f64,
+    /// Tilt-rate weight `c` (s) of the switching variable `tilt - setpoint + c rate` (default 0,
+    /// the paper's switch on the tilt alone).
+    #[serde(default)]
+    pub rate_weight: f64,
+    /// Measured tilt-rate signal (the gyro), the model's first state.
+    pub rate: String,
+    /// Further actuated joints driven with the same command (a second wheel).
+    #[serde(default)]
+    pub also: Vec<String>,
+    /// A measured speed whose slow PD-free loop sets the tilt setpoint `-speed_gain * speed`
+    /// (the paper's outer loop), refreshed every `speed_every` samples; none by default.
+    #[serde(default)]
+    pub speed: Option<String>,
+    /// Gain of that speed loop (rad of tilt setpoint per unit of speed).
+    #[serde(default)]
+    pub speed_gain: f64,
+    /// Samples between its updates (default 5).
+    #[serde(default = "five")]
+    pub speed_every: usize,
+    /// Input delay of the fitted model (samples, default 4 as in the paper).
+    #[serde(default = "four")]
+    pub delay: usize,
+    /// Steps of each output-error simulation (default 30) and samples between their starts
+    /// (default 10).
+    #[serde(default = "thirty")]
+    pub horizon: usize,
+    #[serde(default = "ten")]
+    pub stride: usize,
+    /// Levenberg-Marquardt starts (default 3) and iterations per start (default 50).
+    #[serde(default = "three")]
+    pub starts: usize,
+    #[serde(default = "fifty")]
+    pub iterations: usize,
+    /// |tilt| (rad) past which the robot has fallen and the experiment ends (default 0.5).
+    #[serde(default = "half")]
+    pub fall: f64,
+    /// Validation experiment: `u = kp (tilt - setpoint) + kd rate` with the same speed loop, for
+    /// `validation_duration` s (default the identification's duration).
+    pub validation_kp: f64,
+    pub validation_kd: f64,
+    #[serde(default)]
+    pub validation_duration: Option<f64>,
+}
+
+fn five() -> usize {
+    5
+}
+fn four() -> usize {
+    4
+}
+fn thirty() -> usize {
+    30
+}
+fn ten() -> usize {
+    10
+}
+fn three() -> usize {
+    3
+}
+fn fifty() -> usize {
+    50
+}
+fn half() -> f64 {
+    0.5
 }
 
 impl Experiment {
@@ -86,6 +166,7 @@ impl Experiment {
             Experiment::Step { size }
             | Experiment::Impulse { size }
             | Experiment::Arx { size, .. } => *size,
+            Experiment::Switching(s) => s.high,
         }
     }
 
@@ -95,6 +176,7 @@ impl Experiment {
             Experiment::Step { .. } => "step",
             Experiment::Impulse { .. } => "impulse",
             Experiment::Arx { .. } => "arx",
+            Experiment::Switching(_) => "switching",
         }
     }
 }

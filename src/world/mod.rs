@@ -79,6 +79,8 @@ pub struct Scenario {
     pub initial: InitialState,
     /// Effort bound of each actuated joint (URDF, or `[plant.effort_limit]`).
     pub effort_limits: Vec<f64>,
+    /// The DC motor of each actuated joint that has one (`[plant.motor]`).
+    pub motors: Vec<Option<crate::plant::motor::DcMotor>>,
     /// The plant's signals (measured channels and the logged true state).
     pub signals: SignalLayout,
     /// Standard deviation of the measurement noise per signal.

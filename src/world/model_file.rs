@@ -59,6 +59,9 @@ pub struct ModelFile {
     pub carima: Option<Carima>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub first_order: Option<FirstOrderFit>,
+    /// The two-state tilt model of a balancing robot (`switching` experiment).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tilt: Option<mpc_controllers::iomodel::tilt::TiltModel>,
 }
 
 /// A model file that cannot be used where the world names it: `key` is the world's key.

@@ -78,6 +78,7 @@ impl Checker<'_> {
         let timing = self.timing(&w)?;
         let initial = self.initial(&w, &robots.robot)?;
         let effort_limits = self.effort_limits(&w, &robots.plant)?;
+        let motors = self.motors(&w, &robots.plant)?;
         let mut reference = Vec::new();
         for (sig, spec) in super::flatten(&w.reference) {
             let p = spec
@@ -98,6 +99,7 @@ impl Checker<'_> {
             plant,
             initial,
             effort_limits,
+            motors,
             noise: vec![0.0; signals.len()],
             delay: vec![0; signals.len()],
             signals,
@@ -394,5 +396,38 @@ impl Checker<'_> {
             effort_limits[k] = *lim;
         }
         Ok(effort_limits)
+    }
+
+    /// The motor of each actuated joint that `[plant.motor]` gives one.
+    fn motors(
+        &self,
+        w: &WorldFile,
+        plant_robot: &RobotDescription,
+    ) -> Result<Vec<Option<crate::plant::motor::DcMotor>>, WorldError> {
+        let actuated: Vec<&str> = plant_robot
+            .actuated_joints()
+            .iter()
+            .map(|&j| plant_robot.joints[j].name.as_str())
+            .collect();
+        let mut out = vec![None; actuated.len()];
+        for (j, m) in &w.plant.motor {
+            let key = format!("plant.motor.{j}");
+            if w.plant.linear.is_some() {
+                return Err(self.err(&key, "a linear plant has no joints to put a motor on"));
+            }
+            let k = actuated.iter().position(|n| n == j).ok_or_else(|| {
+                self.err(
+                    &key,
+                    format!(
+                        "no actuated joint '{j}' (actuated: {})",
+                        actuated.join(", ")
+                    ),
+                )
+            })?;
+            m.check()
+                .map_err(|(field, what)| self.err(&format!("{key}.{field}"), what))?;
+            out[k] = Some(*m);
+        }
+        Ok(out)
     }
 }

@@ -297,6 +297,14 @@ pub struct PlantTable {
     /// Effort bound per joint (N or N m), overriding the URDF's `<limit effort>`.
     #[serde(default)]
     pub effort_limit: BTreeMap<String, f64>,
+    /// A DC motor with gearbox per actuated joint (`[plant.motor.<joint>]`): the joint's effort
+    /// becomes the motor's drive command (`crate::plant::motor`).
+    #[serde(default)]
+    pub motor: BTreeMap<String, crate::plant::motor::DcMotor>,
+    /// Control samples between the controller's command and the plant (default 0): the command
+    /// of period k acts in period k + input_delay, zero before.
+    #[serde(default)]
+    pub input_delay: usize,
 }
 
 /// Which plant a world runs on.

@@ -12,3 +12,4 @@ pub mod open_loop;
 pub mod pid;
 pub mod settings;
 pub mod state_reader;
+pub mod tilt_mpc;

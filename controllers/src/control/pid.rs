@@ -8,6 +8,11 @@
 //! conditional integration: the integral does not grow while the joint's total effort is
 //! saturated in the direction the error pushes, nor while the loop's own `limit` clips it in that
 //! direction. Output limits per loop and per joint.
+//!
+//! Cascades: a loop with `inner = [i, ...]` drives no joint; its output is added to the setpoint
+//! of the loops it lists (which come after it in the file), e.g. an outer speed loop that sets
+//! the tilt setpoint of a balancing robot's inner tilt loops. `every = n` runs a loop on every
+//! n-th sample only and holds its output in between (a slow outer loop over a fast inner one).
 
 use crate::{Command, ControlError, Controller, Diagnostics, Observation, Preview, Signals};
 use nalgebra::DVector;
@@ -24,8 +29,16 @@ pub struct PidLoop {
     /// Fixed setpoint when no reference channel is named.
     #[serde(default)]
     pub setpoint: f64,
-    /// Actuated joint the loop drives.
+    /// Actuated joint the loop drives (none for a cascade's outer loop, which has `inner`).
+    #[serde(default)]
     pub joint: String,
+    /// Loops (indices into the list, each after this one) whose setpoint this loop's output is
+    /// added to; empty (default) when the loop drives `joint`.
+    #[serde(default)]
+    pub inner: Vec<usize>,
+    /// Run on every n-th control sample, holding the output in between (default 1).
+    #[serde(default = "one")]
+    pub every: usize,
     /// Proportional gain.
     pub kp: f64,
     /// Integral gain.
@@ -45,13 +58,19 @@ pub struct PidLoop {
 fn infinite() -> f64 {
     f64::INFINITY
 }
+fn one() -> usize {
+    1
+}
 
 struct LoopState {
     cfg: PidLoop,
     y: usize,
     r: Option<usize>,
-    u: usize,
+    /// The joint it drives (`None`: an outer loop of a cascade).
+    u: Option<usize>,
     integral: f64,
+    /// Last output (held between runs of a loop with `every > 1`).
+    out: f64,
     deriv: f64,
     y_prev: Option<f64>,
 }
@@ -61,6 +80,8 @@ pub struct Pid {
     loops: Vec<LoopState>,
     period: f64,
     limit: Vec<f64>,
+    /// Control samples since the reset (for `every`).
+    sample: usize,
 }
 
 impl Pid {
@@ -89,15 +110,27 @@ impl Pid {
                     "pid loop {i}: tf must be >= 0 and limit > 0"
                 )));
             }
+            let u = if l.inner.is_empty() {
+                Some(signals.actuated_index(&l.joint)?)
+            } else {
+                cascade_check(i, l, loops.len())?;
+                None
+            };
+            if l.every == 0 {
+                return Err(ControlError::Config(format!(
+                    "pid loop {i}: every must be >= 1"
+                )));
+            }
             out.push(LoopState {
                 y: signals.measured_index(&l.measured)?,
                 r: l.reference
                     .as_deref()
                     .map(|r| signals.reference_index(r))
                     .transpose()?,
-                u: signals.actuated_index(&l.joint)?,
+                u,
                 cfg: l.clone(),
                 integral: 0.0,
+                out: 0.0,
                 deriv: 0.0,
                 y_prev: None,
             });
@@ -106,7 +139,23 @@ impl Pid {
             loops: out,
             period: signals.period,
             limit: signals.effort_limit.clone(),
+            sample: 0,
         })
+    }
+}
+
+/// An outer loop names no joint and only later loops as its inner ones.
+fn cascade_check(i: usize, l: &PidLoop, n: usize) -> Result<(), ControlError> {
+    if !l.joint.is_empty() {
+        return Err(ControlError::Config(format!(
+            "pid loop {i}: give either joint (it drives a joint) or inner (it sets other loops' setpoints), not both"
+        )));
+    }
+    match l.inner.iter().find(|&&j| j <= i || j >= n) {
+        Some(j) => Err(ControlError::Config(format!(
+            "pid loop {i}: inner loop {j} must be a later loop of the list (there are {n})"
+        ))),
+        None => Ok(()),
     }
 }
 
@@ -120,7 +169,9 @@ impl Controller for Pid {
             l.integral = 0.0;
             l.deriv = 0.0;
             l.y_prev = None;
+            l.out = 0.0;
         }
+        self.sample = 0;
     }
 
     fn step(
@@ -131,10 +182,15 @@ impl Controller for Pid {
     ) -> Result<Command, ControlError> {
         let dt = self.period;
         let mut u: DVector<f64> = DVector::zeros(self.limit.len());
+        let mut offsets = vec![0.0; self.loops.len()];
         let mut errors = Vec::with_capacity(self.loops.len());
         let mut clipped = Vec::with_capacity(self.loops.len());
-        // Proportional + derivative + current integral, then saturate, then integrate conditionally.
-        for l in &mut self.loops {
+        let sample = self.sample;
+        self.sample += 1;
+        // Proportional + derivative + current integral, then saturate, then integrate
+        // conditionally; outer loops first (they come first), adding to their inner setpoints.
+        for (i, l) in self.loops.iter_mut().enumerate() {
+            let runs = sample % l.cfg.every == 0;
             let y = obs.y[l.y];
             if !y.is_finite() {
                 return Err(ControlError::Failed(format!(
@@ -142,35 +198,48 @@ impl Controller for Pid {
                     l.cfg.measured
                 )));
             }
-            let r = l.r.map(|i| reference.at(0)[i]).unwrap_or(l.cfg.setpoint);
+            let r = l.r.map(|i| reference.at(0)[i]).unwrap_or(l.cfg.setpoint) + offsets[i];
             let e = r - y;
-            let dy = l.y_prev.map(|p| y - p).unwrap_or(0.0);
-            l.y_prev = Some(y);
-            l.deriv = (l.cfg.tf * l.deriv - l.cfg.kd * dy) / (l.cfg.tf + dt);
-            let raw = l.cfg.kp * e + l.cfg.ki * l.integral + l.deriv;
-            let v = raw.clamp(-l.cfg.limit, l.cfg.limit);
-            u[l.u] += v;
-            errors.push(e);
-            // -1 / +1 when the loop's own limit clipped it low / high.
-            clipped.push(if raw > l.cfg.limit {
-                1.0
-            } else if raw < -l.cfg.limit {
-                -1.0
-            } else {
-                0.0
-            });
+            let mut c = 0.0;
+            if runs {
+                let step = dt * l.cfg.every as f64;
+                let dy = l.y_prev.map(|p| y - p).unwrap_or(0.0);
+                l.y_prev = Some(y);
+                l.deriv = (l.cfg.tf * l.deriv - l.cfg.kd * dy) / (l.cfg.tf + step);
+                let raw = l.cfg.kp * e + l.cfg.ki * l.integral + l.deriv;
+                l.out = raw.clamp(-l.cfg.limit, l.cfg.limit);
+                // -1 / +1 when the loop's own limit clipped it low / high.
+                c = if raw > l.cfg.limit {
+                    1.0
+                } else if raw < -l.cfg.limit {
+                    -1.0
+                } else {
+                    0.0
+                };
+            }
+            match l.u {
+                Some(j) => u[j] += l.out,
+                None => {
+                    for &j in &l.cfg.inner {
+                        offsets[j] += l.out;
+                    }
+                }
+            }
+            errors.push(runs.then_some(e));
+            clipped.push(c);
         }
         for (j, lim) in self.limit.iter().enumerate() {
             u[j] = u[j].clamp(-lim, *lim);
         }
         for ((l, e), c) in self.loops.iter_mut().zip(errors).zip(clipped) {
-            let lim = self.limit[l.u];
+            let Some(e) = e else { continue };
             // Saturated in the direction the error pushes: the joint's total, or the loop's own limit.
-            let pushes_out = (u[l.u] >= lim && l.cfg.ki * e > 0.0)
-                || (u[l.u] <= -lim && l.cfg.ki * e < 0.0)
-                || (c * l.cfg.ki * e > 0.0);
-            if !pushes_out {
-                l.integral += e * dt;
+            let joint_out = l.u.is_some_and(|j| {
+                let lim = self.limit[j];
+                (u[j] >= lim && l.cfg.ki * e > 0.0) || (u[j] <= -lim && l.cfg.ki * e < 0.0)
+            });
+            if !(joint_out || c * l.cfg.ki * e > 0.0) {
+                l.integral += e * dt * l.cfg.every as f64;
             }
         }
         Ok(Command {
@@ -200,6 +269,8 @@ mod tests {
             reference: Some("x.q".into()),
             setpoint: 0.0,
             joint: "x".into(),
+            inner: Vec::new(),
+            every: 1,
             kp,
             ki,
             kd,

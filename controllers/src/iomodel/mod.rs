@@ -10,7 +10,9 @@
 //!   computed once per model and horizon.
 //! - [`arx`]: least-squares ARX fit of a stated order and delay; [`rls`]: recursive least squares
 //!   with forgetting; [`convert`]: transfer function to step and impulse responses, step <-> impulse;
-//!   [`discretize`]: zero-order hold of continuous state-space models and transfer functions.
+//!   [`discretize`]: zero-order hold of continuous state-space models and transfer functions;
+//!   [`tilt`]: the two-state tilt model of a balancing robot with input delay, its
+//!   prediction-error fit and output-error refinement.
 //!
 //! Every model validates in its constructor and names the offending key in its [`ModelError`]
 //! (`a`, `delay`, `settling`, ...); the controllers prefix it with their own path.
@@ -25,6 +27,7 @@ pub mod impulse_response;
 pub mod poly;
 pub mod rls;
 pub mod step_response;
+pub mod tilt;
 
 pub use arx::{fit_arx, ArxFit};
 pub use carima::{Carima, MisoRow, TransferFunction};
