@@ -226,3 +226,102 @@ fn the_pd_cascade_recovers_from_the_kick() {
         1.0,
     );
 }
+
+/// Total variation of a command: the sum of |u(k) - u(k-1)|.
+fn total_variation(u: &[f64]) -> f64 {
+    u.windows(2).map(|w| (w[1] - w[0]).abs()).sum()
+}
+
+#[test]
+fn the_predictive_law_recovers_from_the_kick() {
+    // The paper's 2 to 4 s is not reached (docs/two_wheeler.md): 5.3 s measured.
+    let study = load("two_wheeler_kick.toml", &[]);
+    let (log, _) = common::run_ok(&study, ControllerKind::TiltMpc);
+    let t = recovery(&log, 1.0);
+    let (pd, _) = common::run_ok(&study, ControllerKind::Pid);
+    let t_pd = recovery(&pd, 1.0);
+    let tv = total_variation(&effort(&log, "wheel_left"));
+    let tv_pd = total_variation(&effort(&pd, "wheel_left"));
+    println!("kick recovery: tilt_mpc {t:.2} s, PD {t_pd:.2} s (paper: 2 to 4 s); input total variation tilt_mpc {tv:.3}, PD {tv_pd:.3}");
+    at_most("tilt_mpc: recovery after the kick (s)", t, 5.32, 8.0);
+    for j in ["wheel_left", "wheel_right"] {
+        let u = effort(&log, j);
+        assert!(
+            u.iter().all(|v| v.abs() <= 1.0),
+            "{j} command outside [-1, 1]"
+        );
+    }
+}
+
+#[test]
+fn mismatched_plants_kick_recovery_of_both_laws() {
+    // The laws were tuned (PD) and identified (tilt_mpc) on the nominal robot; these plants
+    // differ from it: body mass +-20 %, centre of mass 10 % (0.04 m) higher or lower.
+    let cases: [(&str, &[&str]); 4] = [
+        (
+            "mass +20 %",
+            &[
+                "plant.mismatch.link.body.mass=1.2",
+                "plant.mismatch.link.body.inertia=1.2",
+            ],
+        ),
+        (
+            "mass -20 %",
+            &[
+                "plant.mismatch.link.body.mass=0.8",
+                "plant.mismatch.link.body.inertia=0.8",
+            ],
+        ),
+        (
+            "COM +10 %",
+            &["plant.mismatch.link.body.com_shift=[0.0, 0.0, 0.04]"],
+        ),
+        (
+            "COM -10 %",
+            &["plant.mismatch.link.body.com_shift=[0.0, 0.0, -0.04]"],
+        ),
+    ];
+    for (what, set) in cases {
+        let study = load("two_wheeler_kick.toml", set);
+        let mut line = format!("{what}:");
+        for kind in [ControllerKind::Pid, ControllerKind::TiltMpc] {
+            let (log, _) = common::run_ok(&study, kind);
+            line += &format!(" {kind} {:.2} s", recovery(&log, 1.0));
+        }
+        println!("{line}");
+    }
+}
+
+#[test]
+fn the_tuning_recipe_on_the_worlds_model() {
+    use mpc_controllers::control::tilt_mpc::{settles, tune_recipe};
+    let study = load("two_wheeler_kick.toml", &[]);
+    let s = study.scenario().world.controller.tilt_mpc.clone().unwrap();
+    let path = tune_recipe(&s.model, s.scale, 1.0);
+    for step in &path {
+        println!(
+            "recipe: N {} Nu {} lambda {:.4} {}",
+            step.n,
+            step.nu,
+            step.lambda,
+            if step.settled {
+                "settles"
+            } else {
+                "does not settle"
+            }
+        );
+    }
+    let last = path.last().unwrap();
+    println!(
+        "recipe result on the model: N {}, Nu {}, lambda {:.4} (paper: N 30, Nu 25, lambda 0.055)",
+        last.n, last.nu, last.lambda
+    );
+    assert!(settles(
+        &s.model,
+        last.n,
+        last.nu,
+        last.lambda,
+        s.scale,
+        1.0
+    ));
+}

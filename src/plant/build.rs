@@ -142,19 +142,27 @@ fn insert_colliders(
     Ok(())
 }
 
-/// On a mobile robot (free root) with a ground, the child of every continuous joint is a wheel
-/// the robot stands on: without collision geometry it would sink through the ground unnoticed.
+/// On a mobile robot (free root) with a ground, what a continuous joint turns is a wheel (or a
+/// caster carrying one) the robot stands on: a subtree without any collision geometry would sink
+/// through the ground unnoticed.
 fn wheels_collide(desc: &RobotDescription) -> Result<(), PlantError> {
+    fn collides(desc: &RobotDescription, link: usize) -> bool {
+        !desc.links[link].collisions.is_empty()
+            || desc
+                .joints
+                .iter()
+                .any(|j| j.parent == link && collides(desc, j.child))
+    }
     let bare = desc
         .joints
         .iter()
-        .find(|j| j.kind == JointKind::Continuous && desc.links[j.child].collisions.is_empty());
+        .find(|j| j.kind == JointKind::Continuous && !collides(desc, j.child));
     match bare {
         Some(j) => Err(PlantError::Link {
             file: desc.source.display().to_string(),
             link: desc.links[j.child].name.clone(),
             message: format!(
-                "the wheel on continuous joint '{}' has no <collision>: on a free-root robot with [physics.ground] a wheel needs collision geometry to stand on the ground",
+                "the wheel on continuous joint '{}' has no <collision> (nor any link it carries): on a free-root robot with [physics.ground] a wheel needs collision geometry to stand on the ground",
                 j.name
             ),
         }),

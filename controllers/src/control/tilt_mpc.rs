@@ -325,7 +325,7 @@ pub fn tune_recipe(m: &TiltModel, scale: f64, limit: f64) -> Vec<TuneStep> {
     let mut path = Vec::new();
     let (mut n, mut lambda) = (100, 1.0);
     let mut nu = n;
-    let mut try_it = |n: usize, nu: usize, lambda: f64, path: &mut Vec<TuneStep>| {
+    let try_it = |n: usize, nu: usize, lambda: f64, path: &mut Vec<TuneStep>| {
         let settled = settles(m, n, nu, lambda, scale, limit);
         path.push(TuneStep {
             n,
@@ -403,7 +403,7 @@ mod tests {
             speed: None,
         };
         let mut c = TiltMpc::new(&signals, &s).unwrap();
-        let mut x = Vector2::new(0.0, 0.05);
+        let mut x: Vector2<f64> = Vector2::new(0.0, 0.05);
         let mut queue = VecDeque::from(vec![0.0; 4]);
         let preview = Preview {
             dt: 0.01,

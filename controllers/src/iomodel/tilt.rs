@@ -311,8 +311,8 @@ mod tests {
     /// disturbance on the rate, so the output-error and prediction-error fits differ.
     fn data(m: &TiltModel, n: usize, noise: f64) -> TiltData {
         let mut d = TiltData::default();
-        let mut x = Vector2::new(0.0, 0.01);
-        let mut sign = 1.0;
+        let mut x: Vector2<f64> = Vector2::new(0.0, 0.01);
+        let mut sign: f64 = 1.0;
         for k in 0..n {
             if x[1] + 0.05 * x[0] > 0.005 {
                 sign = 1.0;
