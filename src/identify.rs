@@ -70,7 +70,8 @@ pub fn identify(scenario: &Scenario, rig: &Rig) -> Result<Identified, WorldError
         return Err(scenario.error("identify", "the world has no [identify] table"));
     };
     if let Experiment::Switching(sw) = &spec.experiment {
-        return crate::tilt_identify::identify(scenario, rig, spec, sw);
+        let (model, u, y) = crate::tilt_identify::identify(scenario, rig, spec, sw)?;
+        return Ok(Identified { model, u, y });
     }
     let period = scenario.period;
     let hold = (spec.hold / period).round() as usize;

@@ -17,7 +17,6 @@
 //! The model file carries the model (`tilt`), its poles and the fits. An experiment that falls
 //! before it has enough data for the fit is an error naming `identify.duration`.
 
-use crate::identify::Identified;
 use crate::rig::Rig;
 use crate::sim::sensors::Sensors;
 use crate::sim::{new_plant, Disturbances, InputDelay};
@@ -158,13 +157,14 @@ fn experiment(
     Ok((data, None))
 }
 
-/// Runs the `switching` identification (see the module docs).
+/// Runs the `switching` identification (see the module docs); returns the model file and the
+/// switching experiment's commands and tilt.
 pub fn identify(
     scenario: &Scenario,
     rig: &Rig,
     spec: &IdentifySpec,
     sw: &Switching,
-) -> Result<Identified, WorldError> {
+) -> Result<(ModelFile, Vec<f64>, Vec<f64>), WorldError> {
     let w = wiring(scenario, rig, spec, sw)?;
     let period = scenario.period;
     let steps = (spec.duration / period).round() as usize;
@@ -256,9 +256,5 @@ pub fn identify(
         tilt: Some(m),
         ..Default::default()
     };
-    Ok(Identified {
-        model,
-        u: data.u,
-        y: data.phi,
-    })
+    Ok((model, data.u, data.phi))
 }
