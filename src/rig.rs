@@ -75,6 +75,8 @@ pub struct PlantRecipe {
     pub initial: InitialState,
     /// Effort bound per actuated joint.
     pub effort_limits: Vec<f64>,
+    /// The DC motor of each actuated joint that has one.
+    pub motors: Vec<Option<crate::plant::motor::DcMotor>>,
     /// The linear plant that runs instead of the robot (`[plant] kind = "linear"`).
     pub linear: Option<LinearPlantSpec>,
     /// The differential drive between the inputs `(v, omega)` and the wheel torques.
@@ -107,6 +109,11 @@ impl PlantRecipe {
         };
         for (k, lim) in limits.iter().enumerate() {
             plant.set_effort_limit(k, *lim);
+        }
+        for (k, m) in self.motors.iter().enumerate() {
+            if let Some(m) = m {
+                plant.set_motor(k, *m);
+            }
         }
         Ok(plant)
     }
@@ -162,6 +169,7 @@ impl Rig {
             config: scenario.plant.clone(),
             initial: scenario.initial.clone(),
             effort_limits: scenario.effort_limits.clone(),
+            motors: scenario.motors.clone(),
             linear: scenario.linear().cloned(),
             drive: scenario.drive.clone(),
         };

@@ -103,6 +103,9 @@ fn insert_colliders(
     let Some(g) = cfg.ground else {
         return Ok(());
     };
+    if cfg.root != RootJoint::Fixed {
+        wheels_collide(desc)?;
+    }
     for (li, link) in desc.links.iter().enumerate() {
         let (bi, in_body) = links[li];
         for shape in &link.collisions {
@@ -137,6 +140,34 @@ fn insert_colliders(
         Some(ground),
     );
     Ok(())
+}
+
+/// On a mobile robot (free root) with a ground, what a continuous joint turns is a wheel (or a
+/// caster carrying one) the robot stands on: a subtree without any collision geometry would sink
+/// through the ground unnoticed.
+fn wheels_collide(desc: &RobotDescription) -> Result<(), PlantError> {
+    fn collides(desc: &RobotDescription, link: usize) -> bool {
+        !desc.links[link].collisions.is_empty()
+            || desc
+                .joints
+                .iter()
+                .any(|j| j.parent == link && collides(desc, j.child))
+    }
+    let bare = desc
+        .joints
+        .iter()
+        .find(|j| j.kind == JointKind::Continuous && !collides(desc, j.child));
+    match bare {
+        Some(j) => Err(PlantError::Link {
+            file: desc.source.display().to_string(),
+            link: desc.links[j.child].name.clone(),
+            message: format!(
+                "the wheel on continuous joint '{}' has no <collision> (nor any link it carries): on a free-root robot with [physics.ground] a wheel needs collision geometry to stand on the ground",
+                j.name
+            ),
+        }),
+        None => Ok(()),
+    }
 }
 
 /// One impulse joint per moving URDF joint (its x axis along the joint axis, limits where the
@@ -252,6 +283,7 @@ impl Plant {
             time: 0.0,
             warnings: Vec::new(),
             friction,
+            motors: vec![None; actuated_ids.len()],
             yaw: 0.0,
             non_finite: None,
         };

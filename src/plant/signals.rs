@@ -6,7 +6,7 @@
 //! joint; for a floating or planar root `base.x|y|z|qw|qx|qy|qz` (pose of the base link frame,
 //! world) and `base.vx|vy|vz|wx|wy|wz` (world-frame velocity of the base frame origin and angular
 //! velocity), plus `base.yaw` (rotation about world z, continuous across +-pi like the joint
-//! angles: a planar root's angle, a floating root's heading);
+//! angles: a planar root's angle, a floating root's heading) and, for a floating root, `base.pitch`;
 //! for every extra frame `<frame>.x|y|z|vx|vy|vz`; for every link listed in `[sensors] links`,
 //! `<link>.x|y|z|qw|qx|qy|qz`.
 
@@ -25,6 +25,8 @@ enum Source {
     Angular(usize, usize),
     /// The base's continuous yaw ([`Plant::base_yaw`]).
     Yaw,
+    /// The tilt of a floating base's z axis towards world x.
+    Pitch,
     /// Output `i` of a linear plant.
     Output(usize),
 }
@@ -65,6 +67,9 @@ impl SignalLayout {
                 layout.add(names::base(c), Source::Angular(r, i));
             }
             layout.add(names::base(Coord::Yaw), Source::Yaw);
+            if root == RootJoint::Floating {
+                layout.add(names::base(Coord::Pitch), Source::Pitch);
+            }
         }
         for f in desc.frames() {
             let name = &desc.links[f].name;
@@ -154,6 +159,11 @@ impl SignalLayout {
                 Source::Linear(l, i) => plant.link_twist(l).0[i],
                 Source::Angular(l, i) => plant.link_twist(l).1[i],
                 Source::Yaw => plant.base_yaw(),
+                Source::Pitch => {
+                    let z =
+                        plant.link_pose(plant.description().root).rotation * nalgebra::Vector3::z();
+                    z.x.atan2(z.z)
+                }
                 Source::Output(_) => f64::NAN,
             }),
         )

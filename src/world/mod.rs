@@ -82,6 +82,8 @@ pub struct Scenario {
     /// Bound of each input: the effort of each actuated joint (URDF, or `[plant.effort_limit]`),
     /// or with a drive its `v_max`, `omega_max`.
     pub effort_limits: Vec<f64>,
+    /// The DC motor of each actuated joint that has one (`[plant.motor]`).
+    pub motors: Vec<Option<crate::plant::motor::DcMotor>>,
     /// The differential drive of `[plant.drive]`: the inputs are then `(v, omega)`
     /// ([`crate::plant::DRIVE_INPUTS`]).
     pub drive: Option<crate::plant::WheelDrive>,
