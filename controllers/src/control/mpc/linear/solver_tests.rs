@@ -49,6 +49,7 @@ fn input(x0: DVector<f64>, u_prev: f64) -> MpcInput {
         soft_off: DVector::zeros(0),
         x_target: DVector::zeros(4),
         u_target: DVector::zeros(1),
+        u_ref: Vec::new(),
     }
 }
 
