@@ -85,7 +85,7 @@ impl<'a> FaultState<'a> {
                 }
                 SensorFaultKind::Bias if on => y[f.signal] += f.value,
                 SensorFaultKind::Spike if on => {
-                    if self.seen[i] % f.count == 0 {
+                    if self.seen[i].is_multiple_of(f.count) {
                         y[f.signal] += f.value;
                     }
                     self.seen[i] += 1;
@@ -99,7 +99,10 @@ impl<'a> FaultState<'a> {
     /// The command of step `k` that reaches the actuators: `u`, or on a missed deadline the
     /// previous one.
     pub fn deadline(&mut self, k: usize, u: DVector<f64>) -> DVector<f64> {
-        let missed = self.faults.deadline_every.is_some_and(|n| (k + 1) % n == 0);
+        let missed = self
+            .faults
+            .deadline_every
+            .is_some_and(|n| (k + 1).is_multiple_of(n));
         let u = if missed {
             self.counts.deadline_misses += 1;
             self.previous.clone()

@@ -190,7 +190,7 @@ impl Controller for Pid {
         // Proportional + derivative + current integral, then saturate, then integrate
         // conditionally; outer loops first (they come first), adding to their inner setpoints.
         for (i, l) in self.loops.iter_mut().enumerate() {
-            let runs = sample % l.cfg.every == 0;
+            let runs = sample.is_multiple_of(l.cfg.every);
             let y = obs.y[l.y];
             if !y.is_finite() {
                 return Err(ControlError::Failed(format!(

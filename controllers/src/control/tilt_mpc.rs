@@ -137,7 +137,7 @@ impl TiltMpc {
                 s.n, s.model.delay
             )));
         }
-        if !(s.lambda.is_finite() && s.lambda >= 0.0) || !(s.scale.is_finite() && s.scale > 0.0) {
+        if !(s.lambda.is_finite() && s.lambda >= 0.0 && s.scale.is_finite() && s.scale > 0.0) {
             return Err(cfg("lambda must be >= 0 and scale > 0".into()));
         }
         let finite = s
@@ -196,7 +196,7 @@ impl TiltMpc {
     /// The tilt setpoint (rad) after this sample's speed-loop update.
     fn setpoint(&mut self, y: &DVector<f64>) -> f64 {
         if let Some((i, l)) = &self.speed {
-            if self.sample % l.every == 0 {
+            if self.sample.is_multiple_of(l.every) {
                 let v = y[*i];
                 let dv = self
                     .speed_prev
