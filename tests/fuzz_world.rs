@@ -6,6 +6,7 @@
 //! Quick run: `cargo test --release --test fuzz_world`. Campaign:
 //! `FUZZ_CASES=20000 cargo test --release --test fuzz_world -- --ignored --test-threads 1`.
 
+mod common;
 mod fuzz;
 
 use fuzz::world_gen::{apply, edit, leaf_paths, set_string, Edit};
@@ -20,14 +21,7 @@ use std::sync::OnceLock;
 fn worlds() -> &'static [(PathBuf, String)] {
     static W: OnceLock<Vec<(PathBuf, String)>> = OnceLock::new();
     W.get_or_init(|| {
-        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("worlds");
-        let mut files: Vec<PathBuf> = std::fs::read_dir(dir)
-            .unwrap()
-            .map(|e| e.unwrap().path())
-            .filter(|p| p.extension().is_some_and(|e| e == "toml"))
-            .collect();
-        files.sort();
-        files
+        common::world_files()
             .into_iter()
             .map(|p| {
                 let t = std::fs::read_to_string(&p).unwrap();

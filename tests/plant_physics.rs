@@ -1,20 +1,16 @@
 //! The rapier plant against conservation laws and closed-form behaviour.
 
+mod common;
+
 use mpc_testbed::plant::{InitialState, Plant, PlantConfig};
 use mpc_testbed::robot::RootJoint;
-use mpc_testbed::robot::{load_urdf, LoadOptions, RobotDescription};
+use mpc_testbed::robot::{LoadOptions, RobotDescription};
 use nalgebra::{Isometry3, Vector3};
 use std::f64::consts::PI;
 use std::path::Path;
 
 fn robot(name: &str) -> RobotDescription {
-    load_urdf(
-        &Path::new(env!("CARGO_MANIFEST_DIR"))
-            .join("assets")
-            .join(name),
-        &LoadOptions::default(),
-    )
-    .unwrap()
+    common::asset_robot(name)
 }
 
 fn cfg(root: RootJoint, gravity: f64, dt: f64) -> PlantConfig {

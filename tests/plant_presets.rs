@@ -7,22 +7,18 @@
 //! to the bounds docs/worlds.md states; the world keys resolve to the preset and are overridden
 //! by explicit keys.
 
+mod common;
+
 use mpc_testbed::model::{Model, RigidBodyModel, RootJoint, StepSettings};
 use mpc_testbed::plant::{InitialState, Plant, PlantConfig, Preset};
-use mpc_testbed::robot::{load_urdf, LoadOptions, RobotDescription};
+use mpc_testbed::robot::RobotDescription;
 use mpc_testbed::world::Scenario;
 use nalgebra::{DVector, Vector3};
 use std::f64::consts::PI;
 use std::path::Path;
 
 fn robot(name: &str) -> RobotDescription {
-    load_urdf(
-        &Path::new(env!("CARGO_MANIFEST_DIR"))
-            .join("assets")
-            .join(name),
-        &LoadOptions::default(),
-    )
-    .unwrap()
+    common::asset_robot(name)
 }
 
 /// One of the two runs.

@@ -32,6 +32,15 @@ pub fn world_path(name: &str) -> PathBuf {
     root().join("worlds").join(name)
 }
 
+/// The robot of `assets/<name>`, loaded with the default options.
+pub fn asset_robot(name: &str) -> mpc_testbed::robot::RobotDescription {
+    mpc_testbed::robot::load_urdf(
+        &root().join("assets").join(name),
+        &mpc_testbed::robot::LoadOptions::default(),
+    )
+    .unwrap()
+}
+
 /// Loads `worlds/<name>` with `key=value` overrides; panics with the load error.
 pub fn load(name: &str, set: &[&str]) -> Study {
     Study::load(&world_path(name), set).unwrap_or_else(|e| panic!("{e}"))
