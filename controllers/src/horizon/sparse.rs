@@ -3,7 +3,7 @@
 
 use super::problem::{MpcInput, MpcProblem, StageModels};
 use crate::solve::qp::QpBuilder;
-use nalgebra::DMatrix;
+use nalgebra::{DMatrix, DVector};
 
 /// Hessian/linear terms in U shared by both formulations (R on u - u_T, R_du on increments).
 pub(crate) fn input_terms(p: &MpcProblem, b: &mut QpBuilder, inp: &MpcInput, with_hessian: bool) {
@@ -74,10 +74,121 @@ pub(crate) fn input_rows(p: &MpcProblem, b: &mut QpBuilder, inp: &MpcInput) {
     }
 }
 
-pub(crate) fn slack_terms(p: &MpcProblem, b: &mut QpBuilder, eps0: usize) {
-    for e in eps0..eps0 + p.np * p.ns() {
-        b.lin(e, p.slack_l1);
-        b.hess(e, e, 2.0 * p.slack_l2);
+/// Where the variables of the sparse form sit: the moves `U` (`nc nu`), then the states
+/// `x_1..x_Np` (`nx` each), then the slacks (`ns` per sample).
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct SparseLayout {
+    pub nx: usize,
+    pub nu: usize,
+    pub nc: usize,
+    pub np: usize,
+    pub ns: usize,
+}
+
+impl SparseLayout {
+    /// Number of variables.
+    pub fn len(&self) -> usize {
+        self.slack0() + self.np * self.ns
+    }
+
+    /// First variable of the move block `j`.
+    pub fn u(&self, j: usize) -> usize {
+        j * self.nu
+    }
+
+    /// First variable of `x_k`, k = 1..=Np.
+    pub fn x(&self, k: usize) -> usize {
+        self.nc * self.nu + (k - 1) * self.nx
+    }
+
+    /// First slack variable.
+    pub fn slack0(&self) -> usize {
+        self.nc * self.nu + self.np * self.nx
+    }
+
+    /// Slack `s` of sample `k`, k = 1..=Np.
+    pub fn slack(&self, k: usize, s: usize) -> usize {
+        self.slack0() + (k - 1) * self.ns + s
+    }
+
+    /// The move block applied on the step from sample `k` to `k + 1`.
+    pub fn block(&self, k: usize) -> usize {
+        k.min(self.nc - 1)
+    }
+}
+
+/// The cost `scale (x_k' W x_k / 2 + g' x_k)` of sample `k` (upper triangle of `W`).
+pub(crate) fn state_cost(
+    b: &mut QpBuilder,
+    l: &SparseLayout,
+    k: usize,
+    w: &DMatrix<f64>,
+    g: &DVector<f64>,
+    scale: f64,
+) {
+    let at = l.x(k);
+    for c in 0..l.nx {
+        b.lin(at + c, scale * g[c]);
+        for r in 0..=c {
+            b.hess(at + r, at + c, scale * w[(r, c)]);
+        }
+    }
+}
+
+/// The model as equality rows `x_k - A_{k-1} x_{k-1} - B_{k-1} U_b(k-1) = e_{k-1}`, k = 1..=Np,
+/// with `x_0` fixed: its term `A_0 x_0` (`ax0`) moves to the right-hand side of the first row.
+pub(crate) fn dynamics_rows(
+    b: &mut QpBuilder,
+    l: &SparseLayout,
+    models: &StageModels,
+    ax0: Option<&DVector<f64>>,
+) {
+    for k in 1..=l.np {
+        let j = l.block(k - 1);
+        let model = models.at(k - 1);
+        let (a, bm) = (&model.a, &model.b);
+        for i in 0..l.nx {
+            let mut row = vec![(l.x(k) + i, 1.0)];
+            if k > 1 {
+                row.extend((0..l.nx).map(|c| (l.x(k - 1) + c, -a[(i, c)])));
+            }
+            row.extend((0..l.nu).map(|c| (l.u(j) + c, -bm[(i, c)])));
+            let rhs = model.e[i] + ax0.filter(|_| k == 1).map_or(0.0, |v| v[i]);
+            b.eq(row, rhs);
+        }
+    }
+}
+
+/// Soft bounds `lo_s - eps <= C x_k + off_s <= hi_s + eps` of sample `k` as two rows each:
+/// `C x_k - eps <= hi - off` and `-C x_k - eps <= off - lo`.
+pub(crate) fn soft_rows(
+    b: &mut QpBuilder,
+    l: &SparseLayout,
+    k: usize,
+    c: &DMatrix<f64>,
+    hi_minus_off: impl Fn(usize) -> f64,
+    off_minus_lo: impl Fn(usize) -> f64,
+) {
+    for s in 0..l.ns {
+        let e = l.slack(k, s);
+        let row: Vec<(usize, f64)> = (0..l.nx)
+            .map(|i| (l.x(k) + i, c[(s, i)]))
+            .chain([(e, -1.0)])
+            .collect();
+        let neg: Vec<(usize, f64)> = row
+            .iter()
+            .map(|&(j, v)| if j == e { (j, v) } else { (j, -v) })
+            .collect();
+        b.le(row, hi_minus_off(s));
+        b.le(neg, off_minus_lo(s));
+    }
+}
+
+/// The slacks' cost `l1 eps + l2 eps^2` and `eps >= 0`.
+pub(crate) fn slack_terms(b: &mut QpBuilder, l: &SparseLayout, l1: f64, l2: f64) {
+    for e in l.slack0()..l.len() {
+        b.lin(e, l1);
+        b.hess(e, e, 2.0 * l2);
         b.le(vec![(e, -1.0)], 0.0);
     }
 }
@@ -94,61 +205,38 @@ pub(crate) fn assemble_sparse(
     inp: &MpcInput,
     values_only: bool,
 ) -> QpBuilder {
-    let (nx, nu, ns, np) = (p.nx(), p.nu(), p.ns(), p.np);
-    let n_u = p.nc * nu;
-    let xi = |k: usize| n_u + (k - 1) * nx; // x_k, k = 1..np
-    let eps0 = n_u + np * nx;
+    let l = SparseLayout {
+        nx: p.nx(),
+        nu: p.nu(),
+        nc: p.nc,
+        np: p.np,
+        ns: p.ns(),
+    };
     let mut b = if values_only {
-        QpBuilder::vectors(eps0 + np * ns)
+        QpBuilder::vectors(l.len())
     } else {
-        QpBuilder::new(eps0 + np * ns)
+        QpBuilder::new(l.len())
     };
     input_terms(p, &mut b, inp, true);
-    for k in 1..=np {
-        let (w, g) = match (&p.terminal, k == np) {
+    for k in 1..=p.np {
+        let (w, g) = match (&p.terminal, k == p.np) {
             (Some(pt), true) => (pt, -(pt * &inp.x_target)),
             _ => (weight_x, cqt * (&inp.z_off - &inp.z_ref[k - 1])),
         };
-        let scale = 2.0 * p.stage_scale(k);
-        for c in 0..nx {
-            b.lin(xi(k) + c, scale * g[c]);
-            for r in 0..=c {
-                b.hess(xi(k) + r, xi(k) + c, scale * w[(r, c)]);
-            }
-        }
+        state_cost(&mut b, &l, k, w, &g, 2.0 * p.stage_scale(k));
     }
-    // Dynamics: x_k - A_{k-1} x_{k-1} - B_{k-1} U_b(k-1) = e_{k-1} (+ A_0 x0 for k = 1).
-    let ax0 = &models.first().a * &inp.x0;
-    for k in 1..=np {
-        let j = (k - 1).min(p.nc - 1);
-        let model = models.at(k - 1);
-        let (a, bm) = (&model.a, &model.b);
-        for i in 0..nx {
-            let mut row = vec![(xi(k) + i, 1.0)];
-            if k > 1 {
-                row.extend((0..nx).map(|l| (xi(k - 1) + l, -a[(i, l)])));
-            }
-            row.extend((0..nu).map(|l| (j * nu + l, -bm[(i, l)])));
-            let rhs = model.e[i] + if k == 1 { ax0[i] } else { 0.0 };
-            b.eq(row, rhs);
-        }
-    }
+    dynamics_rows(&mut b, &l, models, Some(&(&models.first().a * &inp.x0)));
     input_rows(p, &mut b, inp);
-    for k in 1..=np {
-        for s in 0..ns {
-            let e = eps0 + (k - 1) * ns + s;
-            let row: Vec<(usize, f64)> = (0..nx)
-                .map(|l| (xi(k) + l, p.soft_c[(s, l)]))
-                .chain([(e, -1.0)])
-                .collect();
-            b.le(row.clone(), p.soft_hi[s] - inp.soft_off[s]);
-            let neg: Vec<(usize, f64)> = row
-                .iter()
-                .map(|&(j, v)| if j == e { (j, v) } else { (j, -v) })
-                .collect();
-            b.le(neg, inp.soft_off[s] - p.soft_lo[s]);
-        }
+    for k in 1..=p.np {
+        soft_rows(
+            &mut b,
+            &l,
+            k,
+            &p.soft_c,
+            |s| p.soft_hi[s] - inp.soft_off[s],
+            |s| inp.soft_off[s] - p.soft_lo[s],
+        );
     }
-    slack_terms(p, &mut b, eps0);
+    slack_terms(&mut b, &l, p.slack_l1, p.slack_l2);
     b
 }

@@ -2,6 +2,7 @@
 //! point with its polish, or Clarabel).
 
 use super::*;
+use crate::horizon::sparse::{dynamics_rows, slack_terms, soft_rows, state_cost, SparseLayout};
 use crate::horizon::time_varying::{add_stage_cost, free_response, move_responses};
 use crate::solve::active_set::ActiveSet;
 use crate::solve::dense_qp::solve_with_clarabel;
@@ -80,80 +81,59 @@ impl Nmpc {
         refs: &Refs,
         u_prev: &DVector<f64>,
     ) -> Result<Step, String> {
-        let (nx, nu, np, nc, ns) = (self.nx, self.nu, self.np, self.nc, self.ns());
-        let nv = nc * nu;
-        let xi = |k: usize| nv + (k - 1) * nx; // dx_k, k = 1..np
-        let eps0 = nv + np * nx;
-        let mut b = QpBuilder::new(eps0 + np * ns);
+        let l = SparseLayout {
+            nx: self.nx,
+            nu: self.nu,
+            nc: self.nc,
+            np: self.np,
+            ns: self.ns(),
+        };
+        let (nx, nu, np) = (l.nx, l.nu, l.np);
+        let mut b = QpBuilder::new(l.len());
         let (hu, gu) = self.input_terms(it, refs, u_prev);
         for (i, j, v) in hu {
             b.hess(i, j, v);
         }
-        for i in 0..nv {
-            b.lin(i, gu[i]);
+        for (i, &g) in gu.iter().enumerate() {
+            b.lin(i, g);
         }
         for k in 1..=np {
             let q = self.qk(k);
             let cz = &lin.cz[k];
             let w = cz.transpose() * DMatrix::from_diagonal(q) * cz;
-            let res = (&lin.z[k] - &refs.z[k]).component_mul(q);
-            let g = cz.transpose() * res;
-            for c in 0..nx {
-                b.lin(xi(k) + c, 2.0 * g[c]);
-                for r in 0..=c {
-                    b.hess(xi(k) + r, xi(k) + c, 2.0 * w[(r, c)]);
-                }
-            }
+            let g = cz.transpose() * (&lin.z[k] - &refs.z[k]).component_mul(q);
+            state_cost(&mut b, &l, k, &w, &g, 2.0);
         }
-        // Dynamics: dx_{k+1} - A_k dx_k - B_k dU_j = c_k.
-        for k in 0..np {
-            let j = self.blk(k);
-            for i in 0..nx {
-                let m = lin.models.at(k);
-                let mut row = vec![(xi(k + 1) + i, 1.0)];
-                if k > 0 {
-                    row.extend((0..nx).map(|l| (xi(k) + l, -m.a[(i, l)])));
-                }
-                row.extend((0..nu).map(|l| (j * nu + l, -m.b[(i, l)])));
-                b.eq(row, m.e[i]);
-            }
-        }
-        for j in 0..nc {
+        dynamics_rows(&mut b, &l, &lin.models, None);
+        for j in 0..l.nc {
             for i in 0..nu {
-                let v = j * nu + i;
+                let v = l.u(j) + i;
                 b.le(vec![(v, 1.0)], self.move_hi[j][i] - it.u[j][i]);
                 b.le(vec![(v, -1.0)], it.u[j][i] - self.move_lo[j][i]);
             }
         }
         for k in 1..=np {
-            for s in 0..ns {
-                let e = eps0 + (k - 1) * ns + s;
-                let cs = &lin.cs[k];
-                let row: Vec<(usize, f64)> = (0..nx)
-                    .map(|l| (xi(k) + l, cs[(s, l)]))
-                    .chain([(e, -1.0)])
-                    .collect();
-                let neg: Vec<(usize, f64)> = row
-                    .iter()
-                    .map(|&(j, v)| if j == e { (j, v) } else { (j, -v) })
-                    .collect();
-                b.le(row, self.soft_hi[s] - lin.s[k][s]);
-                b.le(neg, lin.s[k][s] - self.soft_lo[s]);
-                b.lin(e, self.rho);
-                b.le(vec![(e, -1.0)], 0.0);
-            }
+            let s = &lin.s[k];
+            soft_rows(
+                &mut b,
+                &l,
+                k,
+                &lin.cs[k],
+                |i| self.soft_hi[i] - s[i],
+                |i| s[i] - self.soft_lo[i],
+            );
         }
-        let qp = b.build();
-        let sol = self.qp.solve(&qp);
+        slack_terms(&mut b, &l, self.rho, 0.0);
+        let sol = self.qp.solve(&b.build());
         check_solution(&sol)?;
-        let du = (0..nc)
-            .map(|j| DVector::from_column_slice(&sol.x[j * nu..(j + 1) * nu]))
+        let du = (0..l.nc)
+            .map(|j| DVector::from_column_slice(&sol.x[l.u(j)..l.u(j) + nu]))
             .collect();
         let mut dx = vec![DVector::zeros(nx)];
         for k in 1..=np {
-            dx.push(DVector::from_column_slice(&sol.x[xi(k)..xi(k) + nx]));
+            dx.push(DVector::from_column_slice(&sol.x[l.x(k)..l.x(k) + nx]));
         }
-        let eps_max = sol.x[eps0..].iter().fold(0.0_f64, |m, &v| m.max(v));
+        let eps_max = sol.x[l.slack0()..].iter().fold(0.0_f64, |m, &v| m.max(v));
         Ok(Step {
             du,
             dx,
