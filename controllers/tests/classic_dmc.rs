@@ -200,3 +200,21 @@ fn unstable_and_unsettled_models_are_refused() {
     let e = Dmc::new(&siso_signals(), &s).unwrap_err().to_string();
     assert!(e.contains("dmc.signals") && e.contains("nope"), "{e}");
 }
+
+/// DMC and GPC share one settings table: each refuses the key that belongs to the other's model,
+/// naming it, and a world's TOML parses into either.
+#[test]
+fn each_move_law_refuses_the_other_models_key() {
+    let mut d = DmcSettings::new(StepResponse::from_carima(&model(), 200, 210).unwrap());
+    d.t = vec![vec![1.0, -0.5]];
+    let e = Dmc::new(&siso_signals(), &d).err().unwrap().to_string();
+    assert!(e.contains("dmc.t"), "{e}");
+    let mut g = GpcSettings::new(model());
+    g.settle_tolerance = Some(0.02);
+    let e = Gpc::new(&siso_signals(), &g).err().unwrap().to_string();
+    assert!(e.contains("gpc.settle_tolerance"), "{e}");
+    let text =
+        "model = { tf = [[{ b = [0.4, 0.6], a = [1.0, -0.8], delay = 1 }]] }\nn2 = 4\nbogus = 1";
+    let e = toml::from_str::<GpcSettings>(text).unwrap_err().to_string();
+    assert!(e.contains("unknown field `bogus`"), "{e}");
+}

@@ -16,93 +16,17 @@
 //! rejects it (`dmc.model.settling`).
 
 use super::prediction::{dynamic_matrix, push_front, Core, Free, Horizon, Layout, MoveOptimizer};
-use super::settings::{Constraints, PerChannel, QpMethod, ReferenceSettings, SignalMap, Wiring};
-use crate::control::settings::classic_horizon;
-use crate::defaults::one;
+use super::settings::{MoveLawSettings, Wiring};
 use crate::iomodel::StepResponse;
-use crate::solve::qp::QpSettings;
 use crate::{Command, ControlError, Controller, Observation, Preview, Signals};
 use nalgebra::{DMatrix, DVector};
-use serde::{Deserialize, Serialize};
 
-fn three() -> usize {
-    3
-}
-fn unit() -> PerChannel {
-    PerChannel::All(1.0)
-}
-fn yes() -> bool {
-    true
-}
 pub(crate) fn settle_tolerance() -> f64 {
     0.01
 }
 
 /// `[controller.dmc]`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct DmcSettings {
-    /// The step-response model.
-    pub model: StepResponse,
-    /// First costed sample (default 1).
-    #[serde(default = "one")]
-    pub n1: usize,
-    /// Last costed sample, the prediction horizon (default 10).
-    #[serde(default = "classic_horizon")]
-    pub n2: usize,
-    /// Free moves per input, the control horizon (default 3).
-    #[serde(default = "three")]
-    pub nu: usize,
-    /// Move weight `lambda` per input (default 1).
-    #[serde(default = "unit")]
-    pub lambda: PerChannel,
-    /// Tracking weight `delta` per output (default 1).
-    #[serde(default = "unit")]
-    pub output_weight: PerChannel,
-    /// Hard bounds (default none: the gain row).
-    #[serde(default)]
-    pub constraints: Constraints,
-    /// Reference trajectory (default: the setpoint preview).
-    #[serde(default)]
-    pub reference: ReferenceSettings,
-    /// Signals and operating point.
-    #[serde(default)]
-    pub signals: SignalMap,
-    /// Relative tolerance of the settling check (default 0.01).
-    #[serde(default = "settle_tolerance")]
-    pub settle_tolerance: f64,
-    /// QP settings (when constrained; the interior point's).
-    #[serde(default)]
-    pub qp: QpSettings,
-    /// How the constrained moves are found (default `active_set`).
-    #[serde(default)]
-    pub qp_method: QpMethod,
-    /// Compute the planned inputs and predicted outputs for the diagnostics (default true; off,
-    /// an unconstrained step is the gain-row dot products only).
-    #[serde(default = "yes")]
-    pub predictions: bool,
-}
-
-impl DmcSettings {
-    /// Defaults around a model.
-    pub fn new(model: StepResponse) -> Self {
-        DmcSettings {
-            model,
-            n1: 1,
-            n2: 10,
-            nu: 3,
-            lambda: unit(),
-            output_weight: unit(),
-            constraints: Constraints::default(),
-            reference: ReferenceSettings::default(),
-            signals: SignalMap::default(),
-            settle_tolerance: settle_tolerance(),
-            qp: QpSettings::default(),
-            qp_method: QpMethod::default(),
-            predictions: true,
-        }
-    }
-}
+pub type DmcSettings = MoveLawSettings<StepResponse>;
 
 /// The unconstrained DMC law of a model: `G`, the free-response map and the gain rows.
 #[derive(Debug, Clone)]
@@ -121,14 +45,19 @@ impl DmcDesign {
     pub fn new(s: &DmcSettings) -> Result<Self, ControlError> {
         let m = &s.model;
         m.validate().map_err(|e| e.within("dmc.model"))?;
-        if !(s.settle_tolerance > 0.0 && s.settle_tolerance.is_finite()) {
+        if !s.t.is_empty() {
+            return Err(ControlError::Config(
+                "dmc.t: a T filter belongs to GPC's CARIMA model; a step-response model has none"
+                    .into(),
+            ));
+        }
+        let tol = s.settle_tolerance.unwrap_or_else(settle_tolerance);
+        if !(tol > 0.0 && tol.is_finite()) {
             return Err(ControlError::Config(format!(
-                "dmc.settle_tolerance: must be finite and > 0, got {}",
-                s.settle_tolerance
+                "dmc.settle_tolerance: must be finite and > 0, got {tol}"
             )));
         }
-        m.check_settled(s.settle_tolerance)
-            .map_err(|e| e.within("dmc.model"))?;
+        m.check_settled(tol).map_err(|e| e.within("dmc.model"))?;
         let horizon = Horizon::new(s.n1, s.n2, s.nu, "dmc")?;
         let layout = Layout {
             outputs: m.outputs(),

@@ -20,89 +20,14 @@
 //! term is `sum_j t_j w(t+j)`. `S(1) = T(1) sum_j k_j`: no offset for a constant setpoint.
 
 use super::prediction::{dynamic_matrix, push_front, Core, Free, Horizon, Layout, MoveOptimizer};
-use super::settings::{Constraints, PerChannel, QpMethod, ReferenceSettings, SignalMap, Wiring};
-use crate::control::settings::classic_horizon;
-use crate::defaults::one;
+use super::settings::{MoveLawSettings, Wiring};
 use crate::iomodel::{check_monic, poly, Carima, Predictor};
-use crate::solve::qp::QpSettings;
 use crate::{Command, ControlError, Controller, Observation, Preview, Signals};
 use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
 
-fn three() -> usize {
-    3
-}
-fn unit() -> PerChannel {
-    PerChannel::All(1.0)
-}
-fn yes() -> bool {
-    true
-}
-
 /// `[controller.gpc]`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct GpcSettings {
-    /// The CARIMA model.
-    pub model: Carima,
-    /// First costed sample `N1` (default 1; the delay is the natural choice).
-    #[serde(default = "one")]
-    pub n1: usize,
-    /// Last costed sample `N2` (default 10).
-    #[serde(default = "classic_horizon")]
-    pub n2: usize,
-    /// Free moves per input `Nu` (default 3).
-    #[serde(default = "three")]
-    pub nu: usize,
-    /// Move weight `lambda` per input (default 1).
-    #[serde(default = "unit")]
-    pub lambda: PerChannel,
-    /// Tracking weight `delta` per output (default 1).
-    #[serde(default = "unit")]
-    pub output_weight: PerChannel,
-    /// `T` filter: none (`T = 1`), one polynomial for every output, or one per output; monic.
-    #[serde(default)]
-    pub t: Vec<Vec<f64>>,
-    /// Hard bounds (default none: the gain row).
-    #[serde(default)]
-    pub constraints: Constraints,
-    /// Reference trajectory (default: the setpoint preview).
-    #[serde(default)]
-    pub reference: ReferenceSettings,
-    /// Signals and operating point.
-    #[serde(default)]
-    pub signals: SignalMap,
-    /// QP settings (when constrained; the interior point's).
-    #[serde(default)]
-    pub qp: QpSettings,
-    /// How the constrained moves are found (default `active_set`).
-    #[serde(default)]
-    pub qp_method: QpMethod,
-    /// Compute the planned inputs and predicted outputs for the diagnostics (default true).
-    #[serde(default = "yes")]
-    pub predictions: bool,
-}
-
-impl GpcSettings {
-    /// Defaults around a model.
-    pub fn new(model: Carima) -> Self {
-        GpcSettings {
-            model,
-            n1: 1,
-            n2: 10,
-            nu: 3,
-            lambda: unit(),
-            output_weight: unit(),
-            t: Vec::new(),
-            constraints: Constraints::default(),
-            reference: ReferenceSettings::default(),
-            signals: SignalMap::default(),
-            qp: QpSettings::default(),
-            qp_method: QpMethod::default(),
-            predictions: true,
-        }
-    }
-}
+pub type GpcSettings = MoveLawSettings<Carima>;
 
 /// The unconstrained SISO law in R-S-T form (see the module docs); serialises as
 /// `{"gain": [...], "r": [1, r1, ...], "s": [s0, ...], "t": [t1, ..., tN2], "t_filter": [1, ...]}`.
@@ -141,6 +66,11 @@ impl GpcDesign {
     /// `gpc.model.tf[0][0].a`, `gpc.t[0]`, `gpc.nu`, ...).
     pub fn new(s: &GpcSettings) -> Result<Self, ControlError> {
         s.model.validate().map_err(|e| e.within("gpc.model"))?;
+        if s.settle_tolerance.is_some() {
+            return Err(ControlError::Config(
+                "gpc.settle_tolerance: the settling check is DMC's; a CARIMA model has none".into(),
+            ));
+        }
         let (ny, nu) = (s.model.outputs(), s.model.inputs());
         let t: Vec<Vec<f64>> = match s.t.len() {
             0 => vec![vec![1.0]; ny],

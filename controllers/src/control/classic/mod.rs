@@ -43,4 +43,6 @@ pub use gpc::{Gpc, GpcDesign, GpcSettings, RstLaw};
 pub use mac::{Mac, MacSettings};
 pub use pfc::{Basis, Pfc, PfcModel, PfcSettings};
 pub use prediction::{dynamic_matrix, Horizon, Layout, MoveOptimizer};
-pub use settings::{Bounds, Constraints, PerChannel, QpMethod, ReferenceSettings, SignalMap};
+pub use settings::{
+    Bounds, Constraints, MoveLawSettings, PerChannel, QpMethod, ReferenceSettings, SignalMap,
+};

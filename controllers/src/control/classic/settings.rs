@@ -1,5 +1,8 @@
 //! Settings pieces shared by the classic controllers, and their wiring to named signals.
 
+use crate::control::settings::classic_horizon;
+use crate::defaults::one;
+use crate::solve::qp::QpSettings;
 use crate::{ControlError, Observation, Preview, Signals};
 use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
@@ -94,6 +97,89 @@ impl Constraints {
             && self.du_max.is_none()
             && self.y_min.is_none()
             && self.y_max.is_none()
+    }
+}
+
+fn three() -> usize {
+    3
+}
+fn unit() -> PerChannel {
+    PerChannel::All(1.0)
+}
+fn yes() -> bool {
+    true
+}
+
+/// `[controller.dmc]` and `[controller.gpc]`: the two move laws of [`super::prediction`] differ
+/// only in the model that predicts (`M`: a step response for DMC, a CARIMA model for GPC); each
+/// refuses the one key that belongs to the other's model (`t` is GPC's, `settle_tolerance` DMC's).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MoveLawSettings<M> {
+    /// The model that predicts.
+    pub model: M,
+    /// First costed sample `N1` (default 1; for GPC the delay is the natural choice).
+    #[serde(default = "one")]
+    pub n1: usize,
+    /// Last costed sample `N2`, the prediction horizon (default 10).
+    #[serde(default = "classic_horizon")]
+    pub n2: usize,
+    /// Free moves per input `Nu`, the control horizon (default 3).
+    #[serde(default = "three")]
+    pub nu: usize,
+    /// Move weight `lambda` per input (default 1).
+    #[serde(default = "unit")]
+    pub lambda: PerChannel,
+    /// Tracking weight `delta` per output (default 1).
+    #[serde(default = "unit")]
+    pub output_weight: PerChannel,
+    /// GPC: the `T` filter, none (`T = 1`), one monic polynomial for every output, or one per
+    /// output.
+    #[serde(default)]
+    pub t: Vec<Vec<f64>>,
+    /// DMC: relative tolerance of the step response's settling check (default 0.01).
+    #[serde(default)]
+    pub settle_tolerance: Option<f64>,
+    /// Hard bounds (default none: the gain row).
+    #[serde(default)]
+    pub constraints: Constraints,
+    /// Reference trajectory (default: the setpoint preview).
+    #[serde(default)]
+    pub reference: ReferenceSettings,
+    /// Signals and operating point.
+    #[serde(default)]
+    pub signals: SignalMap,
+    /// QP settings (when constrained; the interior point's).
+    #[serde(default)]
+    pub qp: QpSettings,
+    /// How the constrained moves are found (default `active_set`).
+    #[serde(default)]
+    pub qp_method: QpMethod,
+    /// Compute the planned inputs and predicted outputs for the diagnostics (default true; off,
+    /// an unconstrained step is the gain-row dot products only).
+    #[serde(default = "yes")]
+    pub predictions: bool,
+}
+
+impl<M> MoveLawSettings<M> {
+    /// Defaults around a model.
+    pub fn new(model: M) -> Self {
+        MoveLawSettings {
+            model,
+            n1: 1,
+            n2: classic_horizon(),
+            nu: three(),
+            lambda: unit(),
+            output_weight: unit(),
+            t: Vec::new(),
+            settle_tolerance: None,
+            constraints: Constraints::default(),
+            reference: ReferenceSettings::default(),
+            signals: SignalMap::default(),
+            qp: QpSettings::default(),
+            qp_method: QpMethod::default(),
+            predictions: yes(),
+        }
     }
 }
 
