@@ -12,7 +12,7 @@
 //!
 //! Run: `cargo bench -p mpc-controllers --bench unicycle -- --warm-up-time 1 --measurement-time 3`.
 
-use criterion::{criterion_group, criterion_main, Criterion};
+use criterion::{criterion_group, Criterion};
 use mpc_controllers::control::mpc::{Mpc, MpcSettings};
 use mpc_controllers::control::nmpc::{Nmpc, NmpcMode, NmpcSettings};
 use mpc_controllers::model::Dynamics;
@@ -98,6 +98,8 @@ fn lmpc(n: usize) -> Box<dyn Controller> {
         u_max = [0.6, 1.5]
         [model]
         source = "linearize"
+        [qp]
+        dense_solver = "active_set"
         "#
     ))
     .unwrap();
@@ -169,6 +171,75 @@ impl Loop {
 
 const HORIZONS: [usize; 3] = [5, 10, 15];
 
+/// The environment variable that makes the bench binary count instead of time: `name:N` runs
+/// one 70 s loop of that controller, its steps inside [`counted_step`] (what callgrind counts).
+const COUNT_VAR: &str = "UNICYCLE_COUNT_ONLY";
+
+/// One controller step, not inlined so that callgrind can collect inside it alone.
+#[inline(never)]
+fn counted_step(l: &mut Loop) -> (f64, u32) {
+    l.step()
+}
+
+/// Instructions per step of each controller and horizon, by callgrind on this binary in
+/// [`COUNT_VAR`] mode (collection only inside [`counted_step`]); `None` without valgrind.
+fn instructions_per_step(name: &str, n: usize) -> Option<f64> {
+    let exe = std::env::current_exe().ok()?;
+    let out = std::env::temp_dir().join(format!("unicycle-callgrind-{name}-{n}.out"));
+    let status = std::process::Command::new("valgrind")
+        .arg("--tool=callgrind")
+        .arg(format!("--callgrind-out-file={}", out.display()))
+        .arg("--toggle-collect=*counted_step*")
+        .arg(&exe)
+        .env(COUNT_VAR, format!("{name}:{n}"))
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .status()
+        .ok()?;
+    let text = std::fs::read_to_string(&out).ok()?;
+    let _ = std::fs::remove_file(&out);
+    if !status.success() {
+        return None;
+    }
+    let total: f64 = text
+        .lines()
+        .find_map(|l| {
+            l.strip_prefix("summary:")
+                .or_else(|| l.strip_prefix("totals:"))
+        })?
+        .split_whitespace()
+        .next()?
+        .parse()
+        .ok()?;
+    Some(total / STEPS as f64)
+}
+
+/// [`COUNT_VAR`] mode: one loop of `STEPS` counted steps.
+fn count_only(spec: &str) {
+    let (name, n) = spec.split_once(':').expect("name:N");
+    let n: usize = n.parse().expect("N");
+    let make = CONTROLLERS
+        .iter()
+        .find(|c| c.0 == name)
+        .expect("a controller name")
+        .1;
+    let mut l = Loop::new(make(n), n, reference());
+    for _ in 0..STEPS {
+        counted_step(&mut l);
+    }
+}
+
+/// The thread's CPU time in seconds (unaffected by other processes on a loaded machine).
+fn thread_cpu() -> f64 {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: clock_gettime writes the timespec it is given.
+    unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
+    ts.tv_sec as f64 + ts.tv_nsec as f64 * 1e-9
+}
+
 fn bench(c: &mut Criterion) {
     let refs = reference();
     let mut g = c.benchmark_group("unicycle");
@@ -179,27 +250,62 @@ fn bench(c: &mut Criterion) {
         }
     }
     g.finish();
-    println!("\n| controller | N | median (us) | p99 (us) | iterations per step |");
-    println!("|---|---|---|---|---|");
+    if std::env::args().any(|a| a == "--profile-time") {
+        return;
+    }
+    table(&refs);
+}
+
+/// The effort table over whole 70 s loops: per step the wall time's median and p99, the
+/// thread CPU time's median, the iterations, and callgrind's instruction count.
+fn table(refs: &[DVector<f64>]) {
+    println!();
+    println!("| controller | N | median (us) | p99 (us) | CPU median (us) | iterations per step | instructions per step |");
+    println!("|---|---|---|---|---|---|---|");
+    // Criterion's filter (a free argument with a letter, not a flag's number) selects rows too.
+    let filters: Vec<String> = std::env::args()
+        .skip(1)
+        .filter(|a| !a.starts_with('-') && a.chars().any(char::is_alphabetic))
+        .collect();
     for ((name, make), n) in CONTROLLERS.iter().flat_map(|c| HORIZONS.map(|n| (*c, n))) {
-        let mut l = Loop::new(make(n), n, refs.clone());
-        let mut times = Vec::new();
+        let id = format!("{name}_n{n}");
+        if !filters.is_empty() && !filters.iter().any(|f| id.contains(f.as_str())) {
+            continue;
+        }
+        let mut l = Loop::new(make(n), n, refs.to_vec());
+        let mut wall = Vec::new();
+        let mut cpu = Vec::new();
         let mut iters = 0u64;
         for _ in 0..3 * STEPS {
+            let c0 = thread_cpu();
             let (t, i) = l.step();
-            times.push(t);
+            cpu.push(thread_cpu() - c0);
+            wall.push(t);
             iters += u64::from(i);
         }
-        times.sort_by(f64::total_cmp);
-        let q = |p: f64| times[((times.len() - 1) as f64 * p).round() as usize] * 1e6;
+        wall.sort_by(f64::total_cmp);
+        cpu.sort_by(f64::total_cmp);
+        let q = |v: &[f64], p: f64| v[((v.len() - 1) as f64 * p).round() as usize] * 1e6;
+        let count = instructions_per_step(name, n)
+            .map(|c| format!("{:.0}", c))
+            .unwrap_or_else(|| "- (no valgrind)".into());
         println!(
-            "| {name} | {n} | {:.1} | {:.1} | {:.2} |",
-            q(0.5),
-            q(0.99),
-            iters as f64 / times.len() as f64
+            "| {name} | {n} | {:.1} | {:.1} | {:.1} | {:.2} | {count} |",
+            q(&wall, 0.5),
+            q(&wall, 0.99),
+            q(&cpu, 0.5),
+            iters as f64 / wall.len() as f64
         );
     }
 }
 
 criterion_group!(benches, bench);
-criterion_main!(benches);
+
+fn main() {
+    if let Ok(spec) = std::env::var(COUNT_VAR) {
+        count_only(&spec);
+        return;
+    }
+    benches();
+    Criterion::default().configure_from_args().final_summary();
+}

@@ -7,7 +7,7 @@ use crate::solve::dense_qp::DenseQp;
 use nalgebra::{DMatrix, DVector};
 
 /// A row of the condensed QPs (`G` row fixed, bounds refreshed per solve).
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub(crate) enum Row {
     /// `u_min <= U_j[i] <= u_max`.
     U(usize, usize),

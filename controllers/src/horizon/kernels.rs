@@ -6,6 +6,7 @@ use nalgebra::DMatrix;
 
 /// `y = A x` (or `y += A x`) for a column-major `A` with `y.len()` rows; `A`'s first `x.len()`
 /// columns are used.
+#[inline]
 pub(crate) fn gemv_cm(y: &mut [f64], a: &[f64], x: &[f64], accumulate: bool) {
     if !accumulate {
         y.fill(0.0);
@@ -27,6 +28,7 @@ pub(crate) fn gemv_cm(y: &mut [f64], a: &[f64], x: &[f64], accumulate: bool) {
     }
 }
 
+#[inline]
 pub(crate) fn gemv_fixed<const R: usize>(y: &mut [f64], a: &[f64], x: &[f64]) {
     let y: &mut [f64; R] = y.try_into().expect("y has R entries");
     for (col, &xv) in a.chunks_exact(R).zip(x) {
@@ -37,6 +39,7 @@ pub(crate) fn gemv_fixed<const R: usize>(y: &mut [f64], a: &[f64], x: &[f64]) {
 }
 
 /// `y += alpha A' x` for a column-major `A` with `x.len()` rows; `A`'s first `y.len()` columns.
+#[inline]
 pub(crate) fn gemv_t_cm(y: &mut [f64], a: &[f64], x: &[f64], alpha: f64) {
     // Short columns get loops of a fixed length (unrolled by the compiler).
     match x.len() {
@@ -53,6 +56,7 @@ pub(crate) fn gemv_t_cm(y: &mut [f64], a: &[f64], x: &[f64], alpha: f64) {
     }
 }
 
+#[inline]
 pub(crate) fn gemv_t_fixed<const R: usize>(y: &mut [f64], a: &[f64], x: &[f64], alpha: f64) {
     let x: &[f64; R] = x.try_into().expect("x has R entries");
     for (yv, col) in y.iter_mut().zip(a.chunks_exact(R)) {
@@ -294,5 +298,32 @@ pub(crate) fn hessian_sweep<const NA: usize>(
                 }
             }
         }
+    }
+}
+
+/// The upper triangle of `H[..c, ..c] += s M' W M` for a column-major `M` (`r` rows, its first
+/// `c` columns used) and a symmetric `W` (`r x r`), `H` column-major with `ld` rows; `wm` is a
+/// workspace of at least `r c` entries. Only the leading `c` columns are touched, so the zero
+/// tail of a move response costs nothing.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn add_congruence_upper(
+    h: &mut [f64],
+    ld: usize,
+    m: &[f64],
+    r: usize,
+    c: usize,
+    w: &[f64],
+    s: f64,
+    wm: &mut [f64],
+) {
+    if r == 0 || c == 0 {
+        return;
+    }
+    let wm = &mut wm[..r * c];
+    for (out, col) in wm.chunks_exact_mut(r).zip(m.chunks_exact(r)) {
+        gemv_cm(out, w, col, false);
+    }
+    for (j, wj) in wm.chunks_exact(r).enumerate() {
+        gemv_t_cm(&mut h[j * ld..j * ld + j + 1], m, wj, s);
     }
 }

@@ -65,6 +65,18 @@ impl DiscreteModel {
         }
     }
 
+    /// [`Self::from_linearization`] taking the linearisation (no copy of `A`, `B`).
+    pub fn from_owned_linearization(lin: crate::model::Linearization) -> Self {
+        let mut e = lin.f0;
+        e.gemv(-1.0, &lin.a, &lin.x0, 1.0);
+        e.gemv(-1.0, &lin.b, &lin.u0, 1.0);
+        DiscreteModel {
+            a: lin.a,
+            b: lin.b,
+            e,
+        }
+    }
+
     pub(crate) fn check(&self, nx: usize, nu: usize) -> Result<(), ControlError> {
         if self.a.shape() != (nx, nx) || self.b.shape() != (nx, nu) || self.e.len() != nx {
             return Err(ControlError::Dimension(format!(

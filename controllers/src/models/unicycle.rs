@@ -152,6 +152,28 @@ impl Dynamics for Unicycle {
             y0: x.clone(),
         })
     }
+    fn linearize_state(
+        &self,
+        x: &DVector<f64>,
+        u: &DVector<f64>,
+        dt: Option<f64>,
+    ) -> Result<Linearization, ModelError> {
+        Self::check(x, u)?;
+        let (f0, a, b) = match dt {
+            Some(dt) => self.step_jac(&vec3(x), [u[0], u[1]], dt),
+            None => rate_jac(&vec3(x), [u[0], u[1]]),
+        };
+        Ok(Linearization {
+            a: DMatrix::from_column_slice(3, 3, a.as_slice()),
+            b: DMatrix::from_column_slice(3, 2, b.as_slice()),
+            c: DMatrix::zeros(0, 3),
+            d: DMatrix::zeros(0, 2),
+            x0: x.clone(),
+            u0: u.clone(),
+            f0: DVector::from_column_slice(f0.as_slice()),
+            y0: DVector::zeros(0),
+        })
+    }
     fn state_names(&self) -> Vec<String> {
         self.names.to_vec()
     }

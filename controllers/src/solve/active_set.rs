@@ -30,22 +30,19 @@ pub struct ActiveSet {
     np: DVector<f64>,
     rr: Vec<f64>,
     gx: DVector<f64>,
+    /// Sides tried before the most violated one (a warm start's guess).
+    prefer: Vec<(usize, f64)>,
+    /// The Cholesky factor, row-major (workspace of [`Self::refactor`]).
+    lrow: Vec<f64>,
 }
 
 impl ActiveSet {
     /// Factors `H` (symmetric positive definite); `None` when it is not.
     pub fn new(h: &DMatrix<f64>) -> Option<Self> {
         let n = h.nrows();
-        let chol = h.clone().cholesky()?;
-        // J = L^-T: solve L X = I, transpose.
-        let linv = chol.l().solve_lower_triangular(&DMatrix::identity(n, n))?;
-        let j0 = linv.transpose();
-        if j0.iter().any(|v| !v.is_finite()) {
-            return None;
-        }
-        Some(ActiveSet {
-            j: j0.clone(),
-            j0,
+        let mut a = ActiveSet {
+            j0: DMatrix::zeros(n, n),
+            j: DMatrix::zeros(n, n),
             r: DMatrix::zeros(n, n),
             active: Vec::with_capacity(n),
             u: Vec::with_capacity(n),
@@ -54,7 +51,79 @@ impl ActiveSet {
             np: DVector::zeros(n),
             rr: vec![0.0; n],
             gx: DVector::zeros(0),
-        })
+            prefer: Vec::new(),
+            lrow: Vec::new(),
+        };
+        a.refactor(h).then_some(a)
+    }
+
+    /// Factors a new `H` into the existing workspace (resized when its size changed); false
+    /// when `H` is not square, symmetric positive definite and finite (the factor is then
+    /// unusable until the next successful call).
+    pub fn refactor(&mut self, h: &DMatrix<f64>) -> bool {
+        let n = h.nrows();
+        if h.ncols() != n {
+            return false;
+        }
+        if self.j0.nrows() != n {
+            *self = ActiveSet {
+                j0: DMatrix::zeros(n, n),
+                j: DMatrix::zeros(n, n),
+                r: DMatrix::zeros(n, n),
+                active: Vec::with_capacity(n),
+                u: Vec::with_capacity(n),
+                d: DVector::zeros(n),
+                z: DVector::zeros(n),
+                np: DVector::zeros(n),
+                rr: vec![0.0; n],
+                gx: DVector::zeros(0),
+                prefer: Vec::new(),
+                lrow: Vec::new(),
+            };
+        }
+        // Cholesky H = L L', L row-major in `lrow` (contiguous dot products), then J0 = L^-T
+        // column by column (row c of J0 is L^-1 e_c, in `rr`).
+        self.lrow.clear();
+        self.lrow.resize(n * n, 0.0);
+        let l = &mut self.lrow;
+        for j in 0..n {
+            let (done, rest) = l.split_at_mut(j * n);
+            let lj = &mut rest[..n];
+            for i in 0..j {
+                let li = &done[i * n..i * n + i];
+                let v = h[(j, i)] - dot(li, &lj[..i]);
+                lj[i] = v / done[i * n + i];
+            }
+            let dj = h[(j, j)] - dot(&lj[..j], &lj[..j]);
+            if !(dj > 0.0 && dj.is_finite()) {
+                return false;
+            }
+            lj[j] = dj.sqrt();
+        }
+        self.j0.fill(0.0);
+        for c in 0..n {
+            for i in c..n {
+                let li = &l[i * n..i * n + i];
+                let v = if i == c { 1.0 } else { 0.0 } - dot(&li[c..], &self.rr[c..i]);
+                self.rr[i] = v / l[i * n + i];
+                self.j0[(c, i)] = self.rr[i];
+            }
+        }
+        !self.j0.iter().any(|v| !v.is_finite())
+    }
+
+    /// Sides to try first in the next solve, in order (`(row, sign)`, sign `+1` for the lower
+    /// bound, `-1` for the upper): a guess of the working set, e.g. the previous solution's
+    /// shifted by one sample. Any violated side may enter the dual method, so the guess changes
+    /// the path, never the solution.
+    pub fn set_preferred(&mut self, sides: &[(usize, f64)]) {
+        self.prefer.clear();
+        self.prefer.extend_from_slice(sides);
+    }
+
+    /// The active sides of the last solve (`(row, sign)` as [`Self::set_preferred`]).
+    pub fn active_sides(&self) -> &[(usize, f64)] {
+        &self.active
     }
 
     /// Solves from the unconstrained minimiser `x` (overwritten with the solution); returns the
@@ -85,24 +154,9 @@ impl ActiveSet {
             }
         };
         loop {
-            // Step 1: the most violated side.
+            // Step 1: a violated preferred side, else the most violated side.
             self.gx.gemv(1.0, g, x, 0.0);
-            let mut p: Option<(usize, f64)> = None;
-            let mut worst = 0.0;
-            for r in 0..m {
-                for sign in [1.0, -1.0] {
-                    let b = if sign > 0.0 { lo[r] } else { hi[r] };
-                    if !b.is_finite() || self.active.contains(&(r, sign)) {
-                        continue;
-                    }
-                    let s = slack(self.gx[r], r, sign);
-                    let tol = 1e-10 * (1.0 + b.abs());
-                    if s < -tol && s < worst {
-                        worst = s;
-                        p = Some((r, sign));
-                    }
-                }
-            }
+            let p = self.entering(lo, hi);
             let Some((pr, ps)) = p else {
                 return Ok(changes);
             };
@@ -173,6 +227,45 @@ impl ActiveSet {
                 self.drop_side(kdrop);
             }
         }
+    }
+
+    /// The side to add: the first violated preferred side, else the most violated one (`None`
+    /// when every side holds to `1e-10 (1 + |bound|)`), from the row values in `self.gx`.
+    fn entering(&self, lo: &DVector<f64>, hi: &DVector<f64>) -> Option<(usize, f64)> {
+        let m = self.gx.len();
+        // The signed violation of a side, when it is violated beyond the tolerance.
+        let violation = |r: usize, sign: f64| {
+            let b = if sign > 0.0 { lo[r] } else { hi[r] };
+            if !b.is_finite() || self.active.contains(&(r, sign)) {
+                return None;
+            }
+            let s = if sign > 0.0 {
+                self.gx[r] - b
+            } else {
+                b - self.gx[r]
+            };
+            (s < -1e-10 * (1.0 + b.abs())).then_some(s)
+        };
+        if let Some(&side) = self
+            .prefer
+            .iter()
+            .find(|&&(r, sign)| r < m && violation(r, sign).is_some())
+        {
+            return Some(side);
+        }
+        let mut best = None;
+        let mut worst = 0.0;
+        for r in 0..m {
+            for sign in [1.0, -1.0] {
+                if let Some(s) = violation(r, sign) {
+                    if s < worst {
+                        worst = s;
+                        best = Some((r, sign));
+                    }
+                }
+            }
+        }
+        best
     }
 
     /// `x = -H^-1 c` from the factor (`H^-1 = J0 J0'`).
@@ -273,6 +366,10 @@ pub fn solve_dense(aset: &mut ActiveSet, qp: &DenseQp) -> Result<QpSolution, Str
     })
 }
 
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| x * y).sum()
+}
+
 /// `(J_a, J_b) <- (c J_a + s J_b, -s J_a + c J_b)`.
 fn rotate_columns(j: &mut DMatrix<f64>, a: usize, b: usize, c: f64, s: f64) {
     for r in 0..j.nrows() {
@@ -360,6 +457,57 @@ mod tests {
             }
         }
         assert!(total_changes > 100);
+    }
+
+    /// A preferred working set changes the path, not the minimiser: random QPs solved cold,
+    /// then warm from their own active set, from a wrong guess and after a refactor of a
+    /// workspace of another size, against each other and the KKT conditions.
+    #[test]
+    fn warm_start_and_refactor_keep_the_minimiser() {
+        let mut rng = Rng(0x5eed);
+        let mut fewer = 0;
+        for case in 0..100 {
+            let n = 2 + case % 10;
+            let m = 2 * n;
+            let f = DMatrix::from_fn(n + 2, n, |_, _| rng.next());
+            let h = f.transpose() * f + DMatrix::identity(n, n) * 0.05;
+            let c = DVector::from_fn(n, |_, _| 5.0 * rng.next());
+            let g = DMatrix::from_fn(m, n, |_, _| rng.next());
+            let lo = DVector::from_fn(m, |_, _| -0.2 - 0.3 * rng.next().abs());
+            let hi = DVector::from_fn(m, |_, _| 0.2 + 0.3 * rng.next().abs());
+            let solve = |a: &mut ActiveSet| {
+                let mut x = DVector::zeros(n);
+                a.unconstrained_minimiser(&c, &mut x);
+                let k = a.solve(&g, &lo, &hi, &mut x, 500).unwrap();
+                (x, k)
+            };
+            let mut cold = ActiveSet::new(&h).unwrap();
+            let (x0, k0) = solve(&mut cold);
+            // KKT: H x + c = -G' z with the signed multipliers, z of the right sign per side.
+            let z = DVector::from_vec(cold.row_multipliers(m));
+            let stat = &h * &x0 + &c + g.transpose() * &z;
+            assert!(
+                stat.amax() < 1e-9,
+                "case {case}: stationarity {:e}",
+                stat.amax()
+            );
+            let mut other = ActiveSet::new(&DMatrix::identity(n + 3, n + 3)).unwrap();
+            assert!(other.refactor(&h));
+            let own: Vec<(usize, f64)> = cold.active_sides().to_vec();
+            for guess in [own.clone(), vec![(0, 1.0), (m - 1, -1.0), (m + 5, 1.0)]] {
+                other.set_preferred(&guess);
+                let (x, k) = solve(&mut other);
+                assert!(
+                    (&x - &x0).amax() < 1e-10,
+                    "case {case}: |dx| {:e}",
+                    (&x - &x0).amax()
+                );
+                if guess == own && k < k0 {
+                    fewer += 1;
+                }
+            }
+        }
+        assert!(fewer > 0, "the right working set never saved a change");
     }
 
     #[test]

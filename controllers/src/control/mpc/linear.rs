@@ -2,7 +2,7 @@
 //! sparse or condensed and solved by the dense interior point or Clarabel, the model-dependent
 //! matrices cached between solves.
 
-use crate::horizon::condensed::{build_condensed, refresh_condensed, Condensed};
+use crate::horizon::condensed::{build_condensed, refresh_condensed, Condensed, Row};
 use crate::horizon::kernels::gemv_cm;
 use crate::horizon::sparse::assemble_sparse;
 use crate::horizon::{DiscreteModel, Formulation, MpcInput, MpcProblem, StageModels};
@@ -11,6 +11,7 @@ use crate::solve::dense_qp::{DenseQp, DenseQpSolver};
 use crate::solve::qp::{DenseSolver, Qp, QpSettings, QpSolution, QpSolver, QpStatus};
 use crate::ControlError;
 use nalgebra::{DMatrix, DVector};
+use std::sync::OnceLock;
 
 /// The optimal plan of one solve.
 #[derive(Debug, Clone)]
@@ -46,7 +47,9 @@ pub struct LinearMpc {
     models: StageModels,
     qp: QpSolver,
     dense_solver: DenseQpSolver,
-    target_pinv: DMatrix<f64>,
+    /// The steady-target pseudo-inverse of the first model, computed at the first
+    /// [`Self::target`] after a model change (a per-stage model along a reference never needs it).
+    target_pinv: OnceLock<DMatrix<f64>>,
     condensed: Option<Condensed>,
     /// The buffers of a condensed QP of an earlier model, reused by the next build.
     spare: Option<Condensed>,
@@ -58,10 +61,12 @@ pub struct LinearMpc {
     matrices_current: bool,
     dense_fallbacks: u64,
     matrix_builds: u64,
-    /// The active-set factor of the condensed Hessian (`None` until built, or not positive
-    /// definite); `aset_tried` once built for the current matrices.
+    /// The active-set workspace and the factor of the condensed Hessian (`None` until first
+    /// built); `aset_tried` once factored for the current matrices, `aset_ok` when that
+    /// factorisation succeeded (positive definite).
     aset: Option<ActiveSet>,
     aset_tried: bool,
+    aset_ok: bool,
     aset_fallbacks: u64,
 }
 
@@ -81,7 +86,7 @@ impl LinearMpc {
         Ok(LinearMpc {
             dense_solver: DenseQpSolver::new(qp.clone())?,
             qp: QpSolver::new(qp)?,
-            target_pinv: target_pinv(&prob, &model),
+            target_pinv: OnceLock::new(),
             prob,
             models: StageModels::Constant(model),
             condensed: None,
@@ -94,6 +99,7 @@ impl LinearMpc {
             matrix_builds: 0,
             aset: None,
             aset_tried: false,
+            aset_ok: false,
             aset_fallbacks: 0,
         })
     }
@@ -162,7 +168,7 @@ impl LinearMpc {
             let first = models.first();
             let cur = self.models.first();
             if first.a != cur.a || first.b != cur.b {
-                self.target_pinv = target_pinv(&self.prob, first);
+                self.target_pinv = OnceLock::new();
             }
             self.retire_condensed();
             self.matrices_current = false;
@@ -197,7 +203,6 @@ impl LinearMpc {
 
     /// Marks the condensed QP stale, keeping its buffers for the next build.
     fn retire_condensed(&mut self) {
-        self.aset = None;
         self.aset_tried = false;
         if let Some(c) = self.condensed.take() {
             self.spare = Some(c);
@@ -218,7 +223,10 @@ impl LinearMpc {
         rhs.rows_mut(0, nx)
             .copy_from(&(-(&self.models.first().e + w) * TARGET_DYN_WEIGHT));
         rhs.rows_mut(nx, self.prob.nz()).copy_from(&(r - z_off));
-        let sol = &self.target_pinv * rhs;
+        let pinv = self
+            .target_pinv
+            .get_or_init(|| target_pinv(&self.prob, self.models.first()));
+        let sol = pinv * rhs;
         (sol.rows(0, nx).into_owned(), sol.rows(nx, nu).into_owned())
     }
 
@@ -316,13 +324,21 @@ impl LinearMpc {
         let mut via_active_set = None;
         if self.qp.settings().dense_solver == DenseSolver::ActiveSet {
             if !self.aset_tried {
-                self.aset = ActiveSet::new(&c.qp.h);
+                self.aset_ok = match self.aset.as_mut() {
+                    Some(a) => a.refactor(&c.qp.h),
+                    None => {
+                        self.aset = ActiveSet::new(&c.qp.h);
+                        self.aset.is_some()
+                    }
+                };
                 self.aset_tried = true;
             }
-            via_active_set = self
-                .aset
-                .as_mut()
-                .and_then(|a| active_set::solve_dense(a, &c.qp).ok());
+            if let Some(a) = self.aset.as_mut().filter(|_| self.aset_ok) {
+                via_active_set = active_set::solve_dense(a, &c.qp).ok();
+                // Warm start: the next solve tries this working set shifted by one sample.
+                let shifted = shifted_sides(&c.rows, a.active_sides());
+                a.set_preferred(&shifted);
+            }
             if via_active_set.is_none() {
                 self.aset_fallbacks += 1;
             }
@@ -376,6 +392,27 @@ impl LinearMpc {
         plan.slack_max = sol.x[nv..].iter().fold(0.0_f64, |m, &v| m.max(v));
         plan
     }
+}
+
+/// The working set of a condensed QP moved one sample on (the rows of move `j` or sample `t`
+/// to those of `j - 1`, `t - 1`; rows of the first move or sample are dropped): the guess of
+/// the next solve's working set when the horizon recedes.
+fn shifted_sides(rows: &[Row], active: &[(usize, f64)]) -> Vec<(usize, f64)> {
+    let earlier = |row: Row| match row {
+        Row::U(j, i) if j > 0 => Some(Row::U(j - 1, i)),
+        Row::Du(j, i) if j > 0 => Some(Row::Du(j - 1, i)),
+        Row::SoftHi(t, s) if t > 1 => Some(Row::SoftHi(t - 1, s)),
+        Row::SoftLo(t, s) if t > 1 => Some(Row::SoftLo(t - 1, s)),
+        _ => None,
+    };
+    active
+        .iter()
+        .filter_map(|&(r, sign)| {
+            let want = earlier(*rows.get(r)?)?;
+            let to = rows.iter().position(|&row| row == want)?;
+            Some((to, sign))
+        })
+        .collect()
 }
 
 /// A dense QP by the interior point (Clarabel when it ends unconverged, counted in

@@ -78,7 +78,7 @@ impl ReferenceLinearization {
         let mut u_ref = Vec::with_capacity(np);
         for k in 0..np {
             let (x, u) = (pick(k, &self.state), pick(k, &self.input));
-            let m = DiscreteModel::from_linearization(&d.linearize_state(&x, &u, Some(dt))?);
+            let m = DiscreteModel::from_owned_linearization(d.linearize_state(&x, &u, Some(dt))?);
             if m.a
                 .iter()
                 .chain(m.b.iter())
