@@ -63,14 +63,26 @@ pub struct MergeArgs {
     out: PathBuf,
 }
 
-/// Bad input (exit 2), or runs that did not end ok (exit 1).
+/// Bad input (exit 2), runs that did not end ok (exit 1), or a stop on SIGINT / SIGTERM
+/// (exit 130).
 pub enum Outcome {
     Input(String),
     Failed(String),
+    Interrupted(String),
 }
 
 fn input(e: SweepError) -> Outcome {
     Outcome::Input(e.to_string())
+}
+
+/// [`input`], with a folder that cannot be written named as such.
+fn written(out: &std::path::Path, e: SweepError) -> Outcome {
+    match e {
+        SweepError::Write(w) => {
+            Outcome::Input(format!("{}: cannot write results: {w}", out.display()))
+        }
+        e => input(e),
+    }
 }
 
 fn each<T>(texts: &[String], f: impl Fn(&str) -> Result<T, SweepError>) -> Result<Vec<T>, Outcome> {
@@ -132,7 +144,7 @@ pub fn sweep(a: SweepArgs) -> Result<(), Outcome> {
         out: Some(out.clone()),
         resume: a.resume,
     };
-    let result = sweep::run(&def, &opts).map_err(input)?;
+    let result = sweep::run(&def, &opts).map_err(|e| written(&out, e))?;
     print!("{}", sweep::aggregate::markdown(&def, &result.rows));
     println!(
         "\n{} cases ({} run now, {:.1} s), {} runs failed; written {}",
@@ -142,6 +154,9 @@ pub fn sweep(a: SweepArgs) -> Result<(), Outcome> {
         result.failed(),
         out.display()
     );
+    if let Some(why) = result.interrupted {
+        return Err(Outcome::Interrupted(why));
+    }
     outcome(&result.rows)
 }
 
@@ -157,7 +172,7 @@ fn outcome(rows: &[SweepRow]) -> Result<(), Outcome> {
 
 /// Runs `merge`, prints the merged sweep.md.
 pub fn merge(a: MergeArgs) -> Result<(), Outcome> {
-    let rows = sweep::folder::merge(&a.dirs, &a.out).map_err(input)?;
+    let rows = sweep::folder::merge(&a.dirs, &a.out).map_err(|e| written(&a.out, e))?;
     let text = std::fs::read_to_string(a.out.join("sweep.md")).unwrap_or_default();
     print!("{text}");
     println!(

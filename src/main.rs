@@ -200,17 +200,21 @@ fn design(kind: DesignKind, a: &DesignArgs) -> Result<(), Failure> {
 
 fn identify(world: &Path, out: Option<PathBuf>, set: &[String]) -> Result<(), Failure> {
     let study = Study::load(world, set).map_err(input)?;
-    let id = mpc_testbed::identify::identify(study.scenario(), study.rig()).map_err(input)?;
     let dir =
         out.unwrap_or_else(|| PathBuf::from("runs").join(format!("{}-identify", study.name())));
+    report::publish::check(&dir, "model.toml").map_err(|e| unwritable(&dir, e))?;
+    let id = mpc_testbed::identify::identify(study.scenario(), study.rig()).map_err(input)?;
     let text = id.model.to_toml().map_err(input)?;
-    report::write_file(&dir.join("model.toml"), text.as_bytes()).map_err(input)?;
     let period = study.scenario().period;
     let mut csv = String::from("t,u,y\n");
     for (k, (u, y)) in id.u.iter().zip(&id.y).enumerate() {
         csv += &format!("{},{u},{y}\n", k as f64 * period);
     }
-    report::write_file(&dir.join("response.csv"), csv.as_bytes()).map_err(input)?;
+    report::publish::publish(&dir, "model.toml", |tmp| {
+        report::write_file(&tmp.join("model.toml"), text.as_bytes())?;
+        report::write_file(&tmp.join("response.csv"), csv.as_bytes())
+    })
+    .map_err(|e| unwritable(&dir, e))?;
     println!("  {:<24} {}", "source", id.model.source);
     for (k, v) in &id.model.fit {
         println!("  {k:<24} {v}");
@@ -228,6 +232,11 @@ fn identify(world: &Path, out: Option<PathBuf>, set: &[String]) -> Result<(), Fa
     );
     println!("  {:<24} {}", "written", dir.display());
     Ok(())
+}
+
+/// An output folder that cannot be written: bad input (exit 2), nothing left behind.
+fn unwritable(dir: &Path, e: impl std::fmt::Display) -> Failure {
+    Failure::Input(format!("{}: cannot write results: {e}", dir.display()))
 }
 
 fn input_error(e: impl std::fmt::Display) -> Failure {
@@ -272,8 +281,16 @@ fn main() -> ExitCode {
         let only = matches!(cli.command, Command::Sweep(_)).then_some("sweep");
         progress::install(Box::new(Bars { only }));
     }
-    if let Err(e) = mpc_testbed::interrupt::install() {
-        eprintln!("warning: SIGINT and SIGTERM keep their default action: {e}");
+    // Only the commands that stop cleanly on a request take the signals; the others (short, or
+    // writing their folder at the end) keep the default action: the process ends at once.
+    let stoppable = matches!(
+        cli.command,
+        Command::Run { .. } | Command::Compare { .. } | Command::Sweep(_)
+    );
+    if stoppable {
+        if let Err(e) = mpc_testbed::interrupt::install() {
+            eprintln!("warning: SIGINT and SIGTERM keep their default action: {e}");
+        }
     }
     match execute(cli.command) {
         Ok(()) => ExitCode::SUCCESS,
@@ -296,6 +313,7 @@ fn failure(o: cli_sweep::Outcome) -> Failure {
     match o {
         cli_sweep::Outcome::Input(m) => Failure::Input(m),
         cli_sweep::Outcome::Failed(m) => Failure::Run(m),
+        cli_sweep::Outcome::Interrupted(m) => Failure::Interrupted(m),
     }
 }
 
@@ -370,6 +388,15 @@ fn dynamics(
 }
 
 fn plan(world: &Path, out: Option<PathBuf>, set: &[String]) -> Result<(), Failure> {
+    const MARKER: &str = "plan.csv";
+    let out_or = |name: &str| {
+        out.clone()
+            .unwrap_or_else(|| PathBuf::from("runs").join(name))
+    };
+    // The planner runs while the study loads: a bad --out is refused before it.
+    if let Some(d) = &out {
+        report::publish::check(d, MARKER).map_err(|e| unwritable(d, e))?;
+    }
     let study = Study::load(world, set).map_err(input)?;
     let Some(plan) = study.plan() else {
         return Err(Failure::Input(format!(
@@ -377,16 +404,20 @@ fn plan(world: &Path, out: Option<PathBuf>, set: &[String]) -> Result<(), Failur
             world.display()
         )));
     };
-    let dir = out.unwrap_or_else(|| PathBuf::from("runs").join(format!("{}-plan", study.name())));
-    let write =
-        |name: &str, bytes: &[u8]| report::write_file(&dir.join(name), bytes).map_err(input);
-    write("plan.csv", &plan.dense.to_csv())?;
-    if let Some(k) = &plan.knots {
-        write("plan_knots.csv", &k.to_csv())?;
-    }
+    let dir = out_or(&format!("{}-plan", study.name()));
+    report::publish::publish(&dir, MARKER, |tmp| {
+        report::write_file(&tmp.join("plan.csv"), &plan.dense.to_csv())?;
+        if let Some(k) = &plan.knots {
+            report::write_file(&tmp.join("plan_knots.csv"), &k.to_csv())?;
+        }
+        if let Some(r) = &plan.report {
+            let json = serde_json::to_string_pretty(r).unwrap_or_default();
+            report::write_file(&tmp.join("plan.json"), json.as_bytes())?;
+        }
+        Ok(())
+    })
+    .map_err(|e| unwritable(&dir, e))?;
     if let Some(r) = &plan.report {
-        let json = serde_json::to_string_pretty(r).unwrap_or_default();
-        write("plan.json", json.as_bytes())?;
         print!("{}", report::plan_table(r));
     }
     println!("  {:<24} {}", "written", dir.display());
@@ -408,10 +439,15 @@ fn compare(
     let study = Study::load(world, set).map_err(input)?;
     let dir =
         out.unwrap_or_else(|| PathBuf::from("runs").join(format!("{}-compare", study.name())));
-    let c = report::compare::compare(&study, kinds, &dir).map_err(input)?;
+    let c = report::compare::compare(&study, kinds, &dir).map_err(|e| match e {
+        report::compare::CompareError::Write(e) => unwritable(&dir, e),
+        e => input(e),
+    })?;
     print!("{}", c.markdown);
     println!("\nwritten {}", c.dir.display());
-    if c.all_ok {
+    if let Some(why) = c.interrupted {
+        Err(Failure::Interrupted(why))
+    } else if c.all_ok {
         Ok(())
     } else {
         Err(Failure::Run(
@@ -429,11 +465,11 @@ fn run(
 ) -> Result<(), Failure> {
     let study = Study::load(world, set).map_err(input)?;
     let kind = controller.unwrap_or(study.default_controller());
+    let dir = out.unwrap_or_else(|| PathBuf::from("runs").join(format!("{}-{kind}", study.name())));
+    report::publish::check(&dir, report::RUN_MARKER).map_err(|e| unwritable(&dir, e))?;
     let log = study.run(kind).map_err(input)?;
     let summary = report::summarize(&study, &log);
-    let dir = out.unwrap_or_else(|| PathBuf::from("runs").join(format!("{}-{kind}", study.name())));
-    report::write_run_folder(&dir, &study, &log, &summary)
-        .map_err(|e| Failure::Input(format!("{}: cannot write results: {e}", dir.display())))?;
+    report::write_run_folder(&dir, &study, &log, &summary).map_err(|e| unwritable(&dir, e))?;
     if json {
         println!(
             "{}",

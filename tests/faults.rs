@@ -220,3 +220,47 @@ fn a_solver_cap_on_a_controller_without_a_solver_is_an_error() {
     assert_eq!(e.key, "faults.solver_iterations");
     assert!(e.message.contains("no QP solver"), "{e}");
 }
+
+/// trajectory.csv of `log` as a header and rows of numbers.
+fn table(s: &Study, log: &RunLog) -> (Vec<String>, Vec<Vec<f64>>) {
+    let _ = s;
+    let text = String::from_utf8(mpc_testbed::report::trajectory_csv(log)).unwrap();
+    let mut lines = text.lines();
+    let header = lines.next().unwrap().split(',').map(String::from).collect();
+    let rows = lines
+        .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
+        .collect();
+    (header, rows)
+}
+
+#[test]
+fn the_log_has_what_a_faulty_actuator_gave_beside_the_command() {
+    let s = study(
+        "[[faults.actuator]]\njoint = \"cart\"\nkind = \"saturated\"\nstart = 1.0\nvalue = 0.2\n",
+        &[],
+    );
+    let log = run(&s, ControllerKind::Lqr);
+    let (header, rows) = table(&s, &log);
+    let at = |name: &str| header.iter().position(|h| h == name).unwrap();
+    let (t, u, applied) = (at("t"), at("u.cart"), at("applied.cart"));
+    assert_eq!(applied, u + 1, "beside the command");
+    let mut clipped = 0;
+    for r in &rows {
+        // Before the fault the actuator gives the command; from 1 s the command clipped to 0.2.
+        let expected = if r[t] < 1.0 - 1e-9 {
+            r[u]
+        } else {
+            r[u].clamp(-0.2, 0.2)
+        };
+        assert_eq!(r[applied], expected, "t = {}", r[t]);
+        clipped += usize::from(r[applied] != r[u]);
+    }
+    assert!(clipped > 0, "the fault never acted");
+    // Without actuator faults the columns are as they always were.
+    let plain = run(&study("", &[]), ControllerKind::Lqr);
+    let (h, _) = table(&s, &plain);
+    assert!(!h.iter().any(|c| c.starts_with("applied.")), "{h:?}");
+    let mut expected = header.clone();
+    expected.remove(applied);
+    assert_eq!(h, expected);
+}

@@ -93,12 +93,15 @@ proptest! {
         q in list_arg(),
         v in list_arg(),
     ) {
-        let out = Command::new(env!("CARGO_BIN_EXE_mpc-testbed"))
-            .args(["dynamics", asset(robot).to_str().unwrap(), "--root", root])
+        let mut cmd = Command::new(env!("CARGO_BIN_EXE_mpc-testbed"));
+        cmd.args(["dynamics", asset(robot).to_str().unwrap(), "--root", root])
             .arg(format!("--q={q}"))
-            .arg(format!("--v={v}"))
-            .output()
-            .unwrap();
+            .arg(format!("--v={v}"));
+        // Below the case bound: the child is killed and the case fails with its input.
+        let limit = std::time::Duration::from_millis(u64::from(fuzz::case_timeout_ms()) / 2);
+        let out = fuzz::output_within(&mut cmd, limit);
+        prop_assert!(out.is_ok(), "{}", out.unwrap_err());
+        let out = out.unwrap();
         let stderr = String::from_utf8_lossy(&out.stderr);
         let code = out.status.code();
         prop_assert!(code == Some(0) || code == Some(2), "{code:?} {stderr}");
@@ -121,4 +124,40 @@ proptest! {
     ) {
         let _ = report_for_model(&models()[m], &q, &v, &tau);
     }
+}
+
+proptest! {
+    #![proptest_config(fuzz::config(40))]
+    /// Hangs on inputs from 7 up when `FUZZ_HANG` is set (for the test below); passes at once
+    /// otherwise.
+    #[test]
+    fn hangs_from_seven_when_asked(n in 0..100u32) {
+        if std::env::var_os("FUZZ_HANG").is_some() && n >= 7 {
+            std::thread::sleep(std::time::Duration::from_secs(3600));
+        }
+    }
+}
+
+#[test]
+fn a_case_over_the_bound_fails_with_its_input_instead_of_hanging() {
+    let start = std::time::Instant::now();
+    let out = Command::new(std::env::current_exe().unwrap())
+        .args([
+            "--exact",
+            "hangs_from_seven_when_asked",
+            "--test-threads",
+            "1",
+        ])
+        .env("FUZZ_HANG", "1")
+        .env("FUZZ_CASE_TIMEOUT_MS", "300")
+        .output()
+        .unwrap();
+    let text =
+        String::from_utf8_lossy(&out.stdout).into_owned() + &String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "{text}");
+    // The case that hung, shrunk to the smallest that hangs, named with its input.
+    assert!(text.contains("child process"), "{text}");
+    assert!(text.contains("minimal failing input: n = 7"), "{text}");
+    // Each hanging case costs at most two bounds: far below the hour it would sleep.
+    assert!(start.elapsed() < std::time::Duration::from_secs(120));
 }

@@ -131,7 +131,7 @@ fn a_write_that_fails_midway_leaves_neither_the_folder_nor_its_parts() {
     // What a full disk does: some files written, then an error.
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("out");
-    let r = publish(&out, |tmp| {
+    let r = publish(&out, "a", |tmp| {
         std::fs::write(tmp.join("trajectory.csv"), "t\n0\n").unwrap();
         Err(WriteError::Io {
             path: tmp.join("summary.json"),
@@ -141,14 +141,14 @@ fn a_write_that_fails_midway_leaves_neither_the_folder_nor_its_parts() {
     assert!(r.unwrap_err().to_string().contains("No space left"));
     assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 0);
     // An earlier run's folder survives a failed rewrite whole.
-    publish(&out, |tmp| {
+    publish(&out, "a", |tmp| {
         std::fs::write(tmp.join("a"), "first").map_err(|source| WriteError::Io {
             path: tmp.join("a"),
             source,
         })
     })
     .unwrap();
-    let _ = publish(&out, |_| {
+    let _ = publish(&out, "a", |_| {
         Err(WriteError::Encode {
             path: out.clone(),
             message: "no".into(),
@@ -200,4 +200,248 @@ fn two_runs_into_one_folder_leave_one_complete_run() {
             .collect();
         assert_eq!(names, vec!["out".to_string()]);
     }
+}
+
+/// Every command that writes a folder, with `--out` set to `out` (a bad one: the folder is
+/// checked before any work).
+fn commands(out: &Path) -> Vec<(&'static str, Command)> {
+    let w = |name: &str| {
+        Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("worlds")
+            .join(name)
+    };
+    let mut list = Vec::new();
+    let mut c = bin();
+    c.arg("run")
+        .arg(world())
+        .args(["--set", "sim.duration=0.1"]);
+    list.push(("run", c));
+    let mut c = bin();
+    c.arg("compare")
+        .arg(world())
+        .args(["--controllers", "lqr,mpc", "--set", "sim.duration=0.1"]);
+    list.push(("compare", c));
+    let mut c = bin();
+    c.arg("plan").arg(w("satellite_point_to_point.toml"));
+    list.push(("plan", c));
+    let mut c = bin();
+    c.arg("identify").arg(w("gpc_camacho_bordons.toml"));
+    list.push(("identify", c));
+    let mut c = bin();
+    c.arg("sweep").arg(world()).args([
+        "--controllers",
+        "lqr",
+        "--values",
+        "sim.seed=0,1",
+        "--set",
+        "sim.duration=0.1",
+    ]);
+    list.push(("sweep", c));
+    let mut c = bin();
+    c.arg("merge").arg(out.with_extension("shard-a"));
+    list.push(("merge", c));
+    for (_, c) in &mut list {
+        c.arg("--out").arg(out);
+    }
+    list
+}
+
+fn exit_and_stderr(mut c: Command) -> (Option<i32>, String) {
+    let o = c.output().unwrap();
+    (
+        o.status.code(),
+        String::from_utf8_lossy(&o.stderr).into_owned(),
+    )
+}
+
+fn names(dir: &Path) -> Vec<String> {
+    let mut v: Vec<String> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    v.sort();
+    v
+}
+
+#[test]
+fn every_command_refuses_an_out_that_is_a_file_or_below_one_and_leaves_nothing() {
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("out");
+    std::fs::write(&file, "mine").unwrap();
+    for (name, c) in commands(&file) {
+        let (code, stderr) = exit_and_stderr(c);
+        assert_eq!(code, Some(2), "{name}: {stderr}");
+        assert!(stderr.contains("not a folder"), "{name}: {stderr}");
+        assert_eq!(std::fs::read_to_string(&file).unwrap(), "mine", "{name}");
+        assert_eq!(names(dir.path()), ["out"], "{name} left something behind");
+    }
+    for (name, c) in commands(&file.join("sub/out")) {
+        let (code, stderr) = exit_and_stderr(c);
+        assert_eq!(code, Some(2), "{name}: {stderr}");
+        assert!(stderr.contains("cannot write results"), "{name}: {stderr}");
+        assert_eq!(names(dir.path()), ["out"], "{name} left something behind");
+    }
+}
+
+#[test]
+fn every_command_refuses_to_replace_a_folder_of_other_files() {
+    // `--out ~/Documents` must not empty it: only an empty folder or one the same command
+    // wrote (it holds that command's marker file) is replaced.
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("mine");
+    std::fs::create_dir(&out).unwrap();
+    std::fs::write(out.join("notes.txt"), "keep").unwrap();
+    for (name, c) in commands(&out) {
+        let (code, stderr) = exit_and_stderr(c);
+        assert_eq!(code, Some(2), "{name}: {stderr}");
+        assert!(stderr.contains("not replaced"), "{name}: {stderr}");
+        assert_eq!(names(&out), ["notes.txt"], "{name}");
+        assert_eq!(names(dir.path()), ["mine"], "{name} left something behind");
+    }
+}
+
+#[test]
+fn plan_identify_and_compare_write_their_folder_whole_and_replace_their_own() {
+    let dir = tempfile::tempdir().unwrap();
+    let w = |name: &str| {
+        Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("worlds")
+            .join(name)
+    };
+    let out = dir.path().join("id");
+    for _ in 0..2 {
+        let mut c = bin();
+        c.arg("identify")
+            .arg(w("gpc_camacho_bordons.toml"))
+            .arg("--out")
+            .arg(&out);
+        let (code, stderr) = exit_and_stderr(c);
+        assert_eq!(code, Some(0), "{stderr}");
+        assert_eq!(names(&out), ["model.toml", "response.csv"]);
+    }
+    let out = dir.path().join("cmp");
+    for _ in 0..2 {
+        let mut c = bin();
+        c.arg("compare")
+            .arg(world())
+            .args([
+                "--controllers",
+                "lqr,mpc",
+                "--set",
+                "sim.duration=0.2",
+                "--out",
+            ])
+            .arg(&out);
+        let (code, stderr) = exit_and_stderr(c);
+        assert_eq!(code, Some(0), "{stderr}");
+        let n = names(&out);
+        for f in ["compare.md", "compare.csv", "report.html", "lqr", "mpc"] {
+            assert!(n.contains(&f.to_string()), "{f} missing: {n:?}");
+        }
+    }
+    assert_eq!(names(dir.path()), ["cmp", "id"], "hidden parts left");
+}
+
+/// Sends `signal` to `child` once `ready` holds (or after 60 s), waits; the exit code.
+fn stop(child: &mut std::process::Child, signal: &str, ready: impl Fn() -> bool) -> Option<i32> {
+    let start = Instant::now();
+    while !ready() && start.elapsed() < Duration::from_secs(60) {
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    // Well into the long case or run.
+    std::thread::sleep(Duration::from_millis(500));
+    let killed = Command::new("kill")
+        .args([signal, &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(killed.success());
+    let start = Instant::now();
+    let status = child.wait().unwrap();
+    assert!(
+        start.elapsed() < Duration::from_secs(60),
+        "{signal}: did not stop"
+    );
+    status.code()
+}
+
+#[test]
+fn an_interrupted_compare_writes_the_runs_so_far_and_says_so() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("cmp");
+    let mut child = bin()
+        .arg("compare")
+        .arg(world())
+        .args([
+            "--controllers",
+            "lqr,mpc",
+            "--set",
+            "sim.duration=100000",
+            "--out",
+        ])
+        .arg(&out)
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let start = Instant::now();
+    let code = stop(&mut child, "-INT", || {
+        start.elapsed() > Duration::from_millis(1500)
+    });
+    assert_eq!(code, Some(130));
+    // lqr was under way: its folder is complete and says it was interrupted; mpc never ran.
+    let (rows, summary) = read_run(&out.join("lqr"));
+    let status = summary["status"].as_str().unwrap();
+    assert!(
+        status.starts_with("interrupted: SIGINT at t = "),
+        "{status}"
+    );
+    assert_eq!(summary["steps"].as_u64().unwrap() as usize, rows);
+    assert!(!out.join("mpc").exists());
+    let md = std::fs::read_to_string(out.join("compare.md")).unwrap();
+    assert!(md.contains("interrupted: SIGINT at t = "), "{md}");
+    assert!(md.contains("in lqr; not run: mpc"), "{md}");
+    let csv = std::fs::read_to_string(out.join("compare.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 2, "{csv}");
+    assert_eq!(names(dir.path()), ["cmp"], "hidden parts left");
+}
+
+#[test]
+fn an_interrupted_sweep_keeps_the_finished_cases_and_says_so() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("sw");
+    // Case 0 is short, case 1 long: stopped while case 1 runs.
+    let mut child = bin()
+        .arg("sweep")
+        .arg(world())
+        .args([
+            "--controllers",
+            "lqr",
+            "--values",
+            "sim.duration=0.2,100000",
+            "--jobs",
+            "1",
+            "--out",
+        ])
+        .arg(&out)
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let first = out.join("cases/c0000/case.json");
+    assert_eq!(stop(&mut child, "-TERM", || first.is_file()), Some(130));
+    assert_eq!(
+        names(&out.join("cases")),
+        ["c0000"],
+        "the stopped case kept"
+    );
+    let md = std::fs::read_to_string(out.join("sweep.md")).unwrap();
+    assert!(
+        md.starts_with("interrupted: SIGTERM: 1 of 2 cases finished; --resume runs the rest"),
+        "{md}"
+    );
+    let csv = std::fs::read_to_string(out.join("sweep.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 2, "{csv}");
+    let (rows, summary) = read_run(&out.join("cases/c0000/lqr"));
+    assert_eq!(summary["status"], "ok");
+    assert_eq!(rows, 10);
 }

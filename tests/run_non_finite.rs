@@ -105,3 +105,53 @@ fn the_model_answers_no_query_with_a_non_finite_result() {
         other => panic!("{other:?}"),
     }
 }
+
+#[test]
+fn a_kalman_estimate_that_overflows_ends_controller_error_naming_it_and_the_time() {
+    // A sensor bias of 1.79e308 on the pole angle from 1 s: every reading is finite, but the
+    // filter's prediction (x + dt v near the largest f64) overflows. The steady-state filter
+    // (mpc) and the time-varying one (ampc) must stop, not act on a NaN estimate.
+    let path = world_path("cart_pendulum_step.toml");
+    let text = std::fs::read_to_string(&path).unwrap()
+        + "\n[[faults.sensor]]\nsignal = \"pole.q\"\nkind = \"bias\"\nstart = 1.0\nvalue = 1.79e308\n";
+    for (kind, set) in [
+        (
+            ControllerKind::Mpc,
+            "controller.mpc.estimator.kind=\"kalman\"",
+        ),
+        (ControllerKind::Ampc, "sim.seed=1"),
+    ] {
+        let study = Study::from_text(&text, &path, &["sim.duration=2.0", set]).unwrap();
+        let log = study.run(kind).unwrap();
+        let RunStatus::ControllerError(reason) = &log.status else {
+            panic!("{kind}: {:?}", log.status)
+        };
+        assert!(
+            reason.starts_with("non-finite estimator state: entry ")
+                && reason.contains(" of the Kalman estimate is "),
+            "{kind}: {reason}"
+        );
+        let t: f64 = reason
+            .split("(t = ")
+            .nth(1)
+            .and_then(|s| s.trim_end_matches(" s)").parse().ok())
+            .unwrap_or_else(|| panic!("no time in {reason}"));
+        assert!((1.0..2.0).contains(&t), "{kind}: {t}");
+        // The log ends at the step that failed: one record per period before it.
+        let period = study.scenario().period;
+        assert_eq!(log.records.len(), (t / period).round() as usize, "{kind}");
+        let dir = tempfile::tempdir().unwrap();
+        let summary = summarize(&study, &log);
+        write_run(dir.path(), &study, &log, &summary).unwrap();
+        let csv = std::fs::read_to_string(dir.path().join("trajectory.csv")).unwrap();
+        assert_eq!(csv.lines().count() - 1, log.records.len());
+        let json: serde_json::Value = serde_json::from_str(
+            &std::fs::read_to_string(dir.path().join("summary.json")).unwrap(),
+        )
+        .unwrap();
+        assert_eq!(
+            json["status"].as_str().unwrap(),
+            format!("controller_error: {reason}")
+        );
+    }
+}

@@ -212,7 +212,7 @@ fn jobs_shards_resume_and_a_failing_case() {
         std::fs::read_dir(d.join("cases"))
             .map(|e| {
                 e.flatten()
-                    .filter(|e| !e.file_name().to_string_lossy().starts_with(".tmp-"))
+                    .filter(|e| !e.file_name().to_string_lossy().starts_with('.'))
                     .filter(|e| e.path().join("case.json").is_file())
                     .count()
             })

@@ -79,6 +79,8 @@ pub struct Comparison {
     pub dir: PathBuf,
     /// True when every run ended `ok`.
     pub all_ok: bool,
+    /// Why the comparison stopped early (SIGINT / SIGTERM: which signal, where), if it did.
+    pub interrupted: Option<String>,
 }
 
 fn opt(v: Option<f64>, digits: usize) -> String {
@@ -228,42 +230,79 @@ pub enum CompareError {
     Write(#[from] WriteError),
 }
 
-/// Runs `study` with each of `kinds`, writes everything under `dir`.
+/// The file every compare folder holds (an existing folder with it may be replaced).
+pub const MARKER: &str = "compare.md";
+
+/// Runs `study` with each of `kinds` and writes everything under `dir`, which appears whole
+/// ([`super::publish`]). SIGINT or SIGTERM stops it after the run under way (whose own status
+/// says `interrupted`); the runs so far are written and [`Comparison::interrupted`] says so.
 pub fn compare(
     study: &Study,
     kinds: &[ControllerKind],
     dir: &Path,
 ) -> Result<Comparison, CompareError> {
-    let mut logs = Vec::new();
-    let mut rows = Vec::new();
+    super::publish::check(dir, MARKER)?;
+    let mut runs = Vec::new();
+    let mut interrupted = None;
     for &kind in kinds {
+        if let Some(signal) = crate::interrupt::requested() {
+            interrupted = Some(format!("{signal} before {kind}"));
+            break;
+        }
         let log = study.run(kind)?;
+        let stopped = match &log.status {
+            RunStatus::Interrupted(why) => Some(format!("{why} in {kind}")),
+            _ => None,
+        };
         let summary = summarize(study, &log);
-        write_run(&dir.join(kind.name()), study, &log, &summary)?;
-        rows.push(Row::of(
-            &summary,
-            study.scenario().world.paper.get(kind.name()),
-        ));
-        logs.push(log);
+        runs.push((log, summary));
+        if stopped.is_some() {
+            interrupted = stopped;
+            break;
+        }
     }
-    let md = markdown(study.name(), &rows);
-    write_file(&dir.join("compare.md"), md.as_bytes())?;
-    write_file(&dir.join("compare.csv"), &csv(&rows))?;
-    let runs = Runs {
-        study,
-        runs: logs
-            .iter()
-            .map(|l| (l.controller.name().to_string(), l))
-            .collect(),
-    };
-    plot::write(dir, "compare", &figure(&runs, true))?;
-    let (header, body) = cells(&rows);
-    html::write(dir, &runs, &html::Table { header, rows: body })?;
-    let all_ok = logs.iter().all(|l| l.status == RunStatus::Ok);
+    if let Some(why) = &mut interrupted {
+        let rest: Vec<&str> = kinds[runs.len()..].iter().map(|k| k.name()).collect();
+        if !rest.is_empty() {
+            why.push_str(&format!("; not run: {}", rest.join(", ")));
+        }
+    }
+    let rows: Vec<Row> = runs
+        .iter()
+        .map(|(log, summary)| {
+            Row::of(
+                summary,
+                study.scenario().world.paper.get(log.controller.name()),
+            )
+        })
+        .collect();
+    let mut md = markdown(study.name(), &rows);
+    if let Some(why) = &interrupted {
+        md.push_str(&format!("\ninterrupted: {why}\n"));
+    }
+    super::publish::publish(dir, MARKER, |tmp| {
+        for (log, summary) in &runs {
+            write_run(&tmp.join(log.controller.name()), study, log, summary)?;
+        }
+        write_file(&tmp.join("compare.md"), md.as_bytes())?;
+        write_file(&tmp.join("compare.csv"), &csv(&rows))?;
+        let figure_runs = Runs {
+            study,
+            runs: runs
+                .iter()
+                .map(|(l, _)| (l.controller.name().to_string(), l))
+                .collect(),
+        };
+        plot::write(tmp, "compare", &figure(&figure_runs, true))?;
+        let (header, body) = cells(&rows);
+        html::write(tmp, &figure_runs, &html::Table { header, rows: body })
+    })?;
+    let all_ok = runs.iter().all(|(l, _)| l.status == RunStatus::Ok);
     Ok(Comparison {
         rows,
         markdown: md,
         dir: dir.to_path_buf(),
         all_ok,
+        interrupted,
     })
 }

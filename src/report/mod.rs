@@ -411,6 +411,9 @@ pub fn trajectory_columns(log: &RunLog) -> Vec<String> {
     let mut cols = vec!["t".to_string()];
     cols.extend(log.signals.iter().map(|s| format!("plant.{s}")));
     cols.extend(log.joints.iter().map(|j| format!("u.{j}")));
+    if log.actuator_faults {
+        cols.extend(log.joints.iter().map(|j| format!("applied.{j}")));
+    }
     cols.extend(log.reference.iter().map(|r| format!("ref.{r}")));
     cols.extend(log.signals.iter().map(|s| format!("y.{s}")));
     cols.extend(["ctrl.status", "ctrl.iterations", "ctrl.saturated"].map(String::from));
@@ -448,6 +451,9 @@ pub fn trajectory_csv(log: &RunLog) -> Vec<u8> {
         let mut row = vec![num(r.t)];
         row.extend(r.truth.iter().map(|v| num(*v)));
         row.extend(r.u.iter().map(|v| num(*v)));
+        if log.actuator_faults {
+            row.extend(r.applied.iter().map(|v| num(*v)));
+        }
         row.extend(r.reference.iter().map(|v| num(*v)));
         row.extend(r.measured.iter().map(|v| num(*v)));
         row.push(r.status.to_string());
@@ -506,6 +512,9 @@ pub fn write_file(path: &Path, bytes: &[u8]) -> Result<(), WriteError> {
     })
 }
 
+/// The file every run folder holds (an existing folder with it may be replaced).
+pub const RUN_MARKER: &str = "summary.json";
+
 /// [`write_run`] into a folder that appears whole or not at all ([`publish::publish`]).
 pub fn write_run_folder(
     dir: &Path,
@@ -513,7 +522,7 @@ pub fn write_run_folder(
     log: &RunLog,
     summary: &Summary,
 ) -> Result<(), WriteError> {
-    publish::publish(dir, |tmp| write_run(tmp, study, log, summary))
+    publish::publish(dir, RUN_MARKER, |tmp| write_run(tmp, study, log, summary))
 }
 
 /// Writes the run folder `dir` (see the module docs) of a run of `study`.

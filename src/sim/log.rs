@@ -40,6 +40,9 @@ pub struct Record {
     pub reference: DVector<f64>,
     /// Commanded effort per actuated joint (before plant saturation).
     pub u: DVector<f64>,
+    /// The effort the actuators gave for `u` (the world's `[[faults.actuator]]` applied; before
+    /// the plant's input delay and saturation). Equal to `u` without actuator faults.
+    pub applied: DVector<f64>,
     /// True if the plant clipped any effort during this period.
     pub saturated: bool,
     pub status: u8,
@@ -66,6 +69,8 @@ pub struct RunLog {
     /// Link names of the plant's robot, in description order (the layout of [`Record::poses`]).
     pub links: Vec<String>,
     pub extra_names: Vec<String>,
+    /// True when the world has actuator faults: trajectory.csv then has `applied.<joint>`.
+    pub actuator_faults: bool,
     /// Names of the controller's step timings (`solve_times.csv` columns `ctrl.<name>`).
     pub timing_names: Vec<String>,
     pub records: Vec<Record>,

@@ -234,6 +234,7 @@ impl<'a> ClosedLoop<'a> {
             timings: cmd.diag.timings.iter().map(|(_, v)| *v).collect(),
             poses,
             u: cmd.u,
+            applied,
             solve_time,
         });
         let truth = self.plant.read(self.rig.layout());
@@ -303,6 +304,7 @@ impl<'a> ClosedLoop<'a> {
             joints: self.plant.actuated_names(),
             links: self.plant.link_names(),
             extra_names: self.extra_names,
+            actuator_faults: !self.scenario.faults.actuator.is_empty(),
             timing_names: self.timing_names,
             records: self.records,
             status,

@@ -423,10 +423,18 @@ pub fn page(def: &SweepDef, rows: &[SweepRow]) -> Page {
     }
 }
 
-/// Writes the aggregate files of `rows` into `dir`.
-pub fn write(dir: &Path, def: &SweepDef, rows: &[SweepRow]) -> Result<(), WriteError> {
+/// Writes the aggregate files of `rows` into `dir`; `note` (why the sweep stopped early), when
+/// given, is the first line of sweep.md.
+pub fn write(
+    dir: &Path,
+    def: &SweepDef,
+    rows: &[SweepRow],
+    note: Option<&str>,
+) -> Result<(), WriteError> {
     write_file(&dir.join("sweep.csv"), &csv(def, rows))?;
-    write_file(&dir.join("sweep.md"), markdown(def, rows).as_bytes())?;
+    let mut md = note.map(|n| format!("{n}\n\n")).unwrap_or_default();
+    md.push_str(&markdown(def, rows));
+    write_file(&dir.join("sweep.md"), md.as_bytes())?;
     match plots(def, rows) {
         Plots::Heat(h) => plot::write(dir, "sweep", &h)?,
         Plots::Figure(f) => plot::write(dir, "sweep", &f)?,

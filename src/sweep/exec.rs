@@ -42,6 +42,9 @@ pub struct SweepResult {
     pub ran: usize,
     /// Wall time of the cases run now (s).
     pub wall_time_s: f64,
+    /// Why the sweep stopped before its last case (SIGINT / SIGTERM), if it did: the cases
+    /// finished are kept, the rest left for `--resume`.
+    pub interrupted: Option<String>,
 }
 
 impl SweepResult {
@@ -83,23 +86,36 @@ pub fn run(def: &SweepDef, opts: &Options) -> Result<SweepResult, SweepError> {
         run_case(&shared.0, &shared.1, case, dir)
     })?;
     let wall_time_s = start.elapsed().as_secs_f64();
+    let ran = fresh.iter().filter(|r| r.is_some()).count();
     for (case, rows) in todo.iter().zip(fresh) {
-        done.insert(case.index, rows);
+        if let Some(rows) = rows {
+            done.insert(case.index, rows);
+        }
     }
+    let finished = done.len();
     let rows: Vec<SweepRow> = cases
         .iter()
         .filter_map(|c| done.remove(&c.index))
         .flatten()
         .collect();
+    let interrupted = (ran < todo.len()).then(|| {
+        format!(
+            "{}: {finished} of {} cases finished; --resume runs the rest",
+            crate::interrupt::requested().unwrap_or("a stop request"),
+            cases.len()
+        )
+    });
     if let Some(dir) = &opts.out {
         folder::remove_temporaries(dir);
-        aggregate::write(dir, def, &rows)?;
+        let note = interrupted.as_ref().map(|w| format!("interrupted: {w}"));
+        aggregate::write(dir, def, &rows, note.as_deref())?;
     }
     Ok(SweepResult {
         rows,
         cases: cases.len(),
-        ran: todo.len(),
+        ran,
         wall_time_s,
+        interrupted,
     })
 }
 
@@ -107,12 +123,14 @@ pub fn run(def: &SweepDef, opts: &Options) -> Result<SweepResult, SweepError> {
 /// `cases`. `run` gets the folder to write the case's run files into (with `opts.out`); a panic
 /// in it, or a case over `opts.case_timeout`, gives one failed row per controller. With
 /// `opts.out`, each case's folder is committed (case.json, then a rename) as it finishes.
+/// After SIGINT / SIGTERM ([`crate::interrupt`]) no case starts, and a case with an
+/// `interrupted` run is not committed: both give `None`.
 pub fn run_cases<F>(
     cases: &[Case],
     controllers: &[String],
     opts: &Options,
     run: F,
-) -> Result<Vec<Vec<SweepRow>>, SweepError>
+) -> Result<Vec<Option<Vec<SweepRow>>>, SweepError>
 where
     F: Fn(&Case, Option<&Path>) -> Vec<SweepRow> + Send + Sync + 'static,
 {
@@ -141,14 +159,19 @@ where
         cases
             .par_iter()
             .map(|case| {
-                let rows = one_case(case, controllers, opts, &run)?;
+                if crate::interrupt::requested().is_some() {
+                    return Ok(None);
+                }
+                let Some(rows) = one_case(case, controllers, opts, &run)? else {
+                    return Ok(None);
+                };
                 let bad = rows.iter().filter(|r| !r.ok()).count();
                 let f = failed.fetch_add(bad, Ordering::SeqCst) + bad;
                 task.set(finished.fetch_add(1, Ordering::SeqCst) as u64 + 1);
                 if f > 0 {
                     task.message(&format!("sweep ({f} runs failed)"));
                 }
-                Ok(rows)
+                Ok(Some(rows))
             })
             .collect()
     })
@@ -159,7 +182,7 @@ fn one_case<F>(
     controllers: &[String],
     opts: &Options,
     run: &Arc<F>,
-) -> Result<Vec<SweepRow>, SweepError>
+) -> Result<Option<Vec<SweepRow>>, SweepError>
 where
     F: Fn(&Case, Option<&Path>) -> Vec<SweepRow> + Send + Sync + 'static,
 {
@@ -197,11 +220,20 @@ where
             }
         }
     };
+    if rows.iter().any(|r| r.status == INTERRUPTED) {
+        if let Some(tmp) = tmp {
+            let _ = std::fs::remove_dir_all(tmp);
+        }
+        return Ok(None);
+    }
     if let (Some(dir), Some(tmp)) = (opts.out.as_deref(), tmp) {
         folder::commit(dir, &tmp, case, &rows)?;
     }
-    Ok(rows)
+    Ok(Some(rows))
 }
+
+/// The status of a run stopped by SIGINT / SIGTERM.
+const INTERRUPTED: &str = "interrupted";
 
 /// `f()`, or the panic's message.
 fn catch<T>(f: impl FnOnce() -> T) -> Result<T, String> {
@@ -339,6 +371,7 @@ mod tests {
             vec![row(case, "pid", "ok", None, None)]
         })
         .unwrap();
+        let rows: Vec<Vec<SweepRow>> = rows.into_iter().map(|r| r.unwrap()).collect();
         let status: Vec<&str> = rows.iter().map(|r| r[0].status.as_str()).collect();
         assert_eq!(status, ["ok", "panic", "timeout", "ok"]);
         assert!(rows[1][0]

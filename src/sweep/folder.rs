@@ -3,7 +3,8 @@
 //! cases; reading it back for `--resume` and for `merge`.
 
 use super::{aggregate, Case, Shard, SweepDef, SweepError, SweepRow};
-use crate::report::write_file;
+use crate::report::publish::{place, publish, sibling};
+use crate::report::{write_file, WriteError};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -27,7 +28,11 @@ pub struct CaseFile {
 
 const CASES: &str = "cases";
 const CASE_FILE: &str = "case.json";
-const TEMPORARY: &str = ".tmp-";
+/// Names of temporary folders (a case being written, a replaced one) start with this.
+const TEMPORARY: &str = ".";
+
+/// The file every sweep folder holds.
+pub const MARKER: &str = "sweep.json";
 
 fn io(path: &Path, e: impl std::fmt::Display) -> SweepError {
     SweepError::folder(path, e.to_string())
@@ -65,7 +70,9 @@ pub fn prepare(
                 "has a cases/ folder but no sweep.json: not a sweep folder this can resume",
             ));
         }
-        write_file(&path, &json(&file))?;
+        publish(dir, MARKER, |tmp| {
+            write_file(&tmp.join(MARKER), &json(&file))
+        })?;
         return Ok(BTreeMap::new());
     }
     if !resume {
@@ -98,22 +105,18 @@ pub fn prepare(
 
 /// A fresh temporary folder name for case `id` under `dir/cases`.
 pub fn temporary(dir: &Path, id: &str, tag: &str) -> PathBuf {
-    dir.join(CASES)
-        .join(format!("{TEMPORARY}{id}-{tag}-{}", std::process::id()))
+    sibling(&dir.join(CASES).join(id), tag)
 }
 
-/// Writes `case.json` into `tmp` and renames it to `dir/cases/<id>`.
+/// Writes `case.json` into `tmp` and puts it in place as `dir/cases/<id>`
+/// ([`crate::report::publish::place`]).
 pub fn commit(dir: &Path, tmp: &Path, case: &Case, rows: &[SweepRow]) -> Result<(), SweepError> {
     let file = CaseFile {
         case: case.clone(),
         rows: rows.to_vec(),
     };
     write_file(&tmp.join(CASE_FILE), &json(&file))?;
-    let target = dir.join(CASES).join(&case.id);
-    if target.exists() {
-        std::fs::remove_dir_all(&target).map_err(|e| io(&target, e))?;
-    }
-    std::fs::rename(tmp, &target).map_err(|e| io(&target, e))
+    place(tmp, &dir.join(CASES).join(&case.id)).map_err(SweepError::from)
 }
 
 /// Removes the temporary folders of unfinished cases.
@@ -149,6 +152,7 @@ pub fn read_cases(dir: &Path) -> Result<BTreeMap<usize, CaseFile>, SweepError> {
 /// `mpc-testbed merge`: the shard folders `dirs` of one sweep into `out` (their cases copied,
 /// the aggregate written). Every case must be in exactly one folder.
 pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<Vec<SweepRow>, SweepError> {
+    crate::report::publish::check(out, MARKER)?;
     let Some(first) = dirs.first() else {
         return Err(SweepError::Arg {
             arg: "merge".into(),
@@ -156,6 +160,19 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<Vec<SweepRow>, SweepError> 
         });
     };
     let head: SweepFile = read_json(&first.join("sweep.json"))?;
+    head.definition
+        .check()
+        .map_err(|e| io(&first.join("sweep.json"), e.to_string()))?;
+    if head.cases != head.definition.len() {
+        return Err(io(
+            &first.join("sweep.json"),
+            format!(
+                "cases = {} but the definition has {}",
+                head.cases,
+                head.definition.len()
+            ),
+        ));
+    }
     let mut cases: BTreeMap<usize, (CaseFile, PathBuf)> = BTreeMap::new();
     for d in dirs {
         if d == out {
@@ -200,18 +217,26 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<Vec<SweepRow>, SweepError> 
         shard: None,
         cases: head.cases,
     };
-    write_file(&out.join("sweep.json"), &json(&merged))?;
-    let mut rows = Vec::new();
-    for (c, from) in cases.values() {
-        let src = from.join(CASES).join(&c.case.id);
-        copy_dir(&src, &out.join(CASES).join(&c.case.id))?;
-        rows.extend(c.rows.iter().cloned());
-    }
-    aggregate::write(out, &head.definition, &rows)?;
+    let rows: Vec<SweepRow> = cases
+        .values()
+        .flat_map(|(c, _)| c.rows.iter().cloned())
+        .collect();
+    publish(out, MARKER, |tmp| {
+        write_file(&tmp.join(MARKER), &json(&merged))?;
+        for (c, from) in cases.values() {
+            let src = from.join(CASES).join(&c.case.id);
+            copy_dir(&src, &tmp.join(CASES).join(&c.case.id))?;
+        }
+        aggregate::write(tmp, &head.definition, &rows, None)
+    })?;
     Ok(rows)
 }
 
-fn copy_dir(from: &Path, to: &Path) -> Result<(), SweepError> {
+fn copy_dir(from: &Path, to: &Path) -> Result<(), WriteError> {
+    let io = |path: &Path, source: std::io::Error| WriteError::Io {
+        path: path.to_path_buf(),
+        source,
+    };
     std::fs::create_dir_all(to).map_err(|e| io(to, e))?;
     for e in std::fs::read_dir(from).map_err(|e| io(from, e))?.flatten() {
         let target = to.join(e.file_name());

@@ -44,7 +44,7 @@ pub mod spec;
 pub use exec::{run, run_cases, Options, SweepResult};
 pub use spec::{
     parse_dist, parse_grid, parse_shard, parse_values, Axis, Case, Dist, MonteCarlo, Shard,
-    SweepDef, SHARD_VARIABLES,
+    SweepDef, MAX_SWEEP_CASES, SHARD_VARIABLES,
 };
 
 use crate::report::compare::Row;

@@ -32,6 +32,14 @@ impl Axis {
         }
     }
 
+    /// How many values the axis has.
+    pub fn count(&self) -> usize {
+        match self {
+            Axis::Grid { n, .. } => *n,
+            Axis::Values { values, .. } => values.len(),
+        }
+    }
+
     /// The axis's values as override text.
     pub fn values(&self) -> Vec<String> {
         match self {
@@ -57,6 +65,9 @@ impl Axis {
 fn number(v: f64) -> String {
     format!("{v}")
 }
+
+/// The most cases a sweep may have: its cases are listed in memory and each leaves a folder.
+pub const MAX_SWEEP_CASES: usize = 1_000_000;
 
 /// A distribution a Monte Carlo sweep draws a key from.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -327,6 +338,20 @@ impl SweepDef {
                 ));
             }
         }
+        if self.len() > MAX_SWEEP_CASES {
+            return Err(arg_error(
+                "--grid/--values/--monte-carlo",
+                format!(
+                    "{} cases is beyond the largest sweep of {MAX_SWEEP_CASES} cases (shard a \
+                     larger study into several sweeps)",
+                    if self.len() == usize::MAX {
+                        "more than 2^64".to_string()
+                    } else {
+                        self.len().to_string()
+                    }
+                ),
+            ));
+        }
         if !super::METRICS.contains(&self.metric.as_str()) {
             return Err(arg_error(
                 "--metric",
@@ -348,11 +373,15 @@ impl SweepDef {
         }
     }
 
-    /// Number of cases.
+    /// Number of cases (saturating: [`SweepDef::check`] refuses more than
+    /// [`MAX_SWEEP_CASES`]).
     pub fn len(&self) -> usize {
         match &self.monte_carlo {
             Some(mc) => mc.cases,
-            None => self.axes.iter().map(|a| a.values().len()).product(),
+            None => self
+                .axes
+                .iter()
+                .fold(1usize, |n, a| n.saturating_mul(a.count())),
         }
     }
 

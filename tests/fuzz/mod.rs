@@ -12,7 +12,20 @@ use mpc_testbed::robot::{parse_urdf_str, LoadOptions, RootJoint};
 use proptest::test_runner::Config;
 use std::path::{Path, PathBuf};
 
-/// Cases of a quick run (the suite), or `FUZZ_CASES` when set (a campaign).
+/// The bound on one case (ms), `FUZZ_CASE_TIMEOUT_MS` when set. A case takes milliseconds;
+/// the bound only has to tell a hang from a loaded machine.
+pub fn case_timeout_ms() -> u32 {
+    std::env::var("FUZZ_CASE_TIMEOUT_MS")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(30_000)
+}
+
+/// Cases of a quick run (the suite), or `FUZZ_CASES` when set (a campaign), each bounded in
+/// time: with a `timeout`, proptest runs the cases in a child process (the test binary run
+/// again on this one test) and kills it when a case goes a whole bound without finishing; the
+/// case fails, and is shrunk and reported with its input, instead of hanging the test. A case
+/// that aborts the process (a stack overflow) is reported the same way.
 pub fn config(quick: u32) -> Config {
     let cases = std::env::var("FUZZ_CASES")
         .ok()
@@ -22,8 +35,50 @@ pub fn config(quick: u32) -> Config {
         cases,
         failure_persistence: None,
         max_shrink_iters: 2000,
+        timeout: case_timeout_ms(),
         ..Config::default()
     }
+}
+
+/// Runs `cmd` (stdout and stderr captured), killing it after `limit`: the output, or a message
+/// naming the bound when it had to be killed.
+pub fn output_within(
+    cmd: &mut std::process::Command,
+    limit: std::time::Duration,
+) -> Result<std::process::Output, String> {
+    use std::io::Read;
+    use std::process::Stdio;
+    let mut child = cmd
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .map_err(|e| format!("cannot start: {e}"))?;
+    let drain = |mut r: Box<dyn Read + Send>| {
+        std::thread::spawn(move || {
+            let mut buf = Vec::new();
+            let _ = r.read_to_end(&mut buf);
+            buf
+        })
+    };
+    let out = drain(Box::new(child.stdout.take().expect("piped")));
+    let err = drain(Box::new(child.stderr.take().expect("piped")));
+    let start = std::time::Instant::now();
+    let status = loop {
+        if let Some(s) = child.try_wait().map_err(|e| e.to_string())? {
+            break s;
+        }
+        if start.elapsed() > limit {
+            let _ = child.kill();
+            let _ = child.wait();
+            return Err(format!("still running after {limit:?}: killed"));
+        }
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    };
+    Ok(std::process::Output {
+        status,
+        stdout: out.join().unwrap_or_default(),
+        stderr: err.join().unwrap_or_default(),
+    })
 }
 
 /// Where the fuzzed URDF "lives" (relative meshes resolve against its folder; none exist).

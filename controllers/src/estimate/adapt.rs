@@ -157,6 +157,11 @@ impl ModelEstimator {
     pub fn covariance(&self) -> &DMatrix<f64> {
         &self.p
     }
+
+    /// The parameters `[A B e]'` ((nx + nu + 1) x nx), as [`Estimator::step`] gives them.
+    pub fn parameters(&self) -> &DMatrix<f64> {
+        &self.theta
+    }
 }
 
 /// One sample of a [`ModelEstimator`]: the observed transition `(x, u) -> x_next`.

@@ -6,7 +6,24 @@ pub mod adapt;
 pub mod disturbance;
 pub mod kalman;
 
+use crate::ControlError;
 use nalgebra::{DMatrix, DVector};
+
+/// Ends a step whose estimate went non-finite: the error names the first such entry of `what`
+/// (e.g. `the Kalman estimate`). A non-finite estimate cannot recover (every later update mixes
+/// it in), so the controller stops instead of acting on it; the run then ends
+/// `controller_error` with the time.
+pub fn check_finite<'a>(
+    what: &str,
+    values: impl IntoIterator<Item = &'a f64>,
+) -> Result<(), ControlError> {
+    match values.into_iter().enumerate().find(|(_, v)| !v.is_finite()) {
+        Some((i, v)) => Err(ControlError::Failed(format!(
+            "non-finite estimator state: entry {i} of {what} is {v}"
+        ))),
+        None => Ok(()),
+    }
+}
 
 /// A recursive estimator, stepped once per sample with what that sample brings.
 pub trait Estimator {

@@ -79,8 +79,22 @@ impl Rls {
     }
 
     /// One update with the regressor `phi` and the measurement `y`; returns the a-priori error
-    /// `y - phi' theta`. A non-finite sample is skipped (returns NaN, the estimate unchanged).
+    /// `y - phi' theta`. A non-finite sample, or one whose update would make `theta` or `P`
+    /// non-finite (an overflow), is skipped (returns NaN, the estimate unchanged): the state
+    /// stays finite by construction.
     pub fn update(&mut self, phi: &[f64], y: f64) -> f64 {
+        let (theta, p) = (self.theta.clone(), self.p.clone());
+        let err = self.update_unchecked(phi, y);
+        let finite = |m: &[f64]| m.iter().all(|v| v.is_finite());
+        if !(finite(self.theta.as_slice()) && finite(self.p.as_slice())) {
+            self.theta = theta;
+            self.p = p;
+            return f64::NAN;
+        }
+        err
+    }
+
+    fn update_unchecked(&mut self, phi: &[f64], y: f64) -> f64 {
         let n = self.theta.len();
         if phi.len() != n || !y.is_finite() || phi.iter().any(|v| !v.is_finite()) {
             return f64::NAN;
@@ -114,5 +128,33 @@ impl Rls {
     /// Current covariance `P`.
     pub fn covariance(&self) -> &DMatrix<f64> {
         &self.p
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn settings(p0: f64) -> RlsSettings {
+        RlsSettings {
+            p0,
+            ..RlsSettings::default()
+        }
+    }
+
+    #[test]
+    fn an_update_that_would_overflow_is_skipped_and_the_state_kept() {
+        // Every input is finite and so is the gain's denominator (1 + 1e-100), but the step
+        // err * P phi = 1e300 * 1e100 overflows: the update must not leave inf behind.
+        let mut rls = Rls::new(&[0.5], &settings(1e300)).unwrap();
+        let before = rls.clone();
+        assert!(rls.update(&[1e-200], 1e300).is_nan());
+        assert_eq!(rls, before);
+        // A sample of ordinary size still moves the estimate towards y / phi.
+        let mut rls = Rls::new(&[0.5], &settings(1e3)).unwrap();
+        for _ in 0..50 {
+            rls.update(&[1.0], 2.0);
+        }
+        assert!((rls.theta()[0] - 2.0).abs() < 1e-3, "{:?}", rls.theta());
     }
 }

@@ -36,7 +36,7 @@ use crate::control::state_reader::StateReader;
 use crate::estimate::adapt::{EstimationSettings, ModelEstimator, StateTransition};
 use crate::estimate::disturbance::{Augmentation, Disturbance};
 use crate::estimate::kalman::{KalmanSample, LinearKalman};
-use crate::estimate::{Estimator, Measurement, Transition};
+use crate::estimate::{check_finite, Estimator, Measurement, Transition};
 use crate::horizon::{DiscreteModel, MpcInput, StageModels};
 use crate::model::{Dynamics, ModelError};
 use crate::solve::riccati::dare;
@@ -597,12 +597,7 @@ impl Controller for Mpc {
                         offset: &offset,
                     },
                 });
-                if let Some(i) = s.iter().position(|v| !v.is_finite()) {
-                    return Err(ControlError::Failed(format!(
-                        "non-finite estimator state: entry {i} of the Kalman estimate is {}",
-                        s[i]
-                    )));
-                }
+                check_finite("the Kalman estimate", s.iter())?;
                 (
                     s.rows(0, self.nx).into_owned(),
                     s.rows(self.nx, self.nd).into_owned(),
@@ -613,6 +608,9 @@ impl Controller for Mpc {
         let np = self.core.problem().np;
         let ltv = self.reference_stages(reference, np);
         let (model, mut fallback_reason) = self.prediction_model(&xh, &dh, d_prior);
+        if let Some(est) = &self.estimator {
+            check_finite("the model estimate [A B e]", est.parameters().iter())?;
+        }
         let ltv = match (ltv, fallback_reason.is_none()) {
             (Ok(Some(st)), true) => {
                 let models = StageModels::PerStage(st.models);
