@@ -72,6 +72,10 @@ fn nmpc(n: usize) -> Box<dyn Controller> {
         u_min: Some(vec![-0.6, -1.5]),
         u_max: Some(vec![0.6, 1.5]),
         kkt_tolerance: 1e-6,
+        qp: mpc_controllers::solve::qp::QpSettings {
+            dense_solver: mpc_controllers::solve::qp::DenseSolver::ActiveSet,
+            ..Default::default()
+        },
         ..Default::default()
     };
     Box::new(

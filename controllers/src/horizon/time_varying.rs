@@ -70,23 +70,6 @@ pub(crate) fn free_response(models: &StageModels, fx: &mut [DVector<f64>]) {
     }
 }
 
-/// Adds one stage's condensed tracking cost `2 s M' W M` to `h` and `2 s M' W r` to `g`, with
-/// `M = C Sx` (nz x nv) and `r` the stage's residual at zero moves; `wm` is a workspace
-/// (nz x nv).
-pub(crate) fn add_stage_cost(
-    h: &mut DMatrix<f64>,
-    g: &mut DVector<f64>,
-    m: &DMatrix<f64>,
-    w: &DMatrix<f64>,
-    r: &DVector<f64>,
-    s: f64,
-    wm: &mut DMatrix<f64>,
-) {
-    wm.gemm(1.0, w, m, 0.0);
-    h.gemm_tr(2.0 * s, m, wm, 1.0);
-    g.gemv_tr(2.0 * s, wm, r, 1.0);
-}
-
 /// The maps and the moves' Hessian of the condensed QP for per-stage models and a weight
 /// schedule, into `c` (see [`super::condensed::build_condensed`]).
 ///

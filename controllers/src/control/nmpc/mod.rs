@@ -172,6 +172,8 @@ pub struct Nmpc {
     qp: QpSolver,
     dense: DenseQpSolver,
     dense_solver: DenseSolver,
+    /// The active set's workspace, refactored per QP and warm-started from the last working set.
+    aset: Option<crate::solve::active_set::ActiveSet>,
     guess: Option<Iterate>,
     plan: Vec<DVector<f64>>,
     plan_age: usize,
@@ -418,6 +420,7 @@ impl Nmpc {
             qp: QpSolver::new(s.qp.clone())?,
             dense: DenseQpSolver::new(s.qp.clone())?,
             dense_solver: s.qp.dense_solver,
+            aset: None,
             guess: None,
             plan: Vec::new(),
             plan_age: 0,

@@ -2,7 +2,8 @@
 //! point with its polish, or Clarabel).
 
 use super::*;
-use crate::horizon::time_varying::{add_stage_cost, free_response, move_responses};
+use crate::horizon::kernels::{add_congruence_upper, gemv_cm, gemv_t_cm};
+use crate::horizon::time_varying::{free_response, move_responses};
 use crate::solve::active_set::ActiveSet;
 use crate::solve::dense_qp::solve_with_clarabel;
 
@@ -180,35 +181,46 @@ impl Nmpc {
         free_response(&lin.models, &mut fx);
         let mut h = DMatrix::<f64>::zeros(n, n);
         let mut g = DVector::<f64>::zeros(n);
+        // The upper triangle first (input terms, then the stages' congruences), mirrored below.
         let (hu, gu) = self.input_terms(it, refs, u_prev);
         for (i, j, v) in hu {
             h[(i, j)] += v;
-            if i != j {
-                h[(j, i)] += v;
-            }
         }
         g.rows_mut(0, nv).copy_from(&gu);
         {
-            let mut hv = DMatrix::<f64>::zeros(nv, nv);
-            let mut gv = DVector::<f64>::zeros(nv);
-            let mut wm = DMatrix::zeros(nz, nv);
+            // Stage k: M = Cz_k Sx_k (its first min(k, Nc) blocks), r = z_k - ref_k + Cz_k f_k;
+            // H += 2 M' Q_k M, g += 2 M' Q_k r.
+            let (mut m, mut wm) = (vec![0.0; nz * nv], vec![0.0; nz * nv]);
+            let (mut r, mut w) = (vec![0.0; nz], DMatrix::<f64>::zeros(nz, nz));
             for k in 1..=np {
-                let m = &lin.cz[k] * &sx[k];
-                let r = &lin.z[k] - &refs.z[k] + &lin.cz[k] * &fx[k];
-                let w = DMatrix::from_diagonal(self.qk(k));
-                add_stage_cost(&mut hv, &mut gv, &m, &w, &r, 1.0, &mut wm);
+                let cols = k.min(nc) * nu;
+                let (cz, sxk) = (lin.cz[k].as_slice(), sx[k].as_slice());
+                for col in 0..cols {
+                    let out = &mut m[col * nz..(col + 1) * nz];
+                    gemv_cm(out, cz, &sxk[col * nx..(col + 1) * nx], false);
+                }
+                gemv_cm(&mut r, cz, fx[k].as_slice(), false);
+                let q = self.qk(k);
+                for i in 0..nz {
+                    r[i] = 2.0 * q[i] * (r[i] + lin.z[k][i] - refs.z[k][i]);
+                    w[(i, i)] = q[i];
+                }
+                gemv_t_cm(&mut g.as_mut_slice()[..cols], &m, &r, 1.0);
+                add_congruence_upper(
+                    h.as_mut_slice(),
+                    n,
+                    &m,
+                    nz,
+                    cols,
+                    w.as_slice(),
+                    2.0,
+                    &mut wm,
+                );
             }
-            let mut hview = h.view_mut((0, 0), (nv, nv));
-            hview += hv;
-            let mut gview = g.rows_mut(0, nv);
-            gview += gv;
         }
-        // Symmetrise against round-off.
         for c in 0..n {
             for r in 0..c {
-                let v = 0.5 * (h[(r, c)] + h[(c, r)]);
-                h[(r, c)] = v;
-                h[(c, r)] = v;
+                h[(c, r)] = h[(r, c)];
             }
         }
         // The QP objective is J less a constant (P = 2 W, q = 2 W res): the L1 penalty enters as
@@ -216,59 +228,75 @@ impl Nmpc {
         for e in nv..n {
             g[e] = self.rho;
         }
-        // Rows: input bounds, soft rows, slack signs.
-        let mut rows: Vec<(DVector<f64>, f64, f64)> = Vec::new();
+        // Rows (entries, bounds): input bounds, soft rows, slack signs.
+        let mut entries: Vec<(usize, usize, f64)> = Vec::new();
+        let (mut lo, mut hi) = (Vec::new(), Vec::new());
         for j in 0..nc {
             for i in 0..nu {
-                let mut gr = DVector::zeros(n);
-                gr[j * nu + i] = 1.0;
-                rows.push((
-                    gr,
+                let (l, u) = (
                     self.move_lo[j][i] - it.u[j][i],
                     self.move_hi[j][i] - it.u[j][i],
-                ));
+                );
+                if l.is_finite() || u.is_finite() {
+                    entries.push((lo.len(), j * nu + i, 1.0));
+                    lo.push(l);
+                    hi.push(u);
+                }
             }
         }
-        for k in 1..=np {
-            if ns == 0 {
-                break;
-            }
+        for k in (1..=np).filter(|_| ns > 0) {
             let csk = &lin.cs[k] * &sx[k];
             let off = &lin.s[k] + &lin.cs[k] * &fx[k];
             for s in 0..ns {
                 let e = nv + (k - 1) * ns + s;
-                if self.soft_hi[s].is_finite() {
-                    let mut gr = DVector::zeros(n);
-                    gr.rows_mut(0, nv).copy_from(&csk.row(s).transpose());
-                    gr[e] = -1.0;
-                    rows.push((gr, f64::NEG_INFINITY, self.soft_hi[s] - off[s]));
-                }
-                if self.soft_lo[s].is_finite() {
-                    let mut gr = DVector::zeros(n);
-                    gr.rows_mut(0, nv).copy_from(&csk.row(s).transpose());
-                    gr[e] = 1.0;
-                    rows.push((gr, self.soft_lo[s] - off[s], f64::INFINITY));
+                for (bound, sign) in [(self.soft_hi[s], -1.0), (self.soft_lo[s], 1.0)] {
+                    if !bound.is_finite() {
+                        continue;
+                    }
+                    let row = lo.len();
+                    entries.extend((0..nv).map(|c| (row, c, csk[(s, c)])));
+                    entries.push((row, e, sign));
+                    if sign < 0.0 {
+                        lo.push(f64::NEG_INFINITY);
+                        hi.push(bound - off[s]);
+                    } else {
+                        lo.push(bound - off[s]);
+                        hi.push(f64::INFINITY);
+                    }
                 }
             }
         }
         for e in nv..n {
-            let mut gr = DVector::zeros(n);
-            gr[e] = 1.0;
-            rows.push((gr, 0.0, f64::INFINITY));
+            entries.push((lo.len(), e, 1.0));
+            lo.push(0.0);
+            hi.push(f64::INFINITY);
         }
-        rows.retain(|r| r.1.is_finite() || r.2.is_finite());
-        let mut qp = DenseQp::zeros(n, rows.len());
+        let mut qp = DenseQp::zeros(n, lo.len());
         qp.h = h;
         qp.c = g;
-        for (i, (gr, lo, hi)) in rows.into_iter().enumerate() {
-            qp.g.row_mut(i).copy_from(&gr.transpose());
-            qp.lo[i] = lo;
-            qp.hi[i] = hi;
+        for (r, c, v) in entries {
+            qp.g[(r, c)] = v;
         }
-        // The Hessian changes with every linearisation: the active set factors it per QP.
+        qp.lo = DVector::from_vec(lo);
+        qp.hi = DVector::from_vec(hi);
+        // The Hessian changes with every linearisation: the active set refactors it per QP and
+        // tries the last QP's working set first.
         let exact = match self.dense_solver {
-            DenseSolver::ActiveSet => ActiveSet::new(&qp.h)
-                .and_then(|mut a| crate::solve::active_set::solve_dense(&mut a, &qp).ok()),
+            DenseSolver::ActiveSet => {
+                let aset = match self.aset.as_mut() {
+                    Some(a) => a.refactor(&qp.h).then_some(a),
+                    None => {
+                        self.aset = ActiveSet::new(&qp.h);
+                        self.aset.as_mut()
+                    }
+                };
+                aset.and_then(|a| {
+                    let sol = crate::solve::active_set::solve_dense(a, &qp).ok();
+                    let last = a.active_sides().to_vec();
+                    a.set_preferred(&last);
+                    sol
+                })
+            }
             _ => None,
         };
         let (x, iterations) = if let Some(sol) = exact {

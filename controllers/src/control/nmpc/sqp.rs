@@ -21,40 +21,51 @@ pub(super) struct SqpOutcome {
 }
 
 impl Nmpc {
-    /// Input part of the cost at moves `u`.
-    pub(super) fn input_cost(&self, u: &[DVector<f64>], refs: &Refs, u_prev: &DVector<f64>) -> f64 {
+    /// Input part of the cost at moves `u + alpha du` (`du` empty: at `u`).
+    pub(super) fn input_cost_along(
+        &self,
+        u: &[DVector<f64>],
+        du: &[DVector<f64>],
+        alpha: f64,
+        refs: &Refs,
+        u_prev: &DVector<f64>,
+    ) -> f64 {
+        let at = |j: usize, i: usize| u[j][i] + du.get(j).map_or(0.0, |d| alpha * d[i]);
         let mut j = 0.0;
         for k in 0..self.np {
-            let d = self.input(u, k) - &refs.u[k];
-            j += d.component_mul(&d).dot(&self.r);
+            let b = self.blk(k);
+            for i in 0..self.nu {
+                let d = at(b, i) + self.u_off[k][i] - refs.u[k][i];
+                j += self.r[i] * d * d;
+            }
         }
         if self.rdu.iter().any(|&v| v != 0.0) {
             for m in 0..self.nc {
-                let d = if m == 0 {
-                    &u[0] - u_prev
-                } else {
-                    &u[m] - &u[m - 1]
-                };
-                j += d.component_mul(&d).dot(&self.rdu);
+                for i in 0..self.nu {
+                    let prev = if m == 0 { u_prev[i] } else { at(m - 1, i) };
+                    let d = at(m, i) - prev;
+                    j += self.rdu[i] * d * d;
+                }
             }
         }
         j
     }
 
+    /// Input part of the cost at moves `u`.
+    pub(super) fn input_cost(&self, u: &[DVector<f64>], refs: &Refs, u_prev: &DVector<f64>) -> f64 {
+        self.input_cost_along(u, &[], 0.0, refs, u_prev)
+    }
+
     /// Tracking and soft part of the cost at sample `k` from tracked values `z`, soft values `s`.
-    pub(super) fn stage_cost(
-        &self,
-        k: usize,
-        z: &DVector<f64>,
-        s: &DVector<f64>,
-        refs: &Refs,
-    ) -> f64 {
-        let e = z - &refs.z[k];
-        let mut j = e.component_mul(&e).dot(self.qk(k));
-        for i in 0..s.len() {
-            let v = (s[i] - self.soft_hi[i])
-                .max(self.soft_lo[i] - s[i])
-                .max(0.0);
+    pub(super) fn stage_cost(&self, k: usize, z: &[f64], s: &[f64], refs: &Refs) -> f64 {
+        let q = self.qk(k);
+        let mut j = 0.0;
+        for (i, zi) in z.iter().enumerate() {
+            let e = zi - refs.z[k][i];
+            j += q[i] * e * e;
+        }
+        for (i, si) in s.iter().enumerate() {
+            let v = (si - self.soft_hi[i]).max(self.soft_lo[i] - si).max(0.0);
             j += self.rho * v;
         }
         j
@@ -70,16 +81,20 @@ impl Nmpc {
         refs: &Refs,
         u_prev: &DVector<f64>,
     ) -> f64 {
-        let u: Vec<DVector<f64>> =
-            it.u.iter()
-                .zip(&step.du)
-                .map(|(u, d)| u + d * alpha)
-                .collect();
-        let mut j = self.input_cost(&u, refs, u_prev);
+        let mut j = self.input_cost_along(&it.u, &step.du, alpha, refs, u_prev);
+        // Linearised values `v0 + C (alpha dx)` into `buf`.
+        let along = |buf: &mut Vec<f64>, v0: &DVector<f64>, c: &DMatrix<f64>, dx: &DVector<f64>| {
+            buf.clear();
+            buf.extend(v0.iter().enumerate().map(|(i, v)| {
+                v + (0..dx.len())
+                    .map(|l| c[(i, l)] * (alpha * dx[l]))
+                    .sum::<f64>()
+            }));
+        };
+        let (mut z, mut s) = (Vec::new(), Vec::new());
         for k in 1..=self.np {
-            let dx = &step.dx[k] * alpha;
-            let z = &lin.z[k] + &lin.cz[k] * &dx;
-            let s = &lin.s[k] + &lin.cs[k] * &dx;
+            along(&mut z, &lin.z[k], &lin.cz[k], &step.dx[k]);
+            along(&mut s, &lin.s[k], &lin.cs[k], &step.dx[k]);
             j += self.stage_cost(k, &z, &s, refs);
         }
         j
@@ -112,7 +127,7 @@ impl Nmpc {
             };
             let (z, _) = self.select(&self.track, x, y.as_ref(), None);
             let (s, _) = self.select(&self.soft, x, y.as_ref(), None);
-            j += self.stage_cost(k + 1, &z, &s, refs);
+            j += self.stage_cost(k + 1, z.as_slice(), s.as_slice(), refs);
         }
         (j.is_finite() && defect.is_finite()).then_some((j, defect))
     }
