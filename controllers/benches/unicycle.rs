@@ -5,7 +5,7 @@
 //!
 //! - criterion `unicycle/nmpc_n{N}`: a step of `nmpc` (converged SQP, KKT 1e-6);
 //!   `unicycle/lmpc_n{N}`: a step of `mpc` with `adapt = "reference"` (N linearisations, one
-//!   condensed QP on the dense interior point). Each timed step is a step of a closed loop against
+//!   condensed QP on the default dense solver, the dual active set). Each timed step is a step of a closed loop against
 //!   the model (warm start as in a run; the loop restarts from the offset start every 700 steps).
 //! - after criterion: over whole 70 s loops, the median and p99 of the step's wall time and the
 //!   mean SQP iterations per step, printed as the table of docs/performance.md.
@@ -72,10 +72,6 @@ fn nmpc(n: usize) -> Box<dyn Controller> {
         u_min: Some(vec![-0.6, -1.5]),
         u_max: Some(vec![0.6, 1.5]),
         kkt_tolerance: 1e-6,
-        qp: mpc_controllers::solve::qp::QpSettings {
-            dense_solver: mpc_controllers::solve::qp::DenseSolver::ActiveSet,
-            ..Default::default()
-        },
         ..Default::default()
     };
     Box::new(
@@ -102,8 +98,6 @@ fn lmpc(n: usize) -> Box<dyn Controller> {
         u_max = [0.6, 1.5]
         [model]
         source = "linearize"
-        [qp]
-        dense_solver = "active_set"
         "#
     ))
     .unwrap();

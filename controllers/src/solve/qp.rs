@@ -37,9 +37,9 @@ pub struct QpSettings {
     pub iterative_refinement: bool,
     /// Clarabel's Ruiz equilibration of the data (default true).
     pub equilibrate: bool,
-    /// Solver of the dense QPs of the condensed formulations (default `interior_point`;
-    /// `active_set` is the fastest on the condensed MPC and NMPC problems measured in
-    /// docs/performance.md). The sparse formulation always uses Clarabel.
+    /// Solver of the dense QPs of the condensed formulations (default `active_set`, the
+    /// fastest on the condensed MPC and NMPC problems measured in docs/performance.md). The
+    /// sparse formulation always uses Clarabel.
     pub dense_solver: DenseSolver,
 }
 
@@ -50,7 +50,6 @@ pub enum DenseSolver {
     /// The dense interior point of [`crate::solve::dense_qp`], same tolerances and iteration limit;
     /// when it ends on the iteration limit or a numerical failure the QP is solved again by
     /// Clarabel (infeasibility and the time limit are final).
-    #[default]
     InteriorPoint,
     /// Clarabel on the dense problem (fixed pattern, data updated in place).
     Clarabel,
@@ -59,6 +58,7 @@ pub enum DenseSolver {
     /// QP's matrices do not change (linear MPC on a fixed model). When the Hessian is not
     /// positive definite (slacks without a quadratic penalty) or the method fails, the QP goes
     /// to the interior point, as `interior_point` does.
+    #[default]
     ActiveSet,
 }
 
@@ -72,7 +72,7 @@ impl Default for QpSettings {
             tol_feas: 1e-8,
             iterative_refinement: true,
             equilibrate: true,
-            dense_solver: DenseSolver::InteriorPoint,
+            dense_solver: DenseSolver::ActiveSet,
         }
     }
 }
