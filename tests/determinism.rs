@@ -77,3 +77,67 @@ fn nmpc_run_files_are_byte_identical_through_the_binary() {
         times.lines().next().unwrap_or_default()
     );
 }
+
+/// Every trajectory.csv under a sweep folder, by its path below `cases/`.
+fn sweep_trajectories(dir: &Path) -> std::collections::BTreeMap<String, Vec<u8>> {
+    let mut out = std::collections::BTreeMap::new();
+    for case in std::fs::read_dir(dir.join("cases")).unwrap().flatten() {
+        for run in std::fs::read_dir(case.path()).unwrap().flatten() {
+            let f = run.path().join("trajectory.csv");
+            if f.is_file() {
+                let key = format!(
+                    "{}/{}",
+                    case.file_name().to_string_lossy(),
+                    run.file_name().to_string_lossy()
+                );
+                out.insert(key, std::fs::read(f).unwrap());
+            }
+        }
+    }
+    out
+}
+
+#[test]
+fn a_sweep_writes_the_same_trajectories_with_any_number_of_jobs() {
+    use mpc_testbed::sweep::{self, parse_values, Options, SweepDef};
+    // Noisy sensors (the draws come from each case's sim.seed) and two controllers, one of
+    // them estimating its model online.
+    let world = Path::new(env!("CARGO_MANIFEST_DIR")).join("worlds/gpc_macgregor.toml");
+    let def = SweepDef {
+        world: world.clone(),
+        controllers: vec!["gpc".into(), "epsac".into()],
+        set: vec!["sim.duration=40".into()],
+        axes: vec![
+            parse_values("sim.seed=1,2,3").unwrap(),
+            parse_values("sensors.noise.y.y=0.02,0.1").unwrap(),
+        ],
+        monte_carlo: None,
+        metric: "error_mean".into(),
+    };
+    let tmp = tempfile::tempdir().unwrap();
+    let mut folders = Vec::new();
+    for jobs in [1, 3] {
+        let out = tmp.path().join(format!("jobs{jobs}"));
+        let opts = Options {
+            jobs: Some(jobs),
+            out: Some(out.clone()),
+            ..Options::default()
+        };
+        let r = sweep::run(&def, &opts).unwrap();
+        assert_eq!(r.failed(), 0, "{:?}", r.rows);
+        folders.push(sweep_trajectories(&out));
+    }
+    assert_eq!(folders[0].len(), 12, "6 cases x 2 controllers");
+    assert_eq!(folders[0], folders[1], "trajectories depend on --jobs");
+    // And each is the trajectory of a plain run with the case's overrides.
+    for case in def.cases() {
+        let mut set = def.set.clone();
+        set.extend(case.overrides());
+        let study = Study::load(&world, &set).unwrap();
+        for kind in [ControllerKind::Gpc, ControllerKind::Epsac] {
+            let csv = trajectory_csv(&study.run(kind).unwrap());
+            let key = format!("{}/{}", case.id, kind.name());
+            assert!(folders[0][&key] == csv, "{key} differs from its run");
+        }
+    }
+}
