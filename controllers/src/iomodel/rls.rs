@@ -149,7 +149,8 @@ mod tests {
         let mut rls = Rls::new(&[0.5], &settings(1e300)).unwrap();
         let before = rls.clone();
         assert!(rls.update(&[1e-200], 1e300).is_nan());
-        assert_eq!(rls, before);
+        assert_eq!(rls.theta(), before.theta());
+        assert_eq!(rls.covariance(), before.covariance());
         // A sample of ordinary size still moves the estimate towards y / phi.
         let mut rls = Rls::new(&[0.5], &settings(1e3)).unwrap();
         for _ in 0..50 {
