@@ -175,6 +175,7 @@ fn check_classic_tables(
     let signals = rig.signals(&names);
     for kind in ControllerKind::CLASSIC {
         if let Some(spec) = scenario.world.controller.spec(kind) {
+            let spec = scenario.cascaded(spec)?;
             factory::build(scenario, rig, &spec, &signals, Vec::new())?;
         }
     }

@@ -2,7 +2,8 @@
 //! for the controllers that predict, a copy of the rig's model and its state map.
 
 use crate::rig::{Rig, StateMap};
-use crate::world::{ControllerSpec, Scenario, WorldError};
+use crate::world::{CascadeSpec, ControllerSpec, Scenario, WorldError};
+use mpc_controllers::control::cascade::{Cascade, CascadeWiring};
 use mpc_controllers::control::classic::{Dmc, Ehac, Epsac, Gpc, Mac, Pfc};
 use mpc_controllers::control::inverse_dynamics::InverseDynamics;
 use mpc_controllers::control::lqr::Lqr;
@@ -30,6 +31,9 @@ pub fn build(
     signals: &Signals,
     report: Vec<(String, f64)>,
 ) -> Result<Built, WorldError> {
+    if let ControllerSpec::Cascade(c) = spec {
+        return cascade(scenario, rig, c, signals, report);
+    }
     let kind = spec.kind();
     let key = format!("controller.{kind}");
     let cfg_err = |e: ControlError| {
@@ -82,6 +86,7 @@ pub fn build(
         ControllerSpec::Ehac(s) => Box::new(Ehac::new(signals, s).map_err(cfg_err)?),
         ControllerSpec::Gpc(s) => Box::new(Gpc::new(signals, s).map_err(cfg_err)?),
         ControllerSpec::TiltMpc(s) => Box::new(TiltMpc::new(signals, s).map_err(cfg_err)?),
+        ControllerSpec::Cascade(c) => return cascade(scenario, rig, c, signals, report),
     };
     let controller = if report.is_empty() {
         controller
@@ -94,6 +99,26 @@ pub fn build(
     Ok(Built {
         controller,
         state_map,
+    })
+}
+
+/// The cascade of `c`: both loops built on their wiring ([`CascadeWiring`]).
+fn cascade(
+    scenario: &Scenario,
+    rig: &Rig,
+    c: &CascadeSpec,
+    signals: &Signals,
+    report: Vec<(String, f64)>,
+) -> Result<Built, WorldError> {
+    let wiring = CascadeWiring::new(signals, &c.sets, c.every).map_err(|e| {
+        let (k, message) = setting_key("cascade", &e);
+        scenario.error(&k, message)
+    })?;
+    let inner = build(scenario, rig, &c.inner, &wiring.inner, Vec::new())?;
+    let outer = build(scenario, rig, &c.outer, &wiring.outer, report)?;
+    Ok(Built {
+        state_map: inner.state_map.or(outer.state_map),
+        controller: Box::new(Cascade::new(outer.controller, inner.controller, wiring)),
     })
 }
 

@@ -73,6 +73,9 @@ impl Checker<'_> {
         if let Some(id) = &w.identify {
             self.identify(s, id)?;
         }
+        if let Some(c) = &w.controller.cascade {
+            self.cascade(s, &w.controller, c)?;
+        }
         for kind in w.paper.keys() {
             kind.parse::<ControllerKind>()
                 .map_err(|e| self.err(&format!("paper.{kind}"), e.to_string()))?;
@@ -299,15 +302,61 @@ impl Checker<'_> {
         Ok(())
     }
 
+    /// `[controller.cascade]`: the inner loop has a table and is not an outer one, every outer
+    /// kind has a table, the set channels are signals, `every >= 1`.
+    fn cascade(
+        &self,
+        s: &Scenario,
+        table: &ControllerTable,
+        c: &super::CascadeTable,
+    ) -> Result<(), WorldError> {
+        let key = "controller.cascade";
+        if table.spec(c.inner).is_none() {
+            return Err(self.err(
+                &format!("{key}.inner"),
+                format!("the world has no [controller.{}] table", c.inner),
+            ));
+        }
+        if c.outer.contains(&c.inner) {
+            return Err(self.err(
+                &format!("{key}.outer"),
+                format!(
+                    "{} is the inner loop; it cannot also run over itself",
+                    c.inner
+                ),
+            ));
+        }
+        if let Some(k) = c.outer.iter().find(|k| table.spec(**k).is_none()) {
+            return Err(self.err(
+                &format!("{key}.outer"),
+                format!("the world has no [controller.{k}] table"),
+            ));
+        }
+        if c.sets.is_empty() {
+            return Err(self.err(
+                &format!("{key}.sets"),
+                "name at least one inner reference channel",
+            ));
+        }
+        for name in &c.sets {
+            self.signal(s, &format!("{key}.sets"), name)?;
+        }
+        if c.every == 0 {
+            return Err(self.err(&format!("{key}.every"), "must be >= 1"));
+        }
+        Ok(())
+    }
+
     /// `[identify]`: its input is actuated, its output a signal, its numbers in range.
     fn identify(&self, s: &Scenario, id: &super::identify::IdentifySpec) -> Result<(), WorldError> {
         use super::identify::Experiment;
         let actuated = s.actuated();
-        if !actuated.contains(&id.input) {
+        let set = s.world.controller.cascade.as_ref();
+        if !actuated.contains(&id.input) && !set.is_some_and(|c| c.sets.contains(&id.input)) {
             return Err(self.err(
                 "identify.input",
                 format!(
-                    "no actuated joint '{}' (actuated: {})",
+                    "no actuated joint '{}' (actuated: {}) nor a channel [controller.cascade] sets",
                     id.input,
                     actuated.join(", ")
                 ),

@@ -201,6 +201,44 @@ pub struct ControllerTable {
     /// The predictive tilt law (two-state model with input delay, optional speed loop).
     #[serde(default)]
     pub tilt_mpc: Option<TiltMpcSettings>,
+    /// Which controllers run as the outer loop of a cascade over another one.
+    #[serde(default)]
+    pub cascade: Option<CascadeTable>,
+}
+
+/// `[controller.cascade]`: the kinds in `outer` run as the outer loop of a cascade whose inner
+/// loop is the `inner` controller (its own table); the outer output sets the inner reference
+/// channels `sets`. Other kinds run alone.
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct CascadeTable {
+    /// The controller closing the inner loop (it drives the joints).
+    pub inner: ControllerKind,
+    /// The controllers that run over it.
+    pub outer: Vec<ControllerKind>,
+    /// The inner loop's reference channels the outer output sets (measured signal names).
+    pub sets: Vec<String>,
+    /// The outer loop runs on every n-th control period, the inner on every one (default 1).
+    #[serde(default = "one")]
+    pub every: usize,
+}
+
+fn one() -> usize {
+    1
+}
+
+/// One controller as the outer loop of a cascade over another.
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct CascadeSpec {
+    /// The outer controller (its inputs are the set channels).
+    pub outer: ControllerSpec,
+    /// The inner controller (it drives the joints).
+    pub inner: ControllerSpec,
+    /// The inner reference channels the outer output sets.
+    pub sets: Vec<String>,
+    /// Control periods per outer step.
+    pub every: usize,
 }
 
 impl ControllerTable {
@@ -245,6 +283,11 @@ impl ControllerTable {
             ControllerSpec::Ehac(s) => self.ehac = Some(s),
             ControllerSpec::Gpc(s) => self.gpc = Some(s),
             ControllerSpec::TiltMpc(s) => self.tilt_mpc = Some(s),
+            ControllerSpec::Cascade(c) => {
+                let c = *c;
+                self.set(c.outer);
+                self.set(c.inner);
+            }
         }
     }
 }
@@ -284,10 +327,12 @@ pub enum ControllerSpec {
     Gpc(GpcSettings),
     /// The predictive tilt law.
     TiltMpc(TiltMpcSettings),
+    /// An outer controller setting an inner one's reference (`[controller.cascade]`).
+    Cascade(Box<CascadeSpec>),
 }
 
 impl ControllerSpec {
-    /// Its kind.
+    /// Its kind (a cascade's is its outer controller's).
     pub fn kind(&self) -> ControllerKind {
         match self {
             ControllerSpec::OpenLoop(_) => ControllerKind::OpenLoop,
@@ -305,6 +350,7 @@ impl ControllerSpec {
             ControllerSpec::Ehac(_) => ControllerKind::Ehac,
             ControllerSpec::Gpc(_) => ControllerKind::Gpc,
             ControllerSpec::TiltMpc(_) => ControllerKind::TiltMpc,
+            ControllerSpec::Cascade(c) => c.outer.kind(),
         }
     }
 

@@ -217,7 +217,53 @@ impl Scenario {
                 }
             }
         }
-        Ok(spec)
+        self.cascaded(spec)
+    }
+
+    /// `spec` as the outer loop of the world's cascade when `[controller.cascade]` lists its kind
+    /// in `outer`, else `spec` itself.
+    pub fn cascaded(&self, spec: ControllerSpec) -> Result<ControllerSpec, WorldError> {
+        let Some(c) = &self.world.controller.cascade else {
+            return Ok(spec);
+        };
+        let kind = spec.kind();
+        if !c.outer.contains(&kind) {
+            return Ok(spec);
+        }
+        let key = "controller.cascade";
+        if matches!(&spec, ControllerSpec::Pid(t) if t.tune.is_some()) {
+            return Err(self.error(
+                &format!("{key}.outer"),
+                "a tuned pid (controller.pid.tune) cannot be an outer loop: give its gains",
+            ));
+        }
+        if c.outer.contains(&c.inner) {
+            return Err(self.error(
+                &format!("{key}.outer"),
+                format!(
+                    "{} is the inner loop; it cannot also run over itself",
+                    c.inner
+                ),
+            ));
+        }
+        let inner = self.world.controller.spec(c.inner).ok_or_else(|| {
+            self.error(
+                &format!("{key}.inner"),
+                format!("the world has no [controller.{}] table", c.inner),
+            )
+        })?;
+        if matches!(&inner, ControllerSpec::Pid(t) if t.tune.is_some()) {
+            return Err(self.error(
+                &format!("{key}.inner"),
+                "a tuned pid (controller.pid.tune) cannot be an inner loop: give its gains",
+            ));
+        }
+        Ok(ControllerSpec::Cascade(Box::new(CascadeSpec {
+            outer: spec,
+            inner,
+            sets: c.sets.clone(),
+            every: c.every,
+        })))
     }
 
     /// The linear plant's spec, for a world with `[plant] kind = "linear"`.

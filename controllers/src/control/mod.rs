@@ -1,6 +1,7 @@
 //! Controllers, one module per family, each with its settings, and the pieces they share
 //! ([`settings`], [`linear_model`], [`state_reader`], [`fault`]).
 
+pub mod cascade;
 pub mod classic;
 pub mod fault;
 pub mod inverse_dynamics;

@@ -2,6 +2,7 @@
 //! sparse or condensed and solved by the dense interior point or Clarabel, the model-dependent
 //! matrices cached between solves.
 
+use super::basis::MoveBasis;
 use crate::horizon::condensed::{build_condensed, refresh_condensed, Condensed};
 use crate::horizon::kernels::gemv_cm;
 use crate::horizon::sparse::assemble_sparse;
@@ -63,6 +64,10 @@ pub struct LinearMpc {
     aset: Option<ActiveSet>,
     aset_tried: bool,
     aset_fallbacks: u64,
+    /// A basis for the moves of the condensed QP ([`MoveBasis`]), and whether its reduced QP
+    /// belongs to the current condensed matrices.
+    basis: Option<MoveBasis>,
+    basis_current: bool,
 }
 
 const TARGET_DYN_WEIGHT: f64 = 1e4;
@@ -95,7 +100,24 @@ impl LinearMpc {
             aset: None,
             aset_tried: false,
             aset_fallbacks: 0,
+            basis: None,
+            basis_current: false,
         })
+    }
+
+    /// Solves the condensed QP in the coefficients of `basis` (built for this problem's `Nc`
+    /// and inputs) instead of the moves; `None` for one variable per move.
+    pub fn set_basis(&mut self, basis: Option<MoveBasis>) {
+        self.basis = basis;
+        self.retire_condensed();
+    }
+
+    /// Variables of the QP's moves: `Nc nu`, or the basis's size.
+    pub fn move_variables(&self) -> usize {
+        match &self.basis {
+            Some(b) => b.size(),
+            None => self.prob.nc * self.prob.nu(),
+        }
     }
 
     /// The problem structure.
@@ -199,6 +221,7 @@ impl LinearMpc {
     fn retire_condensed(&mut self) {
         self.aset = None;
         self.aset_tried = false;
+        self.basis_current = false;
         if let Some(c) = self.condensed.take() {
             self.spare = Some(c);
         }
@@ -312,31 +335,46 @@ impl LinearMpc {
             unreachable!("built above")
         };
         refresh_condensed(c, &self.prob, &self.models, &self.cqt, inp);
-        let (fx, fu) = (&c.fx, &c.fu);
+        let qp = match self.basis.as_mut() {
+            Some(b) => {
+                if !self.basis_current {
+                    b.rebuild(&c.qp);
+                    self.basis_current = true;
+                }
+                b.reduce(&c.qp, &inp.u_prev)
+            }
+            None => &c.qp,
+        };
         let mut via_active_set = None;
         if self.qp.settings().dense_solver == DenseSolver::ActiveSet {
             if !self.aset_tried {
-                self.aset = ActiveSet::new(&c.qp.h);
+                self.aset = ActiveSet::new(&qp.h);
                 self.aset_tried = true;
             }
             via_active_set = self
                 .aset
                 .as_mut()
-                .and_then(|a| active_set::solve_dense(a, &c.qp).ok());
+                .and_then(|a| active_set::solve_dense(a, qp).ok());
             if via_active_set.is_none() {
                 self.aset_fallbacks += 1;
             }
         }
-        let (sol, solver) = match via_active_set {
+        let (mut sol, solver) = match via_active_set {
             Some(sol) => (sol, "active_set"),
             None => solve_dense_qp(
-                &c.qp,
+                qp,
                 &mut self.dense_solver,
                 &mut self.qp,
                 &mut self.last_qp,
                 &mut self.dense_fallbacks,
             ),
         };
+        if let Some(b) = &self.basis {
+            if sol.status.is_ok() {
+                sol.x = b.expand(&sol.x, &inp.u_prev);
+            }
+        }
+        let (fx, fu) = (&c.fx, &c.fu);
         let Some(mut plan) = plan_of(&sol, solver) else {
             return failed_plan(&sol, solver);
         };

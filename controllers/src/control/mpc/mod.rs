@@ -22,6 +22,7 @@
 //! plan shifted by one sample, else `safe_input`) with [`SolveStatus::Fallback`] -> this
 //! period's transition kept for the next step.
 
+pub mod basis;
 pub mod linear;
 mod reference;
 mod settings;
@@ -37,12 +38,13 @@ use crate::estimate::adapt::{EstimationSettings, ModelEstimator, StateTransition
 use crate::estimate::disturbance::{Augmentation, Disturbance};
 use crate::estimate::kalman::{KalmanSample, LinearKalman};
 use crate::estimate::{Estimator, Measurement, Transition};
-use crate::horizon::{DiscreteModel, MpcInput, StageModels};
+use crate::horizon::{DiscreteModel, Formulation, MpcInput, StageModels};
 use crate::model::{Dynamics, ModelError};
 use crate::solve::riccati::dare;
 use crate::{
     Command, ControlError, Controller, Diagnostics, Observation, Preview, Signals, SolveStatus,
 };
+use basis::MoveBasis;
 use linear::LinearMpc;
 use nalgebra::{DMatrix, DVector};
 use reference::{ReferenceLinearization, Stages};
@@ -193,7 +195,19 @@ impl Mpc {
         };
         let z_default = &prob.cz * &base.x0 + &track_map.affine;
         let (u_min, u_max) = (prob.u_min.clone(), prob.u_max.clone());
-        let core = LinearMpc::new(prob, base.model.clone(), s.qp.clone())?;
+        let basis =
+            match &s.basis {
+                Some(b) if prob.formulation == Formulation::Condensed => {
+                    Some(MoveBasis::new(b, prob.nc, nu, "mpc")?)
+                }
+                Some(_) => return Err(ControlError::Config(
+                    "mpc.basis: needs formulation = \"condensed\" (the moves are its variables)"
+                        .into(),
+                )),
+                None => None,
+            };
+        let mut core = LinearMpc::new(prob, base.model.clone(), s.qp.clone())?;
+        core.set_basis(basis);
         let estimator = match s.adapt {
             Adapt::Estimate => Some(ModelEstimator::new(&base.model, s.estimation.clone())?),
             _ => None,
@@ -777,3 +791,6 @@ impl OutputMap {
 
 #[cfg(test)]
 mod tests;
+
+#[cfg(test)]
+mod basis_tests;

@@ -1,5 +1,6 @@
 //! Settings of `mpc` and `ampc` (`[controller.mpc]`, `[controller.ampc]`).
 
+use super::basis::BasisSettings;
 use crate::control::linear_model::ModelSettings;
 use crate::control::settings::SoftBound;
 use crate::estimate::adapt::EstimationSettings;
@@ -151,9 +152,13 @@ pub struct MpcSettings {
     /// state names).
     #[serde(default)]
     pub state: Vec<String>,
-    /// QP formulation (default `condensed`, chosen by measurement).
+    /// QP formulation (default `prestabilised`).
     #[serde(default)]
     pub formulation: Formulation,
+    /// A basis for the moves (`{ kind = "laguerre", pole, terms }`, condensed formulation
+    /// only; [`super::basis`]); default none: one variable per move.
+    #[serde(default)]
+    pub basis: Option<BasisSettings>,
     /// Clarabel settings.
     #[serde(default)]
     pub qp: QpSettings,

@@ -20,7 +20,7 @@ pub(super) fn signals() -> Signals {
 }
 
 /// Paper 000, eq. 13, as a world file would state it.
-const PAPER_MODEL: &str = r#"
+pub(super) const PAPER_MODEL: &str = r#"
     [model]
     source = "matrices"
     a = [[0, 1, 0, 0], [0, 0, -5.606, 0], [0, 0, 0, 1], [0, 0, 38.539, 0]]

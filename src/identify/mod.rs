@@ -14,6 +14,12 @@
 //!   ([`crate::tilt_identify`]).
 //! - `arx`: a pseudo-random binary sequence, then [`fit_arx`] on the deviations; the step and
 //!   impulse responses of the fitted model (when it is stable).
+//!
+//! When `input` is a channel the world's cascade sets (`[controller.cascade] sets`), the input is
+//! that setpoint and the cascade's inner controller closes its loop on the plant every period
+//! ([`inner`]): the model is the one the outer controller predicts with.
+
+mod inner;
 
 use crate::rig::Rig;
 use crate::sim::sensors::Sensors;
@@ -39,6 +45,13 @@ pub struct Identified {
 
 fn err(scenario: &Scenario, key: &str, message: impl Into<String>) -> WorldError {
     scenario.error(&format!("identify.{key}"), message)
+}
+
+/// Where the experiment's input goes: an actuated joint, or the setpoint of the cascade's inner
+/// loop.
+enum Drive {
+    Joint(usize),
+    Inner(Box<inner::InnerLoop>),
 }
 
 /// The excitation `u(k) - u0` of the experiment at sample `k` of the record.
@@ -76,17 +89,24 @@ pub fn identify(scenario: &Scenario, rig: &Rig) -> Result<Identified, WorldError
     let period = scenario.period;
     let hold = (spec.hold / period).round() as usize;
     let n = (spec.duration / period).round() as usize;
-    let j = rig
-        .actuated()
-        .iter()
-        .position(|a| *a == spec.input)
-        .ok_or_else(|| {
-            err(
-                scenario,
-                "input",
-                format!("no actuated joint '{}'", spec.input),
-            )
-        })?;
+    let mut drive = match inner::InnerLoop::new(scenario, rig, &spec.input)? {
+        Some(l) => Drive::Inner(Box::new(l)),
+        None => Drive::Joint(
+            rig.actuated()
+                .iter()
+                .position(|a| *a == spec.input)
+                .ok_or_else(|| {
+                    err(
+                        scenario,
+                        "input",
+                        format!(
+                            "no actuated joint '{}' (nor a channel [controller.cascade] sets)",
+                            spec.input
+                        ),
+                    )
+                })?,
+        ),
+    };
     let i = rig
         .layout()
         .index(&spec.output)
@@ -108,7 +128,8 @@ pub fn identify(scenario: &Scenario, rig: &Rig) -> Result<Identified, WorldError
         let mut delay = crate::sim::InputDelay::new(scenario.world.plant.input_delay);
         let mut before = Vec::new();
         for k in 0..hold + n + 1 {
-            let y = sensors.measure(&plant.read(rig.layout()))[i];
+            let measured = sensors.measure(&plant.read(rig.layout()));
+            let y = measured[i];
             if !y.is_finite() {
                 return Err(err(scenario, "output", format!("non-finite at sample {k}")));
             }
@@ -118,7 +139,17 @@ pub fn identify(scenario: &Scenario, rig: &Rig) -> Result<Identified, WorldError
             if k >= hold {
                 y_sum[k - hold] += y;
             }
-            u[j] = spec.u0 + if k >= hold { du[k - hold] } else { 0.0 };
+            let v = spec.u0 + if k >= hold { du[k - hold] } else { 0.0 };
+            match &mut drive {
+                Drive::Inner(l) => {
+                    u = l
+                        .efforts(k, &measured, v)
+                        .map_err(|m| scenario.error("controller.cascade.inner", m))?
+                        .as_slice()
+                        .to_vec();
+                }
+                Drive::Joint(j) => u[*j] = v,
+            }
             let applied = delay.apply(&u);
             for sub in 0..scenario.substeps {
                 let ts = (k * scenario.substeps + sub) as f64 * scenario.plant.dt;
