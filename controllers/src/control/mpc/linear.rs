@@ -2,6 +2,7 @@
 //! sparse or condensed and solved by the dense interior point or Clarabel, the model-dependent
 //! matrices cached between solves.
 
+use super::basis::MoveBasis;
 use crate::horizon::condensed::{build_condensed, refresh_condensed, Condensed, Row};
 use crate::horizon::kernels::gemv_cm;
 use crate::horizon::sparse::assemble_sparse;
@@ -68,6 +69,10 @@ pub struct LinearMpc {
     aset_tried: bool,
     aset_ok: bool,
     aset_fallbacks: u64,
+    /// A basis for the moves of the condensed QP ([`MoveBasis`]), and whether its reduced QP
+    /// belongs to the current condensed matrices.
+    basis: Option<MoveBasis>,
+    basis_current: bool,
 }
 
 const TARGET_DYN_WEIGHT: f64 = 1e4;
@@ -101,7 +106,24 @@ impl LinearMpc {
             aset_tried: false,
             aset_ok: false,
             aset_fallbacks: 0,
+            basis: None,
+            basis_current: false,
         })
+    }
+
+    /// Solves the condensed QP in the coefficients of `basis` (built for this problem's `Nc`
+    /// and inputs) instead of the moves; `None` for one variable per move.
+    pub fn set_basis(&mut self, basis: Option<MoveBasis>) {
+        self.basis = basis;
+        self.retire_condensed();
+    }
+
+    /// Variables of the QP's moves: `Nc nu`, or the basis's size.
+    pub fn move_variables(&self) -> usize {
+        match &self.basis {
+            Some(b) => b.size(),
+            None => self.prob.nc * self.prob.nu(),
+        }
     }
 
     /// The problem structure.
@@ -204,6 +226,7 @@ impl LinearMpc {
     /// Marks the condensed QP stale, keeping its buffers for the next build.
     fn retire_condensed(&mut self) {
         self.aset_tried = false;
+        self.basis_current = false;
         if let Some(c) = self.condensed.take() {
             self.spare = Some(c);
         }
@@ -320,21 +343,30 @@ impl LinearMpc {
             unreachable!("built above")
         };
         refresh_condensed(c, &self.prob, &self.models, &self.cqt, inp);
-        let (fx, fu) = (&c.fx, &c.fu);
+        let qp = match self.basis.as_mut() {
+            Some(b) => {
+                if !self.basis_current {
+                    b.rebuild(&c.qp);
+                    self.basis_current = true;
+                }
+                b.reduce(&c.qp, &inp.u_prev)
+            }
+            None => &c.qp,
+        };
         let mut via_active_set = None;
         if self.qp.settings().dense_solver == DenseSolver::ActiveSet {
             if !self.aset_tried {
                 self.aset_ok = match self.aset.as_mut() {
-                    Some(a) => a.refactor(&c.qp.h),
+                    Some(a) => a.refactor(&qp.h),
                     None => {
-                        self.aset = ActiveSet::new(&c.qp.h);
+                        self.aset = ActiveSet::new(&qp.h);
                         self.aset.is_some()
                     }
                 };
                 self.aset_tried = true;
             }
             if let Some(a) = self.aset.as_mut().filter(|_| self.aset_ok) {
-                via_active_set = active_set::solve_dense(a, &c.qp).ok();
+                via_active_set = active_set::solve_dense(a, qp).ok();
                 // Warm start: the next solve tries this working set shifted by one sample.
                 let shifted = shifted_sides(&c.rows, a.active_sides());
                 a.set_preferred(&shifted);
@@ -343,16 +375,22 @@ impl LinearMpc {
                 self.aset_fallbacks += 1;
             }
         }
-        let (sol, solver) = match via_active_set {
+        let (mut sol, solver) = match via_active_set {
             Some(sol) => (sol, "active_set"),
             None => solve_dense_qp(
-                &c.qp,
+                qp,
                 &mut self.dense_solver,
                 &mut self.qp,
                 &mut self.last_qp,
                 &mut self.dense_fallbacks,
             ),
         };
+        if let Some(b) = &self.basis {
+            if sol.status.is_ok() {
+                sol.x = b.expand(&sol.x, &inp.u_prev);
+            }
+        }
+        let (fx, fu) = (&c.fx, &c.fu);
         let Some(mut plan) = plan_of(&sol, solver) else {
             return failed_plan(&sol, solver);
         };
