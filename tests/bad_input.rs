@@ -339,3 +339,116 @@ fn bad_mobile_robot_exits_2_naming_the_key() {
         }
     }
 }
+
+/// Sweep sizes and arguments that would exhaust memory or never end are refused at once.
+#[test]
+fn hostile_sweep_arguments_exit_2() {
+    let world = Path::new(env!("CARGO_MANIFEST_DIR")).join("worlds/cart_pendulum_step.toml");
+    let limit = mpc_testbed::sweep::MAX_SWEEP_CASES;
+    let cases: &[(&[&str], &str)] = &[
+        (
+            &["--grid", "sim.seed=0:1:100000000000"],
+            "beyond the largest sweep of 1000000",
+        ),
+        (
+            // The product of the axes overflows 64 bits.
+            &[
+                "--grid",
+                "sim.seed=0:1:10000000000",
+                "--grid",
+                "plant.mismatch.mass=1:2:10000000000",
+            ],
+            "more than 2^64 cases",
+        ),
+        (
+            &[
+                "--monte-carlo",
+                "1000000000000",
+                "--dist",
+                "plant.mismatch.mass=uniform(0.9,1.1)",
+            ],
+            "1000000000000 cases",
+        ),
+        (
+            &["--grid", "sim.seed=0:1:2", "--case-timeout", "nan"],
+            "--case-timeout",
+        ),
+        (&["--grid", "sim.seed=nan:1:2"], "not a finite number"),
+        (&["--grid", "sim.seed=0:1:0"], "not a count >= 1"),
+        (
+            &[
+                "--dist",
+                "plant.mismatch.mass=uniform(1,1)",
+                "--monte-carlo",
+                "3",
+            ],
+            "lo is not below hi",
+        ),
+    ];
+    for (args, expect) in cases {
+        let dir = tempfile::tempdir().unwrap();
+        let out = Command::new(env!("CARGO_BIN_EXE_mpc-testbed"))
+            .arg("sweep")
+            .arg(&world)
+            .args(["--controllers", "lqr", "--set", "sim.duration=0.1"])
+            .args(*args)
+            .arg("--out")
+            .arg(dir.path().join("out"))
+            .output()
+            .unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {stderr}");
+        assert!(stderr.contains(expect), "{args:?}: {stderr}");
+        assert!(
+            !dir.path().join("out").exists(),
+            "{args:?}: left output behind"
+        );
+    }
+    assert_eq!(limit, 1_000_000);
+}
+
+/// A shard folder whose sweep.json claims more cases than its definition (hand-edited) is
+/// refused, not looped over.
+#[test]
+fn a_merge_of_a_doctored_sweep_json_exits_2() {
+    let world = Path::new(env!("CARGO_MANIFEST_DIR")).join("worlds/cart_pendulum_step.toml");
+    let dir = tempfile::tempdir().unwrap();
+    let shard = dir.path().join("s");
+    let out = Command::new(env!("CARGO_BIN_EXE_mpc-testbed"))
+        .arg("sweep")
+        .arg(&world)
+        .args([
+            "--controllers",
+            "lqr",
+            "--set",
+            "sim.duration=0.1",
+            "--values",
+            "sim.seed=1,2",
+            "--out",
+        ])
+        .arg(&shard)
+        .output()
+        .unwrap();
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let path = shard.join("sweep.json");
+    let text = std::fs::read_to_string(&path).unwrap();
+    let mut json: serde_json::Value = serde_json::from_str(&text).unwrap();
+    json["cases"] = serde_json::json!(u64::MAX);
+    std::fs::write(&path, json.to_string()).unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_mpc-testbed"))
+        .arg("merge")
+        .arg(&shard)
+        .arg("--out")
+        .arg(dir.path().join("merged"))
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{stderr}");
+    assert!(stderr.contains("but the definition has 2"), "{stderr}");
+    assert!(!dir.path().join("merged").exists());
+}
