@@ -196,7 +196,7 @@ track = [\"cart.q\", \"pole.q\"]\nr = [0.01]\ndu_min = [0.1]\ndu_max = [0.5]\nsa
 fn fallback_applies_the_shifted_plan() {
     let s = settings(
         "np = 20
-track = [\"cart.q\", \"pole.q\"]\nr = [0.01]\nqp = { max_iter = 3 }",
+track = [\"cart.q\", \"pole.q\"]\nr = [0.01]\nqp = { max_iter = 3, dense_solver = \"interior_point\" }",
     );
     let mut mpc = Mpc::new(&signals(), &s, None).unwrap();
     let obs = Observation {

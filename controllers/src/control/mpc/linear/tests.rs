@@ -354,7 +354,7 @@ fn recursive_hessian_equals_the_product_of_the_maps() {
             e: DVector::from_vec(vec![0.0, 0.001, 0.0, -0.002]),
             ..DiscreteModel::linear(a.clone(), b.clone())
         };
-        let mut mpc = LinearMpc::new(prob.clone(), model.clone(), QpSettings::default()).unwrap();
+        let mut mpc = LinearMpc::new(prob.clone(), model.clone(), ipm_settings()).unwrap();
         let mut inp = input(DVector::from_vec(vec![0.2, 0.0, 0.05, 0.0]), np, 2);
         inp.u_prev = DVector::from_element(nu, 0.1);
         inp.u_target = DVector::zeros(nu);
@@ -390,8 +390,7 @@ fn recursive_hessian_equals_the_product_of_the_maps() {
         mpc.set_model(model2.clone()).unwrap();
         let p1 = mpc.solve(&inp).unwrap();
         check(&mpc, &model2);
-        let mut fresh =
-            LinearMpc::new(prob.clone(), model2.clone(), QpSettings::default()).unwrap();
+        let mut fresh = LinearMpc::new(prob.clone(), model2.clone(), ipm_settings()).unwrap();
         let p2 = fresh.solve(&inp).unwrap();
         assert_eq!(mpc.last_dense_qp(), fresh.last_dense_qp());
         assert_eq!(p1.u, p2.u);
@@ -594,4 +593,13 @@ fn unconverged_dense_solves_fall_back_to_clarabel_and_say_so() {
     assert_eq!(plan.status, QpStatus::PrimalInfeasible);
     assert_eq!(plan.solver, "interior_point");
     assert_eq!(mpc.dense_fallbacks(), 0);
+}
+
+/// The interior point: the same path for a first and a repeated solve (the active set's warm
+/// start makes a repeated solve take another path, equal only to round-off).
+fn ipm_settings() -> QpSettings {
+    QpSettings {
+        dense_solver: crate::solve::qp::DenseSolver::InteriorPoint,
+        ..QpSettings::default()
+    }
 }
