@@ -384,6 +384,7 @@ fn hostile_sweep_arguments_exit_2() {
             ],
             "lo is not below hi",
         ),
+        (&["--grid", "sim.seed=0:1:2", "--jobs", "0"], "0 jobs"),
     ];
     for (args, expect) in cases {
         let dir = tempfile::tempdir().unwrap();

@@ -21,9 +21,14 @@ fn every_world_and_controller_gives_the_same_trajectory_twice() {
         for kind in ControllerKind::ALL {
             // Feedforward needs no table; it runs only where it is the world's own kind.
             let named = kind != ControllerKind::Feedforward || table.kind == kind;
-            let Some(spec) = table.spec(kind).filter(|_| named) else {
+            if table.spec(kind).is_none() || !named {
                 continue;
-            };
+            }
+            // As `run --controller kind` builds it: inside the world's cascade when it has one.
+            let spec = study
+                .scenario()
+                .controller(kind)
+                .unwrap_or_else(|e| panic!("{} ({kind}): {e}", file.display()));
             let csv = |_| {
                 let log = study
                     .run_spec(&spec)

@@ -155,3 +155,24 @@ fn a_kalman_estimate_that_overflows_ends_controller_error_naming_it_and_the_time
         );
     }
 }
+
+/// The same bias under ampc estimating its model online with no filter: the estimated model
+/// becomes non-finite, and the steady-target pseudo-inverse of it (an SVD that nalgebra never
+/// stops on such input) must not hang the step: the run ends with a controller error.
+#[test]
+fn an_online_model_that_overflows_ends_the_run_instead_of_hanging_it() {
+    let path = world_path("cart_pendulum_step.toml");
+    let text = std::fs::read_to_string(&path).unwrap()
+        + "\n[[faults.sensor]]\nsignal = \"pole.q\"\nkind = \"bias\"\nstart = 1.0\nvalue = 1.79e308\n";
+    let set = [
+        "sim.duration=1.1",
+        "controller.ampc.adapt=\"estimate\"",
+        "controller.ampc.estimator.kind=\"none\"",
+    ];
+    let study = Study::from_text(&text, &path, &set).unwrap();
+    let log = study.run(ControllerKind::Ampc).unwrap();
+    let RunStatus::ControllerError(reason) = &log.status else {
+        panic!("{:?}", log.status)
+    };
+    assert!(reason.contains("(t = 1.0"), "{reason}");
+}

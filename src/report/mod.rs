@@ -425,9 +425,11 @@ pub fn trajectory_columns(log: &RunLog) -> Vec<String> {
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
     let dir = path.parent().unwrap_or(Path::new("."));
     std::fs::create_dir_all(dir)?;
+    // The process id keeps two processes writing the same file off each other's temporary.
     let tmp = dir.join(format!(
-        ".{}.tmp",
-        path.file_name().and_then(|n| n.to_str()).unwrap_or("out")
+        ".{}.{}.tmp",
+        path.file_name().and_then(|n| n.to_str()).unwrap_or("out"),
+        std::process::id()
     ));
     {
         let mut f = std::fs::File::create(&tmp)?;

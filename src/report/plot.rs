@@ -255,7 +255,7 @@ pub fn write(dir: &Path, stem: &str, fig: &impl Drawable) -> Result<(), WriteErr
         message: format!("cannot draw: {}", e.0),
     };
     let png = format!("{stem}.png");
-    let tmp = dir.join(format!(".{stem}.tmp.png"));
+    let tmp = dir.join(format!(".{stem}.{}.tmp.png", std::process::id()));
     std::fs::create_dir_all(dir).map_err(|source| WriteError::Io {
         path: dir.to_path_buf(),
         source,

@@ -54,9 +54,26 @@ impl SweepResult {
     }
 }
 
+/// The number of worker threads: `--jobs`, or one per core.
+fn job_count(opts: &Options) -> Result<usize, SweepError> {
+    let jobs = opts.jobs.unwrap_or_else(|| {
+        std::thread::available_parallelism()
+            .map(|n| n.get())
+            .unwrap_or(1)
+    });
+    if jobs == 0 {
+        return Err(SweepError::Arg {
+            arg: "--jobs".into(),
+            message: "0 jobs: give at least 1".into(),
+        });
+    }
+    Ok(jobs)
+}
+
 /// Runs the sweep `def` (see the module docs of [`super`]).
 pub fn run(def: &SweepDef, opts: &Options) -> Result<SweepResult, SweepError> {
     def.check()?;
+    job_count(opts)?;
     let base = Scenario::load(&def.world, &def.set)?;
     let kinds: Vec<ControllerKind> = def
         .controllers
@@ -134,17 +151,7 @@ pub fn run_cases<F>(
 where
     F: Fn(&Case, Option<&Path>) -> Vec<SweepRow> + Send + Sync + 'static,
 {
-    let jobs = opts.jobs.unwrap_or_else(|| {
-        std::thread::available_parallelism()
-            .map(|n| n.get())
-            .unwrap_or(1)
-    });
-    if jobs == 0 {
-        return Err(SweepError::Arg {
-            arg: "--jobs".into(),
-            message: "0 jobs: give at least 1".into(),
-        });
-    }
+    let jobs = job_count(opts)?;
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(jobs)
         .build()

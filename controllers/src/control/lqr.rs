@@ -10,6 +10,7 @@ use crate::control::linear_model::{ModelSettings, ResolvedModel};
 use crate::control::settings::broadcast;
 use crate::control::state_reader::StateReader;
 use crate::model::Dynamics;
+use crate::solve::pinv::pseudo_inverse;
 use crate::solve::riccati::lqr;
 use crate::{
     Command, ControlError, Controller, Diagnostics, Observation, Preview, Signals, SolveStatus,
@@ -109,12 +110,9 @@ impl Lqr {
             .iter()
             .map(|n| signals.reference_index(n).ok())
             .collect();
-        let b_pinv = model
-            .model
-            .b
-            .clone()
-            .pseudo_inverse(1e-12)
-            .map_err(|e| ControlError::Config(format!("lqr: {e}")))?;
+        let b_pinv = pseudo_inverse(&model.model.b, 1e-12, f64::EPSILON).ok_or_else(|| {
+            ControlError::Config("lqr: the model's B has no pseudo-inverse (not finite)".into())
+        })?;
         Ok(Lqr {
             k,
             p,

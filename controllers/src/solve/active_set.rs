@@ -339,8 +339,9 @@ impl ActiveSet {
 
 /// Solves `qp` with `aset`, the factor of its Hessian: the solution with the signed row
 /// multipliers, the active-set changes as iterations; `Err` as [`ActiveSet::solve`] (the caller
-/// falls back to the interior point). At most `4 (n + m) + 20` changes.
-pub fn solve_dense(aset: &mut ActiveSet, qp: &DenseQp) -> Result<QpSolution, String> {
+/// falls back to the interior point). At most `4 (n + m) + 20` changes, and at most `cap` (the QP
+/// settings' `max_iter`, the one iteration cap of every QP path).
+pub fn solve_dense(aset: &mut ActiveSet, qp: &DenseQp, cap: u32) -> Result<QpSolution, String> {
     let (n, m) = (qp.h.nrows(), qp.g.nrows());
     if aset.j0.nrows() != n || qp.g.ncols() != n {
         return Err(format!(
@@ -350,7 +351,7 @@ pub fn solve_dense(aset: &mut ActiveSet, qp: &DenseQp) -> Result<QpSolution, Str
     }
     let mut x = DVector::zeros(n);
     aset.unconstrained_minimiser(&qp.c, &mut x);
-    let max_changes = (4 * (n + m) + 20) as u32;
+    let max_changes = ((4 * (n + m) + 20) as u32).min(cap);
     let changes = aset.solve(&qp.g, &qp.lo, &qp.hi, &mut x, max_changes)?;
     if x.iter().any(|v| !v.is_finite()) {
         return Err("active set: non-finite solution".into());

@@ -9,6 +9,7 @@ use crate::horizon::sparse::assemble_sparse;
 use crate::horizon::{DiscreteModel, Formulation, MpcInput, MpcProblem, StageModels};
 use crate::solve::active_set::{self, ActiveSet};
 use crate::solve::dense_qp::{DenseQp, DenseQpSolver};
+use crate::solve::pinv::pseudo_inverse;
 use crate::solve::qp::{DenseSolver, Qp, QpSettings, QpSolution, QpSolver, QpStatus};
 use crate::ControlError;
 use nalgebra::{DMatrix, DVector};
@@ -366,7 +367,8 @@ impl LinearMpc {
                 self.aset_tried = true;
             }
             if let Some(a) = self.aset.as_mut().filter(|_| self.aset_ok) {
-                via_active_set = active_set::solve_dense(a, qp).ok();
+                let cap = self.qp.settings().max_iter;
+                via_active_set = active_set::solve_dense(a, qp, cap).ok();
                 // Warm start: the next solve tries this working set shifted by one sample.
                 let shifted = shifted_sides(&c.rows, a.active_sides());
                 a.set_preferred(&shifted);
@@ -532,19 +534,13 @@ fn target_pinv(p: &MpcProblem, m: &DiscreteModel) -> DMatrix<f64> {
         .copy_from(&(&m.b * TARGET_DYN_WEIGHT));
     mt.view_mut((nx, 0), (nz, nx)).copy_from(&p.cz);
     let residual = |pi: &DMatrix<f64>| (&mt * pi * &mt - &mt).norm() / (1.0 + mt.norm());
-    let first = mt
-        .clone()
-        .pseudo_inverse(1e-9)
-        .unwrap_or_else(|_| DMatrix::zeros(nx + nu, nx + nz));
+    let first =
+        pseudo_inverse(&mt, 1e-9, f64::EPSILON).unwrap_or_else(|| DMatrix::zeros(nx + nu, nx + nz));
     let r1 = residual(&first);
     if r1 <= 1e-10 {
         return first;
     }
-    match mt
-        .clone()
-        .try_svd(true, true, 1e-12, 10_000)
-        .and_then(|svd| svd.pseudo_inverse(1e-9).ok())
-    {
+    match pseudo_inverse(&mt, 1e-9, 1e-12) {
         Some(second) if residual(&second) < r1 => second,
         _ => first,
     }

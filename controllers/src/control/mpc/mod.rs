@@ -38,13 +38,12 @@ use crate::estimate::adapt::{EstimationSettings, ModelEstimator, StateTransition
 use crate::estimate::disturbance::{Augmentation, Disturbance};
 use crate::estimate::kalman::{KalmanSample, LinearKalman};
 use crate::estimate::{check_finite, Estimator, Measurement, Transition};
-use crate::horizon::{DiscreteModel, Formulation, MpcInput, StageModels};
+use crate::horizon::{DiscreteModel, MpcInput, StageModels};
 use crate::model::{Dynamics, ModelError};
 use crate::solve::riccati::dare;
 use crate::{
     Command, ControlError, Controller, Diagnostics, Observation, Preview, Signals, SolveStatus,
 };
-use basis::MoveBasis;
 use linear::LinearMpc;
 use nalgebra::{DMatrix, DVector};
 use reference::{ReferenceLinearization, Stages};
@@ -119,6 +118,55 @@ pub struct Mpc {
 }
 
 impl Mpc {
+    /// The Kalman correction of the state and disturbance estimates with the measurement `y_m`
+    /// (the measured state itself without a filter).
+    fn correct(
+        &mut self,
+        x_meas: &DVector<f64>,
+        y_m: &DVector<f64>,
+    ) -> Result<(DVector<f64>, DVector<f64>), ControlError> {
+        match self.kf.as_mut() {
+            None => Ok((x_meas.clone(), DVector::zeros(0))),
+            Some(kf) => {
+                let offset = self.meas_offset.clone();
+                let transition = self.pending.as_ref().map(|p| Transition {
+                    a: &p.a,
+                    b: &p.b,
+                    u: &p.u,
+                    e: &p.e,
+                });
+                let s = kf.step(KalmanSample {
+                    transition,
+                    measurement: Measurement {
+                        c: &self.c_aug,
+                        y: y_m,
+                        offset: &offset,
+                    },
+                });
+                check_finite("the Kalman estimate", s.iter())?;
+                Ok((
+                    s.rows(0, self.nx).into_owned(),
+                    s.rows(self.nx, self.nd).into_owned(),
+                ))
+            }
+        }
+    }
+
+    /// The input of a step whose QP gave no plan: the previous plan shifted by one more sample
+    /// while it lasts, then the safe input; with how it was chosen.
+    fn fall_back(&mut self) -> (DVector<f64>, String) {
+        self.fallbacks += 1;
+        self.plan_age += 1;
+        if self.plan_age < self.plan.len() {
+            (
+                self.plan[self.plan_age].clone(),
+                format!("previous plan shifted by {}", self.plan_age),
+            )
+        } else {
+            (self.safe.clone(), "safe input".to_string())
+        }
+    }
+
     /// Builds `mpc` (`settings.adapt = none`) or `ampc` (`linearize` / `estimate`).
     pub fn new(
         signals: &Signals,
@@ -140,21 +188,7 @@ impl Mpc {
         let dt = signals.period;
         let base = ResolvedModel::new(&s.model, dynamics.as_deref(), nu, dt)?;
         let nx = base.state_names.len();
-        if matches!(s.adapt, Adapt::Linearize | Adapt::Reference) && dynamics.is_none() {
-            return Err(ControlError::Config(
-                "adapt = \"linearize\" or \"reference\" needs the controller's dynamics model"
-                    .into(),
-            ));
-        }
-        if let Some(d) = dynamics.as_deref() {
-            if d.nx() != nx || d.nu() != nu {
-                return Err(ControlError::Config(format!(
-                    "dynamics is {}x{}, the prediction model {nx}x{nu}",
-                    d.nx(),
-                    d.nu()
-                )));
-            }
-        }
+        setup::check_dynamics(s, dynamics.as_deref(), nx, nu)?;
         let setup::Problem {
             prob,
             track,
@@ -195,29 +229,13 @@ impl Mpc {
         };
         let z_default = &prob.cz * &base.x0 + &track_map.affine;
         let (u_min, u_max) = (prob.u_min.clone(), prob.u_max.clone());
-        let basis =
-            match &s.basis {
-                Some(b) if prob.formulation == Formulation::Condensed => {
-                    Some(MoveBasis::new(b, prob.nc, nu, "mpc")?)
-                }
-                Some(_) => return Err(ControlError::Config(
-                    "mpc.basis: needs formulation = \"condensed\" (the moves are its variables)"
-                        .into(),
-                )),
-                None => None,
-            };
+        let basis = setup::move_basis(s, &prob, nu)?;
         let mut core = LinearMpc::new(prob, base.model.clone(), s.qp.clone())?;
         core.set_basis(basis);
         let estimator = match s.adapt {
             Adapt::Estimate => Some(ModelEstimator::new(&base.model, s.estimation.clone())?),
             _ => None,
         };
-        if !(s.dare_tolerance.is_finite() && s.dare_tolerance >= 0.0) {
-            return Err(ControlError::Config(format!(
-                "dare_tolerance = {} must be finite and >= 0",
-                s.dare_tolerance
-            )));
-        }
         let safe = match &s.safe_input {
             Some(v) => broadcast(v, nu, "safe_input")?,
             None => base.u0.clone(),
@@ -593,31 +611,7 @@ impl Controller for Mpc {
         // Correction (the measurement map does not depend on the model). The prior disturbance
         // estimate is kept for the fallback model.
         let d_prior = (self.dist.kind == Disturbance::Input).then(|| self.disturbance_estimate());
-        let (xh, dh) = match self.kf.as_mut() {
-            None => (x_meas.clone(), DVector::zeros(0)),
-            Some(kf) => {
-                let offset = self.meas_offset.clone();
-                let transition = self.pending.as_ref().map(|p| Transition {
-                    a: &p.a,
-                    b: &p.b,
-                    u: &p.u,
-                    e: &p.e,
-                });
-                let s = kf.step(KalmanSample {
-                    transition,
-                    measurement: Measurement {
-                        c: &self.c_aug,
-                        y: &y_m,
-                        offset: &offset,
-                    },
-                });
-                check_finite("the Kalman estimate", s.iter())?;
-                (
-                    s.rows(0, self.nx).into_owned(),
-                    s.rows(self.nx, self.nd).into_owned(),
-                )
-            }
-        };
+        let (xh, dh) = self.correct(&x_meas, &y_m)?;
         let mut status = SolveStatus::Solved;
         let np = self.core.problem().np;
         let ltv = self.reference_stages(reference, np);
@@ -694,21 +688,13 @@ impl Controller for Mpc {
         } else {
             DVector::zeros(0)
         };
-        let u = if let Some(reason) = fallback_reason {
-            self.fallbacks += 1;
-            self.plan_age += 1;
-            let (u, how) = if self.plan_age < self.plan.len() {
-                (
-                    self.plan[self.plan_age].clone(),
-                    format!("previous plan shifted by {}", self.plan_age),
-                )
-            } else {
-                (self.safe.clone(), "safe input".to_string())
-            };
-            status = reason.status(&how);
-            u
-        } else {
-            u
+        let u = match fallback_reason {
+            Some(reason) => {
+                let (u, how) = self.fall_back();
+                status = reason.status(&how);
+                u
+            }
+            None => u,
         };
         let u = self.clamp(&u);
         if let Some(e) = self.time_update(&model, &u) {

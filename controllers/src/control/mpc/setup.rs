@@ -1,11 +1,13 @@
 //! Building `mpc` / `ampc` from their settings: the horizon problem (weights, bounds, soft
 //! bounds, terminal weight) and the estimator with its disturbance model.
 
+use super::basis::MoveBasis;
 use super::settings::{Adapt, EstimatorKind, MpcSettings, Terminal};
 use crate::control::linear_model::ResolvedModel;
 use crate::control::settings::{broadcast, nonneg};
 use crate::estimate::disturbance::{Augmentation, Disturbance};
-use crate::horizon::MpcProblem;
+use crate::horizon::{Formulation, MpcProblem};
+use crate::model::Dynamics;
 use crate::solve::riccati::dare;
 use crate::{ControlError, Signals};
 use nalgebra::{DMatrix, DVector};
@@ -19,6 +21,47 @@ pub(super) struct Problem {
     pub dare_weights: Option<(DMatrix<f64>, DMatrix<f64>)>,
 }
 
+/// The dynamics model is there when `adapt` needs it and has the prediction model's size.
+pub(super) fn check_dynamics(
+    s: &MpcSettings,
+    dynamics: Option<&dyn Dynamics>,
+    nx: usize,
+    nu: usize,
+) -> Result<(), ControlError> {
+    if matches!(s.adapt, Adapt::Linearize | Adapt::Reference) && dynamics.is_none() {
+        return Err(ControlError::Config(
+            "adapt = \"linearize\" or \"reference\" needs the controller's dynamics model".into(),
+        ));
+    }
+    if let Some(d) = dynamics {
+        if d.nx() != nx || d.nu() != nu {
+            return Err(ControlError::Config(format!(
+                "dynamics is {}x{}, the prediction model {nx}x{nu}",
+                d.nx(),
+                d.nu()
+            )));
+        }
+    }
+    Ok(())
+}
+
+/// The move basis of `s` (`basis`), which needs the condensed form (the moves as variables).
+pub(super) fn move_basis(
+    s: &MpcSettings,
+    prob: &MpcProblem,
+    nu: usize,
+) -> Result<Option<MoveBasis>, ControlError> {
+    match &s.basis {
+        Some(b) if prob.formulation == Formulation::Condensed => {
+            Ok(Some(MoveBasis::new(b, prob.nc, nu, "mpc")?))
+        }
+        Some(_) => Err(ControlError::Config(
+            "mpc.basis: needs formulation = \"condensed\" (the moves are its variables)".into(),
+        )),
+        None => Ok(None),
+    }
+}
+
 /// The horizon problem of `s` on the resolved model `base` for `nu` actuated joints.
 pub(super) fn problem(
     s: &MpcSettings,
@@ -26,6 +69,12 @@ pub(super) fn problem(
     base: &ResolvedModel,
 ) -> Result<Problem, ControlError> {
     let nu = signals.actuated.len();
+    if !(s.dare_tolerance.is_finite() && s.dare_tolerance >= 0.0) {
+        return Err(ControlError::Config(format!(
+            "dare_tolerance = {} must be finite and >= 0",
+            s.dare_tolerance
+        )));
+    }
     // Tracked variables and weights.
     let track = if s.track.is_empty() {
         base.state_names.clone()

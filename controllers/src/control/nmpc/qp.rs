@@ -259,52 +259,7 @@ impl Nmpc {
         }
         qp.lo = DVector::from_vec(lo);
         qp.hi = DVector::from_vec(hi);
-        // The Hessian changes with every linearisation: the active set refactors it per QP and
-        // tries the last QP's working set first.
-        let exact = match self.dense_solver {
-            DenseSolver::ActiveSet => {
-                let aset = match self.aset.as_mut() {
-                    Some(a) => a.refactor(&qp.h).then_some(a),
-                    None => {
-                        self.aset = ActiveSet::new(&qp.h);
-                        self.aset.as_mut()
-                    }
-                };
-                aset.and_then(|a| {
-                    let sol = crate::solve::active_set::solve_dense(a, &qp).ok();
-                    let last = a.active_sides().to_vec();
-                    a.set_preferred(&last);
-                    sol
-                })
-            }
-            _ => None,
-        };
-        let (x, iterations) = if let Some(sol) = exact {
-            check_solution(&sol)?;
-            (DVector::from_column_slice(&sol.x), sol.iterations)
-        } else {
-            let sol = match self.dense_solver {
-                DenseSolver::Clarabel => solve_with_clarabel(&qp, &mut self.qp),
-                DenseSolver::InteriorPoint | DenseSolver::ActiveSet => {
-                    let sol = self.dense.solve(&qp);
-                    if matches!(sol.status, QpStatus::MaxIterations | QpStatus::Failed(_)) {
-                        self.dense_fallbacks += 1;
-                        solve_with_clarabel(&qp, &mut self.qp)
-                    } else {
-                        sol
-                    }
-                }
-            };
-            check_solution(&sol)?;
-            let x = match polish(&qp, &sol.x, &sol.z) {
-                Some(x) => {
-                    self.polished += 1;
-                    x
-                }
-                None => DVector::from_column_slice(&sol.x),
-            };
-            (x, sol.iterations)
-        };
+        let (x, iterations) = self.solve_dense(&qp)?;
         let v = x.rows(0, nv).into_owned();
         let du = (0..nc).map(|j| v.rows(j * nu, nu).into_owned()).collect();
         let dx = (0..=np).map(|k| &sx[k] * &v + &fx[k]).collect();
@@ -315,5 +270,55 @@ impl Nmpc {
             eps_max,
             iterations,
         })
+    }
+
+    /// Solves the condensed QP with the configured dense solver: the active set (its factor
+    /// refactored per QP, the last working set tried first), else the interior point with
+    /// Clarabel as its fallback and the active-set polish of the result.
+    fn solve_dense(&mut self, qp: &DenseQp) -> Result<(DVector<f64>, u32), String> {
+        let cap = self.qp.settings().max_iter;
+        let exact = match self.dense_solver {
+            DenseSolver::ActiveSet => {
+                let aset = match self.aset.as_mut() {
+                    Some(a) => a.refactor(&qp.h).then_some(a),
+                    None => {
+                        self.aset = ActiveSet::new(&qp.h);
+                        self.aset.as_mut()
+                    }
+                };
+                aset.and_then(|a| {
+                    let sol = crate::solve::active_set::solve_dense(a, qp, cap).ok();
+                    let last = a.active_sides().to_vec();
+                    a.set_preferred(&last);
+                    sol
+                })
+            }
+            _ => None,
+        };
+        if let Some(sol) = exact {
+            check_solution(&sol)?;
+            return Ok((DVector::from_column_slice(&sol.x), sol.iterations));
+        }
+        let sol = match self.dense_solver {
+            DenseSolver::Clarabel => solve_with_clarabel(qp, &mut self.qp),
+            DenseSolver::InteriorPoint | DenseSolver::ActiveSet => {
+                let sol = self.dense.solve(qp);
+                if matches!(sol.status, QpStatus::MaxIterations | QpStatus::Failed(_)) {
+                    self.dense_fallbacks += 1;
+                    solve_with_clarabel(qp, &mut self.qp)
+                } else {
+                    sol
+                }
+            }
+        };
+        check_solution(&sol)?;
+        let x = match polish(qp, &sol.x, &sol.z) {
+            Some(x) => {
+                self.polished += 1;
+                x
+            }
+            None => DVector::from_column_slice(&sol.x),
+        };
+        Ok((x, sol.iterations))
     }
 }
