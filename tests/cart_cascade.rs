@@ -143,10 +143,14 @@ fn cli(command: &str, extra: &[&str], set: &[&str]) -> (Option<i32>, String) {
     )
 }
 
+/// A bad-input case: the command, its extra arguments, the `--set` overrides, the expected
+/// substrings of the error.
+type Case<'a> = (&'a str, &'a [&'a str], &'a [&'a str], &'a [&'a str]);
+
 #[test]
 fn bad_cascades_and_bases_exit_2_naming_the_key() {
     let laguerre = "controller.mpc.basis={ kind = \"laguerre\", pole = 1.0, terms = 4 }";
-    let cases: [(&str, &[&str], &[&str], &[&str]); 7] = [
+    let cases: [Case; 7] = [
         (
             "run",
             &[],
