@@ -39,8 +39,13 @@ pub struct ActiveSet {
 impl ActiveSet {
     /// Factors `H` (symmetric positive definite); `None` when it is not.
     pub fn new(h: &DMatrix<f64>) -> Option<Self> {
-        let n = h.nrows();
-        let mut a = ActiveSet {
+        let mut a = Self::empty(h.nrows());
+        a.refactor(h).then_some(a)
+    }
+
+    /// The workspace for `n` variables, with no factor yet.
+    fn empty(n: usize) -> Self {
+        ActiveSet {
             j0: DMatrix::zeros(n, n),
             j: DMatrix::zeros(n, n),
             r: DMatrix::zeros(n, n),
@@ -53,8 +58,7 @@ impl ActiveSet {
             gx: DVector::zeros(0),
             prefer: Vec::new(),
             lrow: Vec::new(),
-        };
-        a.refactor(h).then_some(a)
+        }
     }
 
     /// Factors a new `H` into the existing workspace (resized when its size changed); false
@@ -66,20 +70,7 @@ impl ActiveSet {
             return false;
         }
         if self.j0.nrows() != n {
-            *self = ActiveSet {
-                j0: DMatrix::zeros(n, n),
-                j: DMatrix::zeros(n, n),
-                r: DMatrix::zeros(n, n),
-                active: Vec::with_capacity(n),
-                u: Vec::with_capacity(n),
-                d: DVector::zeros(n),
-                z: DVector::zeros(n),
-                np: DVector::zeros(n),
-                rr: vec![0.0; n],
-                gx: DVector::zeros(0),
-                prefer: Vec::new(),
-                lrow: Vec::new(),
-            };
+            *self = Self::empty(n);
         }
         // Cholesky H = L L', L row-major in `lrow` (contiguous dot products), then J0 = L^-T
         // column by column (row c of J0 is L^-1 e_c, in `rr`).
