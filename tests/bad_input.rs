@@ -190,6 +190,8 @@ fn cases() -> Vec<Case> {
         world_case("plan longer than the limit", world("", "[plan]\nduration = 1e300\n[plan.terminal]\nj.q = 0.5\n"), &["plan.duration", "beyond the limit"]),
         world_case("tuning experiment longer than the limit", world("", "[controller.pid.tune]\nloop = 0\namplitude = 0.3\nduration = 1e300\n"), &["controller.pid.tune.duration", "beyond the limit"]),
         world_case("dead time of 1e308 s", gpc("").replace("[plant.linear]\n", "[plant.linear]\ncontinuous = true\n").replace("b = [0.4, 0.6]\na = [1.0, -0.8]\n\n[reference", "num = [1.0]\nden = [2.0, 1.0]\ndead_time = 1e308\n\n[reference"), &["plant.linear.tf.0.dead_time", "more than the limit of 1e6"]),
+        world_case("plant delay of i64::MAX samples", gpc("").replace("a = [1.0, -0.8]\n\n[reference", "a = [1.0, -0.8]\ndelay = 9223372036854775807\n\n[reference"), &["plant.linear.tf.0.delay", "limit of 10000"]),
+        world_case("model delay beyond the limit", gpc("").replace("delay = 1 }", "delay = 10001 }"), &["controller.gpc.model", "delay", "limit of 10000"]),
         Case { name: "empty override", urdf: good_urdf(), world: world("", ""), args: vec!["--set", "="], expect: vec!["--set =", "empty key segment"] },
         Case { name: "override without '='", urdf: good_urdf(), world: world("", ""), args: vec!["--set", "sim.duration"], expect: vec!["sim.duration", "key.path=value"] },
         Case { name: "override with a wrong type", urdf: good_urdf(), world: world("", ""), args: vec!["--set", "sim.control_period=fast"], expect: vec!["sim.control_period", "invalid type"] },

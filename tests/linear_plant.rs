@@ -179,3 +179,33 @@ fn disturbances_and_limits_act_as_stated() {
         assert!((p.outputs()[0] - (y_free + d)).abs() < 1e-12, "t = {t}");
     }
 }
+
+#[test]
+fn a_long_delay_waits_in_the_input_line_and_a_longer_one_is_refused() {
+    use mpc_controllers::iomodel::MAX_DELAY;
+    let e = |delay| TfElement {
+        b: vec![0.4, 0.6],
+        a: vec![1.0, -0.8],
+        delay: Some(delay),
+        ..Default::default()
+    };
+    // The delay's samples are not states: the plant stays two states whatever its length.
+    let mut p = LinearPlant::new(&siso(e(MAX_DELAY), false), 1.0).unwrap();
+    let tf = TransferFunction::new(vec![0.4, 0.6], vec![1.0, -0.8], MAX_DELAY).unwrap();
+    let expect = tf.step_coefficients(MAX_DELAY + 5);
+    let got = step_response(&mut p, &[1.0], MAX_DELAY + 5);
+    assert!(got[MAX_DELAY - 2][0] == 0.0 && got[MAX_DELAY - 1][0] != 0.0);
+    for (g, e) in got.iter().zip(&expect).skip(MAX_DELAY - 2) {
+        assert!((g[0] - e).abs() < 1e-12, "{} vs {e}", g[0]);
+    }
+    assert_eq!(p.transfer_function(0, 0).unwrap().delay, MAX_DELAY);
+    for d in [MAX_DELAY + 1, usize::MAX] {
+        let err = LinearPlant::new(&siso(e(d), false), 1.0)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("tf.0") && err.contains("delay") && err.contains("limit"),
+            "{err}"
+        );
+    }
+}

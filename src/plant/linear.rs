@@ -290,7 +290,12 @@ impl LinearPlant {
             };
             let tf = TransferFunction::new(e.b.clone(), a, e.delay.unwrap_or(1))
                 .map_err(within(&key))?;
-            (observer_form(&tf), 0)
+            // The delay beyond one sample waits in the block's input line, not in its states.
+            let one = TransferFunction {
+                delay: 1,
+                ..tf.clone()
+            };
+            (observer_form(&one), tf.delay - 1)
         };
         Ok(Block::new(ss, vec![j], vec![i], delay))
     }
@@ -325,6 +330,15 @@ impl LinearPlant {
                 dead_steps("state_space.dead_time", s.dead_time, dt)?,
             )
         } else {
+            if s.delay as f64 > MAX_DEAD_STEPS {
+                return Err(lerr(
+                    "state_space.delay",
+                    format!(
+                        "{} physics steps, more than the limit of {MAX_DEAD_STEPS:e}",
+                        s.delay
+                    ),
+                ));
+            }
             (ss, s.delay)
         };
         let all = |n: usize| (0..n).collect::<Vec<_>>();
@@ -452,7 +466,8 @@ impl Block {
     }
 }
 
-/// `z^-d B / A` (`d >= 1`) as `x+ = A x + B u`, `y = x_1` (observer canonical form).
+/// `z^-d B / A` (`d >= 1`) as `x+ = A x + B u`, `y = x_1` (observer canonical form, `d` states
+/// more than `z^-1 B / A`).
 fn observer_form(tf: &TransferFunction) -> StateSpace {
     let num = tf.delayed_b();
     let n = (tf.a.len() - 1).max(num.len() - 1).max(1);

@@ -9,7 +9,7 @@ use mpc_testbed::model::{report_for_model, Model};
 use mpc_testbed::plant::{InitialState, Plant, PlantConfig, SolverOptions};
 use mpc_testbed::robot::package::PackagePaths;
 use mpc_testbed::robot::{parse_urdf_str, LoadOptions, RootJoint};
-use proptest::test_runner::Config;
+use proptest::test_runner::{Config, RngSeed};
 use std::path::{Path, PathBuf};
 
 /// The bound on one case (ms), `FUZZ_CASE_TIMEOUT_MS` when set. A case takes milliseconds;
@@ -21,22 +21,32 @@ pub fn case_timeout_ms() -> u32 {
         .unwrap_or(30_000)
 }
 
-/// Cases of a quick run (the suite), or `FUZZ_CASES` when set (a campaign), each bounded in
-/// time: with a `timeout`, proptest runs the cases in a child process (the test binary run
-/// again on this one test) and kills it when a case goes a whole bound without finishing; the
-/// case fails, and is shrunk and reported with its input, instead of hanging the test. A case
-/// that aborts the process (a stack overflow) is reported the same way.
+/// The seed of a quick run: the suite draws the same cases on every machine, so a red run is
+/// the change's and can be repeated; campaigns draw new ones.
+const QUICK_SEED: u64 = 0x6d70_632d_7465_7374;
+
+/// Cases of a quick run (the suite, on [`QUICK_SEED`] unless `PROPTEST_RNG_SEED` is set), or
+/// `FUZZ_CASES` when set (a campaign, on a random seed), each bounded in time: with a
+/// `timeout`, proptest runs the cases in a child process (the test binary run again on this one
+/// test) and kills it when a case goes a whole bound without finishing; the case fails, and is
+/// shrunk and reported with its input, instead of hanging the test. A case that aborts the
+/// process (a stack overflow) is reported the same way.
 pub fn config(quick: u32) -> Config {
-    let cases = std::env::var("FUZZ_CASES")
+    let campaign: Option<u32> = std::env::var("FUZZ_CASES")
         .ok()
-        .and_then(|v| v.parse().ok())
-        .unwrap_or(quick);
+        .and_then(|v| v.parse().ok());
+    let default = Config::default();
+    let rng_seed = match (campaign, std::env::var_os("PROPTEST_RNG_SEED")) {
+        (None, None) => RngSeed::Fixed(QUICK_SEED),
+        _ => default.rng_seed,
+    };
     Config {
-        cases,
+        cases: campaign.unwrap_or(quick),
+        rng_seed,
         failure_persistence: None,
         max_shrink_iters: 2000,
         timeout: case_timeout_ms(),
-        ..Config::default()
+        ..default
     }
 }
 

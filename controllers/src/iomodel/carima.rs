@@ -9,7 +9,7 @@
 //! not a left matrix fraction with coupled denominators; it covers the process benchmarks
 //! (Wood-Berry, Shell) and models identified one input-output pair at a time.
 
-use super::{check_finite, check_monic, poly, ModelError};
+use super::{check_monic, check_polynomial, poly, ModelError, MAX_DELAY};
 use crate::defaults::one;
 use serde::{Deserialize, Serialize};
 
@@ -39,10 +39,11 @@ impl TransferFunction {
         Ok(tf)
     }
 
-    /// Checks `A` is monic, `B` non-empty, all finite, `delay >= 1`.
+    /// Checks `A` is monic, `B` non-empty, all finite and within [`super::MAX_COEFFICIENTS`],
+    /// `1 <= delay <= MAX_DELAY`.
     pub fn validate(&self) -> Result<(), ModelError> {
         check_monic(&self.a, "a", "A")?;
-        check_finite(&self.b, "b")?;
+        check_polynomial(&self.b, "b")?;
         if self.b.is_empty() {
             return Err(ModelError::new(
                 "b",
@@ -56,6 +57,12 @@ impl TransferFunction {
                     "must be >= 1, got {}: the input acts one sample later at the earliest (no direct feedthrough)",
                     self.delay
                 ),
+            ));
+        }
+        if self.delay > MAX_DELAY {
+            return Err(ModelError::new(
+                "delay",
+                format!("{} samples, more than the limit of {MAX_DELAY}", self.delay),
             ));
         }
         Ok(())

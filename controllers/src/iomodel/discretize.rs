@@ -7,7 +7,7 @@
 //! `s` (`[16.7, 1]` is `16.7 s + 1`); it must be strictly proper (no direct feedthrough: the
 //! held input reaches the output one sample later at the earliest).
 
-use super::{check_finite, ModelError, TransferFunction};
+use super::{check_finite, check_polynomial, ModelError, TransferFunction};
 use nalgebra::DMatrix;
 
 /// A continuous or discrete state-space model `(A, B, C)`.
@@ -86,8 +86,8 @@ impl StateSpace {
     /// The controllable canonical form of a strictly proper `num(s) / den(s)` (descending
     /// powers; `den[0] != 0`).
     pub fn from_continuous_tf(num: &[f64], den: &[f64]) -> Result<StateSpace, ModelError> {
-        check_finite(num, "num")?;
-        check_finite(den, "den")?;
+        check_polynomial(num, "num")?;
+        check_polynomial(den, "den")?;
         let den = trim_leading(den);
         let num = trim_leading(num);
         if den.is_empty() {

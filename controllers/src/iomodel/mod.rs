@@ -74,9 +74,31 @@ impl From<ModelError> for crate::ControlError {
     }
 }
 
-/// Checks a polynomial is non-empty, finite and monic (`p[0] = 1`).
+/// Most input delay of a transfer function (samples): predictions and plant delay lines hold
+/// one entry per sample of it.
+pub const MAX_DELAY: usize = 10_000;
+
+/// Most coefficients of one polynomial (`A`, `B`, `C`, `T`, or a continuous `num` / `den`): a
+/// realisation has that many states and its matrices their square.
+pub const MAX_COEFFICIENTS: usize = 1000;
+
+/// Checks a polynomial has at most [`MAX_COEFFICIENTS`] coefficients, all finite.
+pub(crate) fn check_polynomial(p: &[f64], key: &str) -> Result<(), ModelError> {
+    if p.len() > MAX_COEFFICIENTS {
+        return Err(ModelError::new(
+            key,
+            format!(
+                "{} coefficients, more than the limit of {MAX_COEFFICIENTS}",
+                p.len()
+            ),
+        ));
+    }
+    check_finite(p, key)
+}
+
+/// Checks a polynomial is non-empty, within [`MAX_COEFFICIENTS`], finite and monic (`p[0] = 1`).
 pub(crate) fn check_monic(p: &[f64], key: &str, what: &str) -> Result<(), ModelError> {
-    check_finite(p, key)?;
+    check_polynomial(p, key)?;
     match p.first() {
         None => Err(ModelError::new(key, format!("{what} is empty (give at least [1])"))),
         Some(&p0) if (p0 - 1.0).abs() > 1e-12 => Err(ModelError::new(
