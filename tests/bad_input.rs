@@ -194,6 +194,7 @@ fn cases() -> Vec<Case> {
         world_case("model delay beyond the limit", gpc("").replace("delay = 1 }", "delay = 10001 }"), &["controller.gpc.model", "delay", "limit of 10000"]),
         Case { name: "empty override", urdf: good_urdf(), world: world("", ""), args: vec!["--set", "="], expect: vec!["--set =", "empty key segment"] },
         Case { name: "override without '='", urdf: good_urdf(), world: world("", ""), args: vec!["--set", "sim.duration"], expect: vec!["sim.duration", "key.path=value"] },
+        Case { name: "override with a float of 300 digits", urdf: good_urdf(), world: world("", ""), args: vec!["--set", "physics.solver_iterations=1e300"], expect: vec!["physics.solver_iterations", "floating point `1e300`, expected usize"] },
         Case { name: "override with a wrong type", urdf: good_urdf(), world: world("", ""), args: vec!["--set", "sim.control_period=fast"], expect: vec!["sim.control_period", "invalid type"] },
     ]
 }

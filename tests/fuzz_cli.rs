@@ -113,7 +113,7 @@ proptest! {
 }
 
 proptest! {
-    #![proptest_config(fuzz::config(200_000))]
+    #![proptest_config(fuzz::campaign(200_000))]
     #[test]
     #[ignore]
     fn campaign_dynamics_reports(

@@ -20,7 +20,7 @@ proptest! {
 }
 
 proptest! {
-    #![proptest_config(fuzz::config(1_000_000))]
+    #![proptest_config(fuzz::campaign(1_000_000))]
     #[test]
     #[ignore]
     fn campaign_mutated_urdf_never_panics(text in urdf_text(8)) {

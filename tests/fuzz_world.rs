@@ -94,7 +94,7 @@ proptest! {
 }
 
 proptest! {
-    #![proptest_config(fuzz::config(20_000))]
+    #![proptest_config(fuzz::campaign(20_000))]
     #[test]
     #[ignore]
     fn campaign_mutated_worlds((w, edits, run) in world_case(6)) {

@@ -566,10 +566,14 @@ pub enum InertiaError {
 /// An inertia tensor must be symmetric positive definite with principal moments that satisfy
 /// the triangle inequality (each at most the sum of the other two).
 pub fn check_inertia(i: &Matrix3<f64>) -> Result<(), InertiaError> {
-    let eig = i.symmetric_eigen().eigenvalues;
-    let (a, b, c) = (eig[0], eig[1], eig[2]);
+    let bound = mpc_controllers::solve::eigen::MAX_EIGEN_ITERATIONS;
+    let Some(eig) = nalgebra::SymmetricEigen::try_new(*i, f64::EPSILON, bound) else {
+        return Err(InertiaError::NotPositiveDefinite([f64::NAN; 3]));
+    };
+    let (a, b, c) = (eig.eigenvalues[0], eig.eigenvalues[1], eig.eigenvalues[2]);
     let scale = a.abs().max(b.abs()).max(c.abs()).max(f64::MIN_POSITIVE);
-    if a.min(b).min(c) <= 1e-12 * scale || a.min(b).min(c) <= 0.0 {
+    // Written to be true for NaN moments too.
+    if !(a.min(b).min(c) > 1e-12 * scale && a.min(b).min(c) > 0.0) {
         return Err(InertiaError::NotPositiveDefinite([a, b, c]));
     }
     let tol = 1e-9 * scale;

@@ -85,7 +85,7 @@ impl ModelFile {
                 "{}: {}: {}",
                 path.display(),
                 e.path(),
-                e.inner().message().trim()
+                super::source::readable_numbers(e.inner().message().trim())
             )
         })
     }

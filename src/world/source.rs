@@ -24,8 +24,35 @@ fn toml_error(path: &Path, text: &str, e: toml::de::Error, key: String) -> World
         } else {
             key
         },
-        message: e.message().trim().to_string(),
+        message: readable_numbers(e.message().trim()),
     }
+}
+
+/// `message` with every number longer than 20 digits in scientific notation: the TOML parser
+/// prints a float such as 1e300 in full in its type errors.
+pub(crate) fn readable_numbers(message: &str) -> String {
+    let mut out = String::with_capacity(message.len());
+    let mut rest = message;
+    while let Some(start) = rest.find(|c: char| c.is_ascii_digit()) {
+        out.push_str(&rest[..start]);
+        let tail = &rest[start..];
+        let int = tail
+            .find(|c: char| !c.is_ascii_digit())
+            .unwrap_or(tail.len());
+        let frac = tail[int..]
+            .strip_prefix('.')
+            .map(|f| f.find(|c: char| !c.is_ascii_digit()).unwrap_or(f.len()))
+            .filter(|&n| n > 0)
+            .map_or(0, |n| n + 1);
+        let number = &tail[..int + frac];
+        match number.parse::<f64>() {
+            Ok(v) if int > 20 => out.push_str(&format!("{v:e}")),
+            _ => out.push_str(number),
+        }
+        rest = &tail[int + frac..];
+    }
+    out.push_str(rest);
+    out
 }
 
 fn line_of(text: &str, offset: usize) -> usize {
@@ -132,4 +159,21 @@ pub fn apply_overrides<S: AsRef<str>>(
         table.insert(parts[parts.len() - 1], toml_edit::Item::Value(value));
     }
     Ok(doc.to_string())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::readable_numbers;
+
+    #[test]
+    fn long_numbers_are_shortened_and_short_ones_kept() {
+        let huge = format!("floating point `1{}.0`, expected usize", "0".repeat(300));
+        assert_eq!(
+            readable_numbers(&huge),
+            "floating point `1e300`, expected usize"
+        );
+        let plain = "line 16, column 3: invalid value 12345678901234567890.5 at 1.5";
+        assert_eq!(readable_numbers(plain), plain);
+        assert_eq!(readable_numbers("-1e308 and 7."), "-1e308 and 7.");
+    }
 }

@@ -25,28 +25,33 @@ pub fn case_timeout_ms() -> u32 {
 /// the change's and can be repeated; campaigns draw new ones.
 const QUICK_SEED: u64 = 0x6d70_632d_7465_7374;
 
-/// Cases of a quick run (the suite, on [`QUICK_SEED`] unless `PROPTEST_RNG_SEED` is set), or
-/// `FUZZ_CASES` when set (a campaign, on a random seed), each bounded in time: with a
-/// `timeout`, proptest runs the cases in a child process (the test binary run again on this one
-/// test) and kills it when a case goes a whole bound without finishing; the case fails, and is
-/// shrunk and reported with its input, instead of hanging the test. A case that aborts the
-/// process (a stack overflow) is reported the same way.
-pub fn config(quick: u32) -> Config {
-    let campaign: Option<u32> = std::env::var("FUZZ_CASES")
+/// A quick run of `cases` (the suite) on [`QUICK_SEED`], or `FUZZ_CASES` cases when set. See
+/// [`campaign`] for the time bound on each case.
+pub fn config(cases: u32) -> Config {
+    let seeded = std::env::var_os("PROPTEST_RNG_SEED").is_none();
+    let mut c = campaign(cases);
+    if seeded {
+        c.rng_seed = RngSeed::Fixed(QUICK_SEED);
+    }
+    c
+}
+
+/// A campaign of `cases` (or `FUZZ_CASES`) on a random seed (or `PROPTEST_RNG_SEED`), each case
+/// bounded in time: with a `timeout`, proptest runs the cases in a child process (the test
+/// binary run again on this one test) and kills it when a case goes a whole bound without
+/// finishing; the case fails, and is shrunk and reported with its input, instead of hanging the
+/// test. A case that aborts the process (a stack overflow) is reported the same way.
+pub fn campaign(cases: u32) -> Config {
+    let cases = std::env::var("FUZZ_CASES")
         .ok()
-        .and_then(|v| v.parse().ok());
-    let default = Config::default();
-    let rng_seed = match (campaign, std::env::var_os("PROPTEST_RNG_SEED")) {
-        (None, None) => RngSeed::Fixed(QUICK_SEED),
-        _ => default.rng_seed,
-    };
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(cases);
     Config {
-        cases: campaign.unwrap_or(quick),
-        rng_seed,
+        cases,
         failure_persistence: None,
         max_shrink_iters: 2000,
         timeout: case_timeout_ms(),
-        ..default
+        ..Config::default()
     }
 }
 

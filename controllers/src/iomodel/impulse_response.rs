@@ -1,6 +1,6 @@
 //! Truncated impulse-response models (MAC's model), SISO and MIMO.
 
-use super::{check_cube, Carima, ModelError, StepResponse};
+use super::{response, Carima, ModelError, StepResponse};
 use serde::{Deserialize, Serialize};
 
 /// `h[i][j][k]`: output `i`, `k + 1` samples after a unit impulse on input `j` at sample 0. The
@@ -40,17 +40,7 @@ impl ImpulseResponse {
 
     /// Checks shape and the settling length.
     pub fn validate(&self) -> Result<(), ModelError> {
-        let (_, _, len) = check_cube(&self.h, "h")?;
-        if self.settling < 1 || self.settling > len {
-            return Err(ModelError::new(
-                "settling",
-                format!(
-                    "must be in 1..={len} (the number of samples given), got {}",
-                    self.settling
-                ),
-            ));
-        }
-        Ok(())
+        response::validate(&self.h, "h", self.settling)
     }
 
     /// Number of outputs.
@@ -86,44 +76,24 @@ impl ImpulseResponse {
     /// `tolerance` times the pair's largest `|h|`. Needs at least one sample past `N`; the error
     /// names `settling`.
     pub fn check_settled(&self, tolerance: f64) -> Result<(), ModelError> {
-        let (n, len) = (self.settling, self.len());
-        if len <= n {
-            return Err(ModelError::new(
-                "settling",
+        let n = self.settling;
+        response::check_settled(
+            &self.h,
+            n,
+            tolerance,
+            |s, n| s[n..].iter().fold(0.0_f64, |a, v| a.max(v.abs())),
+            |j, i, tail, scale| {
                 format!(
-                    "the response has {len} samples and the stated settling length is {n}: give samples past it so that settling can be checked"
-                ),
-            ));
-        }
-        for (i, row) in self.h.iter().enumerate() {
-            for (j, s) in row.iter().enumerate() {
-                let scale = s.iter().fold(0.0_f64, |a, v| a.max(v.abs()));
-                let tail = s[n..].iter().fold(0.0_f64, |a, v| a.max(v.abs()));
-                if tail > tolerance * scale {
-                    return Err(ModelError::new(
-                        "settling",
-                        format!(
-                            "the impulse response from input {j} to output {i} has not died out within {n} samples: |h| reaches {tail:.4e} after sample {n} (more than {tolerance} of its largest value {scale:.4e}); the plant is unstable, integrating or slower than stated, and this controller needs a stable model"
-                        ),
-                    ));
-                }
-            }
-        }
-        Ok(())
+                "the impulse response from input {j} to output {i} has not died out within {n} samples: |h| reaches {tail:.4e} after sample {n} (more than {tolerance} of its largest value {scale:.4e}); the plant is unstable, integrating or slower than stated, and this controller needs a stable model"
+            )
+            },
+        )
     }
 
     /// The step response `g_k = h_1 + ... + h_k` with the same settling length.
     pub fn to_step(&self) -> StepResponse {
         StepResponse {
-            g: self
-                .h
-                .iter()
-                .map(|row| {
-                    row.iter()
-                        .map(|s| super::convert::impulse_to_step(s))
-                        .collect()
-                })
-                .collect(),
+            g: response::map(&self.h, super::convert::impulse_to_step),
             settling: self.settling,
         }
     }

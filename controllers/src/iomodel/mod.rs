@@ -25,6 +25,7 @@ pub mod diophantine;
 pub mod discretize;
 pub mod impulse_response;
 pub mod poly;
+mod response;
 pub mod rls;
 pub mod step_response;
 pub mod tilt;

@@ -72,7 +72,8 @@ pub fn series(num: &[f64], den: &[f64], n: usize) -> Vec<f64> {
 
 /// The largest modulus of the roots of `a(z^-1) = a0 + a1 z^-1 + ... + an z^-n` in `z`, i.e.
 /// of `a0 z^n + a1 z^(n-1) + ... + an` (trailing zeros dropped; 0 for a constant). A filter
-/// `1 / a` is stable when this is below one.
+/// `1 / a` is stable when this is below one; infinite when the roots cannot be computed
+/// (non-finite coefficients, or no convergence within the iteration bound).
 pub fn max_root_modulus(a: &[f64]) -> f64 {
     let n = a.iter().rposition(|&v| v != 0.0).unwrap_or(0);
     if n == 0 || a[0] == 0.0 {
@@ -90,10 +91,7 @@ pub fn max_root_modulus(a: &[f64]) -> f64 {
     for i in 1..n {
         c[(i, i - 1)] = 1.0;
     }
-    c.complex_eigenvalues()
-        .iter()
-        .map(|z| z.norm())
-        .fold(0.0, f64::max)
+    crate::solve::eigen::spectral_radius(&c).unwrap_or(f64::INFINITY)
 }
 
 #[cfg(test)]

@@ -1,6 +1,6 @@
 //! Truncated step-response models (DMC's model), SISO and MIMO.
 
-use super::{check_cube, Carima, ImpulseResponse, ModelError};
+use super::{response, Carima, ImpulseResponse, ModelError};
 use nalgebra::DMatrix;
 use serde::{Deserialize, Serialize};
 
@@ -43,17 +43,7 @@ impl StepResponse {
 
     /// Checks shape and the settling length.
     pub fn validate(&self) -> Result<(), ModelError> {
-        let (_, _, len) = check_cube(&self.g, "g")?;
-        if self.settling < 1 || self.settling > len {
-            return Err(ModelError::new(
-                "settling",
-                format!(
-                    "must be in 1..={len} (the number of samples given), got {}",
-                    self.settling
-                ),
-            ));
-        }
-        Ok(())
+        response::validate(&self.g, "g", self.settling)
     }
 
     /// Number of outputs.
@@ -98,47 +88,29 @@ impl StepResponse {
     /// Needs at least one sample past `N`. An unstable or integrating plant fails (DMC and MAC
     /// need a stable one); the error names `settling`.
     pub fn check_settled(&self, tolerance: f64) -> Result<(), ModelError> {
-        let (n, len) = (self.settling, self.len());
-        if len <= n {
-            return Err(ModelError::new(
-                "settling",
-                format!(
-                    "the response has {len} samples and the stated settling length is {n}: give samples past it so that settling can be checked"
-                ),
-            ));
-        }
-        for (i, row) in self.g.iter().enumerate() {
-            for (j, s) in row.iter().enumerate() {
-                let scale = s.iter().fold(0.0_f64, |a, v| a.max(v.abs()));
+        let n = self.settling;
+        response::check_settled(
+            &self.g,
+            n,
+            tolerance,
+            |s, n| {
                 let gn = s[n - 1];
-                let dev = s[n - 1..]
+                s[n - 1..]
                     .iter()
-                    .fold(0.0_f64, |a, v| a.max((v - gn).abs()));
-                if dev > tolerance * scale {
-                    return Err(ModelError::new(
-                        "settling",
-                        format!(
-                            "the step response from input {j} to output {i} is not settled within {n} samples: it moves by {dev:.4e} after sample {n} (more than {tolerance} of its largest value {scale:.4e}); the plant is unstable, integrating or slower than stated, and this controller needs a stable step response"
-                        ),
-                    ));
-                }
-            }
-        }
-        Ok(())
+                    .fold(0.0_f64, |a, v| a.max((v - gn).abs()))
+            },
+            |j, i, dev, scale| {
+                format!(
+                "the step response from input {j} to output {i} is not settled within {n} samples: it moves by {dev:.4e} after sample {n} (more than {tolerance} of its largest value {scale:.4e}); the plant is unstable, integrating or slower than stated, and this controller needs a stable step response"
+            )
+            },
+        )
     }
 
     /// The impulse response `h_k = g_k - g_(k-1)` with the same settling length.
     pub fn to_impulse(&self) -> ImpulseResponse {
         ImpulseResponse {
-            h: self
-                .g
-                .iter()
-                .map(|row| {
-                    row.iter()
-                        .map(|s| super::convert::step_to_impulse(s))
-                        .collect()
-                })
-                .collect(),
+            h: response::map(&self.g, super::convert::step_to_impulse),
             settling: self.settling,
         }
     }

@@ -245,9 +245,12 @@ pub(super) fn fd_hessian(
     finite(h.as_slice()).then_some(h)
 }
 
-/// The PSD projection of a symmetric matrix (negative eigenvalues clipped).
+/// The PSD projection of a symmetric matrix (negative eigenvalues clipped); the zero matrix
+/// (the Hessian block dropped, leaving a first-order step) when the decomposition fails.
 pub(super) fn project_psd(h: &DMatrix<f64>) -> DMatrix<f64> {
-    let eig = h.clone().symmetric_eigen();
+    let Some(eig) = crate::solve::eigen::symmetric_eigen(h.clone()) else {
+        return DMatrix::zeros(h.nrows(), h.ncols());
+    };
     let d = eig.eigenvalues.map(|e| e.max(0.0));
     &eig.eigenvectors * DMatrix::from_diagonal(&d) * eig.eigenvectors.transpose()
 }

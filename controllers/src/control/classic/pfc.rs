@@ -143,11 +143,7 @@ impl Pfc {
         let cfg = |k: &str, m: String| ControlError::Config(format!("pfc.{k}: {m}"));
         let period = signals.period;
         let (a, b, c, delay) = internal_model(&s.model, period)?;
-        let rho = a
-            .complex_eigenvalues()
-            .iter()
-            .map(|z| z.norm())
-            .fold(0.0, f64::max);
+        let rho = crate::solve::eigen::spectral_radius(&a).unwrap_or(f64::INFINITY);
         if rho >= 1.0 {
             return Err(cfg(
                 "model.a",
