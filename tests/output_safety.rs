@@ -16,6 +16,20 @@ fn bin() -> Command {
     Command::new(env!("CARGO_BIN_EXE_mpc-testbed"))
 }
 
+/// `mpc-testbed <command> <world> <args> --out <out>` started in the background, output dropped.
+fn spawn_quiet(command: &str, args: &[&str], out: &Path) -> std::process::Child {
+    bin()
+        .arg(command)
+        .arg(world())
+        .args(args)
+        .arg("--out")
+        .arg(out)
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap()
+}
+
 /// Data rows of a run folder's trajectory.csv and its summary.json.
 fn read_run(dir: &Path) -> (usize, serde_json::Value) {
     let csv = std::fs::read_to_string(dir.join("trajectory.csv")).unwrap();
@@ -163,21 +177,8 @@ fn two_runs_into_one_folder_leave_one_complete_run() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("out");
     let spawn = |duration: &str| {
-        bin()
-            .arg("run")
-            .arg(world())
-            .args([
-                "--controller",
-                "lqr",
-                "--set",
-                &format!("sim.duration={duration}"),
-                "--out",
-            ])
-            .arg(&out)
-            .stdout(Stdio::null())
-            .stderr(Stdio::null())
-            .spawn()
-            .unwrap()
+        let duration = format!("sim.duration={duration}");
+        spawn_quiet("run", &["--controller", "lqr", "--set", &duration], &out)
     };
     for _ in 0..3 {
         let (mut a, mut b) = (spawn("2.0"), spawn("3.0"));
@@ -368,21 +369,8 @@ fn stop(child: &mut std::process::Child, signal: &str, ready: impl Fn() -> bool)
 fn an_interrupted_compare_writes_the_runs_so_far_and_says_so() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("cmp");
-    let mut child = bin()
-        .arg("compare")
-        .arg(world())
-        .args([
-            "--controllers",
-            "lqr,mpc",
-            "--set",
-            "sim.duration=100000",
-            "--out",
-        ])
-        .arg(&out)
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
+    let args = ["--controllers", "lqr,mpc", "--set", "sim.duration=100000"];
+    let mut child = spawn_quiet("compare", &args, &out);
     let start = Instant::now();
     let code = stop(&mut child, "-INT", || {
         start.elapsed() > Duration::from_millis(1500)
@@ -410,23 +398,15 @@ fn an_interrupted_sweep_keeps_the_finished_cases_and_says_so() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("sw");
     // Case 0 is short, case 1 long: stopped while case 1 runs.
-    let mut child = bin()
-        .arg("sweep")
-        .arg(world())
-        .args([
-            "--controllers",
-            "lqr",
-            "--values",
-            "sim.duration=0.2,100000",
-            "--jobs",
-            "1",
-            "--out",
-        ])
-        .arg(&out)
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
+    let args = [
+        "--controllers",
+        "lqr",
+        "--values",
+        "sim.duration=0.2,100000",
+        "--jobs",
+        "1",
+    ];
+    let mut child = spawn_quiet("sweep", &args, &out);
     let first = out.join("cases/c0000/case.json");
     assert_eq!(stop(&mut child, "-TERM", || first.is_file()), Some(130));
     assert_eq!(

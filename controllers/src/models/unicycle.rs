@@ -136,20 +136,12 @@ impl Dynamics for Unicycle {
         u: &DVector<f64>,
         dt: Option<f64>,
     ) -> Result<Linearization, ModelError> {
-        Self::check(x, u)?;
-        let (f0, a, b) = match dt {
-            Some(dt) => self.step_jac(&vec3(x), [u[0], u[1]], dt),
-            None => rate_jac(&vec3(x), [u[0], u[1]]),
-        };
+        // The outputs are the state: y = x.
         Ok(Linearization {
-            a: DMatrix::from_column_slice(3, 3, a.as_slice()),
-            b: DMatrix::from_column_slice(3, 2, b.as_slice()),
             c: DMatrix::identity(3, 3),
             d: DMatrix::zeros(3, 2),
-            x0: x.clone(),
-            u0: u.clone(),
-            f0: DVector::from_column_slice(f0.as_slice()),
             y0: x.clone(),
+            ..self.linearize_state(x, u, dt)?
         })
     }
     fn linearize_state(
