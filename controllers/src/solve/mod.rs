@@ -4,6 +4,7 @@
 //! discretisation ([`riccati`]), and a pseudo-inverse whose SVD has an iteration bound ([`pinv`]).
 
 pub mod active_set;
+pub mod box_lq;
 pub mod dense_qp;
 pub mod pinv;
 pub mod polish;
