@@ -60,6 +60,12 @@ pub enum DenseSolver {
     /// to the interior point, as `interior_point` does.
     #[default]
     ActiveSet,
+    /// For a linear MPC whose only hard constraints are input bounds (`nc = np`, no `R_du`, no
+    /// rate bounds, no soft rows, no move basis): the horizon's sparse form by the Riccati
+    /// active set of [`crate::solve::box_lq`], nothing condensed (the same optimum as the
+    /// condensed QP). Other problems, a Riccati failure (a reduced Hessian not positive
+    /// definite, the iteration cap) and the NMPC's QPs go to `active_set`.
+    Riccati,
 }
 
 impl Default for QpSettings {

@@ -8,6 +8,7 @@ use crate::horizon::kernels::gemv_cm;
 use crate::horizon::sparse::assemble_sparse;
 use crate::horizon::{DiscreteModel, Formulation, MpcInput, MpcProblem, StageModels};
 use crate::solve::active_set::{self, ActiveSet};
+use crate::solve::box_lq::BoxLq;
 use crate::solve::dense_qp::{DenseQp, DenseQpSolver};
 use crate::solve::pinv::pseudo_inverse;
 use crate::solve::qp::{DenseSolver, Qp, QpSettings, QpSolution, QpSolver, QpStatus};
@@ -74,6 +75,10 @@ pub struct LinearMpc {
     /// belongs to the current condensed matrices.
     basis: Option<MoveBasis>,
     basis_current: bool,
+    /// `qp.dense_solver = "riccati"`: the sparse form's workspace (warm start kept) and how
+    /// many solves fell back to the condensed path.
+    lq: Option<BoxLq>,
+    riccati_fallbacks: u64,
 }
 
 const TARGET_DYN_WEIGHT: f64 = 1e4;
@@ -109,6 +114,8 @@ impl LinearMpc {
             aset_fallbacks: 0,
             basis: None,
             basis_current: false,
+            lq: None,
+            riccati_fallbacks: 0,
         })
     }
 
@@ -224,6 +231,12 @@ impl LinearMpc {
         self.aset_fallbacks
     }
 
+    /// How many solves on `qp.dense_solver = "riccati"` failed on the Riccati path and were
+    /// condensed instead (problems it does not fit are not counted).
+    pub fn riccati_fallbacks(&self) -> u64 {
+        self.riccati_fallbacks
+    }
+
     /// Marks the condensed QP stale, keeping its buffers for the next build.
     fn retire_condensed(&mut self) {
         self.aset_tried = false;
@@ -275,7 +288,18 @@ impl LinearMpc {
         }
         match self.prob.formulation {
             Formulation::Sparse => Ok(self.solve_sparse(inp)),
-            Formulation::Condensed | Formulation::Prestabilised => Ok(self.solve_condensed(inp)),
+            Formulation::Condensed | Formulation::Prestabilised => {
+                if self.qp.settings().dense_solver == DenseSolver::Riccati
+                    && self.basis.is_none()
+                    && riccati_path::fits(&self.prob)
+                {
+                    if let Some(plan) = self.solve_riccati(inp) {
+                        return Ok(plan);
+                    }
+                    self.riccati_fallbacks += 1;
+                }
+                Ok(self.solve_condensed(inp))
+            }
         }
     }
 
@@ -355,7 +379,10 @@ impl LinearMpc {
             None => &c.qp,
         };
         let mut via_active_set = None;
-        if self.qp.settings().dense_solver == DenseSolver::ActiveSet {
+        if matches!(
+            self.qp.settings().dense_solver,
+            DenseSolver::ActiveSet | DenseSolver::Riccati
+        ) {
             if !self.aset_tried {
                 self.aset_ok = match self.aset.as_mut() {
                     Some(a) => a.refactor(&qp.h),
@@ -546,6 +573,8 @@ fn target_pinv(p: &MpcProblem, m: &DiscreteModel) -> DMatrix<f64> {
     }
 }
 
+mod riccati_path;
+
 #[cfg(test)]
 mod tests;
 
@@ -554,3 +583,6 @@ mod stage_tests;
 
 #[cfg(test)]
 mod solver_tests;
+
+#[cfg(test)]
+mod riccati_tests;

@@ -278,7 +278,7 @@ impl Nmpc {
     fn solve_dense(&mut self, qp: &DenseQp) -> Result<(DVector<f64>, u32), String> {
         let cap = self.qp.settings().max_iter;
         let exact = match self.dense_solver {
-            DenseSolver::ActiveSet => {
+            DenseSolver::ActiveSet | DenseSolver::Riccati => {
                 let aset = match self.aset.as_mut() {
                     Some(a) => a.refactor(&qp.h).then_some(a),
                     None => {
@@ -301,7 +301,7 @@ impl Nmpc {
         }
         let sol = match self.dense_solver {
             DenseSolver::Clarabel => solve_with_clarabel(qp, &mut self.qp),
-            DenseSolver::InteriorPoint | DenseSolver::ActiveSet => {
+            DenseSolver::InteriorPoint | DenseSolver::ActiveSet | DenseSolver::Riccati => {
                 let sol = self.dense.solve(qp);
                 if matches!(sol.status, QpStatus::MaxIterations | QpStatus::Failed(_)) {
                     self.dense_fallbacks += 1;
