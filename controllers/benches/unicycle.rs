@@ -4,8 +4,10 @@
 //! 0.5), R = 0.1 I on u - u_r, |v| <= 0.6, |omega| <= 1.5; N = 5, 10, 15.
 //!
 //! - criterion `unicycle/nmpc_n{N}`: a step of `nmpc` (converged SQP, KKT 1e-6);
-//!   `unicycle/lmpc_n{N}`: a step of `mpc` with `adapt = "reference"` (N linearisations, one
-//!   condensed QP on the default dense solver, the dual active set). Each timed step is a step of a closed loop against
+//!   `unicycle/lmpc_n{N}`: a step of `mpc` with `adapt = "reference"` (N linearisations, the
+//!   horizon's QP on `qp.dense_solver = "riccati"`: its sparse form by the Riccati active set);
+//!   `unicycle/lmpc_condensed_n{N}`: the same on the default dense solver (the QP condensed,
+//!   the dual active set). Each timed step is a step of a closed loop against
 //!   the model (warm start as in a run; the loop restarts from the offset start every 700 steps).
 //! - after criterion: over whole 70 s loops, the median and p99 of the step's wall time and the
 //!   mean SQP iterations per step, printed as the table of docs/performance.md.
@@ -85,6 +87,15 @@ fn nmpc(n: usize) -> Box<dyn Controller> {
 }
 
 fn lmpc(n: usize) -> Box<dyn Controller> {
+    lmpc_on(n, "riccati")
+}
+
+/// `lmpc` on the condensed QP and the dense active set (the path before the Riccati one).
+fn lmpc_condensed(n: usize) -> Box<dyn Controller> {
+    lmpc_on(n, "active_set")
+}
+
+fn lmpc_on(n: usize, solver: &str) -> Box<dyn Controller> {
     let s: MpcSettings = toml::from_str(&format!(
         r#"
         adapt = "reference"
@@ -98,6 +109,8 @@ fn lmpc(n: usize) -> Box<dyn Controller> {
         u_max = [0.6, 1.5]
         [model]
         source = "linearize"
+        [qp]
+        dense_solver = "{solver}"
         "#
     ))
     .unwrap();
@@ -106,7 +119,11 @@ fn lmpc(n: usize) -> Box<dyn Controller> {
 }
 
 type Make = fn(usize) -> Box<dyn Controller>;
-const CONTROLLERS: [(&str, Make); 2] = [("nmpc", nmpc), ("lmpc", lmpc)];
+const CONTROLLERS: [(&str, Make); 3] = [
+    ("nmpc", nmpc),
+    ("lmpc", lmpc),
+    ("lmpc_condensed", lmpc_condensed),
+];
 
 /// A closed loop of a controller against the Euler unicycle along the reference.
 struct Loop {

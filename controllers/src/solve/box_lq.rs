@@ -53,10 +53,8 @@ pub struct BoxLq {
     nx: usize,
     nu: usize,
     n: usize,
-    /// `A_k` (nx x nx), `k = 0..N`.
-    pub a: Vec<f64>,
-    /// `B_k` (nx x nu).
-    pub b: Vec<f64>,
+    /// `[A_k B_k]` (nx x (nx + nu)), `k = 0..N`; see [`Self::a_mut`], [`Self::b_mut`].
+    pub ab: Vec<f64>,
     /// `e_k` (nx).
     pub e: Vec<f64>,
     /// `Q_k` (nx x nx) at block `k = 0..=N` (block 0 unused: `x_0` is given).
@@ -88,16 +86,14 @@ pub struct BoxLq {
 /// The per-stage matrices of the backward recursion.
 #[derive(Debug, Clone)]
 struct Work {
+    /// `P_{k+1}`, `p_{k+1}`, `P e_k + p`.
     p: Vec<f64>,
     pv: Vec<f64>,
     pe: Vec<f64>,
-    pa: Vec<f64>,
-    pb: Vec<f64>,
-    hxx: Vec<f64>,
-    hux: Vec<f64>,
-    huu: Vec<f64>,
-    hx: Vec<f64>,
-    hu: Vec<f64>,
+    /// `P [A B]`, `H = [A B]' P [A B] + diag(Q, R)`, `h = [A B]' (P e + p) + (q, r)`.
+    pm: Vec<f64>,
+    h: Vec<f64>,
+    hv: Vec<f64>,
     chol: Vec<f64>,
     free: Vec<usize>,
     col: Vec<f64>,
@@ -111,8 +107,7 @@ impl BoxLq {
             nx,
             nu,
             n,
-            a: z(n * nx * nx),
-            b: z(n * nx * nu),
+            ab: z(n * nx * (nx + nu)),
             e: z(n * nx),
             q: z((n + 1) * nx * nx),
             qv: z((n + 1) * nx),
@@ -133,13 +128,9 @@ impl BoxLq {
                 p: z(nx * nx),
                 pv: z(nx),
                 pe: z(nx),
-                pa: z(nx * nx),
-                pb: z(nx * nu),
-                hxx: z(nx * nx),
-                hux: z(nu * nx),
-                huu: z(nu * nu),
-                hx: z(nx),
-                hu: z(nu),
+                pm: z(nx * (nx + nu)),
+                h: z((nx + nu) * (nx + nu)),
+                hv: z(nx + nu),
                 chol: z(nu * nu),
                 free: Vec::with_capacity(nu),
                 col: z(nu.max(nx)),
@@ -150,6 +141,33 @@ impl BoxLq {
     /// `(nx, nu, N)`.
     pub fn dims(&self) -> (usize, usize, usize) {
         (self.nx, self.nu, self.n)
+    }
+
+    fn ab_block(&self, k: usize) -> &[f64] {
+        let len = self.nx * (self.nx + self.nu);
+        &self.ab[k * len..(k + 1) * len]
+    }
+
+    /// `A_k`.
+    pub fn a(&self, k: usize) -> &[f64] {
+        &self.ab_block(k)[..self.nx * self.nx]
+    }
+
+    /// `B_k`.
+    pub fn b(&self, k: usize) -> &[f64] {
+        &self.ab_block(k)[self.nx * self.nx..]
+    }
+
+    /// `A_k` to fill.
+    pub fn a_mut(&mut self, k: usize) -> &mut [f64] {
+        let (nx, len) = (self.nx, self.nx * (self.nx + self.nu));
+        &mut self.ab[k * len..k * len + nx * nx]
+    }
+
+    /// `B_k` to fill.
+    pub fn b_mut(&mut self, k: usize) -> &mut [f64] {
+        let (nx, len) = (self.nx, self.nx * (self.nx + self.nu));
+        &mut self.ab[k * len + nx * nx..(k + 1) * len]
     }
 
     /// The inputs `u_0..u_{N-1}` of the last solve (nu per stage).
@@ -180,11 +198,11 @@ impl BoxLq {
         let mut j = 0.0;
         for k in 0..self.n {
             let u = &self.u[k * nu..(k + 1) * nu];
-            j +=
-                quad(&self.r[k * nu * nu..(k + 1) * nu * nu], u) * 0.5 + dot(&self.rv[k * nu..], u);
+            j += quad(&self.r[k * nu * nu..(k + 1) * nu * nu], u) * 0.5
+                + dot(&self.rv[k * nu..(k + 1) * nu], u);
             let x = &self.x[(k + 1) * nx..(k + 2) * nx];
             let qk = &self.q[(k + 1) * nx * nx..(k + 2) * nx * nx];
-            j += quad(qk, x) * 0.5 + dot(&self.qv[(k + 1) * nx..], x);
+            j += quad(qk, x) * 0.5 + dot(&self.qv[(k + 1) * nx..(k + 2) * nx], x);
         }
         j
     }
@@ -251,8 +269,7 @@ impl BoxLq {
             }
         }
         let data = [
-            (&self.a, "A"),
-            (&self.b, "B"),
+            (&self.ab, "A, B"),
             (&self.e, "e"),
             (&self.q, "Q"),
             (&self.qv, "q"),
@@ -369,18 +386,15 @@ impl BoxLq {
     /// affine law `u_k = K_k x_k + k_k` (fixed inputs: zero gain, their bound).
     fn backward(&mut self) -> Result<(), BoxLqError> {
         let (nx, nu, n) = (self.nx, self.nu, self.n);
-        let (bxx, bxu, buu) = (nx * nx, nx * nu, nu * nu);
+        let nv = nx + nu;
+        let (bxx, buu, bab) = (nx * nx, nu * nu, nx * nv);
         let Work {
             p,
             pv,
             pe,
-            pa,
-            pb,
-            hxx,
-            hux,
-            huu,
-            hx,
-            hu,
+            pm,
+            h,
+            hv,
             chol,
             free,
             col,
@@ -388,51 +402,46 @@ impl BoxLq {
         p.copy_from_slice(&self.q[n * bxx..(n + 1) * bxx]);
         pv.copy_from_slice(&self.qv[n * nx..(n + 1) * nx]);
         for k in (0..n).rev() {
-            let a = &self.a[k * bxx..(k + 1) * bxx];
-            let b = &self.b[k * bxu..(k + 1) * bxu];
-            gemv(pe, p, &self.e[k * nx..(k + 1) * nx], nx, nx);
+            let ab = &self.ab[k * bab..(k + 1) * bab];
+            gemv(pe, p, &self.e[k * nx..(k + 1) * nx]);
             add(pe, pv);
-            gemm(pa, p, a, nx, nx, nx);
-            gemm(pb, p, b, nx, nx, nu);
-            gemm_tn(huu, b, pb, nu, nx, nu);
-            add(huu, &self.r[k * buu..(k + 1) * buu]);
-            gemm_tn(hux, b, pa, nu, nx, nx);
-            gemv_t(hu, b, pe, nx, nu);
-            add(hu, &self.rv[k * nu..(k + 1) * nu]);
-            if k > 0 {
-                gemm_tn(hxx, a, pa, nx, nx, nx);
-                add(hxx, &self.q[k * bxx..(k + 1) * bxx]);
-                gemv_t(hx, a, pe, nx, nx);
-                add(hx, &self.qv[k * nx..(k + 1) * nx]);
+            gemm(pm, p, ab);
+            gemm_tn(h, ab, pm);
+            gemv_t(hv, ab, pe);
+            let r = &self.r[k * buu..(k + 1) * buu];
+            for (hc, rc) in h[nx * nv..].chunks_exact_mut(nv).zip(r.chunks_exact(nu)) {
+                add(&mut hc[nx..], rc);
             }
-            // Fixed inputs move into the linear terms.
+            add(&mut hv[nx..], &self.rv[k * nu..(k + 1) * nu]);
+            if k > 0 {
+                let q = &self.q[k * bxx..(k + 1) * bxx];
+                for (hc, qc) in h.chunks_exact_mut(nv).zip(q.chunks_exact(nx)) {
+                    add(&mut hc[..nx], qc);
+                }
+                add(&mut hv[..nx], &self.qv[k * nx..(k + 1) * nx]);
+            }
+            // Fixed inputs move into the linear terms: h += H[:, nx + i] u_i.
             free.clear();
             let ff = &mut self.ff[k * nu..(k + 1) * nu];
             for i in 0..nu {
                 let idx = k * nu + i;
-                if self.side[idx] == 0 {
-                    free.push(i);
-                    continue;
-                }
-                let uc = if self.side[idx] < 0 {
-                    self.lo[idx]
-                } else {
-                    self.hi[idx]
+                let uc = match self.side[idx] {
+                    0 => {
+                        free.push(i);
+                        continue;
+                    }
+                    s if s < 0 => self.lo[idx],
+                    _ => self.hi[idx],
                 };
                 ff[i] = uc;
-                for j in 0..nu {
-                    hu[j] += huu[j + i * nu] * uc;
-                }
-                if k > 0 {
-                    for c in 0..nx {
-                        hx[c] += hux[i + c * nu] * uc;
-                    }
+                for (hr, &hc) in hv.iter_mut().zip(&h[(nx + i) * nv..(nx + i + 1) * nv]) {
+                    *hr += hc * uc;
                 }
             }
             let nf = free.len();
             for (jj, &j) in free.iter().enumerate() {
                 for (ii, &i) in free.iter().enumerate() {
-                    chol[ii + jj * nf] = huu[i + j * nu];
+                    chol[ii + jj * nf] = h[nx + i + (nx + j) * nv];
                 }
             }
             if !cholesky(&mut chol[..nf * nf], nf) {
@@ -441,17 +450,17 @@ impl BoxLq {
             // K_f = -Huu_ff^-1 Hux_f (column by column), k_f = -Huu_ff^-1 hu_f.
             let g = &mut self.gain[k * nu * nx..(k + 1) * nu * nx];
             g.fill(0.0);
-            for c in 0..nx {
+            for (c, gc) in g.chunks_exact_mut(nu).enumerate() {
                 for (ii, &i) in free.iter().enumerate() {
-                    col[ii] = -hux[i + c * nu];
+                    col[ii] = -h[nx + i + c * nv];
                 }
                 chol_solve(&chol[..nf * nf], nf, &mut col[..nf]);
                 for (ii, &i) in free.iter().enumerate() {
-                    g[i + c * nu] = col[ii];
+                    gc[i] = col[ii];
                 }
             }
             for (ii, &i) in free.iter().enumerate() {
-                col[ii] = -hu[i];
+                col[ii] = -hv[nx + i];
             }
             chol_solve(&chol[..nf * nf], nf, &mut col[..nf]);
             for (ii, &i) in free.iter().enumerate() {
@@ -461,22 +470,14 @@ impl BoxLq {
                 break;
             }
             // P = Hxx + Hux_f' K_f, p = hx + Hux_f' k_f (symmetrised).
-            p.copy_from_slice(hxx);
-            pv.copy_from_slice(hx);
-            for &i in free.iter() {
-                for c in 0..nx {
-                    let hic = hux[i + c * nu];
-                    pv[c] += hic * ff[i];
-                    for r in 0..nx {
-                        p[r + c * nx] += hux[i + r * nu] * g[i + c * nu];
-                    }
-                }
-            }
             for c in 0..nx {
-                for r in c + 1..nx {
-                    let s = 0.5 * (p[r + c * nx] + p[c + r * nx]);
-                    p[r + c * nx] = s;
-                    p[c + r * nx] = s;
+                let (hc, gc) = (&h[c * nv..(c + 1) * nv], &g[c * nu..(c + 1) * nu]);
+                pv[c] = hv[c] + free.iter().map(|&i| hc[nx + i] * ff[i]).sum::<f64>();
+                for r in 0..=c {
+                    let hr = &h[r * nv + nx..(r + 1) * nv];
+                    let v = hc[r] + free.iter().map(|&i| hr[i] * gc[i]).sum::<f64>();
+                    p[r + c * nx] = v;
+                    p[c + r * nx] = v;
                 }
             }
         }
@@ -489,13 +490,14 @@ impl BoxLq {
         self.xs[..nx].copy_from_slice(&self.x0);
         for k in 0..self.n {
             let (head, tail) = self.xs.split_at_mut((k + 1) * nx);
-            let xk = &head[k * nx..];
+            let xk = &head[k * nx..(k + 1) * nx];
             let uk = &mut self.us[k * nu..(k + 1) * nu];
-            gemv(uk, &self.gain[k * nu * nx..(k + 1) * nu * nx], xk, nu, nx);
+            gemv(uk, &self.gain[k * nu * nx..(k + 1) * nu * nx], xk);
             add(uk, &self.ff[k * nu..(k + 1) * nu]);
             let next = &mut tail[..nx];
-            gemv(next, &self.a[k * nx * nx..(k + 1) * nx * nx], xk, nx, nx);
-            gemv_add(next, &self.b[k * nx * nu..(k + 1) * nx * nu], uk, nx, nu);
+            let ab = &self.ab[k * nx * (nx + nu)..(k + 1) * nx * (nx + nu)];
+            gemv(next, &ab[..nx * nx], xk);
+            gemv_add(next, &ab[nx * nx..], uk);
             add(next, &self.e[k * nx..(k + 1) * nx]);
         }
     }
@@ -505,85 +507,109 @@ impl BoxLq {
     /// `l_k = Q_k x_k + q_k + A_k' l_{k+1}`.
     fn adjoint_gradient(&mut self) {
         let (nx, nu, n) = (self.nx, self.nu, self.n);
+        let (bxx, buu, bab) = (nx * nx, nu * nu, nx * (nx + nu));
         let Work {
             pv: lam, pe: next, ..
         } = &mut self.w;
-        gemv(lam, &self.q[n * nx * nx..], &self.x[n * nx..], nx, nx);
-        add(lam, &self.qv[n * nx..]);
+        gemv(
+            lam,
+            &self.q[n * bxx..(n + 1) * bxx],
+            &self.x[n * nx..(n + 1) * nx],
+        );
+        add(lam, &self.qv[n * nx..(n + 1) * nx]);
         for k in (0..n).rev() {
+            let ab = &self.ab[k * bab..(k + 1) * bab];
             let g = &mut self.grad[k * nu..(k + 1) * nu];
-            gemv(g, &self.r[k * nu * nu..], &self.u[k * nu..], nu, nu);
-            add(g, &self.rv[k * nu..]);
-            gemv_t_add(g, &self.b[k * nx * nu..], lam, nx, nu);
+            gemv(
+                g,
+                &self.r[k * buu..(k + 1) * buu],
+                &self.u[k * nu..(k + 1) * nu],
+            );
+            add(g, &self.rv[k * nu..(k + 1) * nu]);
+            gemv_t_add(g, &ab[bxx..], lam);
             if k > 0 {
-                gemv(next, &self.q[k * nx * nx..], &self.x[k * nx..], nx, nx);
-                add(next, &self.qv[k * nx..]);
-                gemv_t_add(next, &self.a[k * nx * nx..], lam, nx, nx);
+                gemv(
+                    next,
+                    &self.q[k * bxx..(k + 1) * bxx],
+                    &self.x[k * nx..(k + 1) * nx],
+                );
+                add(next, &self.qv[k * nx..(k + 1) * nx]);
+                gemv_t_add(next, &ab[..bxx], lam);
                 lam.copy_from_slice(next);
             }
         }
     }
 }
 
+#[inline]
 fn add(y: &mut [f64], x: &[f64]) {
     for (a, b) in y.iter_mut().zip(x) {
         *a += b;
     }
 }
 
+#[inline]
 fn dot(a: &[f64], b: &[f64]) -> f64 {
-    b.iter().zip(a).map(|(x, y)| x * y).sum()
+    a.iter().zip(b).map(|(x, y)| x * y).sum()
 }
 
 /// `x' M x` for a square column-major `M` of `x.len()` rows.
 fn quad(m: &[f64], x: &[f64]) -> f64 {
-    let n = x.len();
-    (0..n)
-        .map(|c| x[c] * (0..n).map(|r| m[r + c * n] * x[r]).sum::<f64>())
+    m.chunks_exact(x.len())
+        .zip(x)
+        .map(|(mc, xc)| xc * dot(mc, x))
         .sum()
 }
 
-/// `y = M x`, `M` rows x cols.
-fn gemv(y: &mut [f64], m: &[f64], x: &[f64], rows: usize, cols: usize) {
-    y[..rows].fill(0.0);
-    gemv_add(y, m, x, rows, cols);
+/// `y = M x`, `M` column-major with `y.len()` rows and `x.len()` columns.
+#[inline]
+fn gemv(y: &mut [f64], m: &[f64], x: &[f64]) {
+    y.fill(0.0);
+    gemv_add(y, m, x);
 }
 
 /// `y += M x`.
-fn gemv_add(y: &mut [f64], m: &[f64], x: &[f64], rows: usize, cols: usize) {
-    for c in 0..cols {
-        let xc = x[c];
-        let mc = &m[c * rows..(c + 1) * rows];
-        for (yr, mr) in y[..rows].iter_mut().zip(mc) {
+#[inline]
+fn gemv_add(y: &mut [f64], m: &[f64], x: &[f64]) {
+    for (mc, &xc) in m.chunks_exact(y.len()).zip(x) {
+        for (yr, mr) in y.iter_mut().zip(mc) {
             *yr += mr * xc;
         }
     }
 }
 
-/// `y = M' x`, `M` rows x cols.
-fn gemv_t(y: &mut [f64], m: &[f64], x: &[f64], rows: usize, cols: usize) {
-    y[..cols].fill(0.0);
-    gemv_t_add(y, m, x, rows, cols);
+/// `y = M' x`, `M` column-major with `x.len()` rows and `y.len()` columns.
+#[inline]
+fn gemv_t(y: &mut [f64], m: &[f64], x: &[f64]) {
+    for (yc, mc) in y.iter_mut().zip(m.chunks_exact(x.len())) {
+        *yc = dot(mc, x);
+    }
 }
 
 /// `y += M' x`.
-fn gemv_t_add(y: &mut [f64], m: &[f64], x: &[f64], rows: usize, cols: usize) {
-    for (c, yc) in y[..cols].iter_mut().enumerate() {
-        *yc += dot(&m[c * rows..(c + 1) * rows], &x[..rows]);
+#[inline]
+fn gemv_t_add(y: &mut [f64], m: &[f64], x: &[f64]) {
+    for (yc, mc) in y.iter_mut().zip(m.chunks_exact(x.len())) {
+        *yc += dot(mc, x);
     }
 }
 
-/// `C = A B`, `A` m x k, `B` k x n.
-fn gemm(c: &mut [f64], a: &[f64], b: &[f64], m: usize, k: usize, n: usize) {
-    for j in 0..n {
-        gemv(&mut c[j * m..(j + 1) * m], a, &b[j * k..(j + 1) * k], m, k);
+/// `C = A B` for a square `A` of `C`'s rows.
+#[inline]
+fn gemm(c: &mut [f64], a: &[f64], b: &[f64]) {
+    let rows = a.len().isqrt();
+    for (cj, bj) in c.chunks_exact_mut(rows).zip(b.chunks_exact(rows)) {
+        gemv(cj, a, bj);
     }
 }
 
-/// `C = A' B`, `A` k x m, `B` k x n.
-fn gemm_tn(c: &mut [f64], a: &[f64], b: &[f64], m: usize, k: usize, n: usize) {
-    for j in 0..n {
-        gemv_t(&mut c[j * m..(j + 1) * m], a, &b[j * k..(j + 1) * k], k, m);
+/// `C = A' B` for `A`, `B` of the same rows and a square `C` of `A`'s columns.
+#[inline]
+fn gemm_tn(c: &mut [f64], a: &[f64], b: &[f64]) {
+    let cols = c.len().isqrt();
+    let rows = a.len() / cols;
+    for (cj, bj) in c.chunks_exact_mut(cols).zip(b.chunks_exact(rows)) {
+        gemv_t(cj, a, bj);
     }
 }
 

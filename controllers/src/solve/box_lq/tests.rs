@@ -23,10 +23,10 @@ fn random(nx: usize, nu: usize, n: usize, rng: &mut Rng) -> BoxLq {
     for k in 0..n {
         for r in 0..nx {
             for c in 0..nx {
-                p.a[k * nx * nx + r + c * nx] = f64::from(u8::from(r == c)) + 0.2 * rng.next();
+                p.a_mut(k)[r + c * nx] = f64::from(u8::from(r == c)) + 0.2 * rng.next();
             }
             for c in 0..nu {
-                p.b[k * nx * nu + r + c * nx] = rng.next();
+                p.b_mut(k)[r + c * nx] = rng.next();
             }
             p.e[k * nx + r] = 0.1 * rng.next();
         }
@@ -54,8 +54,8 @@ fn random(nx: usize, nu: usize, n: usize, rng: &mut Rng) -> BoxLq {
 /// The objective at inputs `u` by simulating the model (independent of the recursion).
 fn simulate(p: &BoxLq, u: &[f64]) -> f64 {
     let (nx, nu, n) = p.dims();
-    let a = |k: usize| DMatrix::from_column_slice(nx, nx, &p.a[k * nx * nx..(k + 1) * nx * nx]);
-    let b = |k: usize| DMatrix::from_column_slice(nx, nu, &p.b[k * nx * nu..(k + 1) * nx * nu]);
+    let a = |k: usize| DMatrix::from_column_slice(nx, nx, p.a(k));
+    let b = |k: usize| DMatrix::from_column_slice(nx, nu, p.b(k));
     let mut x = DVector::from_column_slice(&p.x0);
     let mut j = 0.0;
     for k in 0..n {

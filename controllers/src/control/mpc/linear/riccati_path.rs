@@ -3,6 +3,7 @@
 //! the kept workspace, nothing condensed.
 
 use super::{LinearMpc, MpcPlan};
+use crate::horizon::kernels::gemv_cm;
 use crate::horizon::{MpcInput, MpcProblem};
 use crate::solve::box_lq::BoxLq;
 use crate::solve::qp::QpStatus;
@@ -35,11 +36,11 @@ impl LinearMpc {
         let p = &self.prob;
         let (nx, nu, nz, np) = (p.nx(), p.nu(), p.nz(), p.np);
         let lq = self.lq.get_or_insert_with(|| BoxLq::new(nx, nu, np));
-        let (bxx, bxu, buu) = (nx * nx, nx * nu, nu * nu);
+        let (bxx, buu) = (nx * nx, nu * nu);
         for k in 0..np {
             let m = self.models.at(k);
-            lq.a[k * bxx..(k + 1) * bxx].copy_from_slice(m.a.as_slice());
-            lq.b[k * bxu..(k + 1) * bxu].copy_from_slice(m.b.as_slice());
+            lq.a_mut(k).copy_from_slice(m.a.as_slice());
+            lq.b_mut(k).copy_from_slice(m.b.as_slice());
             lq.e[k * nx..(k + 1) * nx].copy_from_slice(m.e.as_slice());
             scaled(&mut lq.r[k * buu..(k + 1) * buu], p.r.as_slice(), 2.0);
             let goal = if inp.u_ref.is_empty() {
@@ -48,9 +49,8 @@ impl LinearMpc {
                 &inp.u_ref[k]
             };
             let rv = &mut lq.rv[k * nu..(k + 1) * nu];
-            for (i, out) in rv.iter_mut().enumerate() {
-                *out = -2.0 * (0..nu).map(|j| p.r[(i, j)] * goal[j]).sum::<f64>();
-            }
+            gemv_cm(rv, p.r.as_slice(), goal.as_slice(), false);
+            rv.iter_mut().for_each(|v| *v *= -2.0);
             lq.lo[k * nu..(k + 1) * nu].copy_from_slice(p.u_min.as_slice());
             lq.hi[k * nu..(k + 1) * nu].copy_from_slice(p.u_max.as_slice());
         }
@@ -61,9 +61,8 @@ impl LinearMpc {
             match (&p.terminal, k == np) {
                 (Some(pt), true) => {
                     scaled(&mut lq.q[k * bxx..(k + 1) * bxx], pt.as_slice(), s);
-                    for (i, out) in qv.iter_mut().enumerate() {
-                        *out = -s * (0..nx).map(|j| pt[(i, j)] * inp.x_target[j]).sum::<f64>();
-                    }
+                    gemv_cm(qv, pt.as_slice(), inp.x_target.as_slice(), false);
+                    qv.iter_mut().for_each(|v| *v *= -s);
                 }
                 _ => {
                     scaled(
@@ -71,12 +70,11 @@ impl LinearMpc {
                         self.weight_x.as_slice(),
                         s,
                     );
-                    for (i, d) in dz.iter_mut().enumerate() {
-                        *d = inp.z_off[i] - inp.z_ref[k - 1][i];
+                    for (d, (o, r)) in dz.iter_mut().zip(inp.z_off.iter().zip(&inp.z_ref[k - 1])) {
+                        *d = o - r;
                     }
-                    for (i, out) in qv.iter_mut().enumerate() {
-                        *out = s * (0..nz).map(|j| self.cqt[(i, j)] * dz[j]).sum::<f64>();
-                    }
+                    gemv_cm(qv, self.cqt.as_slice(), &dz, false);
+                    qv.iter_mut().for_each(|v| *v *= s);
                 }
             }
         }
