@@ -19,6 +19,44 @@
 //!
 //! Matrices are column-major slices, stage `k`'s block at `k * rows * cols`.
 
+/// The sizes of a stage: compile-time constants for the common small models, so that the
+/// kernels' loops have fixed lengths, or run-time values.
+trait Dims: Copy {
+    fn nx(self) -> usize;
+    fn nu(self) -> usize;
+}
+
+#[derive(Clone, Copy)]
+struct Fixed<const NX: usize, const NU: usize>;
+
+impl<const NX: usize, const NU: usize> Dims for Fixed<NX, NU> {
+    #[inline(always)]
+    fn nx(self) -> usize {
+        NX
+    }
+    #[inline(always)]
+    fn nu(self) -> usize {
+        NU
+    }
+}
+
+#[derive(Clone, Copy)]
+struct Runtime {
+    nx: usize,
+    nu: usize,
+}
+
+impl Dims for Runtime {
+    #[inline(always)]
+    fn nx(self) -> usize {
+        self.nx
+    }
+    #[inline(always)]
+    fn nu(self) -> usize {
+        self.nu
+    }
+}
+
 /// Why a box-constrained LQ problem was not solved.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum BoxLqError {
@@ -227,6 +265,17 @@ impl BoxLq {
     pub fn solve(&mut self, max_iter: u32) -> Result<u32, BoxLqError> {
         self.check()?;
         self.start();
+        // The common small models get loops of fixed length (unrolled by the compiler).
+        match (self.nx, self.nu) {
+            (2, 1) => self.iterate(Fixed::<2, 1>, max_iter),
+            (3, 2) => self.iterate(Fixed::<3, 2>, max_iter),
+            (4, 1) => self.iterate(Fixed::<4, 1>, max_iter),
+            (nx, nu) => self.iterate(Runtime { nx, nu }, max_iter),
+        }
+    }
+
+    /// The active-set iterations of [`Self::solve`] on sizes `d`.
+    fn iterate<D: Dims>(&mut self, d: D, max_iter: u32) -> Result<u32, BoxLqError> {
         let mut solves = 0u32;
         let mut at_min = false;
         for _ in 0..max_iter.saturating_mul(2) {
@@ -235,12 +284,12 @@ impl BoxLq {
                     return Err(BoxLqError::MaxIterations(max_iter));
                 }
                 solves += 1;
-                self.backward()?;
-                self.forward();
+                self.backward(d)?;
+                self.forward(d);
                 at_min = self.step_towards_minimiser();
                 continue;
             }
-            self.adjoint_gradient();
+            self.adjoint_gradient(d);
             match self.worst_multiplier() {
                 Some(i) => {
                     self.side[i] = 0;
@@ -384,8 +433,8 @@ impl BoxLq {
 
     /// The backward Riccati recursion over the free inputs of the working set: per stage the
     /// affine law `u_k = K_k x_k + k_k` (fixed inputs: zero gain, their bound).
-    fn backward(&mut self) -> Result<(), BoxLqError> {
-        let (nx, nu, n) = (self.nx, self.nu, self.n);
+    fn backward<D: Dims>(&mut self, d: D) -> Result<(), BoxLqError> {
+        let (nx, nu, n) = (d.nx(), d.nu(), self.n);
         let nv = nx + nu;
         let (bxx, buu, bab) = (nx * nx, nu * nu, nx * nv);
         let Work {
@@ -399,6 +448,8 @@ impl BoxLq {
             free,
             col,
         } = &mut self.w;
+        let (p, pv, pe) = (&mut p[..bxx], &mut pv[..nx], &mut pe[..nx]);
+        let (pm, h, hv) = (&mut pm[..bab], &mut h[..nv * nv], &mut hv[..nv]);
         p.copy_from_slice(&self.q[n * bxx..(n + 1) * bxx]);
         pv.copy_from_slice(&self.qv[n * nx..(n + 1) * nx]);
         for k in (0..n).rev() {
@@ -485,8 +536,8 @@ impl BoxLq {
     }
 
     /// The working set's minimiser `us`, `xs` from the laws of [`Self::backward`].
-    fn forward(&mut self) {
-        let (nx, nu) = (self.nx, self.nu);
+    fn forward<D: Dims>(&mut self, d: D) {
+        let (nx, nu) = (d.nx(), d.nu());
         self.xs[..nx].copy_from_slice(&self.x0);
         for k in 0..self.n {
             let (head, tail) = self.xs.split_at_mut((k + 1) * nx);
@@ -505,12 +556,13 @@ impl BoxLq {
     /// The gradient of the objective in the inputs at (`u`, `x`) by the adjoint recursion
     /// `l_N = Q_N x_N + q_N`, `g_k = R_k u_k + r_k + B_k' l_{k+1}`,
     /// `l_k = Q_k x_k + q_k + A_k' l_{k+1}`.
-    fn adjoint_gradient(&mut self) {
-        let (nx, nu, n) = (self.nx, self.nu, self.n);
+    fn adjoint_gradient<D: Dims>(&mut self, d: D) {
+        let (nx, nu, n) = (d.nx(), d.nu(), self.n);
         let (bxx, buu, bab) = (nx * nx, nu * nu, nx * (nx + nu));
         let Work {
             pv: lam, pe: next, ..
         } = &mut self.w;
+        let (lam, next) = (&mut lam[..nx], &mut next[..nx]);
         gemv(
             lam,
             &self.q[n * bxx..(n + 1) * bxx],
@@ -541,14 +593,14 @@ impl BoxLq {
     }
 }
 
-#[inline]
+#[inline(always)]
 fn add(y: &mut [f64], x: &[f64]) {
     for (a, b) in y.iter_mut().zip(x) {
         *a += b;
     }
 }
 
-#[inline]
+#[inline(always)]
 fn dot(a: &[f64], b: &[f64]) -> f64 {
     a.iter().zip(b).map(|(x, y)| x * y).sum()
 }
@@ -562,14 +614,14 @@ fn quad(m: &[f64], x: &[f64]) -> f64 {
 }
 
 /// `y = M x`, `M` column-major with `y.len()` rows and `x.len()` columns.
-#[inline]
+#[inline(always)]
 fn gemv(y: &mut [f64], m: &[f64], x: &[f64]) {
     y.fill(0.0);
     gemv_add(y, m, x);
 }
 
 /// `y += M x`.
-#[inline]
+#[inline(always)]
 fn gemv_add(y: &mut [f64], m: &[f64], x: &[f64]) {
     for (mc, &xc) in m.chunks_exact(y.len()).zip(x) {
         for (yr, mr) in y.iter_mut().zip(mc) {
@@ -579,7 +631,7 @@ fn gemv_add(y: &mut [f64], m: &[f64], x: &[f64]) {
 }
 
 /// `y = M' x`, `M` column-major with `x.len()` rows and `y.len()` columns.
-#[inline]
+#[inline(always)]
 fn gemv_t(y: &mut [f64], m: &[f64], x: &[f64]) {
     for (yc, mc) in y.iter_mut().zip(m.chunks_exact(x.len())) {
         *yc = dot(mc, x);
@@ -587,7 +639,7 @@ fn gemv_t(y: &mut [f64], m: &[f64], x: &[f64]) {
 }
 
 /// `y += M' x`.
-#[inline]
+#[inline(always)]
 fn gemv_t_add(y: &mut [f64], m: &[f64], x: &[f64]) {
     for (yc, mc) in y.iter_mut().zip(m.chunks_exact(x.len())) {
         *yc += dot(mc, x);
@@ -595,7 +647,7 @@ fn gemv_t_add(y: &mut [f64], m: &[f64], x: &[f64]) {
 }
 
 /// `C = A B` for a square `A` of `C`'s rows.
-#[inline]
+#[inline(always)]
 fn gemm(c: &mut [f64], a: &[f64], b: &[f64]) {
     let rows = a.len().isqrt();
     for (cj, bj) in c.chunks_exact_mut(rows).zip(b.chunks_exact(rows)) {
@@ -604,7 +656,7 @@ fn gemm(c: &mut [f64], a: &[f64], b: &[f64]) {
 }
 
 /// `C = A' B` for `A`, `B` of the same rows and a square `C` of `A`'s columns.
-#[inline]
+#[inline(always)]
 fn gemm_tn(c: &mut [f64], a: &[f64], b: &[f64]) {
     let cols = c.len().isqrt();
     let rows = a.len() / cols;
