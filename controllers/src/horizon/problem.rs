@@ -77,6 +77,13 @@ impl DiscreteModel {
         }
     }
 
+    /// Whether every entry of `A`, `B` and `e` is finite.
+    pub fn is_finite(&self) -> bool {
+        [self.a.as_slice(), self.b.as_slice(), self.e.as_slice()]
+            .iter()
+            .all(|m| m.iter().all(|v| v.is_finite()))
+    }
+
     pub(crate) fn check(&self, nx: usize, nu: usize) -> Result<(), ControlError> {
         if self.a.shape() != (nx, nx) || self.b.shape() != (nx, nu) || self.e.len() != nx {
             return Err(ControlError::Dimension(format!(
@@ -86,13 +93,7 @@ impl DiscreteModel {
                 self.e.len()
             )));
         }
-        if self
-            .a
-            .iter()
-            .chain(self.b.iter())
-            .chain(self.e.iter())
-            .any(|v| !v.is_finite())
-        {
+        if !self.is_finite() {
             return Err(ControlError::Failed("model has non-finite entries".into()));
         }
         Ok(())

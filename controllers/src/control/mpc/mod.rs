@@ -542,12 +542,7 @@ impl Mpc {
                 let d = self.dynamics.as_deref().ok_or("no dynamics")?;
                 let lin = d.linearize(xh, &self.u_prev, Some(self.dt))?;
                 let m = DiscreteModel::from_linearization(&lin);
-                if m.a
-                    .iter()
-                    .chain(m.b.iter())
-                    .chain(m.e.iter())
-                    .any(|v| !v.is_finite())
-                {
+                if !m.is_finite() {
                     return Err("linearization is not finite".into());
                 }
                 Ok(m)
@@ -564,12 +559,7 @@ impl Mpc {
                 }
                 self.prev_post = Some(xh.clone());
                 let m = est.model();
-                if m.a
-                    .iter()
-                    .chain(m.b.iter())
-                    .chain(m.e.iter())
-                    .any(|v| !v.is_finite())
-                {
+                if !m.is_finite() {
                     return Err("estimated model is not finite".into());
                 }
                 Ok(m)

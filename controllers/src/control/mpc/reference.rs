@@ -79,12 +79,7 @@ impl ReferenceLinearization {
         for k in 0..np {
             let (x, u) = (pick(k, &self.state), pick(k, &self.input));
             let m = DiscreteModel::from_owned_linearization(d.linearize_state(&x, &u, Some(dt))?);
-            if m.a
-                .iter()
-                .chain(m.b.iter())
-                .chain(m.e.iter())
-                .any(|v| !v.is_finite())
-            {
+            if !m.is_finite() {
                 return Err(
                     format!("the linearisation at reference sample {k} is not finite").into(),
                 );
