@@ -5,6 +5,7 @@
 //! ([`pinv`], [`eigen`]).
 
 pub mod active_set;
+pub mod box_lq;
 pub mod dense_qp;
 pub mod eigen;
 pub mod pinv;
