@@ -11,7 +11,7 @@ use mpc_controllers::iomodel::tilt::{
 };
 use mpc_controllers::{Controller, Observation, Preview, Signals};
 use mpc_testbed::study::Study;
-use nalgebra::{DVector, Vector2};
+use nalgebra::DVector;
 use std::hint::black_box;
 use std::path::Path;
 
@@ -19,8 +19,8 @@ use std::path::Path;
 /// deterministic disturbance on the measured rate.
 fn model() -> TiltModel {
     TiltModel {
-        a: [[0.99, 0.55], [0.0099, 1.0]],
-        b: [-0.3, -0.0015],
+        a: vec![vec![0.99, 0.55], vec![0.0099, 1.0]],
+        b: vec![-0.3, -0.0015],
         delay: 4,
     }
 }
@@ -28,7 +28,7 @@ fn model() -> TiltModel {
 fn data() -> TiltData {
     let m = model();
     let mut d = TiltData::default();
-    let mut x: Vector2<f64> = Vector2::new(0.0, 0.01);
+    let mut x = [0.0, 0.01, 0.0];
     let mut side = 1.0;
     for k in 0..6000 {
         let s = x[1] + 0.05 * x[0];
@@ -42,7 +42,7 @@ fn data() -> TiltData {
             .push(x[0] + 2e-3 * ((k * 7919 % 101) as f64 / 50.0 - 1.0));
         d.phi.push(x[1]);
         d.u.push(u);
-        x = m.step(x, if k >= 4 { d.u[k - 4] } else { 0.0 });
+        x = m.step(&x, if k >= 4 { d.u[k - 4] } else { 0.0 });
     }
     d
 }
@@ -74,6 +74,7 @@ fn bench(c: &mut Criterion) {
         model: model(),
         tilt: "tilt".into(),
         rate: "rate".into(),
+        velocity: None,
         joints: vec!["left".into(), "right".into()],
         n: 30,
         nu: 25,
@@ -100,6 +101,7 @@ fn bench(c: &mut Criterion) {
         stride: 10,
         starts: 3,
         iterations: 50,
+        speed_weight: 0.0,
     };
     g.sample_size(10);
     g.bench_function("identify_tilt_model_60s", |b| {

@@ -67,6 +67,24 @@ fn wiring(
             "switching needs high >= low > 0, hysteresis > 0 and fall > 0",
         ));
     }
+    if !(sw.states == 2 || sw.states == 3) {
+        return Err(scenario.error(
+            "identify.experiment.states",
+            format!("{} states: the tilt model has 2 or 3", sw.states),
+        ));
+    }
+    if sw.states == 3 && sw.speed.is_none() {
+        return Err(scenario.error(
+            "identify.experiment.speed",
+            "a 3-state model needs the measured speed (its third state)",
+        ));
+    }
+    if !(sw.speed_weight.is_finite() && sw.speed_weight >= 0.0) {
+        return Err(scenario.error(
+            "identify.experiment.speed_weight",
+            format!("{} must be finite and >= 0", sw.speed_weight),
+        ));
+    }
     if sw.horizon == 0 || sw.stride == 0 || sw.speed_every == 0 || sw.starts == 0 {
         return Err(scenario.error(
             "identify.experiment",
@@ -147,6 +165,9 @@ fn experiment(
         }
         data.omega.push(rate);
         data.phi.push(tilt);
+        if let (Some(i), 3) = (w.speed, sw.states) {
+            data.speed.push(y[i]);
+        }
         data.u.push(cmd);
         let applied = delay.apply(&u);
         for sub in 0..scenario.substeps {
@@ -212,6 +233,7 @@ pub fn identify(
         stride: sw.stride,
         starts: sw.starts,
         iterations: sw.iterations,
+        speed_weight: sw.speed_weight,
     };
     let refined = refine_output_error(&data, &pe, &oe).map_err(fit_err)?;
     let fit_time = t0.elapsed().as_secs_f64();
@@ -240,6 +262,8 @@ pub fn identify(
     if let Some(t) = fell_at {
         fit.insert("fell_at_s".into(), t);
     }
+    let mut outputs = vec![sw.rate.clone(), spec.output.clone()];
+    outputs.extend(sw.speed.iter().filter(|_| m.states() == 3).cloned());
     let mut inputs = vec![spec.input.clone()];
     inputs.extend(sw.also.iter().cloned());
     let model = ModelFile {
@@ -249,9 +273,9 @@ pub fn identify(
         ),
         period,
         inputs,
-        outputs: vec![sw.rate.clone(), spec.output.clone()],
+        outputs,
         u0: vec![0.0],
-        y0: vec![0.0, 0.0],
+        y0: vec![0.0; m.states()],
         fit,
         tilt: Some(m),
         ..Default::default()

@@ -234,7 +234,7 @@ fn total_variation(u: &[f64]) -> f64 {
 
 #[test]
 fn the_predictive_law_recovers_from_the_kick() {
-    // The paper's 2 to 4 s is not reached (docs/two_wheeler.md): 5.3 s measured.
+    // The bound: the paper's 2 to 4 s.
     let study = load("two_wheeler_kick.toml", &[]);
     let (log, _) = common::run_ok(&study, ControllerKind::TiltMpc);
     let t = recovery(&log, 1.0);
@@ -243,7 +243,7 @@ fn the_predictive_law_recovers_from_the_kick() {
     let tv = total_variation(&effort(&log, "wheel_left"));
     let tv_pd = total_variation(&effort(&pd, "wheel_left"));
     println!("kick recovery: tilt_mpc {t:.2} s, PD {t_pd:.2} s (paper: 2 to 4 s); input total variation tilt_mpc {tv:.3}, PD {tv_pd:.3}");
-    at_most("tilt_mpc: recovery after the kick (s)", t, 5.32, 8.0);
+    at_most("tilt_mpc: recovery after the kick (s)", t, 3.30, 4.0);
     for j in ["wheel_left", "wheel_right"] {
         let u = effort(&log, j);
         assert!(

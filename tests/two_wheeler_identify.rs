@@ -2,10 +2,11 @@
 //! against the closed-form linearisation of the same robot: a planar wheeled inverted pendulum
 //! with the URDF's masses and the world's motors (back EMF as damping, command held at 0).
 //!
-//! The two-state model leaves out the wheel speed, which the voltage-driven motors' back EMF
-//! couples into the tilt: on the plant with a stiff current-like drive (2400 V behind 50 ohm:
-//! the same 48 A per unit command, 1 % of the back-EMF damping) the model's structure is exact
-//! and the identified pole is checked; on the world's own motors the figure is printed.
+//! The paper's two-state model leaves out the wheel speed, which the voltage-driven motors' back
+//! EMF couples into the tilt: its structure is exact on the plant with a stiff current-like
+//! drive (2400 V behind 50 ohm: the same 48 A per unit command, 1 % of the back-EMF damping), so
+//! it is checked there; on the world's own motors the three-state model (with the forward speed)
+//! is checked, and the two-state figure is printed.
 
 mod common;
 
@@ -55,7 +56,7 @@ fn identified(set: &[&str]) -> (f64, std::collections::BTreeMap<String, f64>) {
 
 #[test]
 fn the_switching_experiment_recovers_the_unstable_pole() {
-    let stiff: Vec<String> = ["wheel_left", "wheel_right"]
+    let mut stiff: Vec<String> = ["wheel_left", "wheel_right"]
         .iter()
         .flat_map(|w| {
             [
@@ -64,6 +65,7 @@ fn the_switching_experiment_recovers_the_unstable_pole() {
             ]
         })
         .collect();
+    stiff.push("identify.experiment.states=2".into());
     let set: Vec<&str> = stiff.iter().map(String::as_str).collect();
     let (rate, fit) = identified(&set);
     let truth = linearisation_rates(50.0)
@@ -84,18 +86,44 @@ fn the_switching_experiment_recovers_the_unstable_pole() {
 }
 
 #[test]
-fn on_the_voltage_driven_motors_the_figure_is_stated() {
-    // With back EMF the wheel speed the model leaves out shapes the tilt: the figure is printed,
-    // not asserted (docs/two_wheeler.md).
-    let (rate, fit) = identified(&[]);
+fn on_the_voltage_driven_motors_the_speed_state_recovers_the_pole() {
     let truth = linearisation_rates(0.5)
         .into_iter()
         .fold(f64::NEG_INFINITY, f64::max);
+    let (rate, fit) = identified(&[]);
     println!(
-        "voltage drive: unstable rate identified {rate:.4} /s (NaN: complex poles), linearisation {truth:.4} /s, validation fit {:.1} %",
-        fit["nrmse_validation"]
+        "voltage drive, 3 states: unstable rate identified {rate:.4} /s, linearisation {truth:.4} /s, validation fit {:.1} % (prediction-error fit {:.1} %)",
+        fit["nrmse_validation"], fit["nrmse_validation_prediction_error_fit"]
+    );
+    at_most(
+        "3 states, voltage drive: relative error of the unstable pole (rate, 1/s)",
+        (rate / truth - 1.0).abs(),
+        1.35e-3,
+        0.10,
     );
     assert!(fit["cost_output_error_fit"] <= fit["cost_prediction_error_fit"]);
+    // The two-state model on the same data: back EMF shapes the tilt through a state it lacks.
+    let (rate2, fit2) = identified(&["identify.experiment.states=2"]);
+    println!(
+        "voltage drive, 2 states: unstable rate identified {rate2:.4} /s (NaN: complex poles), validation fit {:.1} %",
+        fit2["nrmse_validation"]
+    );
+}
+
+#[test]
+fn the_worlds_tilt_model_is_what_identify_writes() {
+    let study = load("two_wheeler_kick.toml", &[]);
+    let id = identify(study.scenario(), study.rig()).unwrap_or_else(|e| panic!("{e}"));
+    let ours = id.model.tilt.unwrap();
+    let file = mpc_testbed::world::model_file::ModelFile::read(
+        &common::root().join("worlds/data/two_wheeler/tilt_model.toml"),
+    )
+    .unwrap();
+    let world = study.scenario().world.controller.tilt_mpc.clone().unwrap();
+    assert_eq!(world.model, file.tilt.unwrap(), "the world reads the file");
+    for (a, b) in ours.a.iter().flatten().zip(world.model.a.iter().flatten()) {
+        assert!((a - b).abs() <= 1e-9 * b.abs().max(1.0), "{ours:?} vs {:?}: rerun `mpc-testbed identify worlds/two_wheeler_kick.toml` and copy its model.toml", world.model);
+    }
 }
 
 #[test]

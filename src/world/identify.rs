@@ -112,6 +112,14 @@ pub struct Switching {
     /// Samples between its updates (default 5).
     #[serde(default = "five")]
     pub speed_every: usize,
+    /// States of the fitted model: 2 (tilt rate and tilt, the paper's; default) or 3 (and
+    /// the measured `speed`, which voltage-driven motors' back EMF couples into the tilt).
+    #[serde(default = "two")]
+    pub states: usize,
+    /// Weight of the squared speed error beside the tilt's in the output-error refinement of a
+    /// three-state model (default 0: the tilt alone, the paper's criterion).
+    #[serde(default)]
+    pub speed_weight: f64,
     /// Input delay of the fitted model (samples, default 4 as in the paper).
     #[serde(default = "four")]
     pub delay: usize,
@@ -137,6 +145,9 @@ pub struct Switching {
     pub validation_duration: Option<f64>,
 }
 
+fn two() -> usize {
+    2
+}
 fn five() -> usize {
     5
 }

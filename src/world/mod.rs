@@ -137,14 +137,14 @@ impl Scenario {
             message: e.problem,
         })?;
         let dir = file.parent().map(Path::to_path_buf).unwrap_or_default();
-        let classic = ControllerKind::CLASSIC.map(ControllerKind::name);
-        let text =
-            model_file::inline_model_files(&text, &dir, &classic).map_err(|e| WorldError {
-                file: file.to_path_buf(),
-                line: source::locate(&text, &e.key),
-                key: e.key,
-                message: e.message,
-            })?;
+        let mut kinds = ControllerKind::CLASSIC.map(ControllerKind::name).to_vec();
+        kinds.push(ControllerKind::TiltMpc.name());
+        let text = model_file::inline_model_files(&text, &dir, &kinds).map_err(|e| WorldError {
+            file: file.to_path_buf(),
+            line: source::locate(&text, &e.key),
+            key: e.key,
+            message: e.message,
+        })?;
         let world = source::parse_world(&text, file)?;
         let checker = resolve::Checker { file, text: &text };
         let mut scenario = checker.resolve(world)?;

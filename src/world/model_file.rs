@@ -6,7 +6,8 @@
 //! or a CARIMA model (MIMO), a first-order-plus-delay fit, the control period it was sampled at,
 //! the signals it relates and their operating point. Each classic kind takes one section:
 //! `dmc` the step response, `mac` the impulse response, `gpc` the CARIMA model or the transfer
-//! function, `epsac` and `ehac` the transfer function, `pfc` the first-order fit.
+//! function, `epsac` and `ehac` the transfer function, `pfc` the first-order fit;
+//! `tilt_mpc` the tilt model (`[tilt]`), whose signals are the world's own keys (none filled in).
 
 use mpc_controllers::iomodel::{Carima, ImpulseResponse, StepResponse, TransferFunction};
 use serde::{Deserialize, Serialize};
@@ -133,6 +134,7 @@ impl ModelFile {
                 t.insert("delay".into(), (f.delay as i64).into());
                 Ok(toml::Value::Table(t))
             }
+            "tilt_mpc" => toml::Value::try_from(self.tilt.as_ref().ok_or(missing("tilt"))?),
             other => return Err(format!("{other} takes no model file")),
         };
         v.map_err(|e| format!("cannot convert the model: {e}"))
@@ -207,7 +209,9 @@ pub fn inline_model_files(
         }
         let section = m.section(kind).map_err(|e| err(format!("{file}: {e}")))?;
         table.insert("model", to_item(&section));
-        fill_signals(table, &m);
+        if *kind != "tilt_mpc" {
+            fill_signals(table, &m);
+        }
         changed = true;
     }
     Ok(if changed {

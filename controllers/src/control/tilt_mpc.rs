@@ -1,10 +1,10 @@
-//! `tilt_mpc`: the analytic predictive tilt law of Okulski & Lawrynczuk (2018) on the two-state
-//! tilt model with input delay ([`TiltModel`]), under an optional slow PD speed loop that sets
-//! its tilt setpoint (the paper's cascade).
+//! `tilt_mpc`: the analytic predictive tilt law of Okulski & Lawrynczuk (2018) on the tilt model
+//! with input delay ([`TiltModel`]: the paper's two states, or three with the forward speed),
+//! under an optional slow PD speed loop that sets its tilt setpoint (the paper's cascade).
 //!
 //! Every sample, with the tilt in `scale` units (degrees by default, as the paper's CV):
 //! - the free response `phi0(k+i)`, `i = 1..N`: the model from the measured state
-//!   `(rate, tilt)`, the inputs already sent and not yet applied (the delay), then `u` held at
+//!   `(rate, tilt[, speed])`, the inputs already sent and not yet applied (the delay), then `u` held at
 //!   `u(k-1)`;
 //! - the dynamic matrix `G` (`N x Nu`) of the model's step response `s_i` (zero for
 //!   `i <= delay`), `G[i][j] = s_(i-j)`;
@@ -16,8 +16,9 @@
 //! (then scaled) from the measured speed `v`, its setpoint `r` (0) held in between.
 
 use crate::iomodel::tilt::TiltModel;
+use crate::iomodel::tilt::TiltState;
 use crate::{Command, ControlError, Controller, Diagnostics, Observation, Preview, Signals};
-use nalgebra::{DMatrix, DVector, Vector2};
+use nalgebra::{DMatrix, DVector};
 use std::collections::VecDeque;
 
 /// `[controller.tilt_mpc.speed]`: the outer PD speed loop.
@@ -50,12 +51,15 @@ fn deg() -> f64 {
 #[derive(Debug, Clone, PartialEq, serde::Deserialize, serde::Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct TiltMpcSettings {
-    /// The two-state model (from `mpc-testbed identify`, tilt in radians).
+    /// The tilt model (from `mpc-testbed identify`, tilt in radians).
     pub model: TiltModel,
     /// Measured tilt signal.
     pub tilt: String,
     /// Measured tilt-rate signal.
     pub rate: String,
+    /// Measured forward speed, the third state of a three-state model (none for two states).
+    #[serde(default)]
+    pub velocity: Option<String>,
     /// Actuated joints, all driven with the same command.
     pub joints: Vec<String>,
     /// Prediction horizon `N`.
@@ -80,6 +84,7 @@ pub struct TiltMpc {
     s: TiltMpcSettings,
     tilt: usize,
     rate: usize,
+    velocity: Option<usize>,
     joints: Vec<usize>,
     speed: Option<(usize, SpeedLoop)>,
     limit: f64,
@@ -100,11 +105,11 @@ fn cfg(msg: String) -> ControlError {
 
 /// Step response `s_1..s_n` of the tilt to a unit input step at `k = 0` (delayed by the model).
 pub fn step_response(m: &TiltModel, n: usize) -> Vec<f64> {
-    let mut x = Vector2::zeros();
+    let mut x = [0.0; 3];
     (1..=n)
         .map(|i| {
             let u = if i > m.delay { 1.0 } else { 0.0 };
-            x = m.step(x, u);
+            x = m.step(&x, u);
             x[1]
         })
         .collect()
@@ -140,16 +145,24 @@ impl TiltMpc {
         if !(s.lambda.is_finite() && s.lambda >= 0.0 && s.scale.is_finite() && s.scale > 0.0) {
             return Err(cfg("lambda must be >= 0 and scale > 0".into()));
         }
-        let finite = s
-            .model
-            .a
-            .iter()
-            .flatten()
-            .chain(&s.model.b)
-            .all(|v| v.is_finite());
-        if !finite || !s.setpoint.is_finite() {
-            return Err(cfg("model.a, model.b and setpoint must be finite".into()));
+        s.model.validate().map_err(|e| cfg(e.0))?;
+        if !s.setpoint.is_finite() {
+            return Err(cfg("setpoint must be finite".into()));
         }
+        let velocity = match (&s.velocity, s.model.states()) {
+            (Some(v), 3) => Some(signals.measured_index(v)?),
+            (None, 2) => None,
+            (v, n) => {
+                return Err(cfg(format!(
+                    "velocity: a {n}-state model {} (velocity = {v:?})",
+                    if n == 3 {
+                        "needs the measured forward speed, its third state"
+                    } else {
+                        "takes no speed state"
+                    }
+                )))
+            }
+        };
         if s.joints.is_empty() {
             return Err(cfg("joints: name at least one actuated joint".into()));
         }
@@ -179,6 +192,7 @@ impl TiltMpc {
         Ok(TiltMpc {
             tilt: signals.measured_index(&s.tilt)?,
             rate: signals.measured_index(&s.rate)?,
+            velocity,
             joints,
             speed,
             limit,
@@ -210,14 +224,14 @@ impl TiltMpc {
     }
 
     /// The free response `phi0(k+1..k+N)` in law units.
-    fn free_response(&self, rate: f64, tilt: f64) -> DVector<f64> {
+    fn free_response(&self, x0: TiltState) -> DVector<f64> {
         let m = &self.s.model;
-        let mut x = Vector2::new(rate, tilt);
+        let mut x = x0;
         DVector::from_iterator(
             self.s.n,
             (0..self.s.n).map(|i| {
                 let u = self.pending.get(i).copied().unwrap_or(self.last);
-                x = m.step(x, u);
+                x = m.step(&x, u);
                 x[1] * self.s.scale
             }),
         )
@@ -239,15 +253,16 @@ impl Controller for TiltMpc {
 
     fn step(&mut self, _t: f64, obs: &Observation, _r: &Preview) -> Result<Command, ControlError> {
         let (tilt, rate) = (obs.y[self.tilt], obs.y[self.rate]);
-        if !(tilt.is_finite() && rate.is_finite()) {
+        let v = self.velocity.map(|i| obs.y[i]).unwrap_or(0.0);
+        if !(tilt.is_finite() && rate.is_finite() && v.is_finite()) {
             return Err(ControlError::Failed(format!(
-                "tilt_mpc: measured {} or {} is not finite",
-                self.s.tilt, self.s.rate
+                "tilt_mpc: measured {}, {} or {:?} is not finite",
+                self.s.tilt, self.s.rate, self.s.velocity
             )));
         }
         let sp = self.setpoint(&obs.y) * self.s.scale;
         self.sample += 1;
-        let free = self.free_response(rate, tilt);
+        let free = self.free_response([rate, tilt, v]);
         let du: f64 = self
             .gain
             .iter()
@@ -292,7 +307,7 @@ pub fn settles(m: &TiltModel, n: usize, nu: usize, lambda: f64, scale: f64, limi
     let Some(gain) = gain_row(&step, nu, lambda) else {
         return false;
     };
-    let mut x = Vector2::new(0.0, 0.05);
+    let mut x: TiltState = [0.0, 0.05, 0.0];
     let mut pending = VecDeque::from(vec![0.0; m.delay]);
     let mut last = 0.0;
     let steps = 1000;
@@ -301,13 +316,13 @@ pub fn settles(m: &TiltModel, n: usize, nu: usize, lambda: f64, scale: f64, limi
         let mut xf = x;
         let du: f64 = (0..n)
             .map(|i| {
-                xf = m.step(xf, pending.get(i).copied().unwrap_or(last));
+                xf = m.step(&xf, pending.get(i).copied().unwrap_or(last));
                 gain[i] * (0.0 - xf[1] * scale)
             })
             .sum();
         last = (last + du).clamp(-limit, limit);
         pending.push_back(last);
-        x = m.step(x, pending.pop_front().unwrap_or(last));
+        x = m.step(&x, pending.pop_front().unwrap_or(last));
         if !x.iter().all(|v| v.is_finite()) || x[1].abs() > 1.0 {
             return false;
         }
@@ -363,8 +378,8 @@ mod tests {
 
     fn model() -> TiltModel {
         TiltModel {
-            a: [[0.99, 0.55], [0.0099, 1.0]],
-            b: [-0.3, -0.0015],
+            a: vec![vec![0.99, 0.55], vec![0.0099, 1.0]],
+            b: vec![-0.3, -0.0015],
             delay: 4,
         }
     }
@@ -380,17 +395,22 @@ mod tests {
         }
     }
 
-    #[test]
-    fn it_balances_the_model_it_predicts_with() {
-        let m = model();
-        let signals = Signals {
-            measured: vec!["rate".into(), "tilt".into()],
-            reference: vec![],
-            actuated: vec!["w".into()],
-            effort_limit: vec![1.0],
-            period: 0.01,
-        };
-        let s = TiltMpcSettings {
+    /// The model above with a speed state fed back into the rate, as back EMF does.
+    fn model3() -> TiltModel {
+        TiltModel {
+            a: vec![
+                vec![0.99, 0.55, 0.02],
+                vec![0.0099, 1.0, 0.0001],
+                vec![-0.002, 0.05, 0.995],
+            ],
+            b: vec![-0.3, -0.0015, 0.01],
+            delay: 4,
+        }
+    }
+
+    fn settings(m: TiltModel) -> TiltMpcSettings {
+        TiltMpcSettings {
+            velocity: (m.states() == 3).then(|| "v".into()),
             model: m,
             tilt: "tilt".into(),
             rate: "rate".into(),
@@ -401,25 +421,62 @@ mod tests {
             scale: deg(),
             setpoint: 0.0,
             speed: None,
-        };
-        let mut c = TiltMpc::new(&signals, &s).unwrap();
-        let mut x: Vector2<f64> = Vector2::new(0.0, 0.05);
-        let mut queue = VecDeque::from(vec![0.0; 4]);
-        let preview = Preview {
-            dt: 0.01,
-            values: vec![DVector::zeros(0)],
-        };
-        for k in 0..500 {
-            let obs = Observation {
-                y: DVector::from_vec(vec![x[0], x[1]]),
-                x: DVector::zeros(0),
-            };
-            let u = c.step(k as f64 * 0.01, &obs, &preview).unwrap().u[0];
-            assert!(u.abs() <= 1.0);
-            queue.push_back(u);
-            x = m.step(x, queue.pop_front().unwrap());
         }
-        assert!(x.norm() < 1e-3, "not balanced: {x}");
+    }
+
+    fn signals() -> Signals {
+        Signals {
+            measured: vec!["rate".into(), "tilt".into(), "v".into()],
+            reference: vec![],
+            actuated: vec!["w".into()],
+            effort_limit: vec![1.0],
+            period: 0.01,
+        }
+    }
+
+    #[test]
+    fn it_balances_the_model_it_predicts_with() {
+        for m in [model(), model3()] {
+            let mut c = TiltMpc::new(&signals(), &settings(m.clone())).unwrap();
+            let mut x: TiltState = [0.0, 0.05, 0.0];
+            let mut queue = VecDeque::from(vec![0.0; 4]);
+            let preview = Preview {
+                dt: 0.01,
+                values: vec![DVector::zeros(0)],
+            };
+            for k in 0..500 {
+                let obs = Observation {
+                    y: DVector::from_vec(x.to_vec()),
+                    x: DVector::zeros(0),
+                };
+                let u = c.step(k as f64 * 0.01, &obs, &preview).unwrap().u[0];
+                assert!(u.abs() <= 1.0);
+                queue.push_back(u);
+                x = m.step(&x, queue.pop_front().unwrap());
+            }
+            // The law regulates the tilt (and so its rate); a speed state is left to decay.
+            assert!(
+                x[0].hypot(x[1]) < 1e-3,
+                "{} states: not balanced: {x:?}",
+                m.states()
+            );
+        }
+    }
+
+    #[test]
+    fn the_speed_state_and_the_velocity_signal_go_together() {
+        let mut s = settings(model3());
+        s.velocity = None;
+        let e = TiltMpc::new(&signals(), &s).err().unwrap().to_string();
+        assert!(e.contains("velocity") && e.contains("3-state"), "{e}");
+        let mut s = settings(model());
+        s.velocity = Some("v".into());
+        let e = TiltMpc::new(&signals(), &s).err().unwrap().to_string();
+        assert!(e.contains("takes no speed state"), "{e}");
+        let mut s = settings(model3());
+        s.model.a[2].pop();
+        let e = TiltMpc::new(&signals(), &s).err().unwrap().to_string();
+        assert!(e.contains("3 x 3"), "{e}");
     }
 
     #[test]

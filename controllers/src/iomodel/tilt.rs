@@ -1,27 +1,35 @@
-//! The two-state tilt model of a balancing robot, after Okulski & Lawrynczuk (2018):
-//! `x = (omega, phi)` (tilt rate, tilt), `x(k+1) = A x(k) + B u(k - delay)`, output `phi`.
+//! The tilt model of a balancing robot, after Okulski & Lawrynczuk (2018):
+//! `x = (omega, phi)` (tilt rate, tilt) or `x = (omega, phi, v)` with the forward speed `v` as a
+//! third state, `x(k+1) = A x(k) + B u(k - delay)`, output `phi`. The paper's model is the
+//! two-state one; the third state is for voltage-driven motors, whose back EMF makes the torque
+//! depend on the wheel speed `v / r - omega`: without `v` the tilt dynamics are not a function of
+//! the model's state.
 //!
-//! - [`fit_prediction_error`]: the one-step prediction-error fit, which for this model with both
-//!   states measured is linear least squares per row (`[omega, phi, u(k - delay)] -> x(k+1)`).
-//! - [`refine_output_error`]: the output-error refinement: minimise the squared tilt error of
-//!   many independent `horizon`-step simulations, each started from the measured state at a
-//!   start point along the data (every `stride` samples), by Levenberg-Marquardt on the six
-//!   entries of `A` and `B` (forward-difference Jacobian, multiplicative damping), from the
-//!   prediction-error fit and from `starts - 1` seeded perturbations of it; the best is kept.
-//! - [`TiltModel::fit_percent`]: the NRMSE fit in percent of the same multi-start simulations on
-//!   other data (`100 (1 - |y - y_hat| / |y - mean y|)`).
+//! - [`fit_prediction_error`]: the one-step prediction-error fit, which for this model with every
+//!   state measured is linear least squares per row (`[x(k), u(k - delay)] -> x(k+1)`).
+//! - [`refine_output_error`]: the output-error refinement: minimise the squared tilt error (plus
+//!   `speed_weight` times the squared speed error) of many independent `horizon`-step
+//!   simulations, each started from the measured state at a start point along the data (every
+//!   `stride` samples), by Levenberg-Marquardt on the entries of `A` and `B` (forward-difference
+//!   Jacobian, multiplicative damping), from the prediction-error fit and from `starts - 1`
+//!   fixed perturbations of it; the best is kept.
+//! - [`TiltModel::fit_percent`]: the NRMSE fit in percent of the tilt of the same multi-start
+//!   simulations on other data (`100 (1 - |y - y_hat| / |y - mean y|)`).
 
-use nalgebra::{DMatrix, DVector, Matrix2, Matrix3, Vector2, Vector3};
+use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
 
+/// A model state `(omega, phi, v)`; `v` is 0 and unused in a two-state model.
+pub type TiltState = [f64; 3];
+
 /// The model (see the module docs).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct TiltModel {
-    /// Rows of `A` (state order tilt rate, tilt).
-    pub a: [[f64; 2]; 2],
-    /// `B`.
-    pub b: [f64; 2],
+    /// Rows of `A` (state order tilt rate, tilt[, speed]): 2 x 2 or 3 x 3.
+    pub a: Vec<Vec<f64>>,
+    /// `B`, one entry per state.
+    pub b: Vec<f64>,
     /// Input delay (samples).
     pub delay: usize,
 }
@@ -33,8 +41,30 @@ pub struct TiltData {
     pub omega: Vec<f64>,
     /// Tilt (rad).
     pub phi: Vec<f64>,
+    /// Forward speed (m/s): empty for the two-state model.
+    pub speed: Vec<f64>,
     /// Command applied by the controller at the sample (before the plant's delay).
     pub u: Vec<f64>,
+}
+
+impl TiltData {
+    /// The measured state at sample `k`.
+    pub fn state(&self, k: usize) -> TiltState {
+        [
+            self.omega[k],
+            self.phi[k],
+            self.speed.get(k).copied().unwrap_or(0.0),
+        ]
+    }
+
+    /// States of the model these data give (2, or 3 with the speed).
+    pub fn states(&self) -> usize {
+        if self.speed.is_empty() {
+            2
+        } else {
+            3
+        }
+    }
 }
 
 /// Settings of the output-error refinement.
@@ -48,10 +78,13 @@ pub struct OutputError {
     pub starts: usize,
     /// Iterations per start.
     pub iterations: usize,
+    /// Weight of the squared speed error beside the tilt's (three-state models; the paper's
+    /// criterion is the tilt alone: 0).
+    pub speed_weight: f64,
 }
 
 /// What the refinement did.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone)]
 pub struct Refined {
     /// The refined model.
     pub model: TiltModel,
@@ -63,80 +96,114 @@ pub struct Refined {
     pub simulations: usize,
 }
 
-/// Data that cannot give a model: too short, unequal lengths, or degenerate.
+/// Data or a model that cannot be used: too short, unequal lengths, degenerate, wrong shape.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[error("{0}")]
 pub struct TiltFitError(pub String);
 
 impl TiltModel {
-    /// `A` as a matrix.
-    pub fn a_matrix(&self) -> Matrix2<f64> {
-        Matrix2::new(self.a[0][0], self.a[0][1], self.a[1][0], self.a[1][1])
+    /// Number of states (2 or 3).
+    pub fn states(&self) -> usize {
+        self.b.len()
     }
 
-    /// Eigenvalues of `A` as `(re, im)` pairs.
-    pub fn poles(&self) -> [(f64, f64); 2] {
-        let a = self.a_matrix();
-        let tr = a.trace() / 2.0;
-        let disc = tr * tr - a.determinant();
-        if disc >= 0.0 {
-            let s = disc.sqrt();
-            [(tr + s, 0.0), (tr - s, 0.0)]
-        } else {
-            let s = (-disc).sqrt();
-            [(tr, s), (tr, -s)]
+    /// Checks the shape (2 x 2 or 3 x 3 `A`, `B` of the same length) and that every entry is
+    /// finite.
+    pub fn validate(&self) -> Result<(), TiltFitError> {
+        let n = self.b.len();
+        if !(n == 2 || n == 3) || self.a.len() != n || self.a.iter().any(|r| r.len() != n) {
+            return Err(TiltFitError(format!(
+                "model.a must be 2 x 2 or 3 x 3 and model.b as long as a's side (b has {n} entries, a {} rows of lengths {:?})",
+                self.a.len(),
+                self.a.iter().map(Vec::len).collect::<Vec<_>>()
+            )));
         }
+        if !self
+            .a
+            .iter()
+            .flatten()
+            .chain(&self.b)
+            .all(|v| v.is_finite())
+        {
+            return Err(TiltFitError("model.a and model.b must be finite".into()));
+        }
+        Ok(())
     }
 
-    /// The largest real pole (the unstable one of a balancing robot), if both are real.
+    /// `A` as a matrix.
+    pub fn a_matrix(&self) -> DMatrix<f64> {
+        let n = self.states();
+        DMatrix::from_fn(n, n, |i, j| self.a[i][j])
+    }
+
+    /// Eigenvalues of `A` as `(re, im)` pairs, largest real part first.
+    pub fn poles(&self) -> Vec<(f64, f64)> {
+        let mut p: Vec<(f64, f64)> = self
+            .a_matrix()
+            .complex_eigenvalues()
+            .iter()
+            .map(|c| (c.re, c.im))
+            .collect();
+        p.sort_by(|x, y| y.0.total_cmp(&x.0));
+        p
+    }
+
+    /// The largest real pole (the unstable one of a balancing robot), if it is real.
     pub fn dominant_real_pole(&self) -> Option<f64> {
         let p = self.poles();
-        (p[0].1 == 0.0).then(|| p[0].0.max(p[1].0))
+        let top = p.first()?;
+        (top.1.abs() <= 1e-12 * top.0.abs().max(1.0)).then_some(top.0)
     }
 
-    fn params(&self) -> [f64; 6] {
-        [
-            self.a[0][0],
-            self.a[0][1],
-            self.a[1][0],
-            self.a[1][1],
-            self.b[0],
-            self.b[1],
-        ]
+    fn params(&self) -> Vec<f64> {
+        self.a.iter().flatten().chain(&self.b).copied().collect()
     }
 
-    fn from_params(p: &[f64], delay: usize) -> TiltModel {
+    fn from_params(p: &[f64], n: usize, delay: usize) -> TiltModel {
         TiltModel {
-            a: [[p[0], p[1]], [p[2], p[3]]],
-            b: [p[4], p[5]],
+            a: (0..n).map(|i| p[i * n..(i + 1) * n].to_vec()).collect(),
+            b: p[n * n..n * n + n].to_vec(),
             delay,
         }
     }
 
     /// One step.
-    pub fn step(&self, x: Vector2<f64>, u: f64) -> Vector2<f64> {
-        self.a_matrix() * x + Vector2::new(self.b[0], self.b[1]) * u
+    pub fn step(&self, x: &TiltState, u: f64) -> TiltState {
+        let mut out = [0.0; 3];
+        for (i, row) in self.a.iter().enumerate() {
+            out[i] = row.iter().zip(x).map(|(a, x)| a * x).sum::<f64>() + self.b[i] * u;
+        }
+        out
     }
 
-    /// Tilt errors of every `horizon`-step simulation from the start points, appended to `out`.
+    /// Tilt errors (and weighted speed errors) of every `horizon`-step simulation from the
+    /// start points, appended to `out`.
     fn residuals(&self, d: &TiltData, oe: &OutputError, out: &mut Vec<f64>) {
         out.clear();
         let n = d.phi.len();
+        let w = (self.states() == 3 && oe.speed_weight > 0.0).then(|| oe.speed_weight.sqrt());
         let mut s = self.delay;
         while s + oe.horizon < n {
-            let mut x = Vector2::new(d.omega[s], d.phi[s]);
+            let mut x = d.state(s);
             for i in 0..oe.horizon {
-                x = self.step(x, d.u[s + i - self.delay]);
+                x = self.step(&x, d.u[s + i - self.delay]);
                 out.push(x[1] - d.phi[s + i + 1]);
+                if let Some(w) = w {
+                    out.push(w * (x[2] - d.speed[s + i + 1]));
+                }
             }
             s += oe.stride.max(1);
         }
     }
 
-    /// NRMSE fit (%) of the multi-start simulations on `d`.
+    /// NRMSE fit (%) of the tilt of the multi-start simulations on `d`.
     pub fn fit_percent(&self, d: &TiltData, oe: &OutputError) -> f64 {
+        let tilt_only = OutputError {
+            speed_weight: 0.0,
+            ..*oe
+        };
         let mut r = Vec::new();
-        self.residuals(d, oe, &mut r);
+        self.residuals(d, &tilt_only, &mut r);
         let n = d.phi.len();
         let mut y = Vec::with_capacity(r.len());
         let mut s = self.delay;
@@ -153,10 +220,11 @@ impl TiltModel {
 
 fn check(d: &TiltData, delay: usize, need: usize) -> Result<(), TiltFitError> {
     let n = d.phi.len();
-    if d.omega.len() != n || d.u.len() != n {
+    if d.omega.len() != n || d.u.len() != n || !(d.speed.is_empty() || d.speed.len() == n) {
         return Err(TiltFitError(format!(
-            "omega, phi and u differ in length ({}, {n}, {})",
+            "omega, phi, speed and u differ in length ({}, {n}, {}, {})",
             d.omega.len(),
+            d.speed.len(),
             d.u.len()
         )));
     }
@@ -169,27 +237,34 @@ fn check(d: &TiltData, delay: usize, need: usize) -> Result<(), TiltFitError> {
     Ok(())
 }
 
-/// Least-squares one-step prediction-error fit with input delay `delay`.
+/// Least-squares one-step prediction-error fit with input delay `delay`: two states, or three
+/// when `d` has the speed.
 pub fn fit_prediction_error(d: &TiltData, delay: usize) -> Result<TiltModel, TiltFitError> {
     check(d, delay, 10)?;
-    let mut g = Matrix3::zeros();
-    let mut h = [Vector3::zeros(), Vector3::zeros()];
+    let n = d.states();
+    let mut g = DMatrix::zeros(n + 1, n + 1);
+    let mut h = DMatrix::zeros(n + 1, n);
+    let mut z = DVector::zeros(n + 1);
     for k in delay..d.phi.len() - 1 {
-        let z = Vector3::new(d.omega[k], d.phi[k], d.u[k - delay]);
-        g += z * z.transpose();
-        h[0] += z * d.omega[k + 1];
-        h[1] += z * d.phi[k + 1];
+        let (x, next) = (d.state(k), d.state(k + 1));
+        z.rows_mut(0, n).copy_from_slice(&x[..n]);
+        z[n] = d.u[k - delay];
+        g.ger(1.0, &z, &z, 1.0);
+        for i in 0..n {
+            h.column_mut(i).axpy(next[i], &z, 1.0);
+        }
     }
     let chol = g.cholesky().ok_or_else(|| {
         TiltFitError(
-            "the regressors (tilt rate, tilt, delayed input) are linearly dependent: the data do not excite the model".into(),
+            "the regressors (the states and the delayed input) are linearly dependent: the data do not excite the model".into(),
         )
     })?;
-    let r0 = chol.solve(&h[0]);
-    let r1 = chol.solve(&h[1]);
+    let r = chol.solve(&h);
     Ok(TiltModel {
-        a: [[r0[0], r0[1]], [r1[0], r1[1]]],
-        b: [r0[2], r1[2]],
+        a: (0..n)
+            .map(|i| (0..n).map(|j| r[(j, i)]).collect())
+            .collect(),
+        b: (0..n).map(|i| r[(n, i)]).collect(),
         delay,
     })
 }
@@ -198,23 +273,25 @@ pub fn fit_prediction_error(d: &TiltData, delay: usize) -> Result<TiltModel, Til
 fn levenberg_marquardt(
     d: &TiltData,
     oe: &OutputError,
+    n: usize,
     delay: usize,
-    p0: [f64; 6],
-) -> ([f64; 6], f64) {
+    p0: Vec<f64>,
+) -> (Vec<f64>, f64) {
+    let np = p0.len();
     let mut p = p0;
     let mut r = Vec::new();
     let mut rp = Vec::new();
-    TiltModel::from_params(&p, delay).residuals(d, oe, &mut r);
+    TiltModel::from_params(&p, n, delay).residuals(d, oe, &mut r);
     let mut cost: f64 = r.iter().map(|v| v * v).sum();
     let mut mu = 1e-3;
     for _ in 0..oe.iterations {
         let m = r.len();
-        let mut jac = DMatrix::zeros(m, 6);
-        for j in 0..6 {
+        let mut jac = DMatrix::zeros(m, np);
+        for j in 0..np {
             let h = 1e-7 * p[j].abs().max(1e-3);
-            let mut q = p;
+            let mut q = p.clone();
             q[j] += h;
-            TiltModel::from_params(&q, delay).residuals(d, oe, &mut rp);
+            TiltModel::from_params(&q, n, delay).residuals(d, oe, &mut rp);
             for i in 0..m {
                 jac[(i, j)] = (rp[i] - r[i]) / h;
             }
@@ -225,18 +302,15 @@ fn levenberg_marquardt(
         let mut improved = false;
         for _ in 0..10 {
             let mut lhs = jtj.clone();
-            for j in 0..6 {
+            for j in 0..np {
                 lhs[(j, j)] += mu * jtj[(j, j)].max(1e-12);
             }
             let Some(step) = lhs.cholesky().map(|c| c.solve(&g)) else {
                 mu *= 10.0;
                 continue;
             };
-            let mut q = p;
-            for j in 0..6 {
-                q[j] -= step[j];
-            }
-            TiltModel::from_params(&q, delay).residuals(d, oe, &mut rp);
+            let q: Vec<f64> = p.iter().zip(step.iter()).map(|(p, s)| p - s).collect();
+            TiltModel::from_params(&q, n, delay).residuals(d, oe, &mut rp);
             let c: f64 = rp.iter().map(|v| v * v).sum();
             if c.is_finite() && c < cost {
                 let done = (cost - c) <= 1e-12 * cost;
@@ -262,32 +336,41 @@ pub fn refine_output_error(
     start: &TiltModel,
     oe: &OutputError,
 ) -> Result<Refined, TiltFitError> {
+    start.validate()?;
     check(d, start.delay, oe.horizon + 1)?;
+    let n = start.states();
+    if n > d.states() {
+        return Err(TiltFitError(format!(
+            "a {n}-state model needs the speed in the data"
+        )));
+    }
     let p0 = start.params();
     let mut r = Vec::new();
     start.residuals(d, oe, &mut r);
     let cost_before: f64 = r.iter().map(|v| v * v).sum();
-    let simulations = r.len() / oe.horizon.max(1);
-    let mut best = (p0, cost_before);
+    let per_sim = if n == 3 && oe.speed_weight > 0.0 {
+        2
+    } else {
+        1
+    };
+    let simulations = r.len() / (oe.horizon.max(1) * per_sim);
+    let mut best = (p0.clone(), cost_before);
     // Perturbed starts: a fixed sequence of +-10 % scalings (no random state to seed).
     for s in 0..oe.starts.max(1) {
-        let p = if s == 0 {
-            p0
-        } else {
-            let mut p = p0;
+        let mut p = p0.clone();
+        if s > 0 {
             for (j, v) in p.iter_mut().enumerate() {
                 let sign = if (s + j) % 2 == 0 { 1.0 } else { -1.0 };
                 *v *= 1.0 + 0.1 * sign * ((s + 2 * j) % 3) as f64 / 2.0;
             }
-            p
-        };
-        let (p, c) = levenberg_marquardt(d, oe, start.delay, p);
+        }
+        let (p, c) = levenberg_marquardt(d, oe, n, start.delay, p);
         if c < best.1 {
             best = (p, c);
         }
     }
     Ok(Refined {
-        model: TiltModel::from_params(&best.0, start.delay),
+        model: TiltModel::from_params(&best.0, n, start.delay),
         cost_before,
         cost_after: best.1,
         simulations,
@@ -301,8 +384,22 @@ mod tests {
     fn truth() -> TiltModel {
         // A discretised unstable tilt pair: poles 1.06 and 0.93.
         TiltModel {
-            a: [[0.99, 0.55], [0.0099, 1.0]],
-            b: [-0.3, -0.0015],
+            a: vec![vec![0.99, 0.55], vec![0.0099, 1.0]],
+            b: vec![-0.3, -0.0015],
+            delay: 4,
+        }
+    }
+
+    /// A three-state model: the pair above with a speed state that feeds back into the rate
+    /// (back EMF) and is driven by the tilt and the input.
+    fn truth3() -> TiltModel {
+        TiltModel {
+            a: vec![
+                vec![0.99, 0.55, 0.02],
+                vec![0.0099, 1.0, 0.0001],
+                vec![-0.002, 0.05, 0.995],
+            ],
+            b: vec![-0.3, -0.0015, 0.01],
             delay: 4,
         }
     }
@@ -311,79 +408,113 @@ mod tests {
     /// disturbance on the rate, so the output-error and prediction-error fits differ.
     fn data(m: &TiltModel, n: usize, noise: f64) -> TiltData {
         let mut d = TiltData::default();
-        let mut x: Vector2<f64> = Vector2::new(0.0, 0.01);
+        let mut x: TiltState = [0.0, 0.01, 0.0];
         let mut sign: f64 = 1.0;
         for k in 0..n {
-            if x[1] + 0.05 * x[0] > 0.005 {
+            let s = x[1] + 0.05 * x[0] + 0.02 * x[2];
+            if s > 0.005 {
                 sign = 1.0;
-            } else if x[1] + 0.05 * x[0] < -0.005 {
+            } else if s < -0.005 {
                 sign = -1.0;
             }
             let u = sign * if x[0].signum() == sign { 0.2 } else { 0.1 };
             d.omega
                 .push(x[0] + noise * ((k * 7919 % 101) as f64 / 50.0 - 1.0));
             d.phi.push(x[1]);
+            if m.states() == 3 {
+                d.speed.push(x[2]);
+            }
             d.u.push(u);
             let ud = if k >= m.delay { d.u[k - m.delay] } else { 0.0 };
-            x = m.step(x, ud);
+            x = m.step(&x, ud);
         }
         d
     }
 
-    #[test]
-    fn exact_data_give_the_model_back() {
-        let m = truth();
-        let d = data(&m, 2000, 0.0);
-        let pe = fit_prediction_error(&d, 4).unwrap();
-        for (a, b) in pe.params().iter().zip(m.params()) {
-            assert!((a - b).abs() < 1e-9, "{:?} vs {:?}", pe, m);
-        }
-        let oe = OutputError {
+    fn oe(starts: usize, iterations: usize) -> OutputError {
+        OutputError {
             horizon: 30,
             stride: 10,
-            starts: 2,
-            iterations: 20,
-        };
-        assert!(pe.fit_percent(&d, &oe) > 99.999);
-        let p = m.dominant_real_pole().unwrap();
-        let a = m.a_matrix();
-        assert!((a - Matrix2::identity() * p).determinant().abs() < 1e-12);
+            starts,
+            iterations,
+            speed_weight: 0.0,
+        }
+    }
+
+    #[test]
+    fn exact_data_give_the_model_back() {
+        for m in [truth(), truth3()] {
+            let d = data(&m, 2000, 0.0);
+            let pe = fit_prediction_error(&d, 4).unwrap();
+            assert_eq!(pe.states(), m.states());
+            for (a, b) in pe.params().iter().zip(m.params()) {
+                assert!((a - b).abs() < 1e-8, "{:?} vs {:?}", pe, m);
+            }
+            assert!(pe.fit_percent(&d, &oe(2, 20)) > 99.999);
+        }
+    }
+
+    #[test]
+    fn the_dominant_pole_is_an_eigenvalue() {
+        for m in [truth(), truth3()] {
+            let p = m.dominant_real_pole().unwrap();
+            let a = m.a_matrix();
+            let n = m.states();
+            assert!((a - DMatrix::identity(n, n) * p).determinant().abs() < 1e-12);
+            // The largest: the trace is the sum of the poles, the others have smaller parts.
+            let poles = m.poles();
+            let sum: f64 = poles.iter().map(|p| p.0).sum();
+            assert!((sum - m.a_matrix().trace()).abs() < 1e-12);
+            assert!(poles.iter().all(|q| q.0 <= p));
+        }
     }
 
     #[test]
     fn output_error_refinement_lowers_the_simulation_error() {
-        let m = truth();
-        let d = data(&m, 3000, 2e-3);
-        let pe = fit_prediction_error(&d, 4).unwrap();
-        let oe = OutputError {
-            horizon: 30,
-            stride: 10,
-            starts: 3,
-            iterations: 30,
-        };
-        let r = refine_output_error(&d, &pe, &oe).unwrap();
-        assert!(r.cost_after <= r.cost_before, "{r:?}");
-        let p = r.model.dominant_real_pole().unwrap();
-        let t = m.dominant_real_pole().unwrap();
-        assert!(((p - 1.0) / (t - 1.0) - 1.0).abs() < 0.1, "{p} vs {t}");
+        for (m, w) in [(truth(), 0.0), (truth3(), 0.0), (truth3(), 1.0)] {
+            let d = data(&m, 3000, 2e-3);
+            let pe = fit_prediction_error(&d, 4).unwrap();
+            let o = OutputError {
+                speed_weight: w,
+                ..oe(3, 30)
+            };
+            let r = refine_output_error(&d, &pe, &o).unwrap();
+            assert!(r.cost_after <= r.cost_before, "{r:?}");
+            let p = r.model.dominant_real_pole().unwrap();
+            let t = m.dominant_real_pole().unwrap();
+            assert!(((p - 1.0) / (t - 1.0) - 1.0).abs() < 0.1, "{p} vs {t}");
+        }
     }
 
     #[test]
-    fn short_or_unequal_data_are_errors() {
+    fn short_or_unequal_data_and_bad_shapes_are_errors() {
         let d = TiltData {
             omega: vec![0.0; 5],
             phi: vec![0.0; 5],
+            speed: vec![],
             u: vec![0.0; 5],
         };
         assert!(fit_prediction_error(&d, 4).unwrap_err().0.contains("needs"));
         let d = TiltData {
             omega: vec![0.0; 50],
             phi: vec![0.0; 49],
+            speed: vec![],
             u: vec![0.0; 50],
         };
         assert!(fit_prediction_error(&d, 4)
             .unwrap_err()
             .0
             .contains("length"));
+        let mut m = truth3();
+        m.b.pop();
+        assert!(m.validate().unwrap_err().0.contains("model.b"));
+        let mut m = truth();
+        m.a[1][0] = f64::NAN;
+        assert!(m.validate().unwrap_err().0.contains("finite"));
+        let d = data(&truth(), 500, 0.0);
+        assert!(refine_output_error(&d, &truth3(), &oe(1, 1))
+            .unwrap_err()
+            .0
+            .contains("speed"));
     }
 }
