@@ -1,7 +1,8 @@
 //! Tests of `mpc` / `ampc` on the cart-pendulum: offset-free control, fallbacks, bad settings,
-//! the nonlinear plant.
+//! the nonlinear plant, a terminal weight kept when the DARE has no solution.
 
 use super::*;
+use crate::model::Linearization;
 use crate::models::{cart_pendulum_linear, CartPendulum};
 
 pub(super) const PERIOD: f64 = 0.05;
@@ -361,5 +362,91 @@ fn nonlinear_plant_zero_offset_under_0_2_n() {
             (end[0] - 1.0).abs() < 1e-5 && end[2].abs() < 1e-5,
             "{adapt}/{kind}: {end}"
         );
+    }
+}
+
+/// The cart-pendulum, its input Jacobian zero where `cart.q > cut`: from there the
+/// linearisation (the upright pole, unstable, with no input) is not stabilisable and the
+/// discrete Riccati equation has no stabilising solution.
+struct NoInputBeyond {
+    inner: CartPendulum,
+    cut: f64,
+}
+
+impl Dynamics for NoInputBeyond {
+    fn nx(&self) -> usize {
+        4
+    }
+    fn nu(&self) -> usize {
+        1
+    }
+    fn f(&self, x: &DVector<f64>, u: &DVector<f64>) -> Result<DVector<f64>, ModelError> {
+        self.inner.f(x, u)
+    }
+    fn step(
+        &self,
+        x: &DVector<f64>,
+        u: &DVector<f64>,
+        dt: f64,
+    ) -> Result<DVector<f64>, ModelError> {
+        self.inner.step(x, u, dt)
+    }
+    fn linearize(
+        &self,
+        x: &DVector<f64>,
+        u: &DVector<f64>,
+        dt: Option<f64>,
+    ) -> Result<Linearization, ModelError> {
+        let mut lin = self.inner.linearize(x, u, dt)?;
+        if x[0] > self.cut {
+            lin.b.fill(0.0);
+        }
+        Ok(lin)
+    }
+    fn state_names(&self) -> Vec<String> {
+        self.inner.state_names()
+    }
+}
+
+#[test]
+fn a_model_without_a_riccati_solution_keeps_the_previous_terminal_weight() {
+    // The premise: with B = 0 and the pole unstable the DARE has no solution.
+    let lin = CartPendulum::default()
+        .linearize(&DVector::zeros(4), &DVector::zeros(1), Some(PERIOD))
+        .unwrap();
+    let q = DMatrix::from_diagonal(&DVector::from_vec(vec![1.0, 0.0, 1.0, 0.0]));
+    let r = DMatrix::from_element(1, 1, 0.1);
+    assert!(dare(&lin.a, &lin.b, &q, &r).is_ok());
+    assert!(dare(&lin.a, &(&lin.b * 0.0), &q, &r).is_err());
+
+    // Without a cut every model has a solution; with one, each step taken beyond it keeps the
+    // weight (the model is re-linearised at every step; a skipped DARE needs a tolerance).
+    // Every step still gives a finite command within the bound.
+    for cut in [f64::INFINITY, 0.3] {
+        let model = NoInputBeyond {
+            inner: CartPendulum::default(),
+            cut,
+        };
+        let plant = CartPendulum::default();
+        let mut c = Mpc::new(
+            &signals(),
+            &ampc_settings("linearize"),
+            Some(Box::new(model)),
+        )
+        .unwrap();
+        let (xs, us, _) = run(&mut c, DVector::zeros(4), 1.0, 200, |x, u| {
+            plant.step(x, &DVector::from_element(1, u), PERIOD).unwrap()
+        });
+        assert!(us.iter().all(|u| u.is_finite() && u.abs() <= 1.5));
+        // The state each step saw: x0 = 0, then the states after the steps before it.
+        let beyond = xs[..199].iter().filter(|x| x[0] > cut).count();
+        let kept = c
+            .report()
+            .into_iter()
+            .find(|(k, _)| k == "terminal_kept")
+            .unwrap()
+            .1;
+        assert_eq!(kept, beyond as f64, "cut {cut}");
+        assert_eq!(beyond > 0, cut < 1.0, "cut {cut}: the run never passed it");
     }
 }
