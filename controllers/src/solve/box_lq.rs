@@ -673,7 +673,7 @@ fn cholesky(m: &mut [f64], n: usize) -> bool {
         for k in 0..j {
             d -= m[j + k * n] * m[j + k * n];
         }
-        if !(d > 0.0) || !d.is_finite() {
+        if d <= 0.0 || !d.is_finite() {
             return false;
         }
         let d = d.sqrt();

@@ -100,9 +100,9 @@ fn condensed(p: &BoxLq) -> DenseQp {
             };
         }
     }
-    for i in 0..nv {
+    for (i, ji) in single.iter().enumerate() {
         // J(e_i) - J(0) = h_ii / 2 + c_i.
-        qp.c[i] = single[i] - j0 - 0.5 * qp.h[(i, i)];
+        qp.c[i] = ji - j0 - 0.5 * qp.h[(i, i)];
         qp.g[(i, i)] = 1.0;
         qp.lo[i] = p.lo[i];
         qp.hi[i] = p.hi[i];
