@@ -238,6 +238,28 @@ fn dual_derivatives_match_central_differences() {
                 e < 1e-6,
                 "{name}: C differs from finite differences by {e:e}"
             );
+
+            // State outputs (their f64 path) against the same rows among frame outputs (the
+            // dual-number path): unit rows and y = x either way.
+            let states: Vec<String> = model
+                .q_names
+                .iter()
+                .chain(&model.v_names)
+                .cloned()
+                .collect();
+            let mixed: Vec<String> = states.iter().chain(&names[..1]).cloned().collect();
+            let only = RigidBodyModel::new(model.clone())
+                .with_outputs(&states)
+                .unwrap();
+            let both = RigidBodyModel::new(model.clone())
+                .with_outputs(&mixed)
+                .unwrap();
+            let (y_s, c_s) = output_jacobian(&model, &x, only.outputs()).unwrap();
+            let (y_m, c_m) = output_jacobian(&model, &x, both.outputs()).unwrap();
+            assert_eq!(c_s, c_m.rows(0, states.len()).into_owned(), "{name}");
+            assert_eq!(y_s, y_m.rows(0, states.len()).into_owned(), "{name}");
+            assert_eq!(y_s.as_slice(), &x[..], "{name}");
+            assert_eq!(c_s, DMatrix::<f64>::identity(nx, nx), "{name}");
         }
     }
     println!(

@@ -116,6 +116,17 @@ pub trait Dynamics {
     ) -> Result<Linearization, ModelError> {
         self.linearize(x, u, dt)
     }
+    /// The outputs `y0 = g(x)` and their Jacobian `C = dg/dx` (ny x nx) alone, for callers that
+    /// need no `A`, `B` (the terminal sample of a horizon). Default: `y0`, `c` of the continuous
+    /// [`Dynamics::linearize`] at `(x, u)`.
+    fn output_linearization(
+        &self,
+        x: &DVector<f64>,
+        u: &DVector<f64>,
+    ) -> Result<(DVector<f64>, DMatrix<f64>), ModelError> {
+        let l = self.linearize(x, u, None)?;
+        Ok((l.y0, l.c))
+    }
     /// The state an operating point defaults to when a setting gives none (default zeros). A
     /// model whose state holds a unit quaternion gives the identity there: zeros are no
     /// orientation.

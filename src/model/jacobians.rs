@@ -256,8 +256,25 @@ pub fn output_jacobian(
     outs: &[Output],
 ) -> Result<(DVector<f64>, DMatrix<f64>), ModelError> {
     check_len("x", model.nq + model.nv, x.len())?;
-    let mut value = vec![0.0; outs.len()];
     let mut jac = DMatrix::zeros(outs.len(), x.len());
+    // State entries (joint coordinates and rates) are unit rows: no dual numbers.
+    let states: Option<Vec<usize>> = outs
+        .iter()
+        .map(|o| match *o {
+            Output::State(i) if i < x.len() => Some(i),
+            _ => None,
+        })
+        .collect();
+    if let Some(states) = states {
+        for (r, &i) in states.iter().enumerate() {
+            jac[(r, i)] = 1.0;
+        }
+        return Ok((
+            DVector::from_iterator(states.len(), states.iter().map(|&i| x[i])),
+            jac,
+        ));
+    }
+    let mut value = vec![0.0; outs.len()];
     dual_jacobian(model, &OutputEval(outs), x, &mut value, &mut jac)?;
     Ok((DVector::from_vec(value), jac))
 }

@@ -519,6 +519,18 @@ impl Dynamics for RigidBodyModel {
         self.check_input(u)?;
         finite_linearization(self.try_linearize_state(x.as_slice(), u.as_slice(), dt)?)
     }
+    fn output_linearization(
+        &self,
+        x: &DVector<f64>,
+        u: &DVector<f64>,
+    ) -> Result<(DVector<f64>, DMatrix<f64>), SeamError> {
+        self.check_state(x)?;
+        self.check_input(u)?;
+        let (y0, c) = output_jacobian(&self.model, x.as_slice(), &self.outputs)?;
+        check_finite("linearization C", c.as_slice())?;
+        check_finite("linearization y0", y0.as_slice())?;
+        Ok((y0, c))
+    }
     fn neutral_state(&self) -> DVector<f64> {
         let mut x = DVector::zeros(self.model.nq + self.model.nv);
         x.rows_mut(0, self.model.nq)

@@ -716,13 +716,14 @@ impl Nmpc {
         }
         lin.models = StageModels::PerStage(stages);
         if self.need_outputs {
-            let l = self
+            // The terminal sample needs the outputs only (no A, B).
+            let (y0, c) = self
                 .dynamics
-                .linearize(&it.x[np], &self.input(&it.u, np - 1), None)?;
-            if !self.check_lin_dims(&l, true) {
+                .output_linearization(&it.x[np], &self.input(&it.u, np - 1))?;
+            if c.shape() != (self.ny, self.nx) || y0.len() != self.ny {
                 return Err("the linearisation has the wrong dimensions".into());
             }
-            push_vars(&mut lin, &it.x[np], Some(&l.y0), &l.c);
+            push_vars(&mut lin, &it.x[np], Some(&y0), &c);
         } else {
             push_vars(&mut lin, &it.x[np], None, &empty_c);
         }
