@@ -81,6 +81,9 @@ pub enum BoxLqError {
     /// A non-finite value in the data or the solution.
     #[error("box lq: non-finite {0}")]
     NonFinite(&'static str),
+    /// No states or no inputs: nothing for the recursion to do.
+    #[error("box lq: {0} states and {1} inputs (both must be at least 1)")]
+    Empty(usize, usize),
 }
 
 /// The data, solution and workspace of one horizon's problem; sizes fixed at [`BoxLq::new`].
@@ -307,6 +310,9 @@ impl BoxLq {
     }
 
     fn check(&self) -> Result<(), BoxLqError> {
+        if self.nx == 0 || self.nu == 0 {
+            return Err(BoxLqError::Empty(self.nx, self.nu));
+        }
         for (idx, (&lo, &hi)) in self.lo.iter().zip(&self.hi).enumerate() {
             if lo.is_nan() || hi.is_nan() || lo > hi {
                 return Err(BoxLqError::Infeasible {

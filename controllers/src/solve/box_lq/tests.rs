@@ -235,4 +235,6 @@ fn crossed_nan_and_indefinite_problems_are_refused() {
     q.q.fill(0.0);
     assert_eq!(q.solve(50), Err(BoxLqError::NotPositiveDefinite(2)));
     assert_eq!(p.solve(0), Err(BoxLqError::MaxIterations(0)));
+    assert_eq!(BoxLq::new(2, 0, 4).solve(50), Err(BoxLqError::Empty(2, 0)));
+    assert_eq!(BoxLq::new(0, 1, 4).solve(50), Err(BoxLqError::Empty(0, 1)));
 }

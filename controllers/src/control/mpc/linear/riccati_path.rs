@@ -9,10 +9,12 @@ use crate::solve::box_lq::BoxLq;
 use crate::solve::qp::QpStatus;
 use nalgebra::DVector;
 
-/// Whether `p` is a box-constrained LQ problem: every move free (`nc = np`), no `R_du`, no rate
-/// bounds, no soft rows.
+/// Whether `p` is a box-constrained LQ problem: states and inputs, every move free (`nc = np`),
+/// no `R_du`, no rate bounds, no soft rows.
 pub(super) fn fits(p: &MpcProblem) -> bool {
-    p.nc == p.np
+    p.nx() > 0
+        && p.nu() > 0
+        && p.nc == p.np
         && p.r_du.iter().all(|&v| v == 0.0)
         && p.du_min.iter().all(|v| *v == f64::NEG_INFINITY)
         && p.du_max.iter().all(|v| *v == f64::INFINITY)
