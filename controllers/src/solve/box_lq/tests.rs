@@ -100,9 +100,9 @@ fn condensed(p: &BoxLq) -> DenseQp {
             };
         }
     }
-    for i in 0..nv {
+    for (i, ji) in single.iter().enumerate() {
         // J(e_i) - J(0) = h_ii / 2 + c_i.
-        qp.c[i] = single[i] - j0 - 0.5 * qp.h[(i, i)];
+        qp.c[i] = ji - j0 - 0.5 * qp.h[(i, i)];
         qp.g[(i, i)] = 1.0;
         qp.lo[i] = p.lo[i];
         qp.hi[i] = p.hi[i];
@@ -235,4 +235,6 @@ fn crossed_nan_and_indefinite_problems_are_refused() {
     q.q.fill(0.0);
     assert_eq!(q.solve(50), Err(BoxLqError::NotPositiveDefinite(2)));
     assert_eq!(p.solve(0), Err(BoxLqError::MaxIterations(0)));
+    assert_eq!(BoxLq::new(2, 0, 4).solve(50), Err(BoxLqError::Empty(2, 0)));
+    assert_eq!(BoxLq::new(0, 1, 4).solve(50), Err(BoxLqError::Empty(0, 1)));
 }
