@@ -28,8 +28,8 @@ fn model() -> TiltModel {
 fn data() -> TiltData {
     let m = model();
     let mut d = TiltData::default();
-    let mut x = [0.0, 0.01, 0.0];
-    let mut side = 1.0;
+    let mut x: [f64; 3] = [0.0, 0.01, 0.0];
+    let mut side: f64 = 1.0;
     for k in 0..6000 {
         let s = x[1] + 0.05 * x[0];
         if s > 0.005 {

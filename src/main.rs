@@ -203,13 +203,30 @@ fn identify(world: &Path, out: Option<PathBuf>, set: &[String]) -> Result<(), Fa
     let dir =
         out.unwrap_or_else(|| PathBuf::from("runs").join(format!("{}-identify", study.name())));
     report::publish::check(&dir, "model.toml").map_err(|e| unwritable(&dir, e))?;
-    let id = mpc_testbed::identify::identify(study.scenario(), study.rig()).map_err(input)?;
-    let text = id.model.to_toml().map_err(input)?;
     let period = study.scenario().period;
-    let mut csv = String::from("t,u,y\n");
-    for (k, (u, y)) in id.u.iter().zip(&id.y).enumerate() {
-        csv += &format!("{},{u},{y}\n", k as f64 * period);
-    }
+    let csv = |u: &[f64], y: &[f64]| {
+        let mut csv = String::from("t,u,y\n");
+        for (k, (u, y)) in u.iter().zip(y).enumerate() {
+            csv += &format!("{},{u},{y}\n", k as f64 * period);
+        }
+        csv
+    };
+    let id = match mpc_testbed::identify::identify(study.scenario(), study.rig()) {
+        Ok(id) => id,
+        Err(mpc_testbed::identify::IdentifyError::Failed { message, u, y }) => {
+            // A failed experiment, as a failed run: its record and status, exit 1.
+            let status = format!("failed: {message}\n");
+            report::publish::publish(&dir, "model.toml", |tmp| {
+                report::write_file(&tmp.join("status.txt"), status.as_bytes())?;
+                report::write_file(&tmp.join("response.csv"), csv(&u, &y).as_bytes())
+            })
+            .map_err(|e| unwritable(&dir, e))?;
+            return Err(Failure::Run(format!("identification {status}")));
+        }
+        Err(e) => return Err(input(e)),
+    };
+    let text = id.model.to_toml().map_err(input)?;
+    let csv = csv(&id.u, &id.y);
     report::publish::publish(&dir, "model.toml", |tmp| {
         report::write_file(&tmp.join("model.toml"), text.as_bytes())?;
         report::write_file(&tmp.join("response.csv"), csv.as_bytes())

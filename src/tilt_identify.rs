@@ -15,8 +15,10 @@
 //! 3. a PD experiment (same speed loop) whose data give the validation fit (NRMSE %).
 //!
 //! The model file carries the model (`tilt`), its poles and the fits. An experiment that falls
-//! before it has enough data for the fit is an error naming `identify.duration`.
+//! before it has enough data for the fit is a failed identification
+//! ([`IdentifyError::Failed`]) whose message names `identify.duration`.
 
+use crate::identify::IdentifyError;
 use crate::rig::Rig;
 use crate::sim::sensors::Sensors;
 use crate::sim::{new_plant, Disturbances, InputDelay};
@@ -185,14 +187,15 @@ pub fn identify(
     rig: &Rig,
     spec: &IdentifySpec,
     sw: &Switching,
-) -> Result<(ModelFile, Vec<f64>, Vec<f64>), WorldError> {
+) -> Result<(ModelFile, Vec<f64>, Vec<f64>), IdentifyError> {
     let w = wiring(scenario, rig, spec, sw)?;
     let period = scenario.period;
     let steps = (spec.duration / period).round() as usize;
     let seed = scenario.world.sim.seed;
     let need = sw.delay + 10 * sw.horizon;
     let fell = |what: &str, data: &TiltData, t: f64| {
-        scenario.error(
+        IdentifyError::Failed {
+        message: scenario.error(
             "identify.duration",
             format!(
                 "the {what} experiment fell over (|{}| > {}) at t = {t:.2} s after {} samples; the fit needs {need} (delay + 10 horizons): change the experiment's levels or gains",
@@ -201,6 +204,10 @@ pub fn identify(
                 data.phi.len()
             ),
         )
+        .to_string(),
+        u: data.u.clone(),
+        y: data.phi.clone(),
+    }
     };
     let (data, fell_at) = experiment(
         scenario,

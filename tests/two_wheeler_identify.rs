@@ -11,7 +11,7 @@
 mod common;
 
 use common::{at_most, load};
-use mpc_testbed::identify::identify;
+use mpc_testbed::identify::{identify, IdentifyError};
 use nalgebra::{Matrix2, Matrix4, Vector2};
 
 /// Continuous-time rates (1/s) of the linearisation about upright, state (x, v, pitch, rate).
@@ -126,24 +126,54 @@ fn the_worlds_tilt_model_is_what_identify_writes() {
     }
 }
 
+const FALLS: [&str; 2] = [
+    "identify.experiment.high=0.02",
+    "identify.experiment.low=0.01",
+];
+
 #[test]
-fn an_experiment_that_falls_too_early_is_an_error_naming_the_key() {
-    let study = load(
-        "two_wheeler_kick.toml",
-        &[
-            "identify.experiment.high=0.02",
-            "identify.experiment.low=0.01",
-        ],
-    );
-    let e = identify(study.scenario(), study.rig())
-        .unwrap_err()
-        .to_string();
+fn an_experiment_that_falls_too_early_is_a_failed_identification_naming_the_key() {
+    let study = load("two_wheeler_kick.toml", &FALLS);
+    let e = identify(study.scenario(), study.rig()).unwrap_err();
+    let text = e.to_string();
     for want in [
         "identify.duration",
         "fell over",
         "base.pitch",
         "the fit needs",
     ] {
-        assert!(e.contains(want), "{want} not in: {e}");
+        assert!(text.contains(want), "{want} not in: {text}");
     }
+    let IdentifyError::Failed { u, y, .. } = e else {
+        panic!("not a failed experiment: {text}");
+    };
+    // The record ends where the robot fell: past the fall limit, within the default 0.5 rad.
+    assert_eq!(u.len(), y.len());
+    assert!(!y.is_empty() && y.iter().all(|v| v.abs() <= 0.5), "{y:?}");
+}
+
+#[test]
+fn the_cli_reports_it_as_a_failed_run_with_its_record() {
+    let dir = tempfile::tempdir().unwrap();
+    let out_dir = dir.path().join("id");
+    let mut cmd = std::process::Command::new(env!("CARGO_BIN_EXE_mpc-testbed"));
+    cmd.arg("identify")
+        .arg(common::root().join("worlds/two_wheeler_kick.toml"))
+        .arg("--out")
+        .arg(&out_dir);
+    for s in FALLS {
+        cmd.args(["--set", s]);
+    }
+    let out = cmd.output().unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{stderr}");
+    assert!(stderr.contains("identify.duration"), "{stderr}");
+    let status = std::fs::read_to_string(out_dir.join("status.txt")).unwrap();
+    assert!(
+        status.starts_with("failed: ") && status.contains("fell over"),
+        "{status}"
+    );
+    let csv = std::fs::read_to_string(out_dir.join("response.csv")).unwrap();
+    assert!(csv.lines().count() > 2, "{csv}");
+    assert!(!out_dir.join("model.toml").exists());
 }

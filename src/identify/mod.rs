@@ -32,6 +32,22 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use std::collections::BTreeMap;
 
+/// Why [`identify`] gave no model.
+#[derive(Debug, thiserror::Error)]
+pub enum IdentifyError {
+    /// The world or its `[identify]` table cannot be used (bad input).
+    #[error(transparent)]
+    Input(#[from] WorldError),
+    /// The experiment ran and failed (a robot that fell over before the fit had enough data):
+    /// the message names the key to change; `u` and `y` are what it recorded until then.
+    #[error("{message}")]
+    Failed {
+        message: String,
+        u: Vec<f64>,
+        y: Vec<f64>,
+    },
+}
+
 /// What an experiment recorded (averaged over the repeats) and the model it gives.
 #[derive(Debug, Clone)]
 pub struct Identified {
@@ -78,9 +94,11 @@ fn excitation(e: &Experiment, n: usize) -> Vec<f64> {
 }
 
 /// Runs the world's `[identify]` experiment (see the module docs).
-pub fn identify(scenario: &Scenario, rig: &Rig) -> Result<Identified, WorldError> {
+pub fn identify(scenario: &Scenario, rig: &Rig) -> Result<Identified, IdentifyError> {
     let Some(spec) = &scenario.world.identify else {
-        return Err(scenario.error("identify", "the world has no [identify] table"));
+        return Err(scenario
+            .error("identify", "the world has no [identify] table")
+            .into());
     };
     if let Experiment::Switching(sw) = &spec.experiment {
         let (model, u, y) = crate::tilt_identify::identify(scenario, rig, spec, sw)?;
@@ -131,7 +149,7 @@ pub fn identify(scenario: &Scenario, rig: &Rig) -> Result<Identified, WorldError
             let measured = sensors.measure(&plant.read(rig.layout()));
             let y = measured[i];
             if !y.is_finite() {
-                return Err(err(scenario, "output", format!("non-finite at sample {k}")));
+                return Err(err(scenario, "output", format!("non-finite at sample {k}")).into());
             }
             if k < hold.max(1) {
                 before.push(y);
@@ -215,7 +233,8 @@ pub fn identify(scenario: &Scenario, rig: &Rig) -> Result<Identified, WorldError
                 scenario,
                 "experiment",
                 "switching is identified on its own path",
-            ))
+            )
+            .into())
         }
     }
     Ok(Identified {

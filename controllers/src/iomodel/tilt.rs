@@ -250,8 +250,8 @@ pub fn fit_prediction_error(d: &TiltData, delay: usize) -> Result<TiltModel, Til
         z.rows_mut(0, n).copy_from_slice(&x[..n]);
         z[n] = d.u[k - delay];
         g.ger(1.0, &z, &z, 1.0);
-        for i in 0..n {
-            h.column_mut(i).axpy(next[i], &z, 1.0);
+        for (i, v) in next.iter().take(n).enumerate() {
+            h.column_mut(i).axpy(*v, &z, 1.0);
         }
     }
     let chol = g.cholesky().ok_or_else(|| {
