@@ -6,6 +6,7 @@ mod delay;
 mod disturb;
 pub mod factory;
 pub mod faults;
+pub mod imu;
 mod log;
 pub mod plants;
 pub mod sensors;
@@ -36,6 +37,7 @@ pub fn run(
 ) -> Result<RunLog, WorldError> {
     let plant = new_plant(scenario, rig)?;
     let mut run = ClosedLoop::new(scenario, rig, reference, plant, built);
+    run.imu = imu::Imu::from_scenario(scenario, rig)?;
     let start = Instant::now();
     // The true signals at the start of each period are those read at the end of the previous one.
     let mut truth = run.plant.read(rig.layout());
@@ -100,6 +102,7 @@ struct ClosedLoop<'a> {
     controller: Box<dyn Controller>,
     state_map: Option<StateMap>,
     sensors: Sensors,
+    imu: Option<imu::Imu>,
     disturbances: Disturbances<'a>,
     faults: FaultState<'a>,
     input_delay: InputDelay,
@@ -137,6 +140,7 @@ impl<'a> ClosedLoop<'a> {
                 scenario.delay.clone(),
                 scenario.world.sim.seed,
             ),
+            imu: None,
             disturbances: Disturbances::new(&scenario.disturbances),
             faults: FaultState::new(&scenario.faults, rig.effort_limits().len(), scenario.period),
             input_delay: InputDelay::new(scenario.world.plant.input_delay),
@@ -175,6 +179,9 @@ impl<'a> ClosedLoop<'a> {
         let period = self.scenario.period;
         let t = k as f64 * period;
         let mut measured = self.sensors.measure(&truth);
+        if let Some(imu) = &mut self.imu {
+            imu.update(&truth, &mut measured);
+        }
         self.faults.sense(t, &mut measured);
         let obs = Observation {
             x: self

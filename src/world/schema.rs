@@ -385,6 +385,9 @@ pub struct SensorsTable {
     /// Links whose full pose is measured as `<link>.x|y|z|qw|qx|qy|qz` (frames' positions always are).
     #[serde(default)]
     pub links: Vec<String>,
+    /// An IMU and complementary filter whose tilt replaces `base.pitch` and `base.wy`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub imu: Option<crate::sim::imu::ImuSpec>,
 }
 
 /// A scalar signal of time (effort schedules and references).
