@@ -18,7 +18,6 @@
 //! before it has enough data for the fit is a failed identification
 //! ([`IdentifyError::Failed`]) whose message names `identify.duration`.
 
-use crate::identify::IdentifyError;
 use crate::rig::Rig;
 use crate::sim::sensors::Sensors;
 use crate::sim::{new_plant, Disturbances, InputDelay};
@@ -29,6 +28,22 @@ use mpc_controllers::iomodel::tilt::{
     fit_prediction_error, refine_output_error, OutputError, TiltData,
 };
 use std::collections::BTreeMap;
+
+/// Why `identify` gave no model.
+#[derive(Debug, thiserror::Error)]
+pub enum IdentifyError {
+    /// The world or its `[identify]` table cannot be used (bad input).
+    #[error(transparent)]
+    Input(#[from] WorldError),
+    /// The experiment ran and failed (a robot that fell over before the fit had enough data):
+    /// the message names the key to change; `u` and `y` are what it recorded until then.
+    #[error("{message}")]
+    Failed {
+        message: String,
+        u: Vec<f64>,
+        y: Vec<f64>,
+    },
+}
 
 /// Where the experiment reads and drives.
 struct Wiring {

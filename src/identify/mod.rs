@@ -32,21 +32,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use std::collections::BTreeMap;
 
-/// Why [`identify`] gave no model.
-#[derive(Debug, thiserror::Error)]
-pub enum IdentifyError {
-    /// The world or its `[identify]` table cannot be used (bad input).
-    #[error(transparent)]
-    Input(#[from] WorldError),
-    /// The experiment ran and failed (a robot that fell over before the fit had enough data):
-    /// the message names the key to change; `u` and `y` are what it recorded until then.
-    #[error("{message}")]
-    Failed {
-        message: String,
-        u: Vec<f64>,
-        y: Vec<f64>,
-    },
-}
+pub use crate::tilt_identify::IdentifyError;
 
 /// What an experiment recorded (averaged over the repeats) and the model it gives.
 #[derive(Debug, Clone)]

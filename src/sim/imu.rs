@@ -18,40 +18,12 @@
 //! accelerometer's tilt.
 
 use crate::rig::Rig;
+pub use crate::world::schema::ImuSpec;
 use crate::world::{Scenario, WorldError};
 use nalgebra::DVector;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
-use serde::{Deserialize, Serialize};
-
-/// `[sensors.imu]` (see the module docs).
-#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
-#[serde(deny_unknown_fields)]
-pub struct ImuSpec {
-    /// Standard deviation of the gyro's noise (rad/s, default 0).
-    #[serde(default)]
-    pub gyro_noise: f64,
-    /// The gyro's constant bias (rad/s, default 0).
-    #[serde(default)]
-    pub gyro_bias: f64,
-    /// Standard deviation of each accelerometer axis' noise (m/s^2, default 0).
-    #[serde(default)]
-    pub accel_noise: f64,
-    /// The accelerometer's constant bias on its x and z axes (m/s^2, default 0).
-    #[serde(default)]
-    pub accel_bias: [f64; 2],
-    /// The filter's time constant `tau` (s): below it the accelerometer's tilt, above it the
-    /// integrated gyro.
-    pub time_constant: f64,
-    /// Estimate and remove the gyro's bias (default true).
-    #[serde(default = "yes")]
-    pub estimate_bias: bool,
-}
-
-fn yes() -> bool {
-    true
-}
 
 /// The IMU and its filter in a run.
 pub struct Imu {

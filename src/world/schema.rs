@@ -387,7 +387,31 @@ pub struct SensorsTable {
     pub links: Vec<String>,
     /// An IMU and complementary filter whose tilt replaces `base.pitch` and `base.wy`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub imu: Option<crate::sim::imu::ImuSpec>,
+    pub imu: Option<ImuSpec>,
+}
+
+/// `[sensors.imu]` an IMU on the floating base and its complementary filter (src/sim/imu.rs).
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct ImuSpec {
+    /// Standard deviation of the gyro's noise (rad/s, default 0).
+    #[serde(default)]
+    pub gyro_noise: f64,
+    /// The gyro's constant bias (rad/s, default 0).
+    #[serde(default)]
+    pub gyro_bias: f64,
+    /// Standard deviation of each accelerometer axis' noise (m/s^2, default 0).
+    #[serde(default)]
+    pub accel_noise: f64,
+    /// The accelerometer's constant bias on its x and z axes (m/s^2, default 0).
+    #[serde(default)]
+    pub accel_bias: [f64; 2],
+    /// The filter's time constant `tau` (s): below it the accelerometer's tilt, above it the
+    /// integrated gyro.
+    pub time_constant: f64,
+    /// Estimate and remove the gyro's bias (default true).
+    #[serde(default = "yes")]
+    pub estimate_bias: bool,
 }
 
 /// A scalar signal of time (effort schedules and references).
