@@ -15,7 +15,8 @@
 //! 3. a PD experiment (same speed loop) whose data give the validation fit (NRMSE %).
 //!
 //! The model file carries the model (`tilt`), its poles and the fits. An experiment that falls
-//! before it has enough data for the fit is an error naming `identify.duration`.
+//! before it has enough data for the fit is a failed identification
+//! ([`IdentifyError::Failed`]) whose message names `identify.duration`.
 
 use crate::rig::Rig;
 use crate::sim::sensors::Sensors;
@@ -27,6 +28,22 @@ use mpc_controllers::iomodel::tilt::{
     fit_prediction_error, refine_output_error, OutputError, TiltData,
 };
 use std::collections::BTreeMap;
+
+/// Why `identify` gave no model.
+#[derive(Debug, thiserror::Error)]
+pub enum IdentifyError {
+    /// The world or its `[identify]` table cannot be used (bad input).
+    #[error(transparent)]
+    Input(#[from] WorldError),
+    /// The experiment ran and failed (a robot that fell over before the fit had enough data):
+    /// the message names the key to change; `u` and `y` are what it recorded until then.
+    #[error("{message}")]
+    Failed {
+        message: String,
+        u: Vec<f64>,
+        y: Vec<f64>,
+    },
+}
 
 /// Where the experiment reads and drives.
 struct Wiring {
@@ -185,14 +202,15 @@ pub fn identify(
     rig: &Rig,
     spec: &IdentifySpec,
     sw: &Switching,
-) -> Result<(ModelFile, Vec<f64>, Vec<f64>), WorldError> {
+) -> Result<(ModelFile, Vec<f64>, Vec<f64>), IdentifyError> {
     let w = wiring(scenario, rig, spec, sw)?;
     let period = scenario.period;
     let steps = (spec.duration / period).round() as usize;
     let seed = scenario.world.sim.seed;
     let need = sw.delay + 10 * sw.horizon;
     let fell = |what: &str, data: &TiltData, t: f64| {
-        scenario.error(
+        IdentifyError::Failed {
+        message: scenario.error(
             "identify.duration",
             format!(
                 "the {what} experiment fell over (|{}| > {}) at t = {t:.2} s after {} samples; the fit needs {need} (delay + 10 horizons): change the experiment's levels or gains",
@@ -201,6 +219,10 @@ pub fn identify(
                 data.phi.len()
             ),
         )
+        .to_string(),
+        u: data.u.clone(),
+        y: data.phi.clone(),
+    }
     };
     let (data, fell_at) = experiment(
         scenario,

@@ -32,6 +32,8 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use std::collections::BTreeMap;
 
+pub use crate::tilt_identify::IdentifyError;
+
 /// What an experiment recorded (averaged over the repeats) and the model it gives.
 #[derive(Debug, Clone)]
 pub struct Identified {
@@ -78,9 +80,11 @@ fn excitation(e: &Experiment, n: usize) -> Vec<f64> {
 }
 
 /// Runs the world's `[identify]` experiment (see the module docs).
-pub fn identify(scenario: &Scenario, rig: &Rig) -> Result<Identified, WorldError> {
+pub fn identify(scenario: &Scenario, rig: &Rig) -> Result<Identified, IdentifyError> {
     let Some(spec) = &scenario.world.identify else {
-        return Err(scenario.error("identify", "the world has no [identify] table"));
+        return Err(scenario
+            .error("identify", "the world has no [identify] table")
+            .into());
     };
     if let Experiment::Switching(sw) = &spec.experiment {
         let (model, u, y) = crate::tilt_identify::identify(scenario, rig, spec, sw)?;
@@ -131,7 +135,7 @@ pub fn identify(scenario: &Scenario, rig: &Rig) -> Result<Identified, WorldError
             let measured = sensors.measure(&plant.read(rig.layout()));
             let y = measured[i];
             if !y.is_finite() {
-                return Err(err(scenario, "output", format!("non-finite at sample {k}")));
+                return Err(err(scenario, "output", format!("non-finite at sample {k}")).into());
             }
             if k < hold.max(1) {
                 before.push(y);
@@ -215,7 +219,8 @@ pub fn identify(scenario: &Scenario, rig: &Rig) -> Result<Identified, WorldError
                 scenario,
                 "experiment",
                 "switching is identified on its own path",
-            ))
+            )
+            .into())
         }
     }
     Ok(Identified {
