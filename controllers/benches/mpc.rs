@@ -18,48 +18,19 @@
 //!   analytic nonlinear cart-pendulum, LTV Kalman correction and prediction, DARE terminal weight,
 //!   QP; Np = 30. `*_active_set`: the same with `qp.dense_solver = "active_set"`.
 use criterion::{criterion_group, criterion_main, Criterion};
-use mpc_controllers::control::mpc::linear::LinearMpc;
 use mpc_controllers::control::mpc::{Mpc, MpcSettings};
-use mpc_controllers::horizon::{DiscreteModel, Formulation, MpcInput, MpcProblem};
+use mpc_controllers::horizon::{DiscreteModel, Formulation};
 use mpc_controllers::models::{cart_pendulum_linear, CartPendulum};
 use mpc_controllers::solve::dense_qp::{DenseQp, DenseQpSolver};
 use mpc_controllers::solve::qp::{DenseSolver, QpBuilder, QpSettings, QpSolver};
 use mpc_controllers::{Controller, Observation, Preview, Signals};
-use nalgebra::{DMatrix, DVector};
+use nalgebra::DVector;
 use std::hint::black_box;
 
-const NP: usize = 30;
-const DT: f64 = 0.05;
+#[path = "common/cart_pendulum.rs"]
+mod cart_pendulum;
 
-fn problem(form: Formulation, qp: QpSettings) -> LinearMpc {
-    let (a, b) = cart_pendulum_linear(DT);
-    let q = DMatrix::from_diagonal(&DVector::from_vec(vec![1.0, 0.1, 1.0, 0.1]));
-    let mut prob = MpcProblem::unconstrained(
-        NP,
-        DMatrix::identity(4, 4),
-        q,
-        DMatrix::identity(1, 1) * 0.1,
-    );
-    prob.u_min[0] = -1.5;
-    prob.u_max[0] = 1.5;
-    prob.formulation = form;
-    LinearMpc::new(prob, DiscreteModel::linear(a, b), qp).unwrap()
-}
-
-fn input(k: usize) -> MpcInput {
-    // A state that makes the bound active for part of the horizon; varied per call.
-    let s = 1.0 + 0.01 * (k % 7) as f64;
-    MpcInput {
-        u_ref: Vec::new(),
-        x0: DVector::from_vec(vec![-0.5 * s, 0.0, 0.05 * s, 0.0]),
-        u_prev: DVector::zeros(1),
-        z_ref: vec![DVector::zeros(4); NP],
-        z_off: DVector::zeros(4),
-        soft_off: DVector::zeros(0),
-        x_target: DVector::zeros(4),
-        u_target: DVector::zeros(1),
-    }
-}
+use cart_pendulum::{input, problem, DT, NP};
 
 fn signals() -> Signals {
     Signals {

@@ -714,7 +714,10 @@ impl Controller for Mpc {
             ("fallback_steps".into(), self.fallbacks as f64),
             ("qp_setups".into(), self.core.qp_solver().rebuilds() as f64),
             // Solves that left the Riccati path for the condensed active set.
-            ("riccati_fallbacks".into(), self.core.riccati_fallbacks() as f64),
+            (
+                "riccati_fallbacks".into(),
+                self.core.riccati_fallbacks() as f64,
+            ),
             ("terminal_kept".into(), self.terminal_kept as f64),
             ("dare_skipped".into(), self.dare_skipped as f64),
         ]
