@@ -61,19 +61,11 @@ fn a_terminated_run_writes_complete_files_and_says_it_was_interrupted() {
             .stderr(Stdio::piped())
             .spawn()
             .unwrap();
-        std::thread::sleep(Duration::from_millis(1500));
-        let killed = Command::new("kill")
-            .args([signal, &child.id().to_string()])
-            .status()
-            .unwrap();
-        assert!(killed.success());
-        let start = Instant::now();
-        let status = child.wait().unwrap();
-        assert!(
-            start.elapsed() < Duration::from_secs(60),
-            "{signal}: did not stop"
-        );
-        assert_eq!(status.code(), Some(130), "{signal}");
+        let started = Instant::now();
+        let code = stop(&mut child, signal, || {
+            started.elapsed() > Duration::from_millis(1000)
+        });
+        assert_eq!(code, Some(130), "{signal}");
         let (rows, summary) = read_run(&out);
         let text = summary["status"].as_str().unwrap();
         let name = if signal == "-TERM" {
