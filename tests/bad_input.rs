@@ -290,7 +290,8 @@ fn hostile_sizes_on_a_real_world_exit_2() {
 }
 
 /// The driven robot's own checks, on the shipped mobile world: a wheel joint that is not
-/// continuous, a caster without collision geometry, a reference shorter than the run.
+/// continuous, a caster without collision geometry, a motor on a driven wheel, a reference
+/// shorter than the run.
 #[test]
 fn bad_mobile_robot_exits_2_naming_the_key() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
@@ -322,6 +323,10 @@ fn bad_mobile_robot_exits_2_naming_the_key() {
         (
             urdf("no_caster.urdf"),
             vec!["plant.drive.casters[0]", "'caster_ball'", "no <collision>"],
+        ),
+        (
+            "plant.motor.left_wheel={ voltage = 24.0, resistance = 0.5, torque_constant = 0.07, ratio = 12.0 }".to_string(),
+            vec!["plant.motor.left_wheel", "a wheel of [plant.drive]", "no [plant.motor]"],
         ),
         (
             "sim.duration=80".to_string(),

@@ -45,6 +45,14 @@ impl Checker<'_> {
                 format!("'{}' is also the left wheel", d.right),
             ));
         }
+        for name in [&d.left, &d.right] {
+            if w.plant.motor.contains_key(name) {
+                return Err(self.err(
+                    &format!("plant.motor.{name}"),
+                    format!("'{name}' is a wheel of [plant.drive], whose speed loop sets its torque: it takes no [plant.motor] as well"),
+                ));
+            }
+        }
         for (i, c) in d.casters.iter().enumerate() {
             let key = format!("plant.drive.casters[{i}]");
             let Some(l) = robot.link_index(c) else {
