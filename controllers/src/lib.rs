@@ -11,7 +11,8 @@
 //! [`Profile`]); [`solve`] (QP solvers, Riccati); [`estimate`] (state and model estimation);
 //! [`control`] (one module per controller); [`plan`] (trajectory optimisation); [`models`]
 //! (analytic models for tests and benchmarks); [`iomodel`] (input-output models of the classic
-//! family); `testing` (feature `test-util`: test doubles of the model seam).
+//! family); `testing` (feature `test-util`: test doubles of the model seam) and `test_rng` (a
+//! deterministic random source for tests).
 #![warn(missing_docs)]
 
 pub mod control;
@@ -26,6 +27,8 @@ pub mod plan;
 mod seam;
 mod signal;
 pub mod solve;
+#[cfg(any(test, feature = "test-util"))]
+pub mod test_rng;
 #[cfg(feature = "test-util")]
 pub mod testing;
 

@@ -375,14 +375,9 @@ pub fn tune_recipe(m: &TiltModel, scale: f64, limit: f64) -> Vec<TuneStep> {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    fn model() -> TiltModel {
-        TiltModel {
-            a: vec![vec![0.99, 0.55], vec![0.0099, 1.0]],
-            b: vec![-0.3, -0.0015],
-            delay: 4,
-        }
-    }
+    // The identification's test models: an unstable tilt pair, and the pair with a speed state
+    // fed back into the rate (back EMF).
+    use crate::iomodel::tilt::tests::{truth as model, truth3 as model3};
 
     #[test]
     fn gain_row_is_the_least_squares_first_move() {
@@ -392,19 +387,6 @@ mod tests {
         let gg: f64 = s.iter().map(|v| v * v).sum();
         for (a, b) in k.iter().zip(s) {
             assert!((a - b / gg).abs() < 1e-12);
-        }
-    }
-
-    /// The model above with a speed state fed back into the rate, as back EMF does.
-    fn model3() -> TiltModel {
-        TiltModel {
-            a: vec![
-                vec![0.99, 0.55, 0.02],
-                vec![0.0099, 1.0, 0.0001],
-                vec![-0.002, 0.05, 0.995],
-            ],
-            b: vec![-0.3, -0.0015, 0.01],
-            delay: 4,
         }
     }
 

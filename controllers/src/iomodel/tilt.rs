@@ -378,10 +378,10 @@ pub fn refine_output_error(
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
 
-    fn truth() -> TiltModel {
+    pub(crate) fn truth() -> TiltModel {
         // A discretised unstable tilt pair: poles 1.06 and 0.93.
         TiltModel {
             a: vec![vec![0.99, 0.55], vec![0.0099, 1.0]],
@@ -392,7 +392,7 @@ mod tests {
 
     /// A three-state model: the pair above with a speed state that feeds back into the rate
     /// (back EMF) and is driven by the tilt and the input.
-    fn truth3() -> TiltModel {
+    pub(crate) fn truth3() -> TiltModel {
         TiltModel {
             a: vec![
                 vec![0.99, 0.55, 0.02],

@@ -376,16 +376,7 @@ mod tests {
     use super::*;
     use crate::solve::dense_qp::{DenseQp, DenseQpSolver};
     use crate::solve::qp::{QpSettings, QpStatus};
-
-    struct Rng(u64);
-    impl Rng {
-        fn next(&mut self) -> f64 {
-            self.0 ^= self.0 << 13;
-            self.0 ^= self.0 >> 7;
-            self.0 ^= self.0 << 17;
-            (self.0 >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
-        }
-    }
+    use crate::test_rng::Rng;
 
     /// Random strictly convex QPs with feasible two-sided, one-sided and box rows: the same
     /// minimiser as the dense interior point at tight tolerances.
@@ -403,20 +394,20 @@ mod tests {
         for case in 0..200 {
             let n = 1 + case % 12;
             let m = case % 40;
-            let f = DMatrix::from_fn(n + 2, n, |_, _| rng.next());
+            let f = DMatrix::from_fn(n + 2, n, |_, _| rng.uniform());
             let mut qp = DenseQp::zeros(n, m);
             qp.h = f.transpose() * f + DMatrix::identity(n, n) * 0.01;
-            qp.c = DVector::from_fn(n, |_, _| 5.0 * rng.next());
-            qp.g = DMatrix::from_fn(m, n, |_, _| rng.next());
-            let x0 = DVector::from_fn(n, |_, _| 0.3 * rng.next());
+            qp.c = DVector::from_fn(n, |_, _| 5.0 * rng.uniform());
+            qp.g = DMatrix::from_fn(m, n, |_, _| rng.uniform());
+            let x0 = DVector::from_fn(n, |_, _| 0.3 * rng.uniform());
             let gx = &qp.g * &x0;
             for r in 0..m {
                 match r % 3 {
-                    0 => qp.hi[r] = gx[r] + 0.2 * rng.next().abs(),
-                    1 => qp.lo[r] = gx[r] - 0.2 * rng.next().abs(),
+                    0 => qp.hi[r] = gx[r] + 0.2 * rng.uniform().abs(),
+                    1 => qp.lo[r] = gx[r] - 0.2 * rng.uniform().abs(),
                     _ => {
-                        qp.lo[r] = gx[r] - 0.1 * rng.next().abs();
-                        qp.hi[r] = gx[r] + 0.1 * rng.next().abs();
+                        qp.lo[r] = gx[r] - 0.1 * rng.uniform().abs();
+                        qp.hi[r] = gx[r] + 0.1 * rng.uniform().abs();
                     }
                 }
             }
@@ -461,12 +452,12 @@ mod tests {
         for case in 0..100 {
             let n = 2 + case % 10;
             let m = 2 * n;
-            let f = DMatrix::from_fn(n + 2, n, |_, _| rng.next());
+            let f = DMatrix::from_fn(n + 2, n, |_, _| rng.uniform());
             let h = f.transpose() * f + DMatrix::identity(n, n) * 0.05;
-            let c = DVector::from_fn(n, |_, _| 5.0 * rng.next());
-            let g = DMatrix::from_fn(m, n, |_, _| rng.next());
-            let lo = DVector::from_fn(m, |_, _| -0.2 - 0.3 * rng.next().abs());
-            let hi = DVector::from_fn(m, |_, _| 0.2 + 0.3 * rng.next().abs());
+            let c = DVector::from_fn(n, |_, _| 5.0 * rng.uniform());
+            let g = DMatrix::from_fn(m, n, |_, _| rng.uniform());
+            let lo = DVector::from_fn(m, |_, _| -0.2 - 0.3 * rng.uniform().abs());
+            let hi = DVector::from_fn(m, |_, _| 0.2 + 0.3 * rng.uniform().abs());
             let solve = |a: &mut ActiveSet| {
                 let mut x = DVector::zeros(n);
                 a.unconstrained_minimiser(&c, &mut x);

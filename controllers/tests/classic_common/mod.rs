@@ -1,4 +1,4 @@
-//! Shared pieces of the classic-controller tests: a deterministic random source, discrete
+//! Shared pieces of the classic-controller tests: the crate's deterministic random source, discrete
 //! plants (CARIMA and transfer-function matrices), signals and previews.
 #![allow(dead_code)]
 
@@ -6,25 +6,9 @@ use mpc_controllers::iomodel::{poly, TransferFunction};
 use mpc_controllers::{Command, Controller, Observation, Preview, Signals};
 use nalgebra::DVector;
 
-/// xorshift64 with Box-Muller normals: no dependency, same numbers on every machine.
-pub struct Rng(pub u64);
-
-impl Rng {
-    /// Uniform in [-1, 1).
-    pub fn uniform(&mut self) -> f64 {
-        self.0 ^= self.0 << 13;
-        self.0 ^= self.0 >> 7;
-        self.0 ^= self.0 << 17;
-        (self.0 >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
-    }
-
-    /// Standard normal.
-    pub fn normal(&mut self) -> f64 {
-        let u1 = 0.5 * (self.uniform() + 1.0) + 1e-300;
-        let u2 = 0.5 * (self.uniform() + 1.0);
-        (-2.0 * u1.ln()).sqrt() * (2.0 * std::f64::consts::PI * u2).cos()
-    }
-}
+// Not every test that includes this module draws numbers.
+#[allow(unused_imports)]
+pub use mpc_controllers::test_rng::Rng;
 
 /// `A Delta y(t) = z^-d B Delta u(t) + C e(t)`, simulated sample by sample: call
 /// [`CarimaPlant::output`] with `e(t)`, then [`CarimaPlant::input`] with the applied `u(t)`.

@@ -5,17 +5,8 @@
 use super::*;
 use crate::solve::active_set::{solve_dense, ActiveSet};
 use crate::solve::dense_qp::DenseQp;
+use crate::test_rng::Rng;
 use nalgebra::{DMatrix, DVector};
-
-struct Rng(u64);
-impl Rng {
-    fn next(&mut self) -> f64 {
-        self.0 ^= self.0 << 13;
-        self.0 ^= self.0 >> 7;
-        self.0 ^= self.0 << 17;
-        (self.0 >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
-    }
-}
 
 /// A random time-varying problem: `A_k` near a rotation-like identity, PSD `Q_k`, PD `R_k`.
 fn random(nx: usize, nu: usize, n: usize, rng: &mut Rng) -> BoxLq {
@@ -23,30 +14,30 @@ fn random(nx: usize, nu: usize, n: usize, rng: &mut Rng) -> BoxLq {
     for k in 0..n {
         for r in 0..nx {
             for c in 0..nx {
-                p.a_mut(k)[r + c * nx] = f64::from(u8::from(r == c)) + 0.2 * rng.next();
+                p.a_mut(k)[r + c * nx] = f64::from(u8::from(r == c)) + 0.2 * rng.uniform();
             }
             for c in 0..nu {
-                p.b_mut(k)[r + c * nx] = rng.next();
+                p.b_mut(k)[r + c * nx] = rng.uniform();
             }
-            p.e[k * nx + r] = 0.1 * rng.next();
+            p.e[k * nx + r] = 0.1 * rng.uniform();
         }
-        let m = DMatrix::from_fn(nu, nu, |_, _| rng.next());
+        let m = DMatrix::from_fn(nu, nu, |_, _| rng.uniform());
         let rk = &m * m.transpose() + DMatrix::identity(nu, nu) * 0.1;
         p.r[k * nu * nu..(k + 1) * nu * nu].copy_from_slice(rk.as_slice());
         for i in 0..nu {
-            p.rv[k * nu + i] = rng.next();
+            p.rv[k * nu + i] = rng.uniform();
         }
     }
     for k in 1..=n {
-        let m = DMatrix::from_fn(nx, nx, |_, _| rng.next());
+        let m = DMatrix::from_fn(nx, nx, |_, _| rng.uniform());
         let qk = &m * m.transpose();
         p.q[k * nx * nx..(k + 1) * nx * nx].copy_from_slice(qk.as_slice());
         for i in 0..nx {
-            p.qv[k * nx + i] = 2.0 * rng.next();
+            p.qv[k * nx + i] = 2.0 * rng.uniform();
         }
     }
     for i in 0..nx {
-        p.x0[i] = 2.0 * rng.next();
+        p.x0[i] = 2.0 * rng.uniform();
     }
     p
 }
@@ -112,9 +103,9 @@ fn condensed(p: &BoxLq) -> DenseQp {
 
 fn with_bounds(p: &mut BoxLq, rng: &mut Rng, width: f64) {
     for i in 0..p.lo.len() {
-        let mid = 0.3 * rng.next();
-        p.lo[i] = mid - width * (0.5 + 0.5 * rng.next().abs());
-        p.hi[i] = mid + width * (0.5 + 0.5 * rng.next().abs());
+        let mid = 0.3 * rng.uniform();
+        p.lo[i] = mid - width * (0.5 + 0.5 * rng.uniform().abs());
+        p.hi[i] = mid + width * (0.5 + 0.5 * rng.uniform().abs());
     }
 }
 

@@ -2,17 +2,7 @@
 
 use super::*;
 use crate::solve::qp::{QpBuilder, QpSolver};
-
-/// A small deterministic generator (xorshift), so the tests need no dependency.
-struct Rng(u64);
-impl Rng {
-    fn next(&mut self) -> f64 {
-        self.0 ^= self.0 << 13;
-        self.0 ^= self.0 >> 7;
-        self.0 ^= self.0 << 17;
-        (self.0 >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
-    }
-}
+use crate::test_rng::Rng;
 
 fn to_sparse(qp: &DenseQp) -> crate::solve::qp::Qp {
     let n = qp.h.nrows();
@@ -32,21 +22,21 @@ fn to_sparse(qp: &DenseQp) -> crate::solve::qp::Qp {
 }
 
 fn random_qp(rng: &mut Rng, n: usize, m: usize, rank: usize) -> DenseQp {
-    let f = DMatrix::from_fn(rank, n, |_, _| rng.next());
+    let f = DMatrix::from_fn(rank, n, |_, _| rng.uniform());
     let mut qp = DenseQp::zeros(n, m);
     qp.h = f.transpose() * f;
-    qp.c = DVector::from_fn(n, |_, _| 3.0 * rng.next());
-    qp.g = DMatrix::from_fn(m, n, |_, _| rng.next());
+    qp.c = DVector::from_fn(n, |_, _| 3.0 * rng.uniform());
+    qp.g = DMatrix::from_fn(m, n, |_, _| rng.uniform());
     // Feasible by construction: bounds around G x0; some one-sided, some equal-ish.
-    let x0 = DVector::from_fn(n, |_, _| 0.5 * rng.next());
+    let x0 = DVector::from_fn(n, |_, _| 0.5 * rng.uniform());
     let gx = &qp.g * x0;
     for r in 0..m {
         match r % 4 {
-            0 => qp.hi[r] = gx[r] + 0.1 * rng.next().abs(),
-            1 => qp.lo[r] = gx[r] - 0.1 * rng.next().abs(),
+            0 => qp.hi[r] = gx[r] + 0.1 * rng.uniform().abs(),
+            1 => qp.lo[r] = gx[r] - 0.1 * rng.uniform().abs(),
             _ => {
-                qp.lo[r] = gx[r] - 0.3 * rng.next().abs();
-                qp.hi[r] = gx[r] + 0.3 * rng.next().abs();
+                qp.lo[r] = gx[r] - 0.3 * rng.uniform().abs();
+                qp.hi[r] = gx[r] + 0.3 * rng.uniform().abs();
             }
         }
     }

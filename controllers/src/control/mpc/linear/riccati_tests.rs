@@ -4,20 +4,12 @@
 //! (Np = 30) with input bounds; problems it does not fit (rate bounds, feasible or infeasible)
 //! take the condensed path with the same outcome.
 
+use super::solver_tests::input;
 use super::*;
 use crate::horizon::exponential_schedule;
 use crate::model::Dynamics;
 use crate::models::{cart_pendulum_linear, Unicycle, UnicycleMethod};
-
-struct Rng(u64);
-impl Rng {
-    fn next(&mut self) -> f64 {
-        self.0 ^= self.0 << 13;
-        self.0 ^= self.0 >> 7;
-        self.0 ^= self.0 << 17;
-        (self.0 >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
-    }
-}
+use crate::test_rng::Rng;
 
 fn tight(dense_solver: DenseSolver) -> QpSettings {
     QpSettings {
@@ -59,17 +51,17 @@ fn unicycle_problem(np: usize, variant: usize) -> MpcProblem {
 fn unicycle_case(np: usize, rng: &mut Rng) -> (StageModels, MpcInput) {
     let uni = Unicycle::new(UnicycleMethod::Euler);
     let dt = 0.1;
-    let mut xr = DVector::from_vec(vec![rng.next(), rng.next(), 3.0 * rng.next()]);
+    let mut xr = DVector::from_vec(vec![rng.uniform(), rng.uniform(), 3.0 * rng.uniform()]);
     let (mut models, mut x_ref, mut u_ref) = (Vec::new(), Vec::new(), Vec::new());
     for _ in 0..np {
-        let ur = DVector::from_vec(vec![0.375 + 0.125 * rng.next(), 0.9 * rng.next()]);
+        let ur = DVector::from_vec(vec![0.375 + 0.125 * rng.uniform(), 0.9 * rng.uniform()]);
         let lin = uni.linearize_state(&xr, &ur, Some(dt)).unwrap();
         models.push(DiscreteModel::from_owned_linearization(lin));
         xr = uni.step(&xr, &ur, dt).unwrap();
         x_ref.push(xr.clone());
         u_ref.push(ur);
     }
-    let x0 = DVector::from_fn(3, |i, _| x_ref[0][i] + rng.next() * [1.0, 1.0, 1.0][i]);
+    let x0 = DVector::from_fn(3, |i, _| x_ref[0][i] + rng.uniform() * [1.0, 1.0, 1.0][i]);
     let inp = MpcInput {
         x0,
         u_prev: DVector::zeros(2),
@@ -226,19 +218,6 @@ fn cart_pendulum(dense_solver: DenseSolver, du_min: f64) -> LinearMpc {
     LinearMpc::new(p, DiscreteModel::linear(a, b), tight(dense_solver)).unwrap()
 }
 
-fn cart_input(x0: DVector<f64>, u_prev: f64) -> MpcInput {
-    MpcInput {
-        x0,
-        u_prev: DVector::from_element(1, u_prev),
-        z_ref: vec![DVector::zeros(4); 30],
-        z_off: DVector::zeros(4),
-        soft_off: DVector::zeros(0),
-        x_target: DVector::zeros(4),
-        u_target: DVector::zeros(1),
-        u_ref: Vec::new(),
-    }
-}
-
 #[test]
 fn riccati_matches_on_the_unstable_cart_pendulum() {
     let mut rng = Rng(0x0c0ffee);
@@ -247,8 +226,8 @@ fn riccati_matches_on_the_unstable_cart_pendulum() {
     let mut clar = cart_pendulum(DenseSolver::Clarabel, f64::NEG_INFINITY);
     let mut active = 0;
     for case in 0..40 {
-        let x0 = DVector::from_fn(4, |i, _| rng.next() * [1.0, 0.5, 0.15, 0.3][i]);
-        let inp = cart_input(x0, 0.0);
+        let x0 = DVector::from_fn(4, |i, _| rng.uniform() * [1.0, 0.5, 0.15, 0.3][i]);
+        let inp = input(x0, 0.0);
         let pr = ric.solve(&inp).unwrap();
         assert_eq!(pr.solver, "riccati", "case {case}");
         let pa = aset.solve(&inp).unwrap();
@@ -277,8 +256,8 @@ fn rate_bounds_take_the_condensed_path_feasible_or_not() {
     for (du_min, u_prev, ok) in [(-0.5, 0.0, true), (0.1, 1.5, false)] {
         let mut ric = cart_pendulum(DenseSolver::Riccati, du_min);
         let mut aset = cart_pendulum(DenseSolver::ActiveSet, du_min);
-        let pr = ric.solve(&cart_input(x0.clone(), u_prev)).unwrap();
-        let pa = aset.solve(&cart_input(x0.clone(), u_prev)).unwrap();
+        let pr = ric.solve(&input(x0.clone(), u_prev)).unwrap();
+        let pa = aset.solve(&input(x0.clone(), u_prev)).unwrap();
         assert_eq!(pr.status, pa.status);
         assert_eq!(pr.status.is_ok(), ok, "{:?}", pr.status);
         assert_ne!(pr.solver, "riccati");
@@ -293,7 +272,7 @@ fn rate_bounds_take_the_condensed_path_feasible_or_not() {
 fn a_non_finite_state_falls_back_to_the_condensed_path() {
     let mut ric = cart_pendulum(DenseSolver::Riccati, f64::NEG_INFINITY);
     let mut aset = cart_pendulum(DenseSolver::ActiveSet, f64::NEG_INFINITY);
-    let inp = cart_input(DVector::from_vec(vec![f64::NAN, 0.0, 0.0, 0.0]), 0.0);
+    let inp = input(DVector::from_vec(vec![f64::NAN, 0.0, 0.0, 0.0]), 0.0);
     let pr = ric.solve(&inp).unwrap();
     let pa = aset.solve(&inp).unwrap();
     assert_eq!(ric.riccati_fallbacks(), 1);

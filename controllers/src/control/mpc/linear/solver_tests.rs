@@ -4,16 +4,7 @@
 
 use super::*;
 use crate::models::cart_pendulum_linear;
-
-struct Rng(u64);
-impl Rng {
-    fn next(&mut self) -> f64 {
-        self.0 ^= self.0 << 13;
-        self.0 ^= self.0 >> 7;
-        self.0 ^= self.0 << 17;
-        (self.0 >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
-    }
-}
+use crate::test_rng::Rng;
 
 fn mpc(form: Formulation, dense_solver: DenseSolver, du_min: f64) -> LinearMpc {
     let (a, b) = cart_pendulum_linear(0.05);
@@ -40,7 +31,8 @@ fn mpc(form: Formulation, dense_solver: DenseSolver, du_min: f64) -> LinearMpc {
     LinearMpc::new(p, DiscreteModel::linear(a, b), tight).unwrap()
 }
 
-fn input(x0: DVector<f64>, u_prev: f64) -> MpcInput {
+/// The cart-pendulum's input at `x0` after the move `u_prev` (regulating to zero, Np = 30).
+pub(super) fn input(x0: DVector<f64>, u_prev: f64) -> MpcInput {
     MpcInput {
         x0,
         u_prev: DVector::from_element(1, u_prev),
@@ -78,8 +70,8 @@ fn active_set_interior_point_and_sparse_agree_on_random_states() {
     let mut bound_hits = 0;
     let mut flat = 0;
     for case in 0..40 {
-        let x0 = DVector::from_fn(4, |i, _| rng.next() * [1.0, 0.5, 0.15, 0.3][i]);
-        let u_prev = 1.2 * rng.next();
+        let x0 = DVector::from_fn(4, |i, _| rng.uniform() * [1.0, 0.5, 0.15, 0.3][i]);
+        let u_prev = 1.2 * rng.uniform();
         let inp = input(x0, u_prev);
         let pa = aset.solve(&inp).unwrap();
         assert_eq!(pa.status, QpStatus::Solved, "case {case}");
